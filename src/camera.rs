@@ -1,0 +1,140 @@
+//! The pinhole camera and its exact pixel-to-ray convention (other tools compare hit for hit).
+
+use glam::Vec3;
+
+use crate::error::{Error, Result};
+use crate::geometry::Ray;
+
+/// A look-at pinhole camera with a vertical field of view.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Camera {
+    /// Eye position in world space.
+    pub eye: Vec3,
+    /// Point looked at.
+    pub target: Vec3,
+    /// Up hint; need not be orthogonal to the view direction.
+    pub up: Vec3,
+    /// Vertical field of view in radians.
+    pub yfov: f32,
+}
+
+/// The camera's orthonormal frame for one image size: everything ray generation needs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraFrame {
+    /// Eye position.
+    pub eye: Vec3,
+    /// Forward: `normalize(target - eye)`.
+    pub forward: Vec3,
+    /// Right: `normalize(cross(forward, up))`.
+    pub right: Vec3,
+    /// Up: `cross(right, forward)`.
+    pub up: Vec3,
+    /// `tan(yfov / 2) * width / height`.
+    pub scale_x: f32,
+    /// `tan(yfov / 2)`.
+    pub scale_y: f32,
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+}
+
+impl Camera {
+    /// Checks the camera and builds its frame for a `width` x `height` image.
+    pub fn frame(&self, width: u32, height: u32) -> Result<CameraFrame> {
+        let finite = self.eye.is_finite() && self.target.is_finite() && self.up.is_finite();
+        if !finite || !self.yfov.is_finite() {
+            return Err(Error::InvalidSetting("camera has non-finite values".into()));
+        }
+        if !(self.yfov > 0.0 && self.yfov < std::f32::consts::PI) {
+            return Err(Error::InvalidSetting(format!(
+                "field of view {:.3} degrees is outside (0, 180)",
+                self.yfov.to_degrees()
+            )));
+        }
+        let forward = (self.target - self.eye).normalize_or_zero();
+        if forward == Vec3::ZERO {
+            return Err(Error::InvalidSetting("camera eye and target are the same point".into()));
+        }
+        let right = forward.cross(self.up).normalize_or_zero();
+        if right == Vec3::ZERO {
+            return Err(Error::InvalidSetting("camera up vector is zero or parallel to the view direction".into()));
+        }
+        let up = right.cross(forward);
+        let scale_y = (self.yfov * 0.5).tan();
+        Ok(CameraFrame {
+            eye: self.eye,
+            forward,
+            right,
+            up,
+            scale_x: scale_y * width as f32 / height as f32,
+            scale_y,
+            width,
+            height,
+        })
+    }
+}
+
+impl CameraFrame {
+    /// The primary ray through image position (`px`, `py`) in pixels, y = 0 at the top;
+    /// the centre of pixel (x, y) is (x + 0.5, y + 0.5).
+    #[inline]
+    pub fn ray(&self, px: f32, py: f32) -> Ray {
+        let sx = (2.0 * px / self.width as f32 - 1.0) * self.scale_x;
+        let sy = (1.0 - 2.0 * py / self.height as f32) * self.scale_y;
+        let dir = (self.forward + self.right * sx + self.up * sy).normalize();
+        Ray::new(self.eye, dir)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn centre_pixel_looks_forward_and_top_row_looks_up() {
+        let cam = Camera { eye: Vec3::ZERO, target: -Vec3::Z, up: Vec3::Y, yfov: 90f32.to_radians() };
+        let f = cam.frame(3, 3).unwrap();
+        let c = f.ray(1.5, 1.5);
+        assert!((c.dir - -Vec3::Z).length() < 1e-6);
+        let top = f.ray(1.5, 0.5);
+        assert!(top.dir.y > 0.0);
+        let right = f.ray(2.5, 1.5);
+        assert!(right.dir.x > 0.0);
+    }
+
+    #[test]
+    fn rejects_degenerate_cameras() {
+        let cam = Camera { eye: Vec3::ZERO, target: Vec3::ZERO, up: Vec3::Y, yfov: 1.0 };
+        assert!(cam.frame(4, 4).is_err());
+        let cam = Camera { eye: Vec3::ZERO, target: Vec3::Y, up: Vec3::Y, yfov: 1.0 };
+        assert!(cam.frame(4, 4).is_err());
+        let cam = Camera { eye: Vec3::ZERO, target: Vec3::X, up: Vec3::Y, yfov: 4.0 };
+        assert!(cam.frame(4, 4).is_err());
+    }
+}
+
+/// Command-line changes to a camera, all in world space; `None` keeps the camera's value.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CameraOverrides {
+    /// New eye position.
+    pub eye: Option<Vec3>,
+    /// New target point.
+    pub target: Option<Vec3>,
+    /// New up hint.
+    pub up: Option<Vec3>,
+    /// New vertical field of view in degrees.
+    pub fov_degrees: Option<f32>,
+}
+
+impl CameraOverrides {
+    /// The camera with the overrides applied.
+    pub fn apply(&self, camera: Camera) -> Camera {
+        Camera {
+            eye: self.eye.unwrap_or(camera.eye),
+            target: self.target.unwrap_or(camera.target),
+            up: self.up.unwrap_or(camera.up),
+            yfov: self.fov_degrees.map_or(camera.yfov, f32::to_radians),
+        }
+    }
+}

@@ -1,0 +1,279 @@
+//! Grid construction: resolution from the density `lambda`, then count, prefix sum and scatter,
+//! all in parallel, with ids sorted inside each cell so the layout is deterministic.
+
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::Instant;
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use super::overlap::triangle_overlaps_box;
+use super::{Grid, GridInfo, DEFAULT_DENSITY, DEFAULT_MAX_CELLS};
+use crate::error::{Error, Result};
+use crate::geometry::Aabb;
+use crate::scene::Scene;
+
+/// How triangles are assigned to cells.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Insertion {
+    /// Every cell the triangle's bounding box overlaps (the lecture's method).
+    #[default]
+    Bbox,
+    /// Only cells the triangle itself overlaps (separating-axis triangle/box test).
+    Exact,
+}
+
+/// Settings for building a grid.
+#[derive(Clone, Copy, Debug)]
+pub struct GridOptions {
+    /// `lambda`: target cells per triangle.
+    pub density: f32,
+    /// Explicit cells per axis, overriding `density`.
+    pub dims: Option<[u32; 3]>,
+    /// Insertion method.
+    pub insertion: Insertion,
+    /// Upper bound on the number of cells.
+    pub max_cells: u64,
+}
+
+impl Default for GridOptions {
+    fn default() -> Self {
+        GridOptions { density: DEFAULT_DENSITY, dims: None, insertion: Insertion::Bbox, max_cells: DEFAULT_MAX_CELLS }
+    }
+}
+
+/// Most references (triangle-in-cell entries) a grid may hold: 2 GiB of `prim_ids`.
+const MAX_REFERENCES: u64 = 1 << 29;
+
+/// Cells per axis: `n_a = ceil(d_a * cbrt(lambda * N / V))`, clamped to at least 1 and to
+/// `max_cells`. An axis whose extent would get less than one cell (a flat scene) is given one
+/// cell and the density is recomputed over the remaining axes, so flat scenes still get about
+/// `lambda * N` cells instead of a huge 2D grid.
+pub fn resolution(extent: Vec3, triangles: usize, density: f32, max_cells: u64) -> [u32; 3] {
+    let target = (density as f64 * triangles as f64).max(1.0);
+    let d = [extent.x as f64, extent.y as f64, extent.z as f64];
+    let mut active = [d[0] > 0.0, d[1] > 0.0, d[2] > 0.0];
+    let mut k = 0.0;
+    for _ in 0..3 {
+        let dims_active = active.iter().filter(|&&a| a).count();
+        if dims_active == 0 {
+            break;
+        }
+        let volume: f64 = (0..3).filter(|&a| active[a]).map(|a| d[a]).product();
+        k = (target / volume).powf(1.0 / dims_active as f64);
+        let mut changed = false;
+        for a in 0..3 {
+            if active[a] && d[a] * k < 1.0 {
+                active[a] = false;
+                changed = true;
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    let dims_for = |k: f64| -> [u32; 3] {
+        std::array::from_fn(|a| if active[a] { (d[a] * k).ceil().clamp(1.0, 1e6) as u32 } else { 1 })
+    };
+    let cells = |n: [u32; 3]| n.iter().map(|&x| x as u64).product::<u64>();
+    let mut n = dims_for(k);
+    while cells(n) > max_cells.max(1) {
+        k *= 0.97 * (max_cells as f64 / cells(n) as f64).cbrt().min(1.0);
+        n = dims_for(k);
+    }
+    n
+}
+
+/// Pads the scene box so no triangle lies on the outer planes by accident, and so a flat scene
+/// still has a box of non-zero volume. The pad grows with the coordinates' magnitude because
+/// f32 spacing does.
+fn padded_bounds(b: Aabb) -> Aabb {
+    let largest_extent = b.extent().max_element();
+    let largest_coord = b.min.abs().max(b.max.abs()).max_element();
+    let pad = (largest_extent * 1e-5 + largest_coord * 1e-6).max(f32::MIN_POSITIVE * 1e6);
+    Aabb { min: b.min - Vec3::splat(pad), max: b.max + Vec3::splat(pad) }
+}
+
+impl Grid {
+    /// Builds the grid over the scene's non-degenerate triangles.
+    pub fn build(scene: &Scene, options: &GridOptions) -> Result<Grid> {
+        let start = Instant::now();
+        let triangles: Vec<[Vec3; 3]> = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
+        let valid: Vec<u32> =
+            (0..triangles.len() as u32).into_par_iter().filter(|&i| !scene.is_degenerate(i)).collect();
+        let mut bounds = Aabb::EMPTY;
+        for &i in &valid {
+            for p in triangles[i as usize] {
+                bounds.grow(p);
+            }
+        }
+        if bounds.is_empty() {
+            bounds = Aabb { min: Vec3::ZERO, max: Vec3::ZERO };
+        }
+        let bounds = padded_bounds(bounds);
+        let dims = match options.dims {
+            Some(d) => {
+                let cells: u64 = d.iter().map(|&x| x as u64).product();
+                if d.contains(&0) || cells > options.max_cells {
+                    return Err(Error::InvalidSetting(format!(
+                        "grid {}x{}x{} is invalid: each axis needs at least 1 cell and at most {} cells in all",
+                        d[0], d[1], d[2], options.max_cells
+                    )));
+                }
+                d
+            }
+            None => {
+                if !(options.density > 0.0 && options.density.is_finite()) {
+                    return Err(Error::InvalidSetting(format!(
+                        "grid density {} must be a positive number",
+                        options.density
+                    )));
+                }
+                resolution(bounds.extent(), valid.len(), options.density, options.max_cells)
+            }
+        };
+        let cell_size = bounds.extent() / Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32);
+        let mut grid = Grid {
+            bounds,
+            dims,
+            cell_size,
+            inv_cell_size: cell_size.recip(),
+            cell_start: Vec::new(),
+            prim_ids: Vec::new(),
+            info: GridInfo::default(),
+        };
+        grid.fill(&triangles, &valid, options.insertion)?;
+        let empty_cells = grid.cell_start.windows(2).filter(|w| w[0] == w[1]).count() as u64;
+        let references_bbox = match options.insertion {
+            Insertion::Bbox => grid.prim_ids.len() as u64,
+            Insertion::Exact => valid.par_iter().map(|&i| grid.bbox_reference_count(&triangles[i as usize])).sum(),
+        };
+        grid.info = GridInfo {
+            triangles: triangles.len(),
+            degenerate_triangles: triangles.len() - valid.len(),
+            empty_cells,
+            references: grid.prim_ids.len() as u64,
+            references_bbox,
+            references_exact: (options.insertion == Insertion::Exact).then_some(grid.prim_ids.len() as u64),
+            insertion: options.insertion,
+            density: options.dims.is_none().then_some(options.density),
+            build_ms: start.elapsed().as_secs_f64() * 1e3,
+        };
+        Ok(grid)
+    }
+
+    fn bbox_cells(&self, tri: &[Vec3; 3]) -> [(u32, u32); 3] {
+        let b = Aabb::of_triangle(tri);
+        std::array::from_fn(|a| self.cell_range(a, b.min[a], b.max[a]))
+    }
+
+    fn bbox_reference_count(&self, tri: &[Vec3; 3]) -> u64 {
+        self.bbox_cells(tri).iter().map(|&(lo, hi)| (hi - lo + 1) as u64).product()
+    }
+
+    /// Calls `f` with the linear index of every cell `tri` is inserted into.
+    fn for_each_cell(&self, tri: &[Vec3; 3], insertion: Insertion, mut f: impl FnMut(usize)) {
+        let r = self.bbox_cells(tri);
+        for z in r[2].0..=r[2].1 {
+            for y in r[1].0..=r[1].1 {
+                for x in r[0].0..=r[0].1 {
+                    let c = [x, y, z];
+                    if insertion == Insertion::Exact && !triangle_overlaps_box(tri, &self.cell_box(c)) {
+                        continue;
+                    }
+                    f(self.cell_index(c));
+                }
+            }
+        }
+    }
+
+    /// Count, prefix sum, scatter, then sort each cell's ids.
+    fn fill(&mut self, triangles: &[[Vec3; 3]], valid: &[u32], insertion: Insertion) -> Result<()> {
+        let cells = self.cell_count() as usize;
+        let counts: Vec<AtomicU32> = (0..cells).map(|_| AtomicU32::new(0)).collect();
+        valid.par_iter().for_each(|&i| {
+            self.for_each_cell(&triangles[i as usize], insertion, |c| {
+                counts[c].fetch_add(1, Ordering::Relaxed);
+            })
+        });
+        let mut cell_start = Vec::with_capacity(cells + 1);
+        let mut total: u64 = 0;
+        cell_start.push(0u32);
+        for c in &counts {
+            total += c.load(Ordering::Relaxed) as u64;
+            if total > MAX_REFERENCES {
+                return Err(Error::InvalidSetting(format!(
+                    "grid {}x{}x{} would hold more than {MAX_REFERENCES} triangle references: lower --grid-density or --grid",
+                    self.dims[0], self.dims[1], self.dims[2]
+                )));
+            }
+            cell_start.push(total as u32);
+        }
+        let cursor: Vec<AtomicU32> = cell_start[..cells].iter().map(|&s| AtomicU32::new(s)).collect();
+        let slots: Vec<AtomicU32> = (0..total).map(|_| AtomicU32::new(0)).collect();
+        valid.par_iter().for_each(|&i| {
+            self.for_each_cell(&triangles[i as usize], insertion, |c| {
+                let at = cursor[c].fetch_add(1, Ordering::Relaxed);
+                slots[at as usize].store(i, Ordering::Relaxed);
+            })
+        });
+        let mut prim_ids: Vec<u32> = slots.into_iter().map(AtomicU32::into_inner).collect();
+        sort_cells(&cell_start, &mut prim_ids);
+        self.cell_start = cell_start;
+        self.prim_ids = prim_ids;
+        Ok(())
+    }
+}
+
+/// Sorts the ids inside every cell, in parallel over blocks of cells.
+fn sort_cells(cell_start: &[u32], prim_ids: &mut [u32]) {
+    const BLOCK: usize = 4096;
+    let cells = cell_start.len() - 1;
+    let mut chunks = Vec::new();
+    let mut rest = prim_ids;
+    let mut first = 0;
+    while first < cells {
+        let last = (first + BLOCK).min(cells);
+        let len = (cell_start[last] - cell_start[first]) as usize;
+        let (chunk, tail) = rest.split_at_mut(len);
+        chunks.push((first, last, chunk));
+        rest = tail;
+        first = last;
+    }
+    chunks.into_par_iter().for_each(|(first, last, chunk)| {
+        let base = cell_start[first];
+        for c in first..last {
+            chunk[(cell_start[c] - base) as usize..(cell_start[c + 1] - base) as usize].sort_unstable();
+        }
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resolution_follows_the_formula_for_a_cube() {
+        // 1000 triangles, lambda 8, unit cube: cbrt(8000) = 20 cells per axis.
+        assert_eq!(resolution(Vec3::ONE, 1000, 8.0, 1 << 24), [20, 20, 20]);
+        // Elongated box: cells stay cubic.
+        let n = resolution(Vec3::new(4.0, 1.0, 1.0), 1000, 4.0, 1 << 24);
+        assert_eq!(n, [40, 10, 10]);
+    }
+
+    #[test]
+    fn flat_scene_gets_about_lambda_n_cells() {
+        let n = resolution(Vec3::new(1.0, 1.0, 1e-6), 10_000, 4.0, 1 << 24);
+        assert_eq!(n[2], 1);
+        let cells = n[0] as u64 * n[1] as u64;
+        assert!((40_000..=41_000).contains(&cells), "{n:?}");
+    }
+
+    #[test]
+    fn memory_cap_is_respected() {
+        let n = resolution(Vec3::ONE, 10_000_000, 8.0, 1 << 20);
+        assert!(n.iter().map(|&x| x as u64).product::<u64>() <= 1 << 20);
+        assert!(n[0] > 90, "{n:?}");
+    }
+}

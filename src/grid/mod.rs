@@ -1,0 +1,132 @@
+//! The uniform grid: a regular 3D subdivision of the scene box whose cells list the triangles
+//! that overlap them, stored flat (Lagae and Dutre's compact grid) as `cell_start` + `prim_ids`,
+//! exactly the two arrays the GPU path uploads.
+
+mod build;
+mod overlap;
+mod traverse;
+
+pub use build::{resolution, GridOptions, Insertion};
+pub use traverse::{Hit, TraversalCounters};
+
+use glam::Vec3;
+
+use crate::geometry::Aabb;
+
+/// Default `lambda` (cells per triangle) for `n_a = ceil(d_a * cbrt(lambda * N / V))`;
+/// chosen by measuring render time across lambdas on the shared models (see README).
+pub const DEFAULT_DENSITY: f32 = 4.0;
+
+/// Default cap on the number of cells (64 MiB of `cell_start`).
+pub const DEFAULT_MAX_CELLS: u64 = 1 << 24;
+
+/// A built grid. Cell `(x, y, z)` has linear index `x + nx * (y + ny * z)`; its triangles are
+/// `prim_ids[cell_start[i] .. cell_start[i + 1]]`, ascending.
+#[derive(Clone, Debug)]
+pub struct Grid {
+    /// The padded scene box the cells subdivide.
+    pub bounds: Aabb,
+    /// Cells per axis.
+    pub dims: [u32; 3],
+    /// Edge lengths of one cell.
+    pub cell_size: Vec3,
+    /// Reciprocal of `cell_size`.
+    pub inv_cell_size: Vec3,
+    /// Prefix sums of per-cell reference counts; length `cells + 1`, last entry = references.
+    pub cell_start: Vec<u32>,
+    /// Triangle ids (global primitive ids) of all cells, cell after cell.
+    pub prim_ids: Vec<u32>,
+    /// Facts about the build, for `--stats`.
+    pub info: GridInfo,
+}
+
+/// What the build did, for `--stats` and the tests.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct GridInfo {
+    /// Triangles in the scene, degenerate included.
+    pub triangles: usize,
+    /// Zero-area triangles left out of the grid.
+    pub degenerate_triangles: usize,
+    /// Cells without any triangle.
+    pub empty_cells: u64,
+    /// Triangle references stored (`prim_ids.len()`).
+    pub references: u64,
+    /// References that bounding-box insertion makes.
+    pub references_bbox: u64,
+    /// References that exact triangle/box insertion makes (only computed when exact insertion is used).
+    pub references_exact: Option<u64>,
+    /// Which insertion method filled the cells.
+    pub insertion: Insertion,
+    /// The density `lambda` used (none when dims were given explicitly).
+    pub density: Option<f32>,
+    /// Wall time of the build in milliseconds.
+    pub build_ms: f64,
+}
+
+impl Grid {
+    /// Total number of cells.
+    pub fn cell_count(&self) -> u64 {
+        self.dims.iter().map(|&d| d as u64).product()
+    }
+
+    /// Linear index of cell `(x, y, z)`.
+    #[inline]
+    pub fn cell_index(&self, c: [u32; 3]) -> usize {
+        c[0] as usize + self.dims[0] as usize * (c[1] as usize + self.dims[1] as usize * c[2] as usize)
+    }
+
+    /// Coordinate of the `k`-th cell plane on `axis` (k = 0 is `bounds.min`). Insertion and
+    /// traversal both use this one formula, so they agree on where every cell boundary lies.
+    #[inline]
+    pub fn plane(&self, axis: usize, k: u32) -> f32 {
+        self.bounds.min[axis] + k as f32 * self.cell_size[axis]
+    }
+
+    /// The triangles listed in cell `index`.
+    #[inline]
+    pub fn cell(&self, index: usize) -> &[u32] {
+        &self.prim_ids[self.cell_start[index] as usize..self.cell_start[index + 1] as usize]
+    }
+
+    /// The box of cell `c` as insertion and traversal see it.
+    pub fn cell_box(&self, c: [u32; 3]) -> Aabb {
+        let lo = Vec3::new(self.plane(0, c[0]), self.plane(1, c[1]), self.plane(2, c[2]));
+        let hi = Vec3::new(self.plane(0, c[0] + 1), self.plane(1, c[1] + 1), self.plane(2, c[2] + 1));
+        Aabb { min: lo, max: hi }
+    }
+
+    /// Cells overlapped by the closed box `[lo, hi]` on `axis`: cell i spans
+    /// `[plane(i), plane(i+1)]`, and touching a plane counts as overlapping both neighbours.
+    pub fn cell_range(&self, axis: usize, lo: f32, hi: f32) -> (u32, u32) {
+        let n = self.dims[axis];
+        let first = |x: f32| -> u32 {
+            let f = ((x - self.bounds.min[axis]) * self.inv_cell_size[axis]).floor();
+            if f.is_nan() || f < 0.0 {
+                0
+            } else {
+                (f as u32).min(n - 1)
+            }
+        };
+        // The float estimate can be one cell off; settle it against the exact plane positions.
+        let mut i0 = first(lo);
+        while i0 > 0 && lo <= self.plane(axis, i0) {
+            i0 -= 1;
+        }
+        while i0 + 1 < n && lo > self.plane(axis, i0 + 1) {
+            i0 += 1;
+        }
+        let mut i1 = first(hi).max(i0);
+        while i1 + 1 < n && hi >= self.plane(axis, i1 + 1) {
+            i1 += 1;
+        }
+        while i1 > i0 && hi < self.plane(axis, i1) {
+            i1 -= 1;
+        }
+        (i0, i1)
+    }
+
+    /// Bytes used by the two flat arrays.
+    pub fn memory_bytes(&self) -> u64 {
+        4 * (self.cell_start.len() + self.prim_ids.len()) as u64
+    }
+}

@@ -1,0 +1,183 @@
+//! Amanatides-Woo 3D-DDA over the grid, with the two entry points every tracer has:
+//! `closest_hit` and `any_hit` (pbrt's Intersect and IntersectP). The WGSL twin follows the same
+//! steps in the same order.
+
+use std::ops::ControlFlow;
+
+use glam::Vec3;
+
+use super::Grid;
+use crate::geometry::{intersect_triangle, ray_box, Ray};
+
+/// A confirmed closest hit.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    /// Distance along the unit direction.
+    pub t: f32,
+    /// Global primitive id of the triangle.
+    pub prim: u32,
+    /// Barycentric weight of corner 1.
+    pub u: f32,
+    /// Barycentric weight of corner 2.
+    pub v: f32,
+}
+
+/// Work counters for the cost model: how many cells and triangle tests rays needed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct TraversalCounters {
+    /// Rays traced.
+    pub rays: u64,
+    /// Cells visited.
+    pub cells: u64,
+    /// Ray/triangle tests.
+    pub tests: u64,
+    /// Rays with non-finite origin or direction, ended at once as misses.
+    pub non_finite: u64,
+}
+
+impl TraversalCounters {
+    /// Adds another set of counters.
+    pub fn add(&mut self, o: &TraversalCounters) {
+        self.rays += o.rays;
+        self.cells += o.cells;
+        self.tests += o.tests;
+        self.non_finite += o.non_finite;
+    }
+}
+
+/// Stands in for "no plane crossing on this axis" without relying on infinity.
+const NEVER: f32 = f32::MAX;
+
+impl Grid {
+    /// Walks the cells the ray passes through between `t_min` and `t_max`, in order, calling
+    /// `visit(cell_index, cell_exit_t)`. Stops when `visit` breaks, the ray leaves the grid, or
+    /// after `nx + ny + nz + 3` cells (more than any straight line can cross).
+    #[inline]
+    pub fn walk<B>(
+        &self,
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+        counters: &mut TraversalCounters,
+        mut visit: impl FnMut(usize, f32) -> ControlFlow<B>,
+    ) -> Option<B> {
+        counters.rays += 1;
+        if !ray.is_finite() {
+            counters.non_finite += 1;
+            return None;
+        }
+        let (t_enter, t_exit) = ray_box(ray, &self.bounds, t_min, t_max)?;
+        let entry = ray.at(t_enter);
+        let mut cell = [0i64; 3];
+        let mut step = [0i64; 3];
+        let mut next = [NEVER; 3];
+        for a in 0..3 {
+            let n = self.dims[a] as i64;
+            let f = ((entry[a] - self.bounds.min[a]) * self.inv_cell_size[a]).floor();
+            cell[a] = if f.is_nan() { 0 } else { (f as i64).clamp(0, n - 1) };
+            let inv = ray.inv_dir[a];
+            if inv > 0.0 {
+                step[a] = 1;
+                next[a] = (self.plane(a, cell[a] as u32 + 1) - ray.origin[a]) * inv;
+            } else if inv < 0.0 {
+                step[a] = -1;
+                next[a] = (self.plane(a, cell[a] as u32) - ray.origin[a]) * inv;
+            }
+        }
+        let cap = self.dims.iter().map(|&d| d as u64).sum::<u64>() + 3;
+        for _ in 0..cap {
+            let axis = if next[0] <= next[1] && next[0] <= next[2] {
+                0
+            } else if next[1] <= next[2] {
+                1
+            } else {
+                2
+            };
+            let cell_exit = next[axis].min(t_exit);
+            counters.cells += 1;
+            let index = self.cell_index([cell[0] as u32, cell[1] as u32, cell[2] as u32]);
+            if let ControlFlow::Break(b) = visit(index, cell_exit) {
+                return Some(b);
+            }
+            if next[axis] >= t_exit {
+                return None;
+            }
+            cell[axis] += step[axis];
+            if cell[axis] < 0 || cell[axis] >= self.dims[axis] as i64 {
+                return None;
+            }
+            // Recomputed from the integer cell coordinate, not accumulated: no drift on long walks.
+            let plane = if step[axis] > 0 { cell[axis] + 1 } else { cell[axis] };
+            next[axis] = (self.plane(axis, plane as u32) - ray.origin[axis]) * ray.inv_dir[axis];
+        }
+        None
+    }
+
+    /// The nearest hit in `(t_min, t_max]`. A hit found in a cell counts only once the walk has
+    /// reached the cell containing it (`t <= cell exit`); until then it is kept as a candidate.
+    /// Equal distances resolve to the lowest primitive id.
+    pub fn closest_hit(
+        &self,
+        triangles: &[[Vec3; 3]],
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+        counters: &mut TraversalCounters,
+    ) -> Option<Hit> {
+        let mut best: Option<Hit> = None;
+        let mut best_t = t_max;
+        let mut tests = 0u64;
+        let confirmed = self.walk(ray, t_min, t_max, counters, |cell, cell_exit| {
+            for &id in self.cell(cell) {
+                tests += 1;
+                if let Some(h) = intersect_triangle(ray, &triangles[id as usize], t_min, best_t) {
+                    if h.t < best_t || best.is_none_or(|b| id < b.prim) {
+                        best_t = h.t;
+                        best = Some(Hit { t: h.t, prim: id, u: h.u, v: h.v });
+                    }
+                }
+            }
+            match best {
+                Some(b) if b.t <= cell_exit => ControlFlow::Break(b),
+                _ => ControlFlow::Continue(()),
+            }
+        });
+        counters.tests += tests;
+        confirmed.or(best)
+    }
+
+    /// True when any triangle is hit in `(t_min, t_max]`; stops at the first one found.
+    pub fn any_hit(
+        &self,
+        triangles: &[[Vec3; 3]],
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+        counters: &mut TraversalCounters,
+    ) -> bool {
+        let mut tests = 0u64;
+        let hit = self.walk(ray, t_min, t_max, counters, |cell, _| {
+            for &id in self.cell(cell) {
+                tests += 1;
+                if intersect_triangle(ray, &triangles[id as usize], t_min, t_max).is_some() {
+                    return ControlFlow::Break(());
+                }
+            }
+            ControlFlow::Continue(())
+        });
+        counters.tests += tests;
+        hit.is_some()
+    }
+
+    /// The cells a ray visits, in order (for tests and debugging).
+    pub fn visited_cells(&self, ray: &Ray, t_min: f32, t_max: f32) -> Vec<[u32; 3]> {
+        let mut out = Vec::new();
+        let nx = self.dims[0] as usize;
+        let ny = self.dims[1] as usize;
+        self.walk::<()>(ray, t_min, t_max, &mut TraversalCounters::default(), |i, _| {
+            out.push([(i % nx) as u32, ((i / nx) % ny) as u32, (i / (nx * ny)) as u32]);
+            ControlFlow::Continue(())
+        });
+        out
+    }
+}

@@ -1,0 +1,29 @@
+//! gridtrace: a ray tracer whose acceleration structure is a uniform grid, flattened into two
+//! arrays (`cell_start`, `prim_ids`) that a CPU reference tracer and WGSL compute shaders share.
+//!
+//! Data flows one way: [`scene`] (glTF in) -> [`grid`] (acceleration structure) ->
+//! [`render`] (tracer) -> [`output`] (image files).
+//!
+//! ```no_run
+//! use gridtrace::{grid::{Grid, GridOptions}, render::{CpuTracer, RenderSettings}, scene};
+//! let scene = scene::load("model.gltf".as_ref(), &scene::LoadOptions::default())?;
+//! let grid = Grid::build(&scene, &GridOptions::default())?;
+//! let settings = RenderSettings::default();
+//! let frame = scene.default_camera().frame(settings.width, settings.height)?;
+//! let image = CpuTracer::new(&scene, &grid).render(&frame, &settings, &|_| {});
+//! gridtrace::output::write_rgb("out.png".as_ref(), image.width, image.height, &image.color)?;
+//! # Ok::<(), gridtrace::Error>(())
+//! ```
+#![deny(missing_docs)]
+
+pub mod brute;
+pub mod camera;
+pub mod error;
+pub mod geometry;
+pub mod grid;
+pub mod output;
+pub mod render;
+pub mod scene;
+pub mod stats;
+
+pub use error::{Error, Result};

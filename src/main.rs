@@ -1,0 +1,290 @@
+//! The `gridtrace` command: a thin layer that parses arguments, loads the scene, builds the grid,
+//! hands both to a tracer and writes the images. All logic lives in the library.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use glam::Vec3;
+use gridtrace::camera::CameraOverrides;
+use gridtrace::grid::{Grid, GridOptions, Insertion, DEFAULT_DENSITY, DEFAULT_MAX_CELLS};
+use gridtrace::render::{AovSet, CpuTracer, RenderSettings};
+use gridtrace::scene::{self, LoadOptions};
+use gridtrace::{output, stats::RenderStats, Error};
+
+#[derive(Parser)]
+#[command(name = "gridtrace", version, about = "Ray tracing through a uniform grid, on the CPU or (soon) the GPU")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render a glTF 2.0 scene (.gltf or .glb) to an image.
+    Render(RenderArgs),
+}
+
+#[derive(Args)]
+struct RenderArgs {
+    /// The scene: a .gltf (external or embedded buffers) or .glb file.
+    scene: PathBuf,
+    /// Output image: .png (8-bit sRGB), .exr or .pfm (linear float).
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Render on the CPU (the default until the GPU path lands).
+    #[arg(long, conflicts_with = "gpu")]
+    cpu: bool,
+    /// Render on the GPU through wgpu compute shaders.
+    #[arg(long)]
+    gpu: bool,
+    /// Image width in pixels.
+    #[arg(long, default_value_t = 640)]
+    width: u32,
+    /// Image height in pixels.
+    #[arg(long, default_value_t = 480)]
+    height: u32,
+    /// Use the scene's camera number N (0-based, in node order).
+    #[arg(long, value_name = "N")]
+    camera: Option<usize>,
+    /// Camera position, world space.
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3)]
+    eye: Option<Vec3>,
+    /// Point the camera looks at, world space.
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3)]
+    target: Option<Vec3>,
+    /// Camera up direction, world space.
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3)]
+    up: Option<Vec3>,
+    /// Vertical field of view in degrees.
+    #[arg(long, value_name = "DEG")]
+    fov: Option<f32>,
+    /// Samples per pixel (1 traces the pixel centre; more are stratified and jittered).
+    #[arg(long, default_value_t = 1)]
+    spp: u32,
+    /// Seed of the sample jitter.
+    #[arg(long, default_value_t = 0x5eed)]
+    seed: u64,
+    /// Grid density lambda: cells per triangle.
+    #[arg(long, value_name = "LAMBDA", default_value_t = DEFAULT_DENSITY)]
+    grid_density: f32,
+    /// Explicit grid resolution, overriding --grid-density.
+    #[arg(long, value_name = "NX,NY,NZ", value_parser = parse_dims)]
+    grid: Option<[u32; 3]>,
+    /// Most cells the grid may have.
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_MAX_CELLS)]
+    max_cells: u64,
+    /// How triangles are put into cells.
+    #[arg(long, value_enum, default_value_t = InsertionArg::Bbox)]
+    insertion: InsertionArg,
+    /// Extra outputs: depth=PATH, prim=PATH, visibility=PATH (.pfm or .exr); repeatable.
+    #[arg(long, value_name = "KIND=PATH", value_parser = parse_aov)]
+    aov: Vec<(AovKind, PathBuf)>,
+    /// Print one JSON object of build and render statistics on stdout.
+    #[arg(long)]
+    stats: bool,
+    /// No progress bar.
+    #[arg(short, long)]
+    quiet: bool,
+    /// Exposure in stops applied to the PNG (linear outputs are written unscaled).
+    #[arg(long, value_name = "EV", default_value_t = 0.0, allow_negative_numbers = true)]
+    exposure: f32,
+    /// Load the file even though it requires this unsupported extension; repeatable.
+    #[arg(long, value_name = "NAME")]
+    ignore_extension: Vec<String>,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum InsertionArg {
+    /// Every cell the triangle's bounding box overlaps.
+    Bbox,
+    /// Only cells the triangle overlaps (separating-axis test).
+    Exact,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum AovKind {
+    Depth,
+    Prim,
+    Visibility,
+}
+
+fn parse_numbers<T: std::str::FromStr>(s: &str, what: &str) -> Result<[T; 3], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let bad = || {
+        format!(
+            "expected three comma-separated {what} like {}",
+            if what == "numbers" { "1,2.5,-3" } else { "64,32,48" }
+        )
+    };
+    if parts.len() != 3 {
+        return Err(bad());
+    }
+    let mut out = Vec::with_capacity(3);
+    for p in parts {
+        out.push(p.parse::<T>().map_err(|_| bad())?);
+    }
+    out.try_into().map_err(|_| bad())
+}
+
+fn parse_vec3(s: &str) -> Result<Vec3, String> {
+    let v = Vec3::from(parse_numbers::<f32>(s, "numbers")?);
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err("components must be finite".into())
+    }
+}
+
+fn parse_dims(s: &str) -> Result<[u32; 3], String> {
+    parse_numbers::<u32>(s, "cell counts")
+}
+
+fn parse_aov(s: &str) -> Result<(AovKind, PathBuf), String> {
+    let (kind, path) = s.split_once('=').ok_or("expected KIND=PATH, e.g. depth=depth.pfm")?;
+    let kind = match kind {
+        "depth" => AovKind::Depth,
+        "prim" => AovKind::Prim,
+        "visibility" => AovKind::Visibility,
+        other => return Err(format!("unknown AOV '{other}' (use depth, prim or visibility)")),
+    };
+    if path.is_empty() {
+        return Err("empty AOV path".into());
+    }
+    Ok((kind, PathBuf::from(path)))
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) if !e.use_stderr() => {
+            let _ = e.print();
+            return ExitCode::SUCCESS;
+        }
+        Err(e) => {
+            // One line: clap's first line names the problem; the usage hint is left out.
+            let text = e.render().to_string();
+            eprintln!("{}", text.lines().next().unwrap_or("error: invalid arguments"));
+            return ExitCode::from(2);
+        }
+    };
+    let result = match cli.command {
+        Command::Render(args) => render(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn render(args: RenderArgs) -> Result<(), Error> {
+    if args.gpu {
+        return Err(Error::NotYet(
+            "--gpu is not available yet: the GPU path is not implemented in this build; use --cpu".into(),
+        ));
+    }
+    let settings = RenderSettings {
+        width: args.width,
+        height: args.height,
+        spp: args.spp,
+        seed: args.seed,
+        aovs: AovSet {
+            depth: args.aov.iter().any(|a| a.0 == AovKind::Depth),
+            prim: args.aov.iter().any(|a| a.0 == AovKind::Prim),
+            visibility: args.aov.iter().any(|a| a.0 == AovKind::Visibility),
+        },
+    };
+    settings.validate()?;
+    if args.fov.is_some_and(|f| !(f > 0.0 && f < 180.0)) {
+        return Err(Error::InvalidSetting(format!(
+            "--fov {} must be between 0 and 180 degrees",
+            args.fov.unwrap_or(0.0)
+        )));
+    }
+    // Everything that can be checked before the work starts is checked here.
+    output::Format::from_path(&args.output, &[output::Format::Png, output::Format::Exr, output::Format::Pfm])?;
+    output::check_writable(&args.output)?;
+    for (_, path) in &args.aov {
+        output::Format::from_path(path, &[output::Format::Pfm, output::Format::Exr])?;
+        output::check_writable(path)?;
+    }
+
+    let load_start = Instant::now();
+    let load_options = LoadOptions { ignore_extensions: args.ignore_extension.clone() };
+    let mut scene = scene::load(&args.scene, &load_options)?;
+    let load_ms = load_start.elapsed().as_secs_f64() * 1e3;
+    for w in &scene.warnings {
+        eprintln!("warning: {w}");
+    }
+
+    let base_camera = match args.camera {
+        Some(i) => *scene.cameras.get(i).ok_or(Error::NoSuchCamera { index: i, count: scene.cameras.len() })?,
+        None => match scene.cameras.first() {
+            Some(c) => *c,
+            None => {
+                eprintln!("note: the scene has no camera: using a default camera framing its bounding box");
+                scene.default_camera()
+            }
+        },
+    };
+    let overrides = CameraOverrides { eye: args.eye, target: args.target, up: args.up, fov_degrees: args.fov };
+    let camera = overrides.apply(base_camera);
+    let frame = camera.frame(settings.width, settings.height)?;
+    let grid_options = GridOptions {
+        density: args.grid_density,
+        dims: args.grid,
+        insertion: match args.insertion {
+            InsertionArg::Bbox => Insertion::Bbox,
+            InsertionArg::Exact => Insertion::Exact,
+        },
+        max_cells: args.max_cells,
+    };
+    let grid = Grid::build(&scene, &grid_options)?;
+    if scene.lights.is_empty() {
+        eprintln!("note: the scene has no lights: adding a default point light near the camera");
+        let probe = CpuTracer::new(&scene, &grid);
+        let light = scene.default_light(&camera, |from, to| probe.segment_clear(from, to));
+        scene.lights.push(light);
+    }
+    let tracer = CpuTracer::new(&scene, &grid);
+
+    let total = settings.width as u64 * settings.height as u64;
+    let bar = if args.quiet || !std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let bar = indicatif::ProgressBar::new(total);
+        if let Ok(style) = indicatif::ProgressStyle::with_template("{spinner} rendering [{bar:40}] {percent}% {eta}") {
+            bar.set_style(style.progress_chars("=> "));
+        }
+        bar
+    };
+    let image = tracer.render(&frame, &settings, &|pixels| bar.inc(pixels));
+    bar.finish_and_clear();
+
+    let gain = args.exposure.exp2();
+    let color: Vec<Vec3> = match output::Format::from_path(&args.output, &[output::Format::Png]) {
+        Ok(_) if gain != 1.0 => image.color.iter().map(|c| *c * gain).collect(),
+        _ => image.color.clone(),
+    };
+    output::write_rgb(&args.output, image.width, image.height, &color)?;
+    for (kind, path) in &args.aov {
+        let (values, channel) = match kind {
+            AovKind::Depth => (image.depth.as_ref(), "Z"),
+            AovKind::Prim => (image.prim.as_ref(), "prim"),
+            AovKind::Visibility => (image.visibility.as_ref(), "visibility"),
+        };
+        if let Some(v) = values {
+            output::write_gray(path, image.width, image.height, v, channel)?;
+        }
+    }
+    if args.stats {
+        let stats = RenderStats::new("cpu", &grid, &image, settings.spp, scene.lights.len(), load_ms);
+        println!("{}", serde_json::to_string_pretty(&stats).unwrap_or_default());
+    }
+    Ok(())
+}

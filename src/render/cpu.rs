@@ -1,0 +1,218 @@
+//! The CPU reference tracer: primary rays through the grid, one any-hit shadow ray per light
+//! per hit, parallel over image tiles with rayon.
+
+use std::f32::consts::PI;
+use std::time::Instant;
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use super::{incident_light, luminance, sample_offset, RenderOutput, RenderSettings};
+use crate::camera::CameraFrame;
+use crate::geometry::Ray;
+use crate::grid::{Grid, Hit, TraversalCounters};
+use crate::scene::Scene;
+
+/// Tile edge in pixels: small enough to balance load, large enough to amortise scheduling.
+const TILE: u32 = 32;
+
+/// Shading result of one primary ray.
+#[derive(Clone, Copy, Debug, Default)]
+struct Shaded {
+    color: Vec3,
+    visibility: f32,
+}
+
+/// A scene ready to trace on the CPU: the grid plus triangles gathered by primitive id.
+pub struct CpuTracer<'a> {
+    scene: &'a Scene,
+    grid: &'a Grid,
+    triangles: Vec<[Vec3; 3]>,
+}
+
+impl<'a> CpuTracer<'a> {
+    /// Prepares `scene` (already indexed by `grid`) for tracing.
+    pub fn new(scene: &'a Scene, grid: &'a Grid) -> Self {
+        let triangles = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
+        CpuTracer { scene, grid, triangles }
+    }
+
+    /// Triangles by global primitive id, as the traversal reads them.
+    pub fn triangles(&self) -> &[[Vec3; 3]] {
+        &self.triangles
+    }
+
+    /// Closest hit of a ray (t in `(0, inf)`).
+    pub fn closest_hit(&self, ray: &Ray, counters: &mut TraversalCounters) -> Option<Hit> {
+        self.grid.closest_hit(&self.triangles, ray, 0.0, f32::MAX, counters)
+    }
+
+    /// True when nothing blocks the open segment between two points.
+    pub fn segment_clear(&self, from: Vec3, to: Vec3) -> bool {
+        let d = to - from;
+        let len = d.length();
+        if len == 0.0 {
+            return true;
+        }
+        let ray = Ray::new(from, d / len);
+        !self.grid.any_hit(&self.triangles, &ray, 0.0, len, &mut TraversalCounters::default())
+    }
+
+    /// Renders an image. `on_tile(pixels)` is called as each tile finishes (for progress bars).
+    pub fn render(
+        &self,
+        frame: &CameraFrame,
+        settings: &RenderSettings,
+        on_tile: &(dyn Fn(u64) + Sync),
+    ) -> RenderOutput {
+        let start = Instant::now();
+        let (w, h) = (settings.width, settings.height);
+        let tiles_x = w.div_ceil(TILE);
+        let tiles: Vec<(u32, u32)> =
+            (0..h.div_ceil(TILE)).flat_map(|ty| (0..tiles_x).map(move |tx| (tx, ty))).collect();
+        let results: Vec<TileResult> = tiles
+            .par_iter()
+            .map(|&(tx, ty)| {
+                let r = self.render_tile(frame, settings, tx * TILE, ty * TILE);
+                on_tile(r.color.len() as u64);
+                r
+            })
+            .collect();
+
+        let n = w as usize * h as usize;
+        let aovs = settings.aovs;
+        let mut out = RenderOutput {
+            width: w,
+            height: h,
+            color: vec![Vec3::ZERO; n],
+            depth: aovs.depth.then(|| vec![f32::INFINITY; n]),
+            prim: aovs.prim.then(|| vec![-1.0; n]),
+            visibility: aovs.visibility.then(|| vec![0.0; n]),
+            primary: TraversalCounters::default(),
+            shadow: TraversalCounters::default(),
+            render_ms: 0.0,
+        };
+        for r in results {
+            out.primary.add(&r.primary);
+            out.shadow.add(&r.shadow);
+            for (i, &(x, y)) in r.pixels.iter().enumerate() {
+                let p = y as usize * w as usize + x as usize;
+                out.color[p] = r.color[i];
+                if let Some(d) = &mut out.depth {
+                    d[p] = r.depth[i];
+                }
+                if let Some(d) = &mut out.prim {
+                    d[p] = r.prim[i];
+                }
+                if let Some(d) = &mut out.visibility {
+                    d[p] = r.visibility[i];
+                }
+            }
+        }
+        out.render_ms = start.elapsed().as_secs_f64() * 1e3;
+        out
+    }
+
+    fn render_tile(&self, frame: &CameraFrame, settings: &RenderSettings, x0: u32, y0: u32) -> TileResult {
+        let mut r = TileResult::default();
+        let spp = settings.spp;
+        for y in y0..(y0 + TILE).min(settings.height) {
+            for x in x0..(x0 + TILE).min(settings.width) {
+                r.pixels.push((x, y));
+                // The centre ray gives the AOVs, and the color too when spp is 1.
+                let centre = (spp == 1 || settings.aovs.any()).then(|| {
+                    let ray = frame.ray(x as f32 + 0.5, y as f32 + 0.5);
+                    let hit = self.closest_hit(&ray, &mut r.primary);
+                    (hit, self.shade(&ray, hit.as_ref(), &mut r.shadow))
+                });
+                let color = if spp == 1 {
+                    centre.map(|c| c.1.color).unwrap_or_default()
+                } else {
+                    let mut sum = Vec3::ZERO;
+                    for s in 0..spp {
+                        let (dx, dy) = sample_offset(x, y, s, spp, settings.seed);
+                        let ray = frame.ray(x as f32 + dx, y as f32 + dy);
+                        let hit = self.closest_hit(&ray, &mut r.primary);
+                        sum += self.shade(&ray, hit.as_ref(), &mut r.shadow).color;
+                    }
+                    sum / spp as f32
+                };
+                r.color.push(color);
+                if let Some((hit, shaded)) = centre {
+                    r.depth.push(hit.map_or(f32::INFINITY, |h| h.t));
+                    r.prim.push(hit.map_or(-1.0, |h| h.prim as f32));
+                    r.visibility.push(shaded.visibility);
+                }
+            }
+        }
+        r
+    }
+
+    /// Direct lighting at a hit: emission plus, per light, Lambertian reflection of the light's
+    /// irradiance, if an any-hit shadow ray reaches the light.
+    fn shade(&self, ray: &Ray, hit: Option<&Hit>, shadow: &mut TraversalCounters) -> Shaded {
+        let Some(hit) = hit else {
+            return Shaded::default();
+        };
+        let tri = &self.triangles[hit.prim as usize];
+        let w = 1.0 - hit.u - hit.v;
+        let p = tri[0] * w + tri[1] * hit.u + tri[2] * hit.v;
+        let mut ng = (tri[1] - tri[0]).cross(tri[2] - tri[0]).normalize();
+        if ng.dot(ray.dir) > 0.0 {
+            ng = -ng;
+        }
+        let n = self.shading_normal(hit, w, ng);
+        let material = &self.scene.materials[self.scene.triangle_materials[hit.prim as usize] as usize];
+        let mut color = material.emissive;
+        let (mut reaching, mut possible) = (0.0, 0.0);
+        // Offset the shadow origin off the surface; a scale-aware offset until the robust one lands.
+        let offset = 1e-5 * self.grid.bounds.extent().max_element() + 1e-6 * p.abs().max_element();
+        let origin = p + ng * offset;
+        for light in &self.scene.lights {
+            let Some(inc) = incident_light(light, p) else { continue };
+            let cos = n.dot(inc.to_light);
+            if cos <= 0.0 || ng.dot(inc.to_light) <= 0.0 {
+                continue;
+            }
+            let e = inc.irradiance * cos;
+            let weight = luminance(e);
+            possible += weight;
+            let shadow_ray = Ray::new(origin, inc.to_light);
+            let t_max = if inc.distance == f32::MAX { f32::MAX } else { inc.distance - offset };
+            if !self.grid.any_hit(&self.triangles, &shadow_ray, 0.0, t_max, shadow) {
+                color += material.base_color * (1.0 / PI) * e;
+                reaching += weight;
+            }
+        }
+        let visibility = if possible > 0.0 { reaching / possible } else { 0.0 };
+        Shaded { color, visibility }
+    }
+
+    /// Interpolated vertex normal facing the same side as `ng`, or `ng` for flat triangles.
+    fn shading_normal(&self, hit: &Hit, w: f32, ng: Vec3) -> Vec3 {
+        if self.scene.normals.is_empty() {
+            return ng;
+        }
+        let [a, b, c] = self.scene.triangles[hit.prim as usize];
+        let ns = &self.scene.normals;
+        let n = (ns[a as usize] * w + ns[b as usize] * hit.u + ns[c as usize] * hit.v).normalize_or_zero();
+        if n == Vec3::ZERO {
+            ng
+        } else if n.dot(ng) < 0.0 {
+            -n
+        } else {
+            n
+        }
+    }
+}
+
+#[derive(Default)]
+struct TileResult {
+    pixels: Vec<(u32, u32)>,
+    color: Vec<Vec3>,
+    depth: Vec<f32>,
+    prim: Vec<f32>,
+    visibility: Vec<f32>,
+    primary: TraversalCounters,
+    shadow: TraversalCounters,
+}

@@ -1,0 +1,154 @@
+//! Rendering settings and results shared by every backend, the sampling pattern and the
+//! direct-lighting model. `cpu` is the reference backend.
+
+mod cpu;
+mod lighting;
+
+pub use cpu::CpuTracer;
+pub use lighting::{incident_light, luminance, Incident};
+
+use glam::Vec3;
+
+use crate::error::{Error, Result};
+use crate::grid::TraversalCounters;
+
+/// Largest image gridtrace will allocate, in pixels (about 1.6 GiB of linear color).
+pub const MAX_PIXELS: u64 = 1 << 27;
+/// Most samples per pixel.
+pub const MAX_SPP: u32 = 1 << 16;
+
+/// Which arbitrary output variables to produce besides color.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct AovSet {
+    /// Hit distance along the unit primary direction, +inf on a miss.
+    pub depth: bool,
+    /// Global primitive id as a float, -1 on a miss.
+    pub prim: bool,
+    /// Fraction of the unshadowed light contribution that reaches the first hit.
+    pub visibility: bool,
+}
+
+impl AovSet {
+    /// True when any AOV is requested.
+    pub fn any(&self) -> bool {
+        self.depth || self.prim || self.visibility
+    }
+}
+
+/// What to render.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderSettings {
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// Samples per pixel; 1 traces exactly the pixel centre.
+    pub spp: u32,
+    /// Seed of the stratified jitter (same seed, same image).
+    pub seed: u64,
+    /// AOVs to fill.
+    pub aovs: AovSet,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        RenderSettings { width: 640, height: 480, spp: 1, seed: 0x5eed, aovs: AovSet::default() }
+    }
+}
+
+impl RenderSettings {
+    /// Rejects sizes and sample counts that are zero or would not fit in memory.
+    pub fn validate(&self) -> Result<()> {
+        let pixels = self.width as u64 * self.height as u64;
+        if self.width == 0 || self.height == 0 {
+            return Err(Error::InvalidSetting(format!("resolution {}x{} has a zero side", self.width, self.height)));
+        }
+        if pixels > MAX_PIXELS {
+            return Err(Error::InvalidSetting(format!(
+                "resolution {}x{} is too large: at most {MAX_PIXELS} pixels",
+                self.width, self.height
+            )));
+        }
+        if self.spp == 0 || self.spp > MAX_SPP {
+            return Err(Error::InvalidSetting(format!("--spp {} must be between 1 and {MAX_SPP}", self.spp)));
+        }
+        Ok(())
+    }
+}
+
+/// A rendered image with its AOVs and work counters. Pixels are row-major, top row first.
+#[derive(Clone, Debug)]
+pub struct RenderOutput {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Linear RGB radiance per pixel.
+    pub color: Vec<Vec3>,
+    /// Depth AOV, when requested.
+    pub depth: Option<Vec<f32>>,
+    /// Primitive-id AOV, when requested.
+    pub prim: Option<Vec<f32>>,
+    /// Visibility AOV, when requested.
+    pub visibility: Option<Vec<f32>>,
+    /// Counters of camera rays.
+    pub primary: TraversalCounters,
+    /// Counters of shadow rays.
+    pub shadow: TraversalCounters,
+    /// Wall time of the render in milliseconds.
+    pub render_ms: f64,
+}
+
+/// Sub-pixel position of sample `s` of `spp` in pixel (`x`, `y`): one sample is the exact
+/// centre; more are stratified on a near-square grid of strata, jittered by a hash of
+/// pixel, sample and seed (deterministic).
+#[inline]
+pub fn sample_offset(x: u32, y: u32, s: u32, spp: u32, seed: u64) -> (f32, f32) {
+    if spp == 1 {
+        return (0.5, 0.5);
+    }
+    let cols = (spp as f32).sqrt().ceil() as u32;
+    let rows = spp.div_ceil(cols);
+    let h = hash64(seed ^ ((x as u64) << 40) ^ ((y as u64) << 20) ^ s as u64);
+    let jx = (h >> 40) as f32 * (1.0 / (1u64 << 24) as f32);
+    let jy = ((h >> 16) & 0xff_ffff) as f32 * (1.0 / (1u64 << 24) as f32);
+    (((s % cols) as f32 + jx) / cols as f32, ((s / cols) as f32 + jy) / rows as f32)
+}
+
+/// SplitMix64 finaliser: a cheap, well-mixed hash.
+#[inline]
+fn hash64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn samples_are_stratified_and_deterministic() {
+        let spp = 9;
+        let mut strata = std::collections::HashSet::new();
+        for s in 0..spp {
+            let (u, v) = sample_offset(3, 4, s, spp, 1);
+            assert!((0.0..1.0).contains(&u) && (0.0..1.0).contains(&v));
+            strata.insert(((u * 3.0) as u32, (v * 3.0) as u32));
+            assert_eq!(sample_offset(3, 4, s, spp, 1), (u, v));
+        }
+        assert_eq!(strata.len(), 9);
+        assert_eq!(sample_offset(0, 0, 0, 1, 7), (0.5, 0.5));
+        assert_ne!(sample_offset(3, 4, 0, spp, 1), sample_offset(3, 4, 0, spp, 2));
+    }
+
+    #[test]
+    fn settings_refuse_zero_and_absurd_sizes() {
+        let ok = RenderSettings::default();
+        assert!(ok.validate().is_ok());
+        assert!(RenderSettings { width: 0, ..ok }.validate().is_err());
+        assert!(RenderSettings { width: 100_000, height: 100_000, ..ok }.validate().is_err());
+        assert!(RenderSettings { spp: 0, ..ok }.validate().is_err());
+    }
+}

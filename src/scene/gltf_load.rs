@@ -1,0 +1,304 @@
+//! glTF 2.0 import: `.gltf` (external or data-URI buffers) and `.glb`. The node hierarchy is
+//! flattened to world space; only what gridtrace models is kept (triangles, normals, material
+//! factors, perspective cameras, punctual lights). Images are never read.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use glam::{Mat3, Mat4, Vec3};
+use gltf::mesh::Mode;
+
+use super::{Light, LightKind, Material, Scene};
+use crate::camera::Camera;
+use crate::error::{Error, Result};
+
+/// Extensions gridtrace implements; any other in `extensionsRequired` is refused.
+pub const SUPPORTED_EXTENSIONS: &[&str] = &["KHR_lights_punctual", "KHR_materials_emissive_strength"];
+
+/// Options for [`load`].
+#[derive(Clone, Debug, Default)]
+pub struct LoadOptions {
+    /// Required extensions to ignore by name instead of refusing the file.
+    pub ignore_extensions: Vec<String>,
+}
+
+/// Loads a `.gltf` or `.glb` file into a world-space [`Scene`].
+pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene> {
+    let bytes = std::fs::read(path).map_err(|source| Error::SceneRead { path: path.to_owned(), source })?;
+    let invalid = |message: String| Error::GltfInvalid { path: path.to_owned(), message };
+    let (json_bytes, blob) = if bytes.starts_with(b"glTF") {
+        let glb = gltf::Glb::from_slice(&bytes).map_err(|e| invalid(e.to_string()))?;
+        (glb.json.into_owned(), glb.bin.map(|b| b.into_owned()))
+    } else {
+        (bytes, None)
+    };
+    let mut json: serde_json::Value = serde_json::from_slice(&json_bytes).map_err(|e| invalid(e.to_string()))?;
+    let mut warnings = Vec::new();
+    check_required_extensions(path, &mut json, options, &mut warnings)?;
+    let root: gltf::json::Root = serde_json::from_value(json).map_err(|e| invalid(e.to_string()))?;
+    let document = gltf::Document::from_json(root).map_err(|e| invalid(e.to_string()))?;
+
+    let base = path.parent().unwrap_or(Path::new("."));
+    let mut blob = blob;
+    let mut buffers = Vec::new();
+    for buffer in document.buffers() {
+        let data = gltf::buffer::Data::from_source_and_blob(buffer.source(), Some(base), &mut blob)
+            .map_err(|e| Error::GltfBuffer { path: path.to_owned(), index: buffer.index(), message: e.to_string() })?;
+        if data.len() < buffer.length() {
+            return Err(Error::GltfBuffer {
+                path: path.to_owned(),
+                index: buffer.index(),
+                message: format!("holds {} bytes but the glTF declares {}", data.len(), buffer.length()),
+            });
+        }
+        buffers.push(data);
+    }
+    note_images(&document, base, &mut warnings);
+
+    let mut loader = Loader {
+        path: path.to_owned(),
+        buffers: &buffers,
+        scene: Scene { warnings, ..Default::default() },
+        skipped_modes: BTreeMap::new(),
+        has_normals: false,
+    };
+    loader.scene.materials.push(Material::default());
+    for m in document.materials() {
+        let pbr = m.pbr_metallic_roughness();
+        let [r, g, b, _] = pbr.base_color_factor();
+        let strength = m.emissive_strength().unwrap_or(1.0);
+        loader
+            .scene
+            .materials
+            .push(Material { base_color: Vec3::new(r, g, b), emissive: Vec3::from(m.emissive_factor()) * strength });
+    }
+    let roots: Vec<gltf::Node> = match document.default_scene().or_else(|| document.scenes().next()) {
+        Some(s) => s.nodes().collect(),
+        None => {
+            let mut is_child = vec![false; document.nodes().len()];
+            for n in document.nodes() {
+                for c in n.children() {
+                    is_child[c.index()] = true;
+                }
+            }
+            document.nodes().filter(|n| !is_child[n.index()]).collect()
+        }
+    };
+    for node in roots {
+        loader.visit(&node, Mat4::IDENTITY, 0)?;
+    }
+    loader.finish()
+}
+
+/// Refuses unsupported required extensions (the glTF rule) unless ignored by name; removes the
+/// ignored ones so the validator accepts the file.
+fn check_required_extensions(
+    path: &Path,
+    json: &mut serde_json::Value,
+    options: &LoadOptions,
+    warnings: &mut Vec<String>,
+) -> Result<()> {
+    let Some(required) = json.get_mut("extensionsRequired").and_then(|v| v.as_array_mut()) else {
+        return Ok(());
+    };
+    let mut ignored = Vec::new();
+    for name in required.iter().filter_map(|v| v.as_str()) {
+        if SUPPORTED_EXTENSIONS.contains(&name) {
+            continue;
+        }
+        if options.ignore_extensions.iter().any(|i| i == name) {
+            ignored.push(name.to_owned());
+        } else {
+            return Err(Error::UnsupportedExtension { path: path.to_owned(), name: name.to_owned() });
+        }
+    }
+    required.retain(|v| !v.as_str().is_some_and(|n| ignored.iter().any(|i| i == n)));
+    if !ignored.is_empty() {
+        warnings.push(format!("ignoring required extension(s) {} as asked", ignored.join(", ")));
+    }
+    Ok(())
+}
+
+/// gridtrace samples no texture, so images are never loaded; say so once, counting missing files.
+fn note_images(document: &gltf::Document, base: &Path, warnings: &mut Vec<String>) {
+    let images = document.images().len();
+    if images == 0 {
+        return;
+    }
+    let missing = document
+        .images()
+        .filter(|img| match img.source() {
+            gltf::image::Source::Uri { uri, .. } => !uri.starts_with("data:") && !base.join(uri).exists(),
+            gltf::image::Source::View { .. } => false,
+        })
+        .count();
+    warnings.push(format!(
+        "{images} image(s) not read (gridtrace uses no textures){}",
+        if missing > 0 { format!("; {missing} of them missing on disk") } else { String::new() }
+    ));
+}
+
+struct Loader<'a> {
+    path: PathBuf,
+    buffers: &'a [gltf::buffer::Data],
+    scene: Scene,
+    skipped_modes: BTreeMap<&'static str, usize>,
+    has_normals: bool,
+}
+
+/// Deeper than any sane hierarchy; a cycle in a malformed file would otherwise recurse forever.
+const MAX_NODE_DEPTH: usize = 256;
+
+impl Loader<'_> {
+    fn visit(&mut self, node: &gltf::Node, parent: Mat4, depth: usize) -> Result<()> {
+        if depth > MAX_NODE_DEPTH {
+            return Err(Error::GltfInvalid {
+                path: self.path.clone(),
+                message: format!("node hierarchy deeper than {MAX_NODE_DEPTH} at node {} (a cycle?)", node.index()),
+            });
+        }
+        let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
+        if let Some(mesh) = node.mesh() {
+            for primitive in mesh.primitives() {
+                self.add_primitive(&mesh, &primitive, &world)?;
+            }
+        }
+        if let Some(cam) = node.camera() {
+            match cam.projection() {
+                gltf::camera::Projection::Perspective(p) => self.scene.cameras.push(camera_from_node(&world, p.yfov())),
+                gltf::camera::Projection::Orthographic(_) => {
+                    self.scene.warnings.push(format!("camera {} is orthographic: not supported, skipped", cam.index()))
+                }
+            }
+        }
+        if let Some(light) = node.light() {
+            self.scene.lights.push(light_from_node(&world, &light));
+        }
+        for child in node.children() {
+            self.visit(&child, world, depth + 1)?;
+        }
+        Ok(())
+    }
+
+    fn add_primitive(&mut self, mesh: &gltf::Mesh, primitive: &gltf::Primitive, world: &Mat4) -> Result<()> {
+        let bad = |message: String| Error::BadMesh {
+            path: self.path.clone(),
+            mesh: mesh.index(),
+            mesh_name: mesh.name().unwrap_or("unnamed").to_owned(),
+            primitive: primitive.index(),
+            message,
+        };
+        let mode = primitive.mode();
+        if matches!(mode, Mode::Points | Mode::Lines | Mode::LineLoop | Mode::LineStrip) {
+            let name = match mode {
+                Mode::Points => "points",
+                Mode::Lines => "lines",
+                Mode::LineLoop => "line loops",
+                _ => "line strips",
+            };
+            *self.skipped_modes.entry(name).or_default() += 1;
+            return Ok(());
+        }
+        let reader = primitive.reader(|b| self.buffers.get(b.index()).map(|d| &d.0[..]));
+        let positions: Vec<Vec3> =
+            reader.read_positions().ok_or_else(|| bad("has no POSITION attribute".into()))?.map(Vec3::from).collect();
+        if let Some(i) = positions.iter().position(|p| !p.is_finite()) {
+            return Err(bad(format!("vertex {i} has a non-finite position")));
+        }
+        let normals: Option<Vec<Vec3>> = reader.read_normals().map(|n| n.map(Vec3::from).collect());
+        let indices: Vec<u32> = match reader.read_indices() {
+            Some(ix) => ix.into_u32().collect(),
+            None => (0..positions.len() as u32).collect(),
+        };
+        if let Some(&i) = indices.iter().find(|&&i| i as usize >= positions.len()) {
+            return Err(bad(format!("index {i} is out of range for {} vertices", positions.len())));
+        }
+        let corners = triangulate(mode, &indices);
+
+        let base = self.scene.positions.len() as u32;
+        self.scene.positions.extend(positions.iter().map(|&p| world.transform_point3(p)));
+        let normal_matrix = Mat3::from_mat4(*world).inverse().transpose();
+        let world_normals: Vec<Vec3> = match &normals {
+            Some(n) if n.len() == positions.len() && normal_matrix.is_finite() => {
+                n.iter().map(|&v| (normal_matrix * v).normalize_or_zero()).collect()
+            }
+            _ => vec![Vec3::ZERO; positions.len()],
+        };
+        if normals.is_some() && !self.has_normals {
+            // First primitive with normals: the earlier ones get zero (flat) normals.
+            self.scene.normals.resize(base as usize, Vec3::ZERO);
+            self.has_normals = true;
+        }
+        if self.has_normals {
+            self.scene.normals.extend(world_normals);
+        }
+        let material = primitive.material().index().map_or(0, |i| i as u32 + 1);
+        for t in corners.chunks_exact(3) {
+            self.scene.triangles.push([base + t[0], base + t[1], base + t[2]]);
+            self.scene.triangle_materials.push(material);
+        }
+        Ok(())
+    }
+
+    fn finish(mut self) -> Result<Scene> {
+        if !self.skipped_modes.is_empty() {
+            let list: Vec<String> = self.skipped_modes.iter().map(|(k, v)| format!("{v} {k}")).collect();
+            let total: usize = self.skipped_modes.values().sum();
+            self.scene
+                .warnings
+                .push(format!("skipped {total} primitive(s) that are not triangles: {}", list.join(", ")));
+        }
+        if self.has_normals {
+            self.scene.normals.resize(self.scene.positions.len(), Vec3::ZERO);
+        }
+        if self.scene.triangles.is_empty() {
+            return Err(Error::EmptyScene { path: self.path });
+        }
+        Ok(self.scene)
+    }
+}
+
+/// Triangle corner indices for the triangle modes; strips and fans are converted.
+fn triangulate(mode: Mode, indices: &[u32]) -> Vec<u32> {
+    match mode {
+        Mode::TriangleStrip => (2..indices.len())
+            .flat_map(|i| {
+                // Every other triangle of a strip is flipped to keep a consistent winding.
+                if i % 2 == 0 {
+                    [indices[i - 2], indices[i - 1], indices[i]]
+                } else {
+                    [indices[i - 1], indices[i - 2], indices[i]]
+                }
+            })
+            .collect(),
+        Mode::TriangleFan => (2..indices.len()).flat_map(|i| [indices[0], indices[i - 1], indices[i]]).collect(),
+        _ => indices[..indices.len() / 3 * 3].to_vec(),
+    }
+}
+
+/// A glTF camera looks down its local -Z with local +Y up.
+fn camera_from_node(world: &Mat4, yfov: f32) -> Camera {
+    let eye = world.transform_point3(Vec3::ZERO);
+    let forward = world.transform_vector3(-Vec3::Z).normalize_or_zero();
+    let up = world.transform_vector3(Vec3::Y).normalize_or_zero();
+    Camera { eye, target: eye + forward, up, yfov }
+}
+
+fn light_from_node(world: &Mat4, light: &gltf::khr_lights_punctual::Light) -> Light {
+    let position = world.transform_point3(Vec3::ZERO);
+    let kind = match light.kind() {
+        gltf::khr_lights_punctual::Kind::Point => LightKind::Point,
+        gltf::khr_lights_punctual::Kind::Directional => LightKind::Directional,
+        gltf::khr_lights_punctual::Kind::Spot { inner_cone_angle, outer_cone_angle } => {
+            LightKind::Spot { inner_cone: inner_cone_angle, outer_cone: outer_cone_angle }
+        }
+    };
+    Light {
+        kind,
+        position,
+        direction: world.transform_vector3(-Vec3::Z).normalize_or_zero(),
+        color: Vec3::from(light.color()),
+        intensity: light.intensity(),
+        range: light.range(),
+    }
+}

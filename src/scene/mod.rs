@@ -1,0 +1,168 @@
+//! The scene as gridtrace models it: world-space triangles, per-triangle materials, lights and
+//! cameras. Tracers only ever see this type, never `gltf` types (the loader converts).
+
+mod gltf_load;
+
+pub use gltf_load::{load, LoadOptions};
+
+use glam::Vec3;
+
+use crate::camera::Camera;
+use crate::geometry::Aabb;
+
+/// Lambertian surface description taken from glTF's `pbrMetallicRoughness`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Material {
+    /// Linear RGB albedo (`baseColorFactor.rgb`).
+    pub base_color: Vec3,
+    /// Linear RGB emitted radiance (`emissiveFactor` times `KHR_materials_emissive_strength`).
+    pub emissive: Vec3,
+}
+
+impl Default for Material {
+    /// glTF's default material: white, not emissive.
+    fn default() -> Self {
+        Material { base_color: Vec3::ONE, emissive: Vec3::ZERO }
+    }
+}
+
+/// What kind of punctual light, with the parameters that kind needs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LightKind {
+    /// Emits in all directions from `position`; intensity in candela.
+    Point,
+    /// A cone around `direction`; intensity in candela, smooth falloff between the cone angles
+    /// (radians) as `KHR_lights_punctual` defines it.
+    Spot {
+        /// Angle from the axis where falloff starts.
+        inner_cone: f32,
+        /// Angle from the axis where the light reaches zero.
+        outer_cone: f32,
+    },
+    /// Parallel light travelling along `direction`; intensity in lux.
+    Directional,
+}
+
+/// A `KHR_lights_punctual` light placed in world space.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Light {
+    /// Point, spot or directional.
+    pub kind: LightKind,
+    /// World position (unused for directional lights).
+    pub position: Vec3,
+    /// Unit direction the light travels along (spot axis, directional travel); unused for points.
+    pub direction: Vec3,
+    /// Linear RGB color.
+    pub color: Vec3,
+    /// Candela for point and spot lights, lux for directional lights.
+    pub intensity: f32,
+    /// Range after which a point or spot light is cut off (`None`: infinite).
+    pub range: Option<f32>,
+}
+
+/// Triangles in world space, in the order the loader met them (scene nodes depth first,
+/// primitives in order). A triangle's index in `triangles` is its global primitive id.
+#[derive(Clone, Debug, Default)]
+pub struct Scene {
+    /// World-space vertex positions.
+    pub positions: Vec<Vec3>,
+    /// World-space per-vertex normals, parallel to `positions`; empty when no primitive had
+    /// normals. A zero vector marks a vertex of a primitive without normals (shaded flat).
+    pub normals: Vec<Vec3>,
+    /// Vertex indices of each triangle.
+    pub triangles: Vec<[u32; 3]>,
+    /// Index into `materials` for each triangle.
+    pub triangle_materials: Vec<u32>,
+    /// Materials; always at least one.
+    pub materials: Vec<Material>,
+    /// Punctual lights in world space.
+    pub lights: Vec<Light>,
+    /// Cameras found in the scene, in node order.
+    pub cameras: Vec<Camera>,
+    /// Human-readable notes the loader produced (ignored features, defaults applied).
+    pub warnings: Vec<String>,
+}
+
+impl Scene {
+    /// The three world-space corners of triangle `id`.
+    #[inline]
+    pub fn triangle(&self, id: u32) -> [Vec3; 3] {
+        let [a, b, c] = self.triangles[id as usize];
+        [self.positions[a as usize], self.positions[b as usize], self.positions[c as usize]]
+    }
+
+    /// Number of triangles, degenerate ones included.
+    pub fn triangle_count(&self) -> usize {
+        self.triangles.len()
+    }
+
+    /// True when triangle `id` has zero area (repeated or collinear vertices) and can never be hit.
+    pub fn is_degenerate(&self, id: u32) -> bool {
+        let [a, b, c] = self.triangles[id as usize];
+        if a == b || b == c || a == c {
+            return true;
+        }
+        let [p0, p1, p2] = self.triangle(id);
+        (p1 - p0).cross(p2 - p0) == Vec3::ZERO
+    }
+
+    /// Bounding box of all vertices that belong to triangles.
+    pub fn bounds(&self) -> Aabb {
+        let mut b = Aabb::EMPTY;
+        for t in &self.triangles {
+            for &v in t {
+                b.grow(self.positions[v as usize]);
+            }
+        }
+        b
+    }
+
+    /// A triangle soup with the default material: handy for tests and generated scenes.
+    pub fn from_triangles(tris: &[[Vec3; 3]]) -> Scene {
+        let mut scene = Scene { materials: vec![Material::default()], ..Default::default() };
+        for t in tris {
+            let base = scene.positions.len() as u32;
+            scene.positions.extend_from_slice(t);
+            scene.triangles.push([base, base + 1, base + 2]);
+            scene.triangle_materials.push(0);
+        }
+        scene
+    }
+}
+
+/// Vertical field of view of the default camera.
+pub const DEFAULT_FOV_DEGREES: f32 = 45.0;
+
+impl Scene {
+    /// A camera framing the scene's bounding box from the front, slightly above and to the side.
+    pub fn default_camera(&self) -> Camera {
+        let b = self.bounds();
+        let radius = (b.extent().length() * 0.5).max(1e-6);
+        let yfov = DEFAULT_FOV_DEGREES.to_radians();
+        let distance = radius / (yfov * 0.5).sin() * 1.02;
+        let dir = Vec3::new(0.45, 0.35, 1.0).normalize();
+        Camera { eye: b.center() + dir * distance, target: b.center(), up: Vec3::Y, yfov }
+    }
+
+    /// A white point light near `camera`'s eye, lifted along its up vector as far as
+    /// `unblocked(eye, position)` allows (the light must see the eye, or the view is all shadow),
+    /// bright enough that a white surface facing it at the scene's centre reflects radiance 1.
+    pub fn default_light(&self, camera: &Camera, unblocked: impl Fn(Vec3, Vec3) -> bool) -> Light {
+        let b = self.bounds();
+        let up = camera.up.normalize_or_zero() * b.extent().length();
+        let position = [0.25, 0.1, 0.03]
+            .iter()
+            .map(|&f| camera.eye + up * f)
+            .find(|&p| unblocked(camera.eye, p))
+            .unwrap_or(camera.eye);
+        let d2 = (b.center() - position).length_squared().max(1e-12);
+        Light {
+            kind: LightKind::Point,
+            position,
+            direction: -Vec3::Z,
+            color: Vec3::ONE,
+            intensity: std::f32::consts::PI * d2,
+            range: None,
+        }
+    }
+}

@@ -1,0 +1,121 @@
+//! The `--stats` report: one JSON object with the grid's build facts and the render's costs.
+
+use serde::Serialize;
+
+use crate::grid::{Grid, TraversalCounters};
+use crate::render::RenderOutput;
+
+/// Per-kind ray costs.
+#[derive(Clone, Debug, Serialize)]
+pub struct RayStats {
+    /// Rays traced.
+    pub rays: u64,
+    /// Mean cells visited per ray.
+    pub cells_per_ray: f64,
+    /// Mean ray/triangle tests per ray.
+    pub tests_per_ray: f64,
+    /// Rays with non-finite origin or direction (ended as misses).
+    pub non_finite: u64,
+}
+
+impl RayStats {
+    fn of(c: &TraversalCounters) -> RayStats {
+        let per = |x: u64| if c.rays == 0 { 0.0 } else { x as f64 / c.rays as f64 };
+        RayStats { rays: c.rays, cells_per_ray: per(c.cells), tests_per_ray: per(c.tests), non_finite: c.non_finite }
+    }
+}
+
+/// Everything `--stats` prints.
+#[derive(Clone, Debug, Serialize)]
+pub struct RenderStats {
+    /// Which tracer ran (`cpu` or `gpu`).
+    pub backend: String,
+    /// Image width.
+    pub width: u32,
+    /// Image height.
+    pub height: u32,
+    /// Samples per pixel.
+    pub spp: u32,
+    /// Lights in the scene (defaults included).
+    pub lights: usize,
+    /// Triangles in the scene.
+    pub triangles: usize,
+    /// Zero-area triangles left out of the grid.
+    pub degenerate_triangles: usize,
+    /// Cells per axis.
+    pub grid_dims: [u32; 3],
+    /// Total cells.
+    pub cells: u64,
+    /// Cells with no triangle.
+    pub empty_cells: u64,
+    /// Triangle references stored.
+    pub references: u64,
+    /// References bounding-box insertion makes.
+    pub references_bbox: u64,
+    /// References exact insertion makes (when it was used).
+    pub references_exact: Option<u64>,
+    /// Insertion method.
+    pub insertion: crate::grid::Insertion,
+    /// Density lambda (absent when dims were explicit).
+    pub grid_density: Option<f32>,
+    /// Bytes of `cell_start` + `prim_ids`.
+    pub grid_bytes: u64,
+    /// Scene load time.
+    pub load_ms: f64,
+    /// Grid build time.
+    pub build_ms: f64,
+    /// Render time (tracing and shading).
+    pub render_ms: f64,
+    /// Camera rays.
+    pub primary_rays: u64,
+    /// Shadow rays.
+    pub shadow_rays: u64,
+    /// Millions of rays (all kinds) per second of render time.
+    pub mrays_per_s: f64,
+    /// Mean cells visited per ray, all kinds.
+    pub mean_cells_per_ray: f64,
+    /// Mean triangle tests per ray, all kinds.
+    pub mean_tests_per_ray: f64,
+    /// Camera-ray costs.
+    pub primary: RayStats,
+    /// Shadow-ray costs.
+    pub shadow: RayStats,
+}
+
+impl RenderStats {
+    /// Collects the report from a grid and a finished render.
+    pub fn new(backend: &str, grid: &Grid, out: &RenderOutput, spp: u32, lights: usize, load_ms: f64) -> RenderStats {
+        let mut all = out.primary;
+        all.add(&out.shadow);
+        let total = RayStats::of(&all);
+        let info = &grid.info;
+        RenderStats {
+            backend: backend.to_owned(),
+            width: out.width,
+            height: out.height,
+            spp,
+            lights,
+            triangles: info.triangles,
+            degenerate_triangles: info.degenerate_triangles,
+            grid_dims: grid.dims,
+            cells: grid.cell_count(),
+            empty_cells: info.empty_cells,
+            references: info.references,
+            references_bbox: info.references_bbox,
+            references_exact: info.references_exact,
+            insertion: info.insertion,
+            grid_density: info.density,
+            grid_bytes: grid.memory_bytes(),
+            load_ms,
+            build_ms: info.build_ms,
+            render_ms: out.render_ms,
+            primary_rays: out.primary.rays,
+            shadow_rays: out.shadow.rays,
+            mrays_per_s: if out.render_ms > 0.0 { all.rays as f64 / (out.render_ms * 1e3) } else { 0.0 },
+            mean_cells_per_ray: total.cells_per_ray,
+            mean_tests_per_ray: total.tests_per_ray,
+            primary: RayStats::of(&out.primary),
+            shadow: RayStats::of(&out.shadow),
+        }
+    }
+}

@@ -36,7 +36,7 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene> {
     let mut warnings = Vec::new();
     check_required_extensions(path, &mut json, options, &mut warnings)?;
     let root: gltf::json::Root = serde_json::from_value(json).map_err(|e| invalid(e.to_string()))?;
-    let document = gltf::Document::from_json(root).map_err(|e| invalid(e.to_string()))?;
+    let document = gltf::Document::from_json(root).map_err(|e| invalid(describe_gltf_error(&e)))?;
 
     let base = path.parent().unwrap_or(Path::new("."));
     let mut blob = blob;
@@ -88,6 +88,19 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene> {
         loader.visit(&node, Mat4::IDENTITY, 0)?;
     }
     loader.finish()
+}
+
+/// The validator can report hundreds of problems; the first few make a readable one-line error.
+fn describe_gltf_error(e: &gltf::Error) -> String {
+    match e {
+        gltf::Error::Validation(errors) => {
+            let first: Vec<String> = errors.iter().take(3).map(|(path, err)| format!("{path}: {err}")).collect();
+            let more = errors.len().saturating_sub(3);
+            let tail = if more > 0 { format!(" (and {more} more)") } else { String::new() };
+            format!("{}{tail}", first.join("; "))
+        }
+        other => other.to_string(),
+    }
 }
 
 /// Refuses unsupported required extensions (the glTF rule) unless ignored by name; removes the

@@ -1,0 +1,141 @@
+//! The flat layout holds exactly what bounding-box insertion promises: every triangle in every
+//! cell its box overlaps and in no other, ids ascending per cell, `cell_start` monotone.
+
+mod common;
+
+use common::{models_dir, scene_files, Rng, MODELS};
+use glam::Vec3;
+use gridtrace::geometry::Aabb;
+use gridtrace::grid::{Grid, GridOptions, Insertion};
+use gridtrace::scene::{self, LoadOptions, Scene};
+
+fn overlaps_closed(a: &Aabb, b: &Aabb) -> bool {
+    (0..3).all(|k| a.min[k] <= b.max[k] && a.max[k] >= b.min[k])
+}
+
+/// Checks the layout against an independent recount from `cell_box`, the boxes traversal uses.
+fn check_invariants(name: &str, scene: &Scene, grid: &Grid) {
+    let cells = grid.cell_count() as usize;
+    assert_eq!(grid.cell_start.len(), cells + 1, "{name}");
+    assert_eq!(grid.cell_start[0], 0);
+    assert!(grid.cell_start.windows(2).all(|w| w[0] <= w[1]), "{name}: cell_start not monotone");
+    assert_eq!(*grid.cell_start.last().unwrap() as usize, grid.prim_ids.len(), "{name}");
+    for c in 0..cells {
+        assert!(grid.cell(c).windows(2).all(|w| w[0] < w[1]), "{name}: cell {c} not strictly ascending");
+    }
+    // Expected cells per triangle, searched one cell beyond the float estimate on each side.
+    let [nx, ny, nz] = grid.dims;
+    let mut expected_refs = 0usize;
+    for id in 0..scene.triangle_count() as u32 {
+        let degenerate = scene.is_degenerate(id);
+        let tb = Aabb::of_triangle(&scene.triangle(id));
+        let lo = ((tb.min - grid.bounds.min) * grid.inv_cell_size).floor() - Vec3::ONE;
+        let hi = ((tb.max - grid.bounds.min) * grid.inv_cell_size).floor() + Vec3::ONE;
+        let clamp = |v: f32, n: u32| v.clamp(0.0, (n - 1) as f32) as u32;
+        for z in clamp(lo.z, nz)..=clamp(hi.z, nz) {
+            for y in clamp(lo.y, ny)..=clamp(hi.y, ny) {
+                for x in clamp(lo.x, nx)..=clamp(hi.x, nx) {
+                    let should = !degenerate && overlaps_closed(&tb, &grid.cell_box([x, y, z]));
+                    let listed = grid.cell(grid.cell_index([x, y, z])).binary_search(&id).is_ok();
+                    assert_eq!(should, listed, "{name}: triangle {id} in cell {x},{y},{z}: expected {should}");
+                    expected_refs += should as usize;
+                }
+            }
+        }
+    }
+    // Every expected entry is present, and the totals match: so there is no other entry.
+    assert_eq!(expected_refs, grid.prim_ids.len(), "{name}: extra references");
+    assert_eq!(grid.info.references_bbox as usize, expected_refs);
+}
+
+fn random_soup(n: usize, seed: u64, flat: bool) -> Scene {
+    let mut rng = Rng(seed);
+    let b = Aabb { min: Vec3::splat(-5.0), max: Vec3::splat(5.0) };
+    let tris: Vec<[Vec3; 3]> = (0..n)
+        .map(|_| {
+            let c = rng.point_in(&b);
+            let mut t = [c, c + rng.unit() * rng.range(0.01, 3.0), c + rng.unit() * rng.range(0.01, 3.0)];
+            if flat {
+                t.iter_mut().for_each(|p| p.y = 1.0);
+            }
+            t
+        })
+        .collect();
+    Scene::from_triangles(&tris)
+}
+
+#[test]
+fn random_soups_hold_the_bbox_invariants() {
+    for (i, density) in [0.5f32, 2.0, 8.0, 30.0].into_iter().enumerate() {
+        for flat in [false, true] {
+            let scene = random_soup(400, 7 + i as u64, flat);
+            let grid = Grid::build(&scene, &GridOptions { density, ..Default::default() }).unwrap();
+            check_invariants(&format!("soup lambda {density} flat {flat}"), &scene, &grid);
+        }
+    }
+}
+
+#[test]
+fn triangles_on_cell_planes_land_in_both_neighbours() {
+    // A big triangle fixes the bounds; a small one then lies exactly in the plane between
+    // x-cells 1 and 2, as the grid computes that plane.
+    let big = [Vec3::ZERO, Vec3::new(4.0, 0.0, 0.0), Vec3::new(0.0, 4.0, 4.0)];
+    let dims = Some([4, 4, 4]);
+    let probe = Grid::build(&Scene::from_triangles(&[big]), &GridOptions { dims, ..Default::default() }).unwrap();
+    let x = probe.plane(0, 2);
+    let small = [Vec3::new(x, 1.0, 1.0), Vec3::new(x, 1.5, 1.0), Vec3::new(x, 1.0, 1.5)];
+    let scene = Scene::from_triangles(&[big, small]);
+    let grid = Grid::build(&scene, &GridOptions { dims, ..Default::default() }).unwrap();
+    assert_eq!(grid.bounds, probe.bounds);
+    check_invariants("plane", &scene, &grid);
+    let xs: Vec<u32> = (0..64u32).filter(|&c| grid.cell(c as usize).contains(&1)).map(|c| c % 4).collect();
+    assert!(xs.contains(&1) && xs.contains(&2), "x cells holding the in-plane triangle: {xs:?}");
+}
+
+#[test]
+fn degenerate_triangles_are_left_out_and_counted() {
+    let p = Vec3::new(1.0, 2.0, 3.0);
+    let tris = [[Vec3::ZERO, Vec3::X, Vec3::Y], [p, p, p], [Vec3::ZERO, Vec3::X, Vec3::X * 2.0]];
+    let scene = Scene::from_triangles(&tris);
+    let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+    assert_eq!(grid.info.degenerate_triangles, 2);
+    assert!(grid.prim_ids.iter().all(|&id| id == 0));
+    check_invariants("degenerate", &scene, &grid);
+}
+
+#[test]
+fn exact_insertion_lists_a_subset_of_bbox_cells() {
+    let scene = random_soup(500, 99, false);
+    let bbox = Grid::build(&scene, &GridOptions { density: 8.0, ..Default::default() }).unwrap();
+    let exact =
+        Grid::build(&scene, &GridOptions { density: 8.0, insertion: Insertion::Exact, ..Default::default() }).unwrap();
+    assert_eq!(bbox.dims, exact.dims);
+    for c in 0..bbox.cell_count() as usize {
+        assert!(exact.cell(c).iter().all(|id| bbox.cell(c).contains(id)), "cell {c}");
+    }
+    assert!(exact.prim_ids.len() < bbox.prim_ids.len(), "exact insertion should drop cells for random triangles");
+    assert_eq!(exact.info.references_bbox, bbox.prim_ids.len() as u64);
+    assert_eq!(exact.info.references_exact, Some(exact.prim_ids.len() as u64));
+}
+
+#[test]
+fn build_is_deterministic() {
+    let scene = random_soup(3000, 5, false);
+    let a = Grid::build(&scene, &GridOptions::default()).unwrap();
+    let b = Grid::build(&scene, &GridOptions::default()).unwrap();
+    assert_eq!(a.cell_start, b.cell_start);
+    assert_eq!(a.prim_ids, b.prim_ids);
+}
+
+#[test]
+fn scenes_and_models_hold_the_bbox_invariants() {
+    let mut paths = scene_files();
+    if let Some(dir) = models_dir() {
+        paths.extend(MODELS.iter().map(|(f, _)| dir.join(f)));
+    }
+    for path in paths {
+        let scene = scene::load(&path, &LoadOptions::default()).unwrap();
+        let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+        check_invariants(&path.display().to_string(), &scene, &grid);
+    }
+}

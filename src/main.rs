@@ -41,28 +41,28 @@ struct RenderArgs {
     #[arg(long)]
     gpu: bool,
     /// Image width in pixels.
-    #[arg(long, default_value_t = 640)]
+    #[arg(long, default_value_t = 640, allow_negative_numbers = true)]
     width: u32,
     /// Image height in pixels.
-    #[arg(long, default_value_t = 480)]
+    #[arg(long, default_value_t = 480, allow_negative_numbers = true)]
     height: u32,
     /// Use the scene's camera number N (0-based, in node order).
     #[arg(long, value_name = "N")]
     camera: Option<usize>,
     /// Camera position, world space.
-    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3)]
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_hyphen_values = true)]
     eye: Option<Vec3>,
     /// Point the camera looks at, world space.
-    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3)]
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_hyphen_values = true)]
     target: Option<Vec3>,
     /// Camera up direction, world space.
-    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3)]
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_hyphen_values = true)]
     up: Option<Vec3>,
     /// Vertical field of view in degrees.
     #[arg(long, value_name = "DEG")]
     fov: Option<f32>,
     /// Samples per pixel (1 traces the pixel centre; more are stratified and jittered).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, allow_negative_numbers = true)]
     spp: u32,
     /// Seed of the sample jitter.
     #[arg(long, default_value_t = 0x5eed)]

@@ -1,0 +1,246 @@
+//! The `gridtrace` binary end to end: it renders real files, reports valid statistics, and
+//! refuses bad input with one clear line, a non-zero exit and no output file.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use common::{models_dir, write_gltf};
+use serde_json::json;
+
+fn gridtrace(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gridtrace")).args(args).output().expect("run gridtrace")
+}
+
+/// A scene that exists in every clone: the committed Cornell box, or a generated one.
+fn some_scene(dir: &Path) -> PathBuf {
+    let committed = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    if committed.exists() {
+        return committed;
+    }
+    let path = dir.join("quad.gltf");
+    write_gltf(
+        &path,
+        &[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.2]],
+        Some(&[0, 1, 2, 2, 1, 3]),
+        json!({}),
+    );
+    path
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn renders_a_png_of_the_requested_size_with_varied_pixels() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = some_scene(dir.path());
+    let out = dir.path().join("out.png");
+    let r = gridtrace(&["render", s(&scene), "-o", s(&out), "--cpu", "--width", "64", "--height", "48", "--quiet"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let img = image::open(&out).unwrap().to_rgb8();
+    assert_eq!(img.dimensions(), (64, 48));
+    let first = img.get_pixel(0, 0);
+    assert!(img.pixels().any(|p| p != first), "all pixels are equal");
+}
+
+#[test]
+fn stats_is_valid_json_with_the_documented_fields() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = some_scene(dir.path());
+    let out = dir.path().join("out.png");
+    let r = gridtrace(&["render", s(&scene), "-o", s(&out), "--width", "40", "--height", "30", "--stats", "--quiet"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&r.stdout).expect("stdout is one JSON object");
+    for field in [
+        "triangles",
+        "degenerate_triangles",
+        "grid_dims",
+        "cells",
+        "empty_cells",
+        "references",
+        "build_ms",
+        "render_ms",
+        "primary_rays",
+        "shadow_rays",
+        "mrays_per_s",
+        "mean_cells_per_ray",
+        "mean_tests_per_ray",
+    ] {
+        assert!(v.get(field).is_some(), "missing {field} in {v}");
+    }
+    assert_eq!(v["primary_rays"], 40 * 30);
+    assert!(v["triangles"].as_u64().unwrap() > 0);
+    let dims: Vec<u64> = v["grid_dims"].as_array().unwrap().iter().map(|d| d.as_u64().unwrap()).collect();
+    assert_eq!(dims.iter().product::<u64>(), v["cells"].as_u64().unwrap());
+}
+
+#[test]
+fn aovs_are_written_and_consistent() {
+    let Some(models) = models_dir() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let (out, depth, prim, vis) =
+        (dir.path().join("c.exr"), dir.path().join("d.pfm"), dir.path().join("p.pfm"), dir.path().join("v.exr"));
+    let box_path = models.join("Box/Box.gltf");
+    let r = gridtrace(&[
+        "render",
+        s(&box_path),
+        "-o",
+        s(&out),
+        "--width",
+        "32",
+        "--height",
+        "24",
+        "--quiet",
+        "--aov",
+        &format!("depth={}", s(&depth)),
+        "--aov",
+        &format!("prim={}", s(&prim)),
+        "--aov",
+        &format!("visibility={}", s(&vis)),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(out.exists() && vis.exists());
+    let (w, h, c, d) = gridtrace::output::read_pfm(&depth).unwrap();
+    let (_, _, _, p) = gridtrace::output::read_pfm(&prim).unwrap();
+    assert_eq!((w, h, c), (32, 24, 1));
+    let mut hits = 0;
+    for (d, p) in d.iter().zip(&p) {
+        if *p < 0.0 {
+            assert_eq!(*p, -1.0);
+            assert!(d.is_infinite());
+        } else {
+            hits += 1;
+            assert!(*p < 12.0 && p.fract() == 0.0 && d.is_finite() && *d > 0.0);
+        }
+    }
+    assert!(hits > 0 && hits < 32 * 24);
+}
+
+#[test]
+fn same_command_same_image() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = some_scene(dir.path());
+    let (a, b) = (dir.path().join("a.png"), dir.path().join("b.png"));
+    for out in [&a, &b] {
+        let r = gridtrace(&["render", s(&scene), "-o", s(out), "--width", "32", "--height", "32", "--spp", "4", "-q"]);
+        assert!(r.status.success());
+    }
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+}
+
+/// Runs a command that must fail: non-zero exit, one stderr line containing `needle`, no output.
+fn assert_refused(args: &[&str], out: &Path, needle: &str) {
+    let r = gridtrace(args);
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success(), "{args:?} succeeded");
+    let lines: Vec<&str> = stderr.lines().filter(|l| !l.starts_with("warning:") && !l.starts_with("note:")).collect();
+    assert_eq!(lines.len(), 1, "{args:?}: expected one error line, got {stderr:?}");
+    assert!(lines[0].contains(needle), "{args:?}: {:?} does not mention {needle:?}", lines[0]);
+    assert!(!stderr.contains("panicked") && !stderr.contains("backtrace"), "{stderr}");
+    assert!(!out.exists(), "{args:?} left {}", out.display());
+    let leftovers: Vec<_> = std::fs::read_dir(out.parent().unwrap())
+        .into_iter()
+        .flatten()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary files left behind");
+}
+
+#[test]
+fn bad_input_is_refused_with_one_clear_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let scene = some_scene(d);
+    let out = d.join("out.png");
+    let o = s(&out);
+
+    std::fs::write(d.join("garbage.gltf"), b"{ this is not json").unwrap();
+    assert_refused(&["render", s(&d.join("garbage.gltf")), "-o", o], &out, "invalid glTF");
+
+    let good = std::fs::read_to_string(&scene).unwrap();
+    std::fs::write(d.join("truncated.gltf"), &good[..good.len() / 2]).unwrap();
+    assert_refused(&["render", s(&d.join("truncated.gltf")), "-o", o], &out, "invalid glTF");
+
+    std::fs::write(d.join("truncated.glb"), b"glTF\x02\x00\x00\x00\xff\x00\x00\x00").unwrap();
+    assert_refused(&["render", s(&d.join("truncated.glb")), "-o", o], &out, "invalid glTF");
+
+    let missing_bin = json!({
+        "asset": {"version": "2.0"}, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+        "buffers": [{"byteLength": 36, "uri": "absent.bin"}],
+        "bufferViews": [{"buffer": 0, "byteLength": 36}],
+        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0,0,0], "max": [1,1,0]}]
+    });
+    std::fs::write(d.join("nobin.gltf"), missing_bin.to_string()).unwrap();
+    assert_refused(&["render", s(&d.join("nobin.gltf")), "-o", o], &out, "buffer 0");
+
+    write_gltf(&d.join("empty.gltf"), &[[0.0; 3]; 3], None, json!({"nodes": [{}]}));
+    assert_refused(&["render", s(&d.join("empty.gltf")), "-o", o], &out, "no triangles");
+
+    write_gltf(&d.join("nan.gltf"), &[[0.0, 0.0, 0.0], [f32::NAN, 1.0, 0.0], [0.0, 1.0, 0.0]], None, json!({}));
+    assert_refused(&["render", s(&d.join("nan.gltf")), "-o", o], &out, "non-finite");
+
+    assert_refused(&["render", s(&d.join("absent.gltf")), "-o", o], &out, "cannot read scene");
+
+    let unwritable = d.join("no/such/dir/out.png");
+    assert_refused(&["render", s(&scene), "-o", s(&unwritable)], &unwritable, "does not exist");
+    assert_refused(&["render", s(&scene), "-o", s(&d.join("out.bmp"))], &d.join("out.bmp"), "unsupported output");
+
+    assert_refused(&["render", s(&scene), "-o", o, "--width", "0"], &out, "zero");
+    assert_refused(&["render", s(&scene), "-o", o, "--width", "1000000", "--height", "1000000"], &out, "too large");
+    assert_refused(&["render", s(&scene), "-o", o, "--width", "-3"], &out, "--width");
+    assert_refused(&["render", s(&scene), "-o", o, "--camera", "7"], &out, "camera 7 does not exist");
+    assert_refused(&["render", s(&scene), "-o", o, "--eye", "1,2"], &out, "three comma-separated");
+    assert_refused(&["render", s(&scene), "-o", o, "--eye", "1,x,3"], &out, "three comma-separated");
+    assert_refused(&["render", s(&scene), "-o", o, "--eye", "0,0,0", "--target", "0,0,0"], &out, "same point");
+    assert_refused(&["render", s(&scene), "-o", o, "--fov", "200"], &out, "--fov");
+    assert_refused(&["render", s(&scene), "-o", o, "--grid", "0,4,4"], &out, "grid");
+    assert_refused(&["render", s(&scene), "-o", o, "--spp", "0"], &out, "--spp");
+    assert_refused(&["render", s(&scene), "-o", o, "--aov", "normals=n.pfm"], &out, "unknown AOV");
+    assert_refused(
+        &["render", s(&scene), "-o", o, "--aov", &format!("depth={}", s(&d.join("d.png")))],
+        &out,
+        "unsupported output",
+    );
+}
+
+#[test]
+fn unsupported_required_extension_is_named_and_can_be_ignored() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("ext.gltf");
+    let tri = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+    write_gltf(&path, &tri, None, json!({"extensionsUsed": ["VENDOR_magic"], "extensionsRequired": ["VENDOR_magic"]}));
+    let out = dir.path().join("o.png");
+    assert_refused(&["render", s(&path), "-o", s(&out)], &out, "VENDOR_magic");
+    let r = gridtrace(&[
+        "render",
+        s(&path),
+        "-o",
+        s(&out),
+        "--ignore-extension",
+        "VENDOR_magic",
+        "-q",
+        "--width",
+        "8",
+        "--height",
+        "8",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("ignoring required extension"));
+}
+
+#[test]
+fn defaults_for_camera_and_light_are_stated() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bare.gltf");
+    write_gltf(&path, &[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], None, json!({}));
+    let out = dir.path().join("o.png");
+    let r = gridtrace(&["render", s(&path), "-o", s(&out), "-q", "--width", "16", "--height", "16"]);
+    assert!(r.status.success());
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    assert!(stderr.contains("no camera") && stderr.contains("no lights"), "{stderr}");
+}

@@ -104,6 +104,32 @@ mod tests {
     }
 
     #[test]
+    fn rays_follow_the_documented_formula_exactly() {
+        // dir = normalize(f + sx*r + sy*u), computed here in f64 straight from the convention.
+        let cam = Camera {
+            eye: Vec3::new(1.0, 2.0, 3.0),
+            target: Vec3::new(-2.0, 0.5, -4.0),
+            up: Vec3::new(0.1, 1.0, 0.2),
+            yfov: 0.8,
+        };
+        let (w, h) = (37u32, 23u32);
+        let frame = cam.frame(w, h).unwrap();
+        let d = |v: Vec3| glam::DVec3::new(v.x as f64, v.y as f64, v.z as f64);
+        let f = (d(cam.target) - d(cam.eye)).normalize();
+        let r = f.cross(d(cam.up)).normalize();
+        let u = r.cross(f);
+        let t = (cam.yfov as f64 / 2.0).tan();
+        for (x, y) in [(0u32, 0u32), (36, 22), (18, 11), (5, 17)] {
+            let sx = (2.0 * (x as f64 + 0.5) / w as f64 - 1.0) * t * w as f64 / h as f64;
+            let sy = (1.0 - 2.0 * (y as f64 + 0.5) / h as f64) * t;
+            let want = (f + r * sx + u * sy).normalize();
+            let got = frame.ray(x as f32 + 0.5, y as f32 + 0.5);
+            assert!((d(got.dir) - want).length() < 1e-6, "pixel {x},{y}");
+            assert_eq!(got.origin, cam.eye);
+        }
+    }
+
+    #[test]
     fn rejects_degenerate_cameras() {
         let cam = Camera { eye: Vec3::ZERO, target: Vec3::ZERO, up: Vec3::Y, yfov: 1.0 };
         assert!(cam.frame(4, 4).is_err());

@@ -244,7 +244,11 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         },
         max_cells: args.max_cells,
     };
-    let grid = Grid::build(&scene, &grid_options)?;
+    let mut grid = Grid::build(&scene, &grid_options)?;
+    if args.stats && grid.info.references_exact.is_none() {
+        // Report what exact insertion would store too, so the two methods can be compared.
+        grid.info.references_exact = Some(grid.count_references(&scene, Insertion::Exact));
+    }
     if scene.lights.is_empty() {
         eprintln!("note: the scene has no lights: adding a default point light near the camera");
         let probe = CpuTracer::new(&scene, &grid);

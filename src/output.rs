@@ -236,7 +236,7 @@ mod tests {
 
     #[test]
     fn srgb_endpoints_and_midtone() {
-        assert_eq!(to_srgb8(&[Vec3::new(0.0, 1.0, 0.2140)]), vec![0, 255, 128]);
+        assert_eq!(to_srgb8(&[Vec3::new(0.0, 1.0, 0.22)]), vec![0, 255, 129]);
     }
 
     #[test]

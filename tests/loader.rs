@@ -126,7 +126,7 @@ fn cameras_and_punctual_lights_are_placed_in_world_space() {
     assert_eq!(scene.cameras.len(), 1);
     let cam = scene.cameras[0];
     assert_eq!(cam.eye, Vec3::new(0.0, 0.0, 5.0));
-    assert!((cam.target - cam.eye - -Vec3::Z).length() < 1e-6 && (cam.yfov - 0.7).abs() < 1e-7);
+    assert!(((cam.target - cam.eye).normalize() - -Vec3::Z).length() < 1e-6 && (cam.yfov - 0.7).abs() < 1e-7);
     assert_eq!(scene.lights.len(), 2);
     let spot = scene.lights[0];
     assert!(matches!(spot.kind, LightKind::Spot { .. }));

@@ -163,6 +163,20 @@ impl Grid {
         Ok(grid)
     }
 
+    /// How many references `insertion` would make for these triangles in this grid's cells,
+    /// without storing them (for reporting both insertion methods side by side).
+    pub fn count_references(&self, scene: &Scene, insertion: Insertion) -> u64 {
+        (0..scene.triangle_count() as u32)
+            .into_par_iter()
+            .filter(|&i| !scene.is_degenerate(i))
+            .map(|i| {
+                let mut n = 0u64;
+                self.for_each_cell(&scene.triangle(i), insertion, |_| n += 1);
+                n
+            })
+            .sum()
+    }
+
     fn bbox_cells(&self, tri: &[Vec3; 3]) -> [(u32, u32); 3] {
         let b = Aabb::of_triangle(tri);
         std::array::from_fn(|a| self.cell_range(a, b.min[a], b.max[a]))

@@ -53,7 +53,8 @@ pub struct GridInfo {
     pub references: u64,
     /// References that bounding-box insertion makes.
     pub references_bbox: u64,
-    /// References that exact triangle/box insertion makes (only computed when exact insertion is used).
+    /// References that exact triangle/box insertion makes (computed when exact insertion is used,
+    /// and by `--stats` for comparison).
     pub references_exact: Option<u64>,
     /// Which insertion method filled the cells.
     pub insertion: Insertion,

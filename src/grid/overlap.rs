@@ -60,9 +60,9 @@ mod tests {
 
     #[test]
     fn separates_a_diagonal_triangle_from_a_corner_cell() {
-        // A big triangle near the plane x + y + z = 2.9 misses the unit box, though its bounding
+        // A big triangle on the plane x + y + z = 3.1 misses the unit box, though its bounding
         // box covers it.
-        let tri = [Vec3::new(2.9, 0.0, 0.0), Vec3::new(0.0, 2.9, 0.0), Vec3::new(0.0, 0.0, 2.9)];
+        let tri = [Vec3::new(3.1, 0.0, 0.0), Vec3::new(0.0, 3.1, 0.0), Vec3::new(0.0, 0.0, 3.1)];
         assert!(!triangle_overlaps_box(&tri, &unit_box()));
         let tri = [Vec3::new(2.5, 0.0, 0.0), Vec3::new(0.0, 2.5, 0.0), Vec3::new(0.0, 0.0, 2.5)];
         assert!(triangle_overlaps_box(&tri, &unit_box()));

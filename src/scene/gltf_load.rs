@@ -267,6 +267,13 @@ impl Loader<'_> {
         if self.scene.triangles.is_empty() {
             return Err(Error::EmptyScene { path: self.path });
         }
+        // A glTF camera has a direction, not a target: put the target as far along the view
+        // direction as the scene's centre, so overriding only --eye or --up keeps a sane view.
+        let centre = self.scene.bounds().center();
+        for cam in &mut self.scene.cameras {
+            let forward = cam.target - cam.eye;
+            cam.target = cam.eye + forward * (centre - cam.eye).length().max(1e-3);
+        }
         Ok(self.scene)
     }
 }

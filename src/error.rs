@@ -81,6 +81,9 @@ pub enum Error {
     /// A feature that is not implemented in this build.
     #[error("{0}")]
     NotYet(String),
+    /// The GPU path failed: no adapter, a device or shader error, a timeout waiting for the device.
+    #[error("gpu: {0}")]
+    Gpu(String),
 }
 
 /// Result alias used across the library.

@@ -20,6 +20,7 @@ pub mod brute;
 pub mod camera;
 pub mod error;
 pub mod geometry;
+pub mod gpu;
 pub mod grid;
 pub mod output;
 pub mod render;

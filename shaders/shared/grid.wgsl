@@ -1,0 +1,180 @@
+// Amanatides-Woo 3D-DDA over the flat grid: twin of src/grid/traverse.rs. WGSL has no closures,
+// so Grid::walk becomes a state (GridWalk) with start/advance functions, and its two visitors
+// are the loops of grid_closest_hit and grid_any_hit. Every loop here is bounded: the walk by
+// grid.max_steps, the triangle loops by the cell's entry count.
+
+struct GridWalk {
+    cell: vec3<i32>,
+    step: vec3<i32>,
+    next: vec3<f32>,
+    t_exit: f32,
+    alive: bool,
+}
+
+struct GridHit {
+    t: f32,
+    prim: u32,
+    u: f32,
+    v: f32,
+    found: bool,
+}
+
+fn grid_plane(axis: u32, k: i32) -> f32 {
+    return grid.bounds_min[axis] + f32(k) * grid.cell_size[axis];
+}
+
+fn grid_dim(axis: u32) -> i32 {
+    return i32(vec3<u32>(grid.nx, grid.ny, grid.nz)[axis]);
+}
+
+// Grid::walk up to the loop: slab test, entry cell by floor + clamp, first crossings.
+fn grid_walk_start(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>) -> GridWalk {
+    var w = GridWalk(vec3<i32>(0), vec3<i32>(0), vec3<f32>(NEVER), 0.0, false);
+    (*c).rays += 1u;
+    if !intersect_ray_is_finite(ray) {
+        (*c).non_finite += 1u;
+        return w;
+    }
+    let span = intersect_ray_box(ray, grid.bounds_min.xyz, grid.bounds_max.xyz, t_min, t_max);
+    if span.x > span.y {
+        return w;
+    }
+    w.t_exit = span.y;
+    w.alive = true;
+    let entry = ray.origin + ray.dir * span.x;
+    for (var a = 0u; a < 3u; a++) {
+        let n = grid_dim(a);
+        let f = floor((entry[a] - grid.bounds_min[a]) * grid.inv_cell_size[a]);
+        // Clamped as a float first: out-of-range float-to-int conversion is not portable.
+        w.cell[a] = i32(clamp(f, 0.0, f32(n - 1)));
+        let inv = ray.inv_dir[a];
+        if inv > 0.0 {
+            w.step[a] = 1;
+            w.next[a] = (grid_plane(a, w.cell[a] + 1) - ray.origin[a]) * inv;
+        } else if inv < 0.0 {
+            w.step[a] = -1;
+            w.next[a] = (grid_plane(a, w.cell[a]) - ray.origin[a]) * inv;
+        }
+    }
+    return w;
+}
+
+// The axis whose plane the ray crosses first; ties go to x, then y (as on the CPU).
+fn grid_walk_axis(w: GridWalk) -> u32 {
+    if w.next.x <= w.next.y && w.next.x <= w.next.z {
+        return 0u;
+    } else if w.next.y <= w.next.z {
+        return 1u;
+    }
+    return 2u;
+}
+
+fn grid_walk_index(w: GridWalk) -> u32 {
+    return u32(w.cell.x) + grid.nx * (u32(w.cell.y) + grid.ny * u32(w.cell.z));
+}
+
+// Moves to the next cell along `axis`; false when the walk is over (t_exit reached or the ray
+// left the grid). The next crossing is recomputed from the integer cell, never accumulated.
+fn grid_walk_advance(w: ptr<function, GridWalk>, ray: Ray, axis: u32) -> bool {
+    if (*w).next[axis] >= (*w).t_exit {
+        return false;
+    }
+    let cell = (*w).cell[axis] + (*w).step[axis];
+    if cell < 0 || cell >= grid_dim(axis) {
+        return false;
+    }
+    (*w).cell[axis] = cell;
+    var plane = cell;
+    if (*w).step[axis] > 0 {
+        plane = cell + 1;
+    }
+    (*w).next[axis] = (grid_plane(axis, plane) - ray.origin[axis]) * ray.inv_dir[axis];
+    return true;
+}
+
+// llvmpipe (Mesa lavapipe) ends every loop of an invocation once 65535 loop iterations have
+// run in it, all loops together (LP_MAX_TGSI_LOOP_ITERATIONS). So: triangle loops test four
+// triangles per iteration, each dispatch traces one sample, and every loop checks afterwards
+// whether it stopped with its condition still true. Such a truncated result sets
+// `truncated` and the host refuses the image rather than return a wrong one.
+
+// One closest-hit candidate test, with the CPU's tie rule (lower primitive id at equal t).
+fn grid_test_closest(ray: Ray, k: u32, t_min: f32, best: ptr<function, GridHit>) {
+    let id = prim_ids[k];
+    let h = intersect_triangle(ray, triangles[id], t_min, (*best).t);
+    if h.hit && (h.t < (*best).t || !(*best).found || id < (*best).prim) {
+        *best = GridHit(h.t, id, h.u, h.v, true);
+    }
+}
+
+// Grid::closest_hit: nearest hit in (t_min, t_max]; a hit counts once the walk has reached its
+// cell (t <= cell exit); equal distances go to the lowest primitive id.
+fn grid_closest_hit(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>) -> GridHit {
+    var best = GridHit(t_max, NO_PRIM, 0.0, 0.0, false);
+    var w = grid_walk_start(ray, t_min, t_max, c);
+    var walking = w.alive;
+    var i = 0u;
+    for (; walking && i < grid.max_steps; i++) {
+        let axis = grid_walk_axis(w);
+        let cell_exit = min(w.next[axis], w.t_exit);
+        (*c).cells += 1u;
+        let index = grid_walk_index(w);
+        let first = cell_start[index];
+        let last = cell_start[index + 1u];
+        (*c).tests += last - first;
+        var k = first;
+        for (; k < last; k += 4u) {
+            grid_test_closest(ray, k, t_min, &best);
+            if k + 1u < last {
+                grid_test_closest(ray, k + 1u, t_min, &best);
+            }
+            if k + 2u < last {
+                grid_test_closest(ray, k + 2u, t_min, &best);
+            }
+            if k + 3u < last {
+                grid_test_closest(ray, k + 3u, t_min, &best);
+            }
+        }
+        (*c).truncated |= u32(k < last);
+        walking = !(best.found && best.t <= cell_exit) && grid_walk_advance(&w, ray, axis);
+    }
+    (*c).truncated |= u32(walking && i < grid.max_steps);
+    return best;
+}
+
+// One any-hit test; counts itself.
+fn grid_test_any(ray: Ray, k: u32, t_min: f32, t_max: f32, c: ptr<function, Counters>) -> bool {
+    (*c).tests += 1u;
+    return intersect_triangle(ray, triangles[prim_ids[k]], t_min, t_max).hit;
+}
+
+// Grid::any_hit: true when any triangle is hit in (t_min, t_max]; stops at the first one.
+fn grid_any_hit(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>) -> bool {
+    var blocked = false;
+    var w = grid_walk_start(ray, t_min, t_max, c);
+    var walking = w.alive;
+    var i = 0u;
+    for (; walking && i < grid.max_steps; i++) {
+        (*c).cells += 1u;
+        let index = grid_walk_index(w);
+        let first = cell_start[index];
+        let last = cell_start[index + 1u];
+        var k = first;
+        for (; k < last && !blocked; k += 4u) {
+            blocked = grid_test_any(ray, k, t_min, t_max, c);
+            if !blocked && k + 1u < last {
+                blocked = grid_test_any(ray, k + 1u, t_min, t_max, c);
+            }
+            if !blocked && k + 2u < last {
+                blocked = grid_test_any(ray, k + 2u, t_min, t_max, c);
+            }
+            if !blocked && k + 3u < last {
+                blocked = grid_test_any(ray, k + 3u, t_min, t_max, c);
+            }
+        }
+        (*c).truncated |= u32(k < last && !blocked);
+        walking = !blocked && grid_walk_advance(&w, ray, grid_walk_axis(w));
+    }
+    (*c).truncated |= u32(walking && i < grid.max_steps);
+    return blocked;
+}

@@ -1,0 +1,150 @@
+// Types and bindings shared by every gridtrace compute kernel. Each uniform/storage struct has
+// a #[repr(C)] twin in src/gpu/layout.rs with the same name; tests/gpu_layout.rs checks that
+// naga's layout of these structs matches the Rust one member by member.
+
+// Stands in for "no plane crossing" and "no hit" without infinity (WGSL promises none).
+const NEVER: f32 = 3.40282347e38;
+// Primitive id of a miss.
+const NO_PRIM: u32 = 0xffffffffu;
+// Smallest normal f32: below it 1/x may overflow on the CPU and denormals are unspecified here.
+const MIN_NORMAL: f32 = 1.17549435e-38;
+const INV_PI: f32 = 0.31830987;
+
+// Twin: layout::GridUniform. Scene box, resolution and the per-scene shadow offset.
+struct GridUniform {
+    bounds_min: vec4<f32>,
+    bounds_max: vec4<f32>,
+    cell_size: vec4<f32>,
+    inv_cell_size: vec4<f32>,
+    nx: u32,
+    ny: u32,
+    nz: u32,
+    // nx + ny + nz + 3: more cells than any straight line can cross.
+    max_steps: u32,
+    // 1e-5 * largest extent of the grid box, the scene part of the shadow-ray offset.
+    offset_scale: f32,
+    light_count: u32,
+    _pad0: u32,
+    _pad1: u32,
+}
+
+// Twin: layout::CameraUniform. CameraFrame plus the sampling parameters of one render.
+struct CameraUniform {
+    eye: vec4<f32>,
+    forward: vec4<f32>,
+    right: vec4<f32>,
+    up: vec4<f32>,
+    scale_x: f32,
+    scale_y: f32,
+    // Image size as f32, converted on the host exactly as CameraFrame::ray does.
+    width_f: f32,
+    height_f: f32,
+    width: u32,
+    height: u32,
+    spp: u32,
+    // 1 when the centre ray must be traced for the AOVs even though spp > 1.
+    want_centre: u32,
+    // Strata grid of sample_offset, computed on the host (sqrt/ceil are not exact everywhere).
+    cols: u32,
+    rows: u32,
+    seed_lo: u32,
+    seed_hi: u32,
+}
+
+// Sample number of the centre ray (the AOVs, and the color when spp is 1).
+const CENTRE: u32 = 0xffffffffu;
+
+// Twin: layout::TileUniform. The image rectangle one dispatch covers and the sample it traces.
+struct TileUniform {
+    x0: u32,
+    y0: u32,
+    width: u32,
+    height: u32,
+    // CENTRE, or the sample number s of sample_offset.
+    sample: u32,
+    // 1 on the tile's first dispatch: start from a cleared pixel instead of accumulating.
+    first: u32,
+    _pad0: u32,
+    _pad1: u32,
+}
+
+// Twin: layout::GpuTriangle. Corners pre-gathered by primitive id (w unused).
+struct GpuTriangle {
+    v0: vec4<f32>,
+    v1: vec4<f32>,
+    v2: vec4<f32>,
+}
+
+// Twin: layout::GpuMaterial.
+struct GpuMaterial {
+    base_color: vec4<f32>,
+    emissive: vec4<f32>,
+}
+
+// Twin: layout::GpuLight. Kind 0 point, 1 spot, 2 directional.
+struct GpuLight {
+    // xyz position; w range (0: none).
+    position: vec4<f32>,
+    // xyz unit travel direction.
+    direction: vec4<f32>,
+    // color * intensity, multiplied on the host like the CPU does.
+    radiant: vec4<f32>,
+    kind: u32,
+    spot_scale: f32,
+    spot_offset: f32,
+    _pad0: u32,
+}
+
+// Twin: layout::GpuPixel. One pixel of output: color and AOVs plus per-pixel work counters
+// (summed into u64 on the host).
+struct GpuPixel {
+    // rgb linear color, a visibility AOV.
+    color: vec4<f32>,
+    depth: f32,
+    prim: u32,
+    primary_rays: u32,
+    primary_cells: u32,
+    primary_tests: u32,
+    shadow_rays: u32,
+    shadow_cells: u32,
+    shadow_tests: u32,
+    primary_non_finite: u32,
+    shadow_non_finite: u32,
+    // Non-zero when a loop was cut short by the driver: the pixel is not to be trusted.
+    truncated: u32,
+    _pad0: u32,
+}
+
+struct Ray {
+    origin: vec3<f32>,
+    dir: vec3<f32>,
+    inv_dir: vec3<f32>,
+}
+
+struct Counters {
+    rays: u32,
+    cells: u32,
+    tests: u32,
+    non_finite: u32,
+    // 1 when a loop was cut short by the driver (see grid.wgsl).
+    truncated: u32,
+}
+
+// Overridable at pipeline creation: a scene without lights or normals pays for neither.
+override HAS_LIGHTS: bool = true;
+override HAS_NORMALS: bool = true;
+
+@group(0) @binding(0) var<uniform> grid: GridUniform;
+@group(0) @binding(1) var<storage, read> cell_start: array<u32>;
+@group(0) @binding(2) var<storage, read> prim_ids: array<u32>;
+@group(0) @binding(3) var<storage, read> triangles: array<GpuTriangle>;
+// Per-corner vertex normals gathered like the triangles; one dummy entry when the scene has none.
+@group(0) @binding(4) var<storage, read> normals: array<GpuTriangle>;
+@group(0) @binding(5) var<storage, read> triangle_materials: array<u32>;
+@group(0) @binding(6) var<storage, read> materials: array<GpuMaterial>;
+// One dummy entry when the scene has no lights.
+@group(0) @binding(7) var<storage, read> lights: array<GpuLight>;
+
+@group(1) @binding(0) var<uniform> camera: CameraUniform;
+@group(1) @binding(1) var<uniform> tile: TileUniform;
+@group(1) @binding(2) var<storage, read_write> pixels: array<GpuPixel>;

@@ -1,0 +1,295 @@
+//! Every struct the host shares with WGSL. Each is `#[repr(C)]` + `Pod`, made of u32, f32 and
+//! `[f32; 4]` only (vec3 is avoided: its 16-byte alignment inside structs is easy to get wrong),
+//! padded explicitly, and named like its twin in `shaders/shared/types.wgsl`.
+//! `tests/gpu_layout.rs` checks sizes and offsets against naga's reflection of the WGSL.
+
+use bytemuck::{Pod, Zeroable};
+use glam::Vec3;
+
+use crate::camera::CameraFrame;
+use crate::grid::Grid;
+use crate::render::RenderSettings;
+use crate::scene::{Light, LightKind, Material};
+
+fn vec4(v: Vec3, w: f32) -> [f32; 4] {
+    [v.x, v.y, v.z, w]
+}
+
+/// WGSL twin: `GridUniform`. Grid box, resolution, walk cap and the scene part of the shadow offset.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+#[allow(missing_docs)]
+pub struct GridUniform {
+    pub bounds_min: [f32; 4],
+    pub bounds_max: [f32; 4],
+    pub cell_size: [f32; 4],
+    pub inv_cell_size: [f32; 4],
+    pub nx: u32,
+    pub ny: u32,
+    pub nz: u32,
+    pub max_steps: u32,
+    pub offset_scale: f32,
+    pub light_count: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+}
+
+impl GridUniform {
+    /// From a built grid and the number of lights the scene has.
+    pub fn new(grid: &Grid, light_count: u32) -> GridUniform {
+        let [nx, ny, nz] = grid.dims;
+        GridUniform {
+            bounds_min: vec4(grid.bounds.min, 0.0),
+            bounds_max: vec4(grid.bounds.max, 0.0),
+            cell_size: vec4(grid.cell_size, 0.0),
+            inv_cell_size: vec4(grid.inv_cell_size, 0.0),
+            nx,
+            ny,
+            nz,
+            max_steps: nx + ny + nz + 3,
+            // Same expression as CpuTracer::shade, evaluated once here.
+            offset_scale: 1e-5 * grid.bounds.extent().max_element(),
+            light_count,
+            _pad0: 0,
+            _pad1: 0,
+        }
+    }
+}
+
+/// WGSL twin: `CameraUniform`. The camera frame plus the sampling parameters of one render.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+#[allow(missing_docs)]
+pub struct CameraUniform {
+    pub eye: [f32; 4],
+    pub forward: [f32; 4],
+    pub right: [f32; 4],
+    pub up: [f32; 4],
+    pub scale_x: f32,
+    pub scale_y: f32,
+    pub width_f: f32,
+    pub height_f: f32,
+    pub width: u32,
+    pub height: u32,
+    pub spp: u32,
+    pub want_centre: u32,
+    pub cols: u32,
+    pub rows: u32,
+    pub seed_lo: u32,
+    pub seed_hi: u32,
+}
+
+impl CameraUniform {
+    /// From a camera frame and the render settings (size, spp, seed, AOVs).
+    pub fn new(frame: &CameraFrame, settings: &RenderSettings) -> CameraUniform {
+        // The strata grid exactly as render::sample_offset computes it.
+        let cols = (settings.spp as f32).sqrt().ceil() as u32;
+        CameraUniform {
+            eye: vec4(frame.eye, 0.0),
+            forward: vec4(frame.forward, 0.0),
+            right: vec4(frame.right, 0.0),
+            up: vec4(frame.up, 0.0),
+            scale_x: frame.scale_x,
+            scale_y: frame.scale_y,
+            width_f: frame.width as f32,
+            height_f: frame.height as f32,
+            width: frame.width,
+            height: frame.height,
+            spp: settings.spp,
+            want_centre: (settings.spp == 1 || settings.aovs.any()) as u32,
+            cols,
+            rows: settings.spp.div_ceil(cols),
+            seed_lo: settings.seed as u32,
+            seed_hi: (settings.seed >> 32) as u32,
+        }
+    }
+}
+
+/// Sample number of the centre ray in [`TileUniform::sample`].
+pub const CENTRE_SAMPLE: u32 = u32::MAX;
+
+/// WGSL twin: `TileUniform`. The pixel rectangle of one dispatch and the sample it traces
+/// ([`CENTRE_SAMPLE`] or `s` of `sample_offset`); `first` is 1 on a tile's first dispatch.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+#[allow(missing_docs)]
+pub struct TileUniform {
+    pub x0: u32,
+    pub y0: u32,
+    pub width: u32,
+    pub height: u32,
+    pub sample: u32,
+    pub first: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+}
+
+/// WGSL twin: `GpuTriangle`. The three corners of one triangle (w unused), gathered by
+/// primitive id so a test reads one contiguous 48 bytes instead of an index triple and then
+/// three scattered positions; vec4 because an array of vec3 has a 16-byte stride anyway.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+#[allow(missing_docs)]
+pub struct GpuTriangle {
+    pub v0: [f32; 4],
+    pub v1: [f32; 4],
+    pub v2: [f32; 4],
+}
+
+impl GpuTriangle {
+    /// From three corners (positions, or per-corner normals).
+    pub fn new(c: [Vec3; 3]) -> GpuTriangle {
+        GpuTriangle { v0: vec4(c[0], 0.0), v1: vec4(c[1], 0.0), v2: vec4(c[2], 0.0) }
+    }
+}
+
+/// WGSL twin: `GpuMaterial`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+#[allow(missing_docs)]
+pub struct GpuMaterial {
+    pub base_color: [f32; 4],
+    pub emissive: [f32; 4],
+}
+
+impl From<&Material> for GpuMaterial {
+    fn from(m: &Material) -> GpuMaterial {
+        GpuMaterial { base_color: vec4(m.base_color, 1.0), emissive: vec4(m.emissive, 0.0) }
+    }
+}
+
+/// Light kinds as WGSL numbers them.
+pub mod light_kind {
+    /// Point light.
+    pub const POINT: u32 = 0;
+    /// Spot light.
+    pub const SPOT: u32 = 1;
+    /// Directional light.
+    pub const DIRECTIONAL: u32 = 2;
+}
+
+/// WGSL twin: `GpuLight`. Host-side products (`color * intensity`, the spot cone's scale and
+/// offset) are computed here with the same f32 operations the CPU tracer uses per shading point.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+#[allow(missing_docs)]
+pub struct GpuLight {
+    /// xyz position, w range (0: unlimited).
+    pub position: [f32; 4],
+    pub direction: [f32; 4],
+    pub radiant: [f32; 4],
+    pub kind: u32,
+    pub spot_scale: f32,
+    pub spot_offset: f32,
+    pub _pad0: u32,
+}
+
+impl From<&Light> for GpuLight {
+    fn from(l: &Light) -> GpuLight {
+        let (kind, spot_scale, spot_offset) = match l.kind {
+            LightKind::Point => (light_kind::POINT, 0.0, 0.0),
+            LightKind::Directional => (light_kind::DIRECTIONAL, 0.0, 0.0),
+            LightKind::Spot { inner_cone, outer_cone } => {
+                let cos_outer = outer_cone.cos();
+                let scale = 1.0 / (inner_cone.cos() - cos_outer).max(0.001);
+                (light_kind::SPOT, scale, -cos_outer * scale)
+            }
+        };
+        GpuLight {
+            position: vec4(l.position, l.range.filter(|r| *r > 0.0).unwrap_or(0.0)),
+            direction: vec4(l.direction, 0.0),
+            radiant: vec4(l.color * l.intensity, 0.0),
+            kind,
+            spot_scale,
+            spot_offset,
+            _pad0: 0,
+        }
+    }
+}
+
+/// WGSL twin: `GpuPixel`. Color (rgb; the sum of the samples when spp > 1) and visibility (a),
+/// depth (`f32::MAX` on a miss), primitive id (`u32::MAX` on a miss), this pixel's work
+/// counters, and `truncated` (non-zero when the driver cut a loop short).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+#[allow(missing_docs)]
+pub struct GpuPixel {
+    pub color: [f32; 4],
+    pub depth: f32,
+    pub prim: u32,
+    pub primary_rays: u32,
+    pub primary_cells: u32,
+    pub primary_tests: u32,
+    pub shadow_rays: u32,
+    pub shadow_cells: u32,
+    pub shadow_tests: u32,
+    pub primary_non_finite: u32,
+    pub shadow_non_finite: u32,
+    pub truncated: u32,
+    pub _pad0: u32,
+}
+
+/// One shared struct as Rust lays it out: (WGSL name, size, [(member, offset)]).
+pub type StructLayout = (&'static str, usize, Vec<(&'static str, usize)>);
+
+/// Every shared struct, for the layout test against naga's reflection.
+pub fn reflection() -> Vec<StructLayout> {
+    macro_rules! describe {
+        ($t:ident { $($f:ident),* $(,)? }) => {
+            (stringify!($t), std::mem::size_of::<$t>(), vec![$((stringify!($f), std::mem::offset_of!($t, $f))),*])
+        };
+    }
+    vec![
+        describe!(GridUniform {
+            bounds_min,
+            bounds_max,
+            cell_size,
+            inv_cell_size,
+            nx,
+            ny,
+            nz,
+            max_steps,
+            offset_scale,
+            light_count,
+            _pad0,
+            _pad1
+        }),
+        describe!(CameraUniform {
+            eye,
+            forward,
+            right,
+            up,
+            scale_x,
+            scale_y,
+            width_f,
+            height_f,
+            width,
+            height,
+            spp,
+            want_centre,
+            cols,
+            rows,
+            seed_lo,
+            seed_hi
+        }),
+        describe!(TileUniform { x0, y0, width, height, sample, first, _pad0, _pad1 }),
+        describe!(GpuTriangle { v0, v1, v2 }),
+        describe!(GpuMaterial { base_color, emissive }),
+        describe!(GpuLight { position, direction, radiant, kind, spot_scale, spot_offset, _pad0 }),
+        describe!(GpuPixel {
+            color,
+            depth,
+            prim,
+            primary_rays,
+            primary_cells,
+            primary_tests,
+            shadow_rays,
+            shadow_cells,
+            shadow_tests,
+            primary_non_finite,
+            shadow_non_finite,
+            truncated,
+            _pad0
+        }),
+    ]
+}

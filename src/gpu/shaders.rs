@@ -1,0 +1,89 @@
+//! The WGSL sources, joined in one fixed order: shared declarations first, then the helpers
+//! each later file uses, then the kernel. Files are concatenated whole (no string surgery), so
+//! a line in a naga error maps back to one file through [`locate`].
+
+/// One WGSL file: its path under `shaders/` and its text.
+#[derive(Clone, Copy, Debug)]
+pub struct ShaderFile {
+    /// Path relative to the crate's `shaders/` folder.
+    pub path: &'static str,
+    /// The file's text.
+    pub source: &'static str,
+}
+
+macro_rules! shader_file {
+    ($path:literal) => {
+        ShaderFile { path: $path, source: include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/shaders/", $path)) }
+    };
+}
+
+/// The files of the render kernel, in dependency order.
+pub const RENDER_FILES: &[ShaderFile] = &[
+    shader_file!("shared/types.wgsl"),
+    shader_file!("shared/intersect.wgsl"),
+    shader_file!("shared/camera.wgsl"),
+    shader_file!("shared/grid.wgsl"),
+    shader_file!("shared/shading.wgsl"),
+    shader_file!("render.wgsl"),
+];
+
+/// Entry point of the render kernel.
+pub const RENDER_ENTRY: &str = "render_main";
+
+/// Workgroup size of the render kernel in pixels (x, y); must match `@workgroup_size` in render.wgsl.
+pub const WORKGROUP: (u32, u32) = (8, 8);
+
+/// Every joined module the crate compiles, by name, for validation tests.
+pub fn modules() -> Vec<(&'static str, String)> {
+    vec![("render", join(RENDER_FILES))]
+}
+
+/// The render kernel's full source.
+pub fn render_source() -> String {
+    join(RENDER_FILES)
+}
+
+/// Concatenates `files`, each preceded by a comment naming it.
+pub fn join(files: &[ShaderFile]) -> String {
+    let mut out = String::new();
+    for f in files {
+        out.push_str("// ---- ");
+        out.push_str(f.path);
+        out.push_str(" ----\n");
+        out.push_str(f.source);
+        if !f.source.ends_with('\n') {
+            out.push('\n');
+        }
+    }
+    out
+}
+
+/// Maps a 1-based line of `join(files)` to (file path, 1-based line in that file).
+pub fn locate(files: &[ShaderFile], line: usize) -> Option<(&'static str, usize)> {
+    let mut start = 1;
+    for f in files {
+        // One header line, then the file's own lines.
+        let lines = f.source.lines().count();
+        if line > start && line <= start + lines {
+            return Some((f.path, line - start));
+        }
+        start += lines + 1;
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn locate_maps_joined_lines_back_to_files() {
+        let joined = join(RENDER_FILES);
+        let lines: Vec<&str> = joined.lines().collect();
+        for f in RENDER_FILES {
+            let header = lines.iter().position(|l| *l == format!("// ---- {} ----", f.path)).unwrap() + 1;
+            assert_eq!(locate(RENDER_FILES, header + 1), Some((f.path, 1)));
+            assert_eq!(lines[header], f.source.lines().next().unwrap());
+        }
+    }
+}

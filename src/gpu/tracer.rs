@@ -1,0 +1,353 @@
+//! The GPU tracer: the scene and grid uploaded once to a caller's device, images rendered tile
+//! by tile (one dispatch and one submit per tile, so no single submission runs long enough to
+//! trip a driver watchdog or to hang lavapipe) and read back into the CPU path's
+//! [`RenderOutput`].
+
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use glam::Vec3;
+
+use super::layout::{CameraUniform, GpuPixel, TileUniform, CENTRE_SAMPLE};
+use super::shaders;
+use super::upload::{buffer_entry, scene_min_sizes, SceneArrays};
+use crate::camera::CameraFrame;
+use crate::error::{Error, Result};
+use crate::grid::{Grid, TraversalCounters};
+use crate::render::{RenderOutput, RenderSettings};
+use crate::scene::Scene;
+
+/// How the GPU tracer compiles and schedules its work.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GpuOptions {
+    /// Tile width in pixels (one dispatch each).
+    pub tile_width: u32,
+    /// Tile height in pixels.
+    pub tile_height: u32,
+    /// Longest wait for one tile before giving up with an error.
+    pub timeout: Duration,
+    /// Keep naga's injected loop-bounding counters. Every loop in the kernel is already bounded
+    /// (the walk by `nx + ny + nz + 3`, triangle loops by cell sizes, light and sample loops by
+    /// uniforms), so they are redundant; see the report for the measured difference.
+    pub loop_bounding: bool,
+}
+
+impl Default for GpuOptions {
+    fn default() -> Self {
+        GpuOptions { tile_width: 128, tile_height: 64, timeout: Duration::from_secs(120), loop_bounding: true }
+    }
+}
+
+/// Costs of the GPU path that the CPU path does not have.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct GpuTimings {
+    /// Building and uploading the scene buffers and compiling the pipeline, in ms.
+    pub upload_ms: f64,
+    /// Time spent waiting for and copying tile results back in the last render, in ms.
+    pub readback_ms: f64,
+}
+
+/// A scene ready to trace on a GPU.
+pub struct GpuTracer {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    pipeline: wgpu::ComputePipeline,
+    scene_group: wgpu::BindGroup,
+    frame_group: wgpu::BindGroup,
+    camera: wgpu::Buffer,
+    tile: wgpu::Buffer,
+    pixels: wgpu::Buffer,
+    staging: wgpu::Buffer,
+    options: GpuOptions,
+    timings: GpuTimings,
+}
+
+impl GpuTracer {
+    /// Uploads `scene` and `grid` (built from `scene`) to `device` and compiles the kernel.
+    /// The device and queue are the caller's; the tracer keeps handles to them, nothing more.
+    pub fn new(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        scene: &Scene,
+        grid: &Grid,
+        options: GpuOptions,
+    ) -> Result<GpuTracer> {
+        let start = Instant::now();
+        if options.tile_width == 0 || options.tile_height == 0 {
+            return Err(Error::InvalidSetting("GPU tile size has a zero side".into()));
+        }
+        let arrays = SceneArrays::new(scene, grid)?;
+        arrays.check_limits(&device.limits())?;
+        let tile_bytes = options.tile_width as u64 * options.tile_height as u64 * size_of::<GpuPixel>() as u64;
+        if tile_bytes > device.limits().max_storage_buffer_binding_size {
+            return Err(Error::InvalidSetting("GPU tile is larger than one storage binding".into()));
+        }
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let buffers = arrays.upload(device);
+        let storage = wgpu::BufferBindingType::Storage { read_only: true };
+        let mut scene_entries = vec![buffer_entry(0, wgpu::BufferBindingType::Uniform, scene_min_sizes()[0])];
+        scene_entries.extend((1..8).map(|b| buffer_entry(b, storage, scene_min_sizes()[b as usize])));
+        let scene_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("scene"),
+            entries: &scene_entries,
+        });
+        let frame_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("frame"),
+            entries: &[
+                buffer_entry(0, wgpu::BufferBindingType::Uniform, size_of::<CameraUniform>() as u64),
+                buffer_entry(1, wgpu::BufferBindingType::Uniform, size_of::<TileUniform>() as u64),
+                buffer_entry(2, wgpu::BufferBindingType::Storage { read_only: false }, size_of::<GpuPixel>() as u64),
+            ],
+        });
+        let scene_group = bind_all(device, "scene", &scene_layout, &buffers);
+        let uniform = |label, size: usize| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: size as u64,
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        };
+        let camera = uniform("camera", size_of::<CameraUniform>());
+        let tile = uniform("tile", size_of::<TileUniform>());
+        let pixels = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("tile pixels"),
+            size: tile_bytes,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        let staging = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("tile readback"),
+            size: tile_bytes,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let frame_group = bind_all(device, "frame", &frame_layout, &[camera.clone(), tile.clone(), pixels.clone()]);
+        let pipeline = make_pipeline(device, &[&scene_layout, &frame_layout], &arrays, options.loop_bounding);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Gpu(format!("cannot set up the GPU tracer: {e}")));
+        }
+        let timings = GpuTimings { upload_ms: start.elapsed().as_secs_f64() * 1e3, readback_ms: 0.0 };
+        Ok(GpuTracer {
+            device: device.clone(),
+            queue: queue.clone(),
+            pipeline,
+            scene_group,
+            frame_group,
+            camera,
+            tile,
+            pixels,
+            staging,
+            options,
+            timings,
+        })
+    }
+
+    /// Upload and readback costs so far.
+    pub fn timings(&self) -> GpuTimings {
+        self.timings
+    }
+
+    /// Sets the camera (and sampling parameters) for the next dispatches; the scene stays as
+    /// uploaded. [`render`](Self::render) calls this itself.
+    pub fn set_camera(&self, frame: &CameraFrame, settings: &RenderSettings) {
+        self.queue.write_buffer(&self.camera, 0, bytemuck::bytes_of(&CameraUniform::new(frame, settings)));
+    }
+
+    /// Renders an image exactly as [`CpuTracer::render`](crate::render::CpuTracer::render) does:
+    /// same rays, same AOVs, same counters. `on_tile(pixels)` is called as each tile finishes.
+    pub fn render(
+        &mut self,
+        frame: &CameraFrame,
+        settings: &RenderSettings,
+        on_tile: &dyn Fn(u64),
+    ) -> Result<RenderOutput> {
+        settings.validate()?;
+        let start = Instant::now();
+        self.set_camera(frame, settings);
+        let (w, h) = (settings.width, settings.height);
+        let n = w as usize * h as usize;
+        let aovs = settings.aovs;
+        let mut out = RenderOutput {
+            width: w,
+            height: h,
+            color: vec![Vec3::ZERO; n],
+            depth: aovs.depth.then(|| vec![f32::INFINITY; n]),
+            prim: aovs.prim.then(|| vec![-1.0; n]),
+            visibility: aovs.visibility.then(|| vec![0.0; n]),
+            primary: TraversalCounters::default(),
+            shadow: TraversalCounters::default(),
+            render_ms: 0.0,
+        };
+        let (tw, th) = (self.options.tile_width, self.options.tile_height);
+        // The centre ray first (AOVs, or the color at spp 1), then the samples in order.
+        let want_centre = settings.spp == 1 || aovs.any();
+        let mut samples: Vec<u32> = if want_centre { vec![CENTRE_SAMPLE] } else { Vec::new() };
+        if settings.spp > 1 {
+            samples.extend(0..settings.spp);
+        }
+        let mut readback = Duration::ZERO;
+        let mut truncated = 0u64;
+        for y0 in (0..h).step_by(th as usize) {
+            for x0 in (0..w).step_by(tw as usize) {
+                let (width, height) = (tw.min(w - x0), th.min(h - y0));
+                let pixels = self.trace_tile([x0, y0, width, height], &samples, &mut readback)?;
+                truncated += pixels.iter().filter(|p| p.truncated != 0).count() as u64;
+                merge_tile(&mut out, [x0, y0, width], &pixels, settings.spp);
+                on_tile(pixels.len() as u64);
+            }
+        }
+        if truncated > 0 {
+            return Err(Error::Gpu(format!(
+                "{truncated} pixel(s) needed more loop iterations than the driver runs in one invocation \
+                 (llvmpipe stops at 65535), so the image would be wrong; use a finer grid (--grid-density) \
+                 or --cpu"
+            )));
+        }
+        self.timings.readback_ms = readback.as_secs_f64() * 1e3;
+        out.render_ms = start.elapsed().as_secs_f64() * 1e3;
+        Ok(out)
+    }
+
+    /// Dispatches one tile, one submit per sample (the tile uniform is rewritten in between),
+    /// then waits for it (bounded by the timeout) and returns its pixels.
+    fn trace_tile(&self, rect: [u32; 4], samples: &[u32], readback: &mut Duration) -> Result<Vec<GpuPixel>> {
+        let [x0, y0, width, height] = rect;
+        let bytes = width as u64 * height as u64 * size_of::<GpuPixel>() as u64;
+        let (gx, gy) = shaders::WORKGROUP;
+        for (i, &sample) in samples.iter().enumerate() {
+            let tile = TileUniform { x0, y0, width, height, sample, first: (i == 0) as u32, _pad0: 0, _pad1: 0 };
+            self.queue.write_buffer(&self.tile, 0, bytemuck::bytes_of(&tile));
+            let mut encoder =
+                self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("sample") });
+            {
+                let mut pass = encoder
+                    .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("trace"), timestamp_writes: None });
+                pass.set_pipeline(&self.pipeline);
+                pass.set_bind_group(0, &self.scene_group, &[]);
+                pass.set_bind_group(1, &self.frame_group, &[]);
+                pass.dispatch_workgroups(width.div_ceil(gx), height.div_ceil(gy), 1);
+            }
+            self.queue.submit([encoder.finish()]);
+        }
+        let mut encoder =
+            self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
+        encoder.copy_buffer_to_buffer(&self.pixels, 0, &self.staging, 0, bytes);
+        let index = self.queue.submit([encoder.finish()]);
+        let slice = self.staging.slice(..bytes);
+        let (sender, receiver) = mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = sender.send(r);
+        });
+        let wait = wgpu::PollType::Wait { submission_index: Some(index), timeout: Some(self.options.timeout) };
+        self.device.poll(wait).map_err(|e| match e {
+            wgpu::PollError::Timeout => Error::Gpu(format!(
+                "the GPU did not finish a {width}x{height} tile within {:.0} s (try smaller tiles or a faster adapter)",
+                self.options.timeout.as_secs_f64()
+            )),
+            other => Error::Gpu(format!("waiting for the GPU failed: {other}")),
+        })?;
+        let mapped = match receiver.recv_timeout(self.options.timeout) {
+            Ok(Ok(())) => {
+                let copy_start = Instant::now();
+                let view =
+                    slice.get_mapped_range().map_err(|e| Error::Gpu(format!("cannot read the tile back: {e}")))?;
+                let pixels = bytemuck::pod_collect_to_vec::<u8, GpuPixel>(&view);
+                drop(view);
+                *readback += copy_start.elapsed();
+                pixels
+            }
+            Ok(Err(e)) => return Err(Error::Gpu(format!("cannot map the tile for reading: {e}"))),
+            Err(_) => return Err(Error::Gpu("the tile readback never completed".into())),
+        };
+        self.staging.unmap();
+        Ok(mapped)
+    }
+}
+
+/// Scatters a tile's pixels (`[x0, y0, width]`) into the image and adds its counters. For
+/// spp > 1 the GPU returns the sum of the samples; the division is the CPU's `sum / spp`.
+fn merge_tile(out: &mut RenderOutput, tile: [u32; 3], pixels: &[GpuPixel], spp: u32) {
+    let [x0, y0, width] = tile;
+    for (i, p) in pixels.iter().enumerate() {
+        let (lx, ly) = (i as u32 % width, i as u32 / width);
+        let index = (y0 + ly) as usize * out.width as usize + (x0 + lx) as usize;
+        let color = Vec3::new(p.color[0], p.color[1], p.color[2]);
+        out.color[index] = if spp == 1 { color } else { color / spp as f32 };
+        let hit = p.prim != u32::MAX;
+        if let Some(d) = &mut out.depth {
+            d[index] = if hit { p.depth } else { f32::INFINITY };
+        }
+        if let Some(d) = &mut out.prim {
+            d[index] = if hit { p.prim as f32 } else { -1.0 };
+        }
+        if let Some(d) = &mut out.visibility {
+            d[index] = p.color[3];
+        }
+        let add = |c: &mut TraversalCounters, rays: u32, cells: u32, tests: u32, non_finite: u32| {
+            c.add(&TraversalCounters {
+                rays: rays as u64,
+                cells: cells as u64,
+                tests: tests as u64,
+                non_finite: non_finite as u64,
+            })
+        };
+        add(&mut out.primary, p.primary_rays, p.primary_cells, p.primary_tests, p.primary_non_finite);
+        add(&mut out.shadow, p.shadow_rays, p.shadow_cells, p.shadow_tests, p.shadow_non_finite);
+    }
+}
+
+/// A bind group binding `buffers` whole, in order, to bindings 0, 1, 2, ...
+fn bind_all(
+    device: &wgpu::Device,
+    label: &str,
+    layout: &wgpu::BindGroupLayout,
+    buffers: &[wgpu::Buffer],
+) -> wgpu::BindGroup {
+    let entries: Vec<wgpu::BindGroupEntry> = buffers
+        .iter()
+        .enumerate()
+        .map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() })
+        .collect();
+    device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout, entries: &entries })
+}
+
+/// Compiles the render kernel with the scene's specialisation constants.
+fn make_pipeline(
+    device: &wgpu::Device,
+    layouts: &[&wgpu::BindGroupLayout],
+    arrays: &SceneArrays,
+    loop_bounding: bool,
+) -> wgpu::ComputePipeline {
+    let source = shaders::render_source();
+    let desc =
+        wgpu::ShaderModuleDescriptor { label: Some("render.wgsl"), source: wgpu::ShaderSource::Wgsl(source.into()) };
+    let checks =
+        wgpu::ShaderRuntimeChecks { force_loop_bounding: loop_bounding, ..wgpu::ShaderRuntimeChecks::checked() };
+    // SAFETY: only loop bounding may be turned off, and every loop in the kernel terminates on
+    // its own: the DDA walk runs at most `max_steps` (nx + ny + nz + 3) iterations, triangle
+    // loops run over one cell's entries, and light and sample loops over uniform counts.
+    // Bounds checks stay on.
+    let module = unsafe { device.create_shader_module_trusted(desc, checks) };
+    let layout_refs: Vec<Option<&wgpu::BindGroupLayout>> = layouts.iter().map(|l| Some(*l)).collect();
+    let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some("render"),
+        bind_group_layouts: &layout_refs,
+        immediate_size: 0,
+    });
+    let constants = [
+        ("HAS_LIGHTS", if arrays.has_lights { 1.0 } else { 0.0 }),
+        ("HAS_NORMALS", if arrays.has_normals { 1.0 } else { 0.0 }),
+    ];
+    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some("render"),
+        layout: Some(&layout),
+        module: &module,
+        entry_point: Some(shaders::RENDER_ENTRY),
+        compilation_options: wgpu::PipelineCompilationOptions {
+            constants: &constants,
+            zero_initialize_workgroup_memory: false,
+        },
+        cache: None,
+    })
+}

@@ -9,13 +9,14 @@ use std::time::Instant;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use glam::Vec3;
 use gridtrace::camera::CameraOverrides;
+use gridtrace::gpu::{GpuContext, GpuOptions, GpuReport, GpuTracer};
 use gridtrace::grid::{Grid, GridOptions, Insertion, DEFAULT_DENSITY, DEFAULT_MAX_CELLS};
 use gridtrace::render::{AovSet, CpuTracer, RenderSettings};
 use gridtrace::scene::{self, LoadOptions};
 use gridtrace::{output, stats::RenderStats, Error};
 
 #[derive(Parser)]
-#[command(name = "gridtrace", version, about = "Ray tracing through a uniform grid, on the CPU or (soon) the GPU")]
+#[command(name = "gridtrace", version, about = "Ray tracing through a uniform grid, on the CPU or the GPU")]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -34,12 +35,18 @@ struct RenderArgs {
     /// Output image: .png (8-bit sRGB), .exr or .pfm (linear float).
     #[arg(short, long)]
     output: PathBuf,
-    /// Render on the CPU (the default until the GPU path lands).
+    /// Render on the CPU (the default).
     #[arg(long, conflicts_with = "gpu")]
     cpu: bool,
     /// Render on the GPU through wgpu compute shaders.
     #[arg(long)]
     gpu: bool,
+    /// With --gpu: use the first adapter whose name contains NAME (case-insensitive).
+    #[arg(long, value_name = "NAME", requires = "gpu")]
+    adapter: Option<String>,
+    /// Print what runs where (the GPU adapter and driver) on stderr.
+    #[arg(short, long)]
+    verbose: bool,
     /// Image width in pixels.
     #[arg(long, default_value_t = 640, allow_negative_numbers = true)]
     width: u32,
@@ -183,11 +190,6 @@ fn main() -> ExitCode {
 }
 
 fn render(args: RenderArgs) -> Result<(), Error> {
-    if args.gpu {
-        return Err(Error::NotYet(
-            "--gpu is not available yet: the GPU path is not implemented in this build; use --cpu".into(),
-        ));
-    }
     let settings = RenderSettings {
         width: args.width,
         height: args.height,
@@ -255,7 +257,6 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         let light = scene.default_light(&camera, |from, to| probe.segment_clear(from, to));
         scene.lights.push(light);
     }
-    let tracer = CpuTracer::new(&scene, &grid);
 
     let total = settings.width as u64 * settings.height as u64;
     let bar = if args.quiet || !std::io::stderr().is_terminal() {
@@ -267,7 +268,20 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         }
         bar
     };
-    let image = tracer.render(&frame, &settings, &|pixels| bar.inc(pixels));
+    let mut gpu_report = None;
+    let image = if args.gpu {
+        // Exactly what an embedding application does: its own device, then a tracer on it.
+        let ctx = GpuContext::new(args.adapter.as_deref())?;
+        if args.verbose {
+            eprintln!("gpu adapter: {}", ctx.describe());
+        }
+        let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default())?;
+        let image = tracer.render(&frame, &settings, &|pixels| bar.inc(pixels))?;
+        gpu_report = Some(GpuReport::new(&ctx, tracer.timings()));
+        image
+    } else {
+        CpuTracer::new(&scene, &grid).render(&frame, &settings, &|pixels| bar.inc(pixels))
+    };
     bar.finish_and_clear();
 
     let gain = args.exposure.exp2();
@@ -288,7 +302,11 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     }
     if args.stats {
         let stats = RenderStats::new("cpu", &grid, &image, settings.spp, scene.lights.len(), load_ms);
-        println!("{}", serde_json::to_string_pretty(&stats).unwrap_or_default());
+        let mut json = serde_json::to_value(&stats).unwrap_or_default();
+        if let Some(report) = &gpu_report {
+            report.merge_into(&mut json);
+        }
+        println!("{}", serde_json::to_string_pretty(&json).unwrap_or_default());
     }
     Ok(())
 }

@@ -16,9 +16,11 @@
 
 mod context;
 pub mod layout;
+mod report;
 pub mod shaders;
 mod tracer;
 mod upload;
 
 pub use context::GpuContext;
+pub use report::GpuReport;
 pub use tracer::{GpuOptions, GpuTimings, GpuTracer};

@@ -1,0 +1,55 @@
+//! Times the GPU tracer under different options on one scene (loop-bounding checks on and off,
+//! tile sizes), each after a warm-up render so shader compilation is not counted.
+//!
+//! `cargo run --release --example gpu_timing -- ../shared/models/Sponza/Sponza.geom.gltf 1024 768`
+
+use gridtrace::gpu::{GpuContext, GpuOptions, GpuTracer};
+use gridtrace::grid::{Grid, GridOptions};
+use gridtrace::render::{CpuTracer, RenderSettings};
+use gridtrace::scene::{self, LoadOptions};
+
+fn main() -> Result<(), gridtrace::Error> {
+    let args: Vec<String> = std::env::args().collect();
+    let path = args.get(1).map(String::as_str).unwrap_or("scenes/cornell-box.gltf");
+    let width = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(640);
+    let height = args.get(3).and_then(|a| a.parse().ok()).unwrap_or(480);
+    let mut scene = scene::load(path.as_ref(), &LoadOptions::default())?;
+    let grid = Grid::build(&scene, &GridOptions::default())?;
+    let camera = scene.cameras.first().copied().unwrap_or_else(|| scene.default_camera());
+    if scene.lights.is_empty() {
+        let probe = CpuTracer::new(&scene, &grid);
+        let light = scene.default_light(&camera, |a, b| probe.segment_clear(a, b));
+        scene.lights.push(light);
+    }
+    let settings = RenderSettings { width, height, ..Default::default() };
+    let frame = camera.frame(width, height)?;
+    let cpu = CpuTracer::new(&scene, &grid).render(&frame, &settings, &|_| {});
+    let rays = (cpu.primary.rays + cpu.shadow.rays) as f64;
+    println!("cpu: {:.0} ms, {:.2} Mrays/s", cpu.render_ms, rays / (cpu.render_ms * 1e3));
+    let ctx = GpuContext::new(None)?;
+    println!("adapter: {}", ctx.describe());
+    let base = GpuOptions::default();
+    let variants = [
+        ("loop checks on, 128x64 tiles", base),
+        ("loop checks off, 128x64 tiles", GpuOptions { loop_bounding: false, ..base }),
+        ("loop checks on, 256x128 tiles", GpuOptions { tile_width: 256, tile_height: 128, ..base }),
+        (
+            "loop checks off, 256x128 tiles",
+            GpuOptions { tile_width: 256, tile_height: 128, loop_bounding: false, ..base },
+        ),
+    ];
+    for (name, options) in variants {
+        let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options)?;
+        tracer.render(&frame, &RenderSettings { width: 8, height: 8, ..settings }, &|_| {})?;
+        let mut best = f64::MAX;
+        for _ in 0..2 {
+            best = best.min(tracer.render(&frame, &settings, &|_| {})?.render_ms);
+        }
+        println!(
+            "gpu {name}: upload {:.0} ms, best render {best:.0} ms, {:.2} Mrays/s",
+            tracer.timings().upload_ms,
+            rays / (best * 1e3)
+        );
+    }
+    Ok(())
+}

@@ -100,8 +100,8 @@ fn grid_walk_advance(w: ptr<function, GridWalk>, ray: Ray, axis: u32) -> bool {
 
 // One closest-hit candidate test, with the CPU's tie rule (lower primitive id at equal t).
 fn grid_test_closest(ray: Ray, k: u32, t_min: f32, best: ptr<function, GridHit>) {
-    let id = prim_ids[k];
-    let h = intersect_triangle(ray, triangles[id], t_min, (*best).t);
+    let id = scene_prim_id(k);
+    let h = intersect_triangle(ray, scene_triangle(id), t_min, (*best).t);
     if h.hit && (h.t < (*best).t || !(*best).found || id < (*best).prim) {
         *best = GridHit(h.t, id, h.u, h.v, true);
     }
@@ -119,8 +119,8 @@ fn grid_closest_hit(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>
         let cell_exit = min(w.next[axis], w.t_exit);
         (*c).cells += 1u;
         let index = grid_walk_index(w);
-        let first = cell_start[index];
-        let last = cell_start[index + 1u];
+        let first = scene_cell_start(index);
+        let last = scene_cell_start(index + 1u);
         (*c).tests += last - first;
         var k = first;
         for (; k < last; k += 4u) {
@@ -145,7 +145,7 @@ fn grid_closest_hit(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>
 // One any-hit test; counts itself.
 fn grid_test_any(ray: Ray, k: u32, t_min: f32, t_max: f32, c: ptr<function, Counters>) -> bool {
     (*c).tests += 1u;
-    return intersect_triangle(ray, triangles[prim_ids[k]], t_min, t_max).hit;
+    return intersect_triangle(ray, scene_triangle(scene_prim_id(k)), t_min, t_max).hit;
 }
 
 // Grid::any_hit: true when any triangle is hit in (t_min, t_max]; stops at the first one.
@@ -157,8 +157,8 @@ fn grid_any_hit(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>) ->
     for (; walking && i < grid.max_steps; i++) {
         (*c).cells += 1u;
         let index = grid_walk_index(w);
-        let first = cell_start[index];
-        let last = cell_start[index + 1u];
+        let first = scene_cell_start(index);
+        let last = scene_cell_start(index + 1u);
         var k = first;
         for (; k < last && !blocked; k += 4u) {
             blocked = grid_test_any(ray, k, t_min, t_max, c);

@@ -48,7 +48,7 @@ fn shading_normal(hit: GridHit, w: f32, ng: vec3<f32>) -> vec3<f32> {
     if !HAS_NORMALS {
         return ng;
     }
-    let ns = normals[hit.prim];
+    let ns = scene_normals(hit.prim);
     let n = vec_normalize_or_zero(ns.v0.xyz * w + ns.v1.xyz * hit.u + ns.v2.xyz * hit.v);
     if all(n == vec3<f32>(0.0)) {
         return ng;
@@ -66,7 +66,7 @@ fn shading_shade(ray: Ray, hit: GridHit, c: ptr<function, Counters>) -> vec4<f32
     var reaching = 0.0;
     var possible = 0.0;
     if hit.found {
-        let tri = triangles[hit.prim];
+        let tri = scene_triangle(hit.prim);
         let w = 1.0 - hit.u - hit.v;
         let p = tri.v0.xyz * w + tri.v1.xyz * hit.u + tri.v2.xyz * hit.v;
         var ng = vec_normalize(vec_cross(tri.v1.xyz - tri.v0.xyz, tri.v2.xyz - tri.v0.xyz));
@@ -74,14 +74,14 @@ fn shading_shade(ray: Ray, hit: GridHit, c: ptr<function, Counters>) -> vec4<f32
             ng = -ng;
         }
         let n = shading_normal(hit, w, ng);
-        let material = materials[triangle_materials[hit.prim]];
+        let material = scene_material_of(hit.prim);
         color = material.emissive.xyz;
         let offset = grid.offset_scale + 1e-6 * vec_max_element(abs(p));
         let origin = p + ng * offset;
         let light_count = select(0u, grid.light_count, HAS_LIGHTS);
         var i = 0u;
         for (; i < light_count; i++) {
-            let inc = shading_incident(lights[i], p);
+            let inc = shading_incident(scene_light(i), p);
             let cos = vec_dot(n, inc.to_light);
             if inc.valid && cos > 0.0 && vec_dot(ng, inc.to_light) > 0.0 {
                 let e = inc.irradiance * cos;

@@ -24,8 +24,17 @@ struct GridUniform {
     // 1e-5 * largest extent of the grid box, the scene part of the shadow-ray offset.
     offset_scale: f32,
     light_count: u32,
+    // Where each array starts in the scene heap, in u32 words (multiples of 4).
+    cell_start_base: u32,
+    prim_ids_base: u32,
+    triangles_base: u32,
+    normals_base: u32,
+    triangle_materials_base: u32,
+    materials_base: u32,
+    lights_base: u32,
     _pad0: u32,
     _pad1: u32,
+    _pad2: u32,
 }
 
 // Twin: layout::CameraUniform. CameraFrame plus the sampling parameters of one render.
@@ -134,16 +143,18 @@ struct Counters {
 override HAS_LIGHTS: bool = true;
 override HAS_NORMALS: bool = true;
 
+// log2 of the words in one heap chunk, and how many chunks the scene uses (1 to 4).
+override HEAP_SHIFT: u32 = 25u;
+override HEAP_CHUNKS: u32 = 1u;
+
 @group(0) @binding(0) var<uniform> grid: GridUniform;
-@group(0) @binding(1) var<storage, read> cell_start: array<u32>;
-@group(0) @binding(2) var<storage, read> prim_ids: array<u32>;
-@group(0) @binding(3) var<storage, read> triangles: array<GpuTriangle>;
-// Per-corner vertex normals gathered like the triangles; one dummy entry when the scene has none.
-@group(0) @binding(4) var<storage, read> normals: array<GpuTriangle>;
-@group(0) @binding(5) var<storage, read> triangle_materials: array<u32>;
-@group(0) @binding(6) var<storage, read> materials: array<GpuMaterial>;
-// One dummy entry when the scene has no lights.
-@group(0) @binding(7) var<storage, read> lights: array<GpuLight>;
+// The scene heap: every array (cell_start, prim_ids, triangles, normals, materials, lights)
+// back to back, split into chunks that each fit one storage binding (lavapipe: 128 MiB), so a
+// scene may be larger than a binding. Unused chunks are bound to a 16-byte dummy.
+@group(0) @binding(1) var<storage, read> heap0: array<vec4<u32>>;
+@group(0) @binding(2) var<storage, read> heap1: array<vec4<u32>>;
+@group(0) @binding(3) var<storage, read> heap2: array<vec4<u32>>;
+@group(0) @binding(4) var<storage, read> heap3: array<vec4<u32>>;
 
 @group(1) @binding(0) var<uniform> camera: CameraUniform;
 @group(1) @binding(1) var<uniform> tile: TileUniform;

@@ -30,13 +30,34 @@ pub struct GridUniform {
     pub max_steps: u32,
     pub offset_scale: f32,
     pub light_count: u32,
+    pub cell_start_base: u32,
+    pub prim_ids_base: u32,
+    pub triangles_base: u32,
+    pub normals_base: u32,
+    pub triangle_materials_base: u32,
+    pub materials_base: u32,
+    pub lights_base: u32,
     pub _pad0: u32,
     pub _pad1: u32,
+    pub _pad2: u32,
+}
+
+/// Where each scene array starts in the GPU's scene heap, in u32 words.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[allow(missing_docs)]
+pub struct HeapBases {
+    pub cell_start: u32,
+    pub prim_ids: u32,
+    pub triangles: u32,
+    pub normals: u32,
+    pub triangle_materials: u32,
+    pub materials: u32,
+    pub lights: u32,
 }
 
 impl GridUniform {
-    /// From a built grid and the number of lights the scene has.
-    pub fn new(grid: &Grid, light_count: u32) -> GridUniform {
+    /// From a built grid, the number of lights the scene has and where the arrays lie in the heap.
+    pub fn new(grid: &Grid, light_count: u32, bases: HeapBases) -> GridUniform {
         let [nx, ny, nz] = grid.dims;
         GridUniform {
             bounds_min: vec4(grid.bounds.min, 0.0),
@@ -50,8 +71,16 @@ impl GridUniform {
             // Same expression as CpuTracer::shade, evaluated once here.
             offset_scale: 1e-5 * grid.bounds.extent().max_element(),
             light_count,
+            cell_start_base: bases.cell_start,
+            prim_ids_base: bases.prim_ids,
+            triangles_base: bases.triangles,
+            normals_base: bases.normals,
+            triangle_materials_base: bases.triangle_materials,
+            materials_base: bases.materials,
+            lights_base: bases.lights,
             _pad0: 0,
             _pad1: 0,
+            _pad2: 0,
         }
     }
 }
@@ -251,8 +280,16 @@ pub fn reflection() -> Vec<StructLayout> {
             max_steps,
             offset_scale,
             light_count,
+            cell_start_base,
+            prim_ids_base,
+            triangles_base,
+            normals_base,
+            triangle_materials_base,
+            materials_base,
+            lights_base,
             _pad0,
-            _pad1
+            _pad1,
+            _pad2
         }),
         describe!(CameraUniform {
             eye,

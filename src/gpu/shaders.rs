@@ -20,6 +20,7 @@ macro_rules! shader_file {
 /// The files of the render kernel, in dependency order.
 pub const RENDER_FILES: &[ShaderFile] = &[
     shader_file!("shared/types.wgsl"),
+    shader_file!("shared/scene.wgsl"),
     shader_file!("shared/intersect.wgsl"),
     shader_file!("shared/camera.wgsl"),
     shader_file!("shared/grid.wgsl"),

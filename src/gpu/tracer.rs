@@ -10,7 +10,7 @@ use glam::Vec3;
 
 use super::layout::{CameraUniform, GpuPixel, TileUniform, CENTRE_SAMPLE};
 use super::shaders;
-use super::upload::{buffer_entry, scene_min_sizes, SceneArrays};
+use super::upload::{buffer_entry, scene_min_sizes, SceneHeap, HEAP_BINDINGS};
 use crate::camera::CameraFrame;
 use crate::error::{Error, Result};
 use crate::grid::{Grid, TraversalCounters};
@@ -30,11 +30,20 @@ pub struct GpuOptions {
     /// (the walk by `nx + ny + nz + 3`, triangle loops by cell sizes, light and sample loops by
     /// uniforms), so they are redundant; see the report for the measured difference.
     pub loop_bounding: bool,
+    /// Largest heap chunk in bytes, below the device's binding limit (tests use it to split
+    /// small scenes over several bindings); `None`: the device limit.
+    pub max_chunk_bytes: Option<u64>,
 }
 
 impl Default for GpuOptions {
     fn default() -> Self {
-        GpuOptions { tile_width: 128, tile_height: 64, timeout: Duration::from_secs(120), loop_bounding: true }
+        GpuOptions {
+            tile_width: 128,
+            tile_height: 64,
+            timeout: Duration::from_secs(120),
+            loop_bounding: true,
+            max_chunk_bytes: None,
+        }
     }
 }
 
@@ -60,6 +69,7 @@ pub struct GpuTracer {
     staging: wgpu::Buffer,
     options: GpuOptions,
     timings: GpuTimings,
+    heap: (u64, u32),
 }
 
 impl GpuTracer {
@@ -76,17 +86,18 @@ impl GpuTracer {
         if options.tile_width == 0 || options.tile_height == 0 {
             return Err(Error::InvalidSetting("GPU tile size has a zero side".into()));
         }
-        let arrays = SceneArrays::new(scene, grid)?;
-        arrays.check_limits(&device.limits())?;
+        let heap = SceneHeap::new(scene, grid)?;
+        let shift = SceneHeap::chunk_shift(&device.limits(), options.max_chunk_bytes);
         let tile_bytes = options.tile_width as u64 * options.tile_height as u64 * size_of::<GpuPixel>() as u64;
         if tile_bytes > device.limits().max_storage_buffer_binding_size {
             return Err(Error::InvalidSetting("GPU tile is larger than one storage binding".into()));
         }
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let buffers = arrays.upload(device);
+        let (buffers, chunks) = heap.upload(device, shift)?;
         let storage = wgpu::BufferBindingType::Storage { read_only: true };
         let mut scene_entries = vec![buffer_entry(0, wgpu::BufferBindingType::Uniform, scene_min_sizes()[0])];
-        scene_entries.extend((1..8).map(|b| buffer_entry(b, storage, scene_min_sizes()[b as usize])));
+        let heap_slots = 1..=HEAP_BINDINGS as u32;
+        scene_entries.extend(heap_slots.map(|b| buffer_entry(b, storage, scene_min_sizes()[b as usize])));
         let scene_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("scene"),
             entries: &scene_entries,
@@ -123,12 +134,12 @@ impl GpuTracer {
             mapped_at_creation: false,
         });
         let frame_group = bind_all(device, "frame", &frame_layout, &[camera.clone(), tile.clone(), pixels.clone()]);
-        let pipeline = make_pipeline(device, &[&scene_layout, &frame_layout], &arrays, options.loop_bounding);
+        let specialise = Specialisation { heap: &heap, shift, chunks, loop_bounding: options.loop_bounding };
+        let pipeline = make_pipeline(device, &[&scene_layout, &frame_layout], &specialise);
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("cannot set up the GPU tracer: {e}")));
         }
-        let timings = GpuTimings { upload_ms: start.elapsed().as_secs_f64() * 1e3, readback_ms: 0.0 };
-        Ok(GpuTracer {
+        let mut tracer = GpuTracer {
             device: device.clone(),
             queue: queue.clone(),
             pipeline,
@@ -139,8 +150,21 @@ impl GpuTracer {
             pixels,
             staging,
             options,
-            timings,
-        })
+            timings: GpuTimings::default(),
+            heap: (heap.words.len() as u64 * 4, chunks),
+        };
+        // Drivers compile lazily, lavapipe at the first dispatch: one 1x1 dispatch here puts
+        // that cost in upload_ms instead of the first render. The zeroed camera gives a
+        // non-finite ray, which ends at once.
+        let mut warm_up = Duration::ZERO;
+        tracer.trace_tile([0, 0, 1, 1], &[CENTRE_SAMPLE], &mut warm_up)?;
+        tracer.timings.upload_ms = start.elapsed().as_secs_f64() * 1e3;
+        Ok(tracer)
+    }
+
+    /// Bytes of scene data uploaded and how many storage bindings they were split over.
+    pub fn heap_layout(&self) -> (u64, u32) {
+        self.heap
     }
 
     /// Upload and readback costs so far.
@@ -312,13 +336,21 @@ fn bind_all(
     device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout, entries: &entries })
 }
 
+/// What the kernel is specialised on: the scene's features and heap split, and loop checks.
+struct Specialisation<'a> {
+    heap: &'a SceneHeap,
+    shift: u32,
+    chunks: u32,
+    loop_bounding: bool,
+}
+
 /// Compiles the render kernel with the scene's specialisation constants.
 fn make_pipeline(
     device: &wgpu::Device,
     layouts: &[&wgpu::BindGroupLayout],
-    arrays: &SceneArrays,
-    loop_bounding: bool,
+    spec: &Specialisation,
 ) -> wgpu::ComputePipeline {
+    let loop_bounding = spec.loop_bounding;
     let source = shaders::render_source();
     let desc =
         wgpu::ShaderModuleDescriptor { label: Some("render.wgsl"), source: wgpu::ShaderSource::Wgsl(source.into()) };
@@ -336,8 +368,10 @@ fn make_pipeline(
         immediate_size: 0,
     });
     let constants = [
-        ("HAS_LIGHTS", if arrays.has_lights { 1.0 } else { 0.0 }),
-        ("HAS_NORMALS", if arrays.has_normals { 1.0 } else { 0.0 }),
+        ("HAS_LIGHTS", if spec.heap.has_lights { 1.0 } else { 0.0 }),
+        ("HAS_NORMALS", if spec.heap.has_normals { 1.0 } else { 0.0 }),
+        ("HEAP_SHIFT", spec.shift as f64),
+        ("HEAP_CHUNKS", spec.chunks as f64),
     ];
     device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
         label: Some("render"),

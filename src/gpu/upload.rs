@@ -1,144 +1,119 @@
-//! The scene and grid as GPU storage buffers: built once per scene, checked against the
-//! device's binding limit before anything is allocated.
+//! The scene and grid as one GPU "heap": every array back to back in u32 words, split into at
+//! most [`HEAP_BINDINGS`] chunks that each fit one storage binding. A scene therefore only has
+//! to fit four bindings (lavapipe: 4 x 128 MiB), not one, and the kernel needs five storage
+//! buffers in all, within WebGPU's default of eight.
 
 use std::num::NonZeroU64;
 
 use bytemuck::Pod;
 use wgpu::util::DeviceExt;
 
-use super::layout::{GpuLight, GpuMaterial, GpuTriangle, GridUniform};
+use super::layout::{GpuLight, GpuMaterial, GpuTriangle, GridUniform, HeapBases};
 use crate::error::{Error, Result};
 use crate::grid::Grid;
 use crate::scene::Scene;
 
-/// Host-side copies of every scene array, in upload order (binding 1 to 7 of group 0).
-pub(crate) struct SceneArrays {
+/// Chunk bindings of the heap (`heap0` .. `heap3` in types.wgsl).
+pub const HEAP_BINDINGS: usize = 4;
+
+/// The packed scene: the uniform that locates every array, and the heap words.
+pub(crate) struct SceneHeap {
     pub grid: GridUniform,
-    pub cell_start: Vec<u32>,
-    pub prim_ids: Vec<u32>,
-    pub triangles: Vec<GpuTriangle>,
-    pub normals: Vec<GpuTriangle>,
-    pub triangle_materials: Vec<u32>,
-    pub materials: Vec<GpuMaterial>,
-    pub lights: Vec<GpuLight>,
+    pub words: Vec<u32>,
     pub has_normals: bool,
     pub has_lights: bool,
 }
 
-/// `v`, or one zeroed element when empty: a binding can never be empty, and a dummy entry that
-/// no shader path reads is cheaper than a second pipeline layout.
-fn non_empty<T: Pod>(mut v: Vec<T>) -> Vec<T> {
-    if v.is_empty() {
-        v.push(T::zeroed());
-    }
-    v
+/// Appends `data` to the heap at a 4-word boundary (a vec4 never straddles two chunks) and
+/// returns its base word.
+fn push<T: Pod>(words: &mut Vec<u32>, data: &[T]) -> Result<u32> {
+    words.resize(words.len().next_multiple_of(4), 0);
+    let base = u32::try_from(words.len()).map_err(|_| too_large(words.len() as u64 * 4))?;
+    words.extend_from_slice(bytemuck::cast_slice(data));
+    Ok(base)
 }
 
-impl SceneArrays {
-    /// Gathers everything the kernel reads from `scene` and `grid` (which must index `scene`).
-    pub fn new(scene: &Scene, grid: &Grid) -> Result<SceneArrays> {
+fn too_large(bytes: u64) -> Error {
+    Error::Gpu(format!("scene too large for the GPU path: {:.0} MiB of scene data", bytes as f64 / 1048576.0))
+}
+
+impl SceneHeap {
+    /// Packs everything the kernel reads from `scene` and `grid` (which must index `scene`).
+    pub fn new(scene: &Scene, grid: &Grid) -> Result<SceneHeap> {
         let count = scene.triangle_count();
         if grid.cell_start.len() as u64 != grid.cell_count() + 1 {
             return Err(Error::Gpu("grid cell_start does not match its dimensions".into()));
         }
-        if count > u32::MAX as usize - 1 || scene.lights.len() > u32::MAX as usize {
-            return Err(Error::Gpu(format!("{count} triangles is more than the GPU path can index")));
-        }
-        let triangles = (0..count as u32).map(|i| GpuTriangle::new(scene.triangle(i))).collect();
         let has_normals = !scene.normals.is_empty();
-        let normals = if has_normals {
-            let ns = &scene.normals;
-            scene.triangles.iter().map(|t| GpuTriangle::new(t.map(|v| ns[v as usize]))).collect()
-        } else {
-            Vec::new()
+        let mut words = Vec::new();
+        let mut bases = HeapBases {
+            cell_start: push(&mut words, &grid.cell_start)?,
+            prim_ids: push(&mut words, &grid.prim_ids)?,
+            ..HeapBases::default()
         };
-        Ok(SceneArrays {
-            grid: GridUniform::new(grid, scene.lights.len() as u32),
-            cell_start: grid.cell_start.clone(),
-            prim_ids: non_empty(grid.prim_ids.clone()),
-            triangles: non_empty(triangles),
-            normals: non_empty(normals),
-            triangle_materials: non_empty(scene.triangle_materials.clone()),
-            materials: non_empty(scene.materials.iter().map(GpuMaterial::from).collect()),
-            lights: non_empty(scene.lights.iter().map(GpuLight::from).collect()),
+        let triangles: Vec<GpuTriangle> = (0..count as u32).map(|i| GpuTriangle::new(scene.triangle(i))).collect();
+        bases.triangles = push(&mut words, &triangles)?;
+        drop(triangles);
+        if has_normals {
+            let ns = &scene.normals;
+            let normals: Vec<GpuTriangle> =
+                scene.triangles.iter().map(|t| GpuTriangle::new(t.map(|v| ns[v as usize]))).collect();
+            bases.normals = push(&mut words, &normals)?;
+        }
+        bases.triangle_materials = push(&mut words, &scene.triangle_materials)?;
+        let materials: Vec<GpuMaterial> = scene.materials.iter().map(GpuMaterial::from).collect();
+        bases.materials = push(&mut words, &materials)?;
+        let lights: Vec<GpuLight> = scene.lights.iter().map(GpuLight::from).collect();
+        bases.lights = push(&mut words, &lights)?;
+        // Never empty, and whole vec4s.
+        words.resize((words.len() + 1).next_multiple_of(4), 0);
+        if words.len() as u64 >= 1 << 32 {
+            return Err(too_large(words.len() as u64 * 4));
+        }
+        Ok(SceneHeap {
+            grid: GridUniform::new(grid, scene.lights.len() as u32, bases),
+            words,
             has_normals,
             has_lights: !scene.lights.is_empty(),
         })
     }
 
-    /// Name and byte size of every storage array, for the limit check and `--verbose`.
-    pub fn sizes(&self) -> [(&'static str, u64); 7] {
-        fn bytes<T>(v: &[T]) -> u64 {
-            std::mem::size_of_val(v) as u64
-        }
-        [
-            ("cell_start", bytes(&self.cell_start)),
-            ("prim_ids", bytes(&self.prim_ids)),
-            ("triangles", bytes(&self.triangles)),
-            ("normals", bytes(&self.normals)),
-            ("triangle_materials", bytes(&self.triangle_materials)),
-            ("materials", bytes(&self.materials)),
-            ("lights", bytes(&self.lights)),
-        ]
+    /// log2 of the words per chunk: the largest power of two whose bytes fit one binding (and
+    /// `cap_bytes`, when given), at most 2^29 words so four chunks stay addressable in u32.
+    pub fn chunk_shift(limits: &wgpu::Limits, cap_bytes: Option<u64>) -> u32 {
+        let max = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size).min(cap_bytes.unwrap_or(u64::MAX));
+        let words = (max / 4).max(16);
+        (63 - words.leading_zeros()).min(29)
     }
 
-    /// Refuses, with one line naming the array, a scene whose array exceeds one binding.
-    pub fn check_limits(&self, limits: &wgpu::Limits) -> Result<()> {
-        let max = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
-        for (name, size) in self.sizes() {
-            if size > max {
-                return Err(Error::Gpu(format!(
-                    "scene too large for this GPU: {name} needs {:.1} MiB but one storage binding holds at most \
-                     {:.1} MiB (splitting over several bindings is not implemented yet)",
-                    size as f64 / 1048576.0,
-                    max as f64 / 1048576.0
-                )));
-            }
+    /// Uploads the uniform and the heap chunks; unused chunk slots get a 16-byte dummy. Returns
+    /// the buffers in binding order and the number of chunks used.
+    pub fn upload(&self, device: &wgpu::Device, shift: u32) -> Result<(Vec<wgpu::Buffer>, u32)> {
+        let chunk = 1usize << shift;
+        let chunks = self.words.len().div_ceil(chunk);
+        if chunks > HEAP_BINDINGS {
+            return Err(Error::Gpu(format!(
+                "scene too large for this GPU: {:.0} MiB of scene data needs {chunks} storage bindings of \
+                 {:.0} MiB, at most {HEAP_BINDINGS} are used",
+                self.words.len() as f64 * 4.0 / 1048576.0,
+                chunk as f64 * 4.0 / 1048576.0
+            )));
         }
-        Ok(())
-    }
-
-    /// Uploads every array; returns the uniform and the seven storage buffers in binding order.
-    pub fn upload(&self, device: &wgpu::Device) -> Vec<wgpu::Buffer> {
-        fn storage<T: Pod>(device: &wgpu::Device, label: &str, data: &[T]) -> wgpu::Buffer {
-            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some(label),
-                contents: bytemuck::cast_slice(data),
-                usage: wgpu::BufferUsages::STORAGE,
-            })
+        let init = |label: &str, contents: &[u8], usage| {
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
+        };
+        let mut buffers = vec![init("grid uniform", bytemuck::bytes_of(&self.grid), wgpu::BufferUsages::UNIFORM)];
+        for i in 0..HEAP_BINDINGS {
+            let words = self.words.chunks(chunk).nth(i).unwrap_or(&[0; 4]);
+            buffers.push(init(&format!("scene heap {i}"), bytemuck::cast_slice(words), wgpu::BufferUsages::STORAGE));
         }
-        let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("grid uniform"),
-            contents: bytemuck::bytes_of(&self.grid),
-            usage: wgpu::BufferUsages::UNIFORM,
-        });
-        vec![
-            uniform,
-            storage(device, "cell_start", &self.cell_start),
-            storage(device, "prim_ids", &self.prim_ids),
-            storage(device, "triangles", &self.triangles),
-            storage(device, "normals", &self.normals),
-            storage(device, "triangle_materials", &self.triangle_materials),
-            storage(device, "materials", &self.materials),
-            storage(device, "lights", &self.lights),
-        ]
+        Ok((buffers, chunks as u32))
     }
 }
 
-/// Smallest valid binding of each slot of group 0 (`min_binding_size`): one element, or for
-/// `cell_start` two (a cell reads `cell_start[i + 1]`).
-pub(crate) fn scene_min_sizes() -> [u64; 8] {
-    use std::mem::size_of;
-    [
-        size_of::<GridUniform>() as u64,
-        8,
-        4,
-        size_of::<GpuTriangle>() as u64,
-        size_of::<GpuTriangle>() as u64,
-        4,
-        size_of::<GpuMaterial>() as u64,
-        size_of::<GpuLight>() as u64,
-    ]
+/// Smallest valid binding of each slot of group 0 (`min_binding_size`).
+pub(crate) fn scene_min_sizes() -> [u64; 1 + HEAP_BINDINGS] {
+    [size_of::<GridUniform>() as u64, 16, 16, 16, 16]
 }
 
 /// A bind-group-layout entry for a compute-visible buffer.

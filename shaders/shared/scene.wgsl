@@ -1,0 +1,78 @@
+// Typed reads from the scene heap (see types.wgsl). Words are addressed from 0 across all
+// chunks; a vec4 never straddles two chunks because every base and chunk size is a multiple
+// of 4 words. With HEAP_CHUNKS = 1 (every scene that fits one binding) the chunk choice folds
+// away at pipeline creation.
+
+fn scene_vec4(word: u32) -> vec4<u32> {
+    let v = word >> 2u;
+    if HEAP_CHUNKS == 1u {
+        return heap0[v];
+    }
+    let local = v & ((1u << (HEAP_SHIFT - 2u)) - 1u);
+    let chunk = v >> (HEAP_SHIFT - 2u);
+    var r: vec4<u32>;
+    switch chunk {
+        case 0u: {
+            r = heap0[local];
+        }
+        case 1u: {
+            r = heap1[local];
+        }
+        case 2u: {
+            r = heap2[local];
+        }
+        default: {
+            r = heap3[local];
+        }
+    }
+    return r;
+}
+
+fn scene_word(word: u32) -> u32 {
+    return scene_vec4(word)[word & 3u];
+}
+
+fn scene_vec4f(word: u32) -> vec4<f32> {
+    return bitcast<vec4<f32>>(scene_vec4(word));
+}
+
+fn scene_cell_start(i: u32) -> u32 {
+    return scene_word(grid.cell_start_base + i);
+}
+
+fn scene_prim_id(k: u32) -> u32 {
+    return scene_word(grid.prim_ids_base + k);
+}
+
+// Twin of layout::GpuTriangle: 12 words per triangle.
+fn scene_triangle(id: u32) -> GpuTriangle {
+    let w = grid.triangles_base + 12u * id;
+    return GpuTriangle(scene_vec4f(w), scene_vec4f(w + 4u), scene_vec4f(w + 8u));
+}
+
+// Per-corner vertex normals, laid out like the triangles.
+fn scene_normals(id: u32) -> GpuTriangle {
+    let w = grid.normals_base + 12u * id;
+    return GpuTriangle(scene_vec4f(w), scene_vec4f(w + 4u), scene_vec4f(w + 8u));
+}
+
+// Twin of layout::GpuMaterial: 8 words.
+fn scene_material_of(prim: u32) -> GpuMaterial {
+    let w = grid.materials_base + 8u * scene_word(grid.triangle_materials_base + prim);
+    return GpuMaterial(scene_vec4f(w), scene_vec4f(w + 4u));
+}
+
+// Twin of layout::GpuLight: 16 words.
+fn scene_light(i: u32) -> GpuLight {
+    let w = grid.lights_base + 16u * i;
+    let tail = scene_vec4(w + 12u);
+    return GpuLight(
+        scene_vec4f(w),
+        scene_vec4f(w + 4u),
+        scene_vec4f(w + 8u),
+        tail.x,
+        bitcast<f32>(tail.y),
+        bitcast<f32>(tail.z),
+        tail.w,
+    );
+}

@@ -1,0 +1,104 @@
+//! Scenes larger than one storage binding: the scene heap is split over several bindings.
+//! A small scene split artificially (tiny chunk cap) must render exactly as unsplit, and a
+//! generated multi-million-triangle scene (over lavapipe's 128 MiB per binding) must match the CPU.
+
+use glam::Vec3;
+use gridtrace::camera::Camera;
+use gridtrace::gpu::{GpuContext, GpuOptions, GpuTracer};
+use gridtrace::grid::{Grid, GridOptions};
+use gridtrace::render::{AovSet, CpuTracer, RenderSettings};
+use gridtrace::scene::{self, LoadOptions, Scene};
+
+fn context() -> Option<GpuContext> {
+    match GpuContext::new(None) {
+        Ok(c) => Some(c),
+        Err(e) if std::env::var("CI").as_deref() == Ok("true") => panic!("CI=true but no GPU adapter: {e}"),
+        Err(e) => {
+            eprintln!("skipping GPU test: {e}");
+            None
+        }
+    }
+}
+
+const ALL_AOVS: AovSet = AovSet { depth: true, prim: true, visibility: true };
+
+#[test]
+fn a_scene_split_over_several_bindings_renders_as_unsplit() {
+    let Some(ctx) = context() else { return };
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/many-nodes.gltf");
+    if !path.exists() {
+        return;
+    }
+    let scene = scene::load(&path, &LoadOptions::default()).unwrap();
+    let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+    let settings = RenderSettings { width: 64, height: 48, aovs: ALL_AOVS, ..Default::default() };
+    let frame = scene.cameras[0].frame(64, 48).unwrap();
+    let mut whole = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+    let (bytes, chunks) = whole.heap_layout();
+    assert_eq!(chunks, 1);
+    // The largest power of two below a third of the heap: 3 or 4 chunks.
+    let cap = (bytes / 3).next_power_of_two() / 2;
+    let options = GpuOptions { max_chunk_bytes: Some(cap), ..GpuOptions::default() };
+    let mut split = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options).unwrap();
+    let chunks = split.heap_layout().1;
+    println!("heap {bytes} bytes split into {chunks} chunks of {cap} bytes");
+    assert!((3..=4).contains(&chunks));
+    let (a, b) = (whole.render(&frame, &settings, &|_| {}).unwrap(), split.render(&frame, &settings, &|_| {}).unwrap());
+    assert_eq!((a.prim, a.depth, a.visibility, a.color), (b.prim, b.depth, b.visibility, b.color));
+    let too_small = GpuOptions { max_chunk_bytes: Some(cap / 4), ..GpuOptions::default() };
+    let err = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, too_small).err().expect("too many chunks");
+    assert!(err.to_string().contains("storage bindings"), "{err}");
+}
+
+/// A wavy height field of `n` x `n` quads (2 n^2 triangles) over [-1, 1]^2.
+fn height_field(n: usize) -> Scene {
+    let h = |x: f32, z: f32| 0.05 * (9.0 * x).sin() * (7.0 * z).cos();
+    let mut scene = Scene::from_triangles(&[]);
+    scene.positions.reserve((n + 1) * (n + 1));
+    for j in 0..=n {
+        for i in 0..=n {
+            let (x, z) = (2.0 * i as f32 / n as f32 - 1.0, 2.0 * j as f32 / n as f32 - 1.0);
+            scene.positions.push(Vec3::new(x, h(x, z), z));
+        }
+    }
+    let v = |i: usize, j: usize| (j * (n + 1) + i) as u32;
+    for j in 0..n {
+        for i in 0..n {
+            scene.triangles.push([v(i, j), v(i + 1, j), v(i, j + 1)]);
+            scene.triangles.push([v(i + 1, j), v(i + 1, j + 1), v(i, j + 1)]);
+        }
+    }
+    scene.triangle_materials = vec![0; scene.triangles.len()];
+    scene
+}
+
+#[test]
+fn a_multi_million_triangle_scene_over_one_binding_matches_the_cpu() {
+    let Some(ctx) = context() else { return };
+    let mut scene = height_field(1100); // 2.42 M triangles: 116 MiB of triangles alone
+    let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+    let camera = Camera { eye: Vec3::new(0.3, 1.2, 1.6), target: Vec3::ZERO, up: Vec3::Y, yfov: 0.9 };
+    let probe = CpuTracer::new(&scene, &grid);
+    let light = scene.default_light(&camera, |a, b| probe.segment_clear(a, b));
+    scene.lights.push(light);
+    let settings = RenderSettings { width: 64, height: 48, aovs: ALL_AOVS, ..Default::default() };
+    let frame = camera.frame(64, 48).unwrap();
+    let cpu = CpuTracer::new(&scene, &grid).render(&frame, &settings, &|_| {});
+    let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+    let (bytes, chunks) = tracer.heap_layout();
+    let binding = ctx.device.limits().max_storage_buffer_binding_size;
+    println!(
+        "{} triangles, heap {:.0} MiB in {chunks} chunk(s), binding limit {:.0} MiB",
+        scene.triangle_count(),
+        bytes as f64 / 1048576.0,
+        binding as f64 / 1048576.0
+    );
+    let gpu = tracer.render(&frame, &settings, &|_| {}).unwrap();
+    if bytes > binding {
+        assert!(chunks >= 2);
+    }
+    assert_eq!(cpu.prim, gpu.prim);
+    assert_eq!(cpu.depth, gpu.depth);
+    assert_eq!(cpu.color, gpu.color);
+    assert!(cpu.prim.unwrap().iter().any(|&p| p >= 0.0));
+}

@@ -98,3 +98,79 @@ fn camera_moves_without_reupload() {
         assert_eq!(gpu.prim, cpu.render(&frame, &settings, &|_| {}).prim, "frame {step}");
     }
 }
+
+/// IEEE half to f32 (normal and zero values; the test image has no denormals that matter).
+fn f16_to_f32(h: u16) -> f32 {
+    let (sign, exp, man) = ((h >> 15) as u32, ((h >> 10) & 0x1f) as u32, (h & 0x3ff) as u32);
+    let bits = match exp {
+        0 => return if sign == 1 { -0.0 } else { 0.0 } + (man as f32) * 2f32.powi(-24),
+        31 => (sign << 31) | 0x7f80_0000 | (man << 13),
+        _ => (sign << 31) | ((exp + 112) << 23) | (man << 13),
+    };
+    f32::from_bits(bits)
+}
+
+#[test]
+fn render_to_texture_matches_the_cpu_within_half_precision() {
+    let Some(ctx) = context() else { return };
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    if !path.exists() {
+        return;
+    }
+    let (w, h) = (40u32, 30u32);
+    let scene = scene::load(&path, &LoadOptions::default()).unwrap();
+    let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+    let frame = scene.cameras[0].frame(w, h).unwrap();
+    let cpu = CpuTracer::new(&scene, &grid).render(
+        &frame,
+        &RenderSettings { width: w, height: h, ..Default::default() },
+        &|_| {},
+    );
+    let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+    let texture = ctx.device.create_texture(&wgpu::TextureDescriptor {
+        label: None,
+        size: wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: wgpu::TextureFormat::Rgba16Float,
+        usage: wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_SRC,
+        view_formats: &[],
+    });
+    tracer.render_to_texture(&frame, &texture).unwrap();
+    let row = (w * 8).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+    let buffer = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size: (row * h) as u64,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut encoder = ctx.device.create_command_encoder(&Default::default());
+    let layout = wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row), rows_per_image: None };
+    encoder.copy_texture_to_buffer(
+        texture.as_image_copy(),
+        wgpu::TexelCopyBufferInfo { buffer: &buffer, layout },
+        texture.size(),
+    );
+    ctx.queue.submit([encoder.finish()]);
+    buffer.slice(..).map_async(wgpu::MapMode::Read, |r| r.unwrap());
+    let wait = wgpu::PollType::Wait { submission_index: None, timeout: Some(std::time::Duration::from_secs(60)) };
+    ctx.device.poll(wait).unwrap();
+    let bytes = buffer.slice(..).get_mapped_range().unwrap();
+    let mut worst = 0.0f32;
+    for y in 0..h as usize {
+        for x in 0..w as usize {
+            let at = |c: usize| {
+                let o = y * row as usize + x * 8 + 2 * c;
+                f16_to_f32(u16::from_le_bytes([bytes[o], bytes[o + 1]]))
+            };
+            assert_eq!(at(3), 1.0, "pixel ({x}, {y}) marked untrusted");
+            let want = cpu.color[y * w as usize + x];
+            for (c, v) in [want.x, want.y, want.z].into_iter().enumerate() {
+                worst = worst.max((at(c) - v).abs() / v.abs().max(1e-3));
+            }
+        }
+    }
+    println!("render_to_texture: worst relative difference {worst:.2e}");
+    assert!(worst < 2e-3, "texture differs from the CPU image by {worst:.2e} relative");
+}

@@ -16,8 +16,10 @@
 
 mod context;
 pub mod layout;
+mod pipeline;
 mod report;
 pub mod shaders;
+mod texture;
 mod tracer;
 mod upload;
 

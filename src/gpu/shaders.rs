@@ -28,6 +28,20 @@ pub const RENDER_FILES: &[ShaderFile] = &[
     shader_file!("render.wgsl"),
 ];
 
+/// The files of the embedding kernel (renders into a caller's storage texture).
+pub const TEXTURE_FILES: &[ShaderFile] = &[
+    shader_file!("shared/types.wgsl"),
+    shader_file!("shared/scene.wgsl"),
+    shader_file!("shared/intersect.wgsl"),
+    shader_file!("shared/camera.wgsl"),
+    shader_file!("shared/grid.wgsl"),
+    shader_file!("shared/shading.wgsl"),
+    shader_file!("render_texture.wgsl"),
+];
+
+/// Entry point of the embedding kernel.
+pub const TEXTURE_ENTRY: &str = "render_texture_main";
+
 /// Entry point of the render kernel.
 pub const RENDER_ENTRY: &str = "render_main";
 
@@ -36,12 +50,17 @@ pub const WORKGROUP: (u32, u32) = (8, 8);
 
 /// Every joined module the crate compiles, by name, for validation tests.
 pub fn modules() -> Vec<(&'static str, String)> {
-    vec![("render", join(RENDER_FILES))]
+    vec![("render", join(RENDER_FILES)), ("render_texture", join(TEXTURE_FILES))]
 }
 
 /// The render kernel's full source.
 pub fn render_source() -> String {
     join(RENDER_FILES)
+}
+
+/// The embedding kernel's full source.
+pub fn texture_source() -> String {
+    join(TEXTURE_FILES)
 }
 
 /// Concatenates `files`, each preceded by a comment naming it.

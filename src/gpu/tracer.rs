@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 use glam::Vec3;
 
 use super::layout::{CameraUniform, GpuPixel, TileUniform, CENTRE_SAMPLE};
+use super::pipeline::{make_pipeline, workgroups, Specialisation};
 use super::shaders;
 use super::upload::{buffer_entry, scene_min_sizes, SceneHeap, HEAP_BINDINGS};
 use crate::camera::CameraFrame;
@@ -58,18 +59,23 @@ pub struct GpuTimings {
 
 /// A scene ready to trace on a GPU.
 pub struct GpuTracer {
-    device: wgpu::Device,
-    queue: wgpu::Queue,
+    pub(super) device: wgpu::Device,
+    pub(super) queue: wgpu::Queue,
     pipeline: wgpu::ComputePipeline,
-    scene_group: wgpu::BindGroup,
-    frame_group: wgpu::BindGroup,
-    camera: wgpu::Buffer,
-    tile: wgpu::Buffer,
+    pub(super) scene_group: wgpu::BindGroup,
+    pub(super) frame_group: wgpu::BindGroup,
+    pub(super) camera: wgpu::Buffer,
+    pub(super) tile: wgpu::Buffer,
     pixels: wgpu::Buffer,
     staging: wgpu::Buffer,
-    options: GpuOptions,
+    pub(super) options: GpuOptions,
     timings: GpuTimings,
     heap: (u64, u32),
+    pub(super) spec: Specialisation,
+    pub(super) scene_layout: wgpu::BindGroupLayout,
+    pub(super) frame_layout: wgpu::BindGroupLayout,
+    /// The embedding kernel and its texture layout, made on first use.
+    pub(super) texture_kernel: Option<(wgpu::BindGroupLayout, wgpu::ComputePipeline)>,
 }
 
 impl GpuTracer {
@@ -134,8 +140,15 @@ impl GpuTracer {
             mapped_at_creation: false,
         });
         let frame_group = bind_all(device, "frame", &frame_layout, &[camera.clone(), tile.clone(), pixels.clone()]);
-        let specialise = Specialisation { heap: &heap, shift, chunks, loop_bounding: options.loop_bounding };
-        let pipeline = make_pipeline(device, &[&scene_layout, &frame_layout], &specialise);
+        let spec = Specialisation {
+            has_lights: heap.has_lights,
+            has_normals: heap.has_normals,
+            shift,
+            chunks,
+            loop_bounding: options.loop_bounding,
+        };
+        let source = shaders::render_source();
+        let pipeline = make_pipeline(device, &[&scene_layout, &frame_layout], &spec, source, shaders::RENDER_ENTRY);
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("cannot set up the GPU tracer: {e}")));
         }
@@ -152,6 +165,10 @@ impl GpuTracer {
             options,
             timings: GpuTimings::default(),
             heap: (heap.words.len() as u64 * 4, chunks),
+            spec,
+            scene_layout,
+            frame_layout,
+            texture_kernel: None,
         };
         // Drivers compile lazily, lavapipe at the first dispatch: one 1x1 dispatch here puts
         // that cost in upload_ms instead of the first render. The zeroed camera gives a
@@ -238,7 +255,6 @@ impl GpuTracer {
     fn trace_tile(&self, rect: [u32; 4], samples: &[u32], readback: &mut Duration) -> Result<Vec<GpuPixel>> {
         let [x0, y0, width, height] = rect;
         let bytes = width as u64 * height as u64 * size_of::<GpuPixel>() as u64;
-        let (gx, gy) = shaders::WORKGROUP;
         for (i, &sample) in samples.iter().enumerate() {
             let tile = TileUniform { x0, y0, width, height, sample, first: (i == 0) as u32, _pad0: 0, _pad1: 0 };
             self.queue.write_buffer(&self.tile, 0, bytemuck::bytes_of(&tile));
@@ -250,7 +266,8 @@ impl GpuTracer {
                 pass.set_pipeline(&self.pipeline);
                 pass.set_bind_group(0, &self.scene_group, &[]);
                 pass.set_bind_group(1, &self.frame_group, &[]);
-                pass.dispatch_workgroups(width.div_ceil(gx), height.div_ceil(gy), 1);
+                let (gx, gy) = workgroups(width, height);
+                pass.dispatch_workgroups(gx, gy, 1);
             }
             self.queue.submit([encoder.finish()]);
         }
@@ -334,54 +351,4 @@ fn bind_all(
         .map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() })
         .collect();
     device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout, entries: &entries })
-}
-
-/// What the kernel is specialised on: the scene's features and heap split, and loop checks.
-struct Specialisation<'a> {
-    heap: &'a SceneHeap,
-    shift: u32,
-    chunks: u32,
-    loop_bounding: bool,
-}
-
-/// Compiles the render kernel with the scene's specialisation constants.
-fn make_pipeline(
-    device: &wgpu::Device,
-    layouts: &[&wgpu::BindGroupLayout],
-    spec: &Specialisation,
-) -> wgpu::ComputePipeline {
-    let loop_bounding = spec.loop_bounding;
-    let source = shaders::render_source();
-    let desc =
-        wgpu::ShaderModuleDescriptor { label: Some("render.wgsl"), source: wgpu::ShaderSource::Wgsl(source.into()) };
-    let checks =
-        wgpu::ShaderRuntimeChecks { force_loop_bounding: loop_bounding, ..wgpu::ShaderRuntimeChecks::checked() };
-    // SAFETY: only loop bounding may be turned off, and every loop in the kernel terminates on
-    // its own: the DDA walk runs at most `max_steps` (nx + ny + nz + 3) iterations, triangle
-    // loops run over one cell's entries, and light and sample loops over uniform counts.
-    // Bounds checks stay on.
-    let module = unsafe { device.create_shader_module_trusted(desc, checks) };
-    let layout_refs: Vec<Option<&wgpu::BindGroupLayout>> = layouts.iter().map(|l| Some(*l)).collect();
-    let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-        label: Some("render"),
-        bind_group_layouts: &layout_refs,
-        immediate_size: 0,
-    });
-    let constants = [
-        ("HAS_LIGHTS", if spec.heap.has_lights { 1.0 } else { 0.0 }),
-        ("HAS_NORMALS", if spec.heap.has_normals { 1.0 } else { 0.0 }),
-        ("HEAP_SHIFT", spec.shift as f64),
-        ("HEAP_CHUNKS", spec.chunks as f64),
-    ];
-    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some("render"),
-        layout: Some(&layout),
-        module: &module,
-        entry_point: Some(shaders::RENDER_ENTRY),
-        compilation_options: wgpu::PipelineCompilationOptions {
-            constants: &constants,
-            zero_initialize_workgroup_memory: false,
-        },
-        cache: None,
-    })
 }

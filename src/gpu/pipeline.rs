@@ -1,0 +1,62 @@
+//! Compiling a kernel: naga's runtime checks and the pipeline-overridable constants that
+//! specialise it to one scene (no lights, no normals, one heap chunk: each costs nothing).
+
+use super::shaders;
+
+/// What a kernel is specialised on: the scene's features and heap split, and loop checks.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Specialisation {
+    pub has_lights: bool,
+    pub has_normals: bool,
+    pub shift: u32,
+    pub chunks: u32,
+    pub loop_bounding: bool,
+}
+
+/// Compiles entry point `entry` of `source` against `layouts` with the scene's constants.
+pub(crate) fn make_pipeline(
+    device: &wgpu::Device,
+    layouts: &[&wgpu::BindGroupLayout],
+    spec: &Specialisation,
+    source: String,
+    entry: &str,
+) -> wgpu::ComputePipeline {
+    let desc = wgpu::ShaderModuleDescriptor { label: Some(entry), source: wgpu::ShaderSource::Wgsl(source.into()) };
+    let checks =
+        wgpu::ShaderRuntimeChecks { force_loop_bounding: spec.loop_bounding, ..wgpu::ShaderRuntimeChecks::checked() };
+    // SAFETY: only loop bounding may be turned off, and every loop in the kernels terminates on
+    // its own: the DDA walk runs at most `max_steps` (nx + ny + nz + 3) iterations, triangle
+    // loops run over one cell's entries, and the light loop over a uniform count (samples are
+    // separate dispatches). Bounds checks stay on.
+    let module = unsafe { device.create_shader_module_trusted(desc, checks) };
+    let layout_refs: Vec<Option<&wgpu::BindGroupLayout>> = layouts.iter().map(|l| Some(*l)).collect();
+    let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some(entry),
+        bind_group_layouts: &layout_refs,
+        immediate_size: 0,
+    });
+    let flag = |b: bool| if b { 1.0 } else { 0.0 };
+    let constants = [
+        ("HAS_LIGHTS", flag(spec.has_lights)),
+        ("HAS_NORMALS", flag(spec.has_normals)),
+        ("HEAP_SHIFT", spec.shift as f64),
+        ("HEAP_CHUNKS", spec.chunks as f64),
+    ];
+    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(entry),
+        layout: Some(&layout),
+        module: &module,
+        entry_point: Some(entry),
+        compilation_options: wgpu::PipelineCompilationOptions {
+            constants: &constants,
+            zero_initialize_workgroup_memory: false,
+        },
+        cache: None,
+    })
+}
+
+/// Workgroups covering a `width` x `height` tile.
+pub(crate) fn workgroups(width: u32, height: u32) -> (u32, u32) {
+    let (gx, gy) = shaders::WORKGROUP;
+    (width.div_ceil(gx), height.div_ceil(gy))
+}

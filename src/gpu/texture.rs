@@ -1,0 +1,91 @@
+//! Rendering straight into a caller's storage texture, for applications that embed the tracer
+//! in their own frame loop: no readback, the caller's later passes read the texture.
+
+use super::layout::{CameraUniform, TileUniform};
+use super::pipeline::{make_pipeline, workgroups};
+use super::shaders;
+use super::GpuTracer;
+use crate::camera::CameraFrame;
+use crate::error::{Error, Result};
+use crate::render::RenderSettings;
+
+impl GpuTracer {
+    /// Renders the centre ray of every pixel (one sample, no AOVs) of `frame` into `texture`,
+    /// which must be `Rgba16Float` with `STORAGE_BINDING` usage and the frame's size. Linear
+    /// radiance goes to rgb; alpha is 1, or 0 where the driver cut the pixel's work short.
+    /// The work is submitted (tile by tile) but not waited for: the queue orders it before the
+    /// caller's later submissions.
+    pub fn render_to_texture(&mut self, frame: &CameraFrame, texture: &wgpu::Texture) -> Result<()> {
+        if texture.format() != wgpu::TextureFormat::Rgba16Float {
+            return Err(Error::Gpu(format!(
+                "render_to_texture needs an Rgba16Float texture, not {:?}",
+                texture.format()
+            )));
+        }
+        if !texture.usage().contains(wgpu::TextureUsages::STORAGE_BINDING) {
+            return Err(Error::Gpu("render_to_texture needs a texture with STORAGE_BINDING usage".into()));
+        }
+        let (w, h) = (texture.width(), texture.height());
+        if (w, h) != (frame.width, frame.height) {
+            return Err(Error::Gpu(format!(
+                "texture is {w}x{h} but the camera frame is {}x{}",
+                frame.width, frame.height
+            )));
+        }
+        let settings = RenderSettings { width: w, height: h, ..RenderSettings::default() };
+        let uniform = CameraUniform::new(frame, &settings);
+        self.queue.write_buffer(&self.camera, 0, bytemuck::bytes_of(&uniform));
+        let (layout, pipeline) = self.texture_kernel();
+        let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
+        let group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("output texture"),
+            layout: &layout,
+            entries: &[wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&view) }],
+        });
+        let (tw, th) = (self.options.tile_width, self.options.tile_height);
+        for y0 in (0..h).step_by(th as usize) {
+            for x0 in (0..w).step_by(tw as usize) {
+                let (width, height) = (tw.min(w - x0), th.min(h - y0));
+                let tile = TileUniform { x0, y0, width, height, sample: 0, first: 1, _pad0: 0, _pad1: 0 };
+                self.queue.write_buffer(&self.tile, 0, bytemuck::bytes_of(&tile));
+                let mut encoder = self.device.create_command_encoder(&Default::default());
+                {
+                    let mut pass = encoder.begin_compute_pass(&Default::default());
+                    pass.set_pipeline(&pipeline);
+                    pass.set_bind_group(0, &self.scene_group, &[]);
+                    pass.set_bind_group(1, &self.frame_group, &[]);
+                    pass.set_bind_group(2, &group, &[]);
+                    let (gx, gy) = workgroups(width, height);
+                    pass.dispatch_workgroups(gx, gy, 1);
+                }
+                self.queue.submit([encoder.finish()]);
+            }
+        }
+        Ok(())
+    }
+
+    /// The embedding kernel, compiled on first use with the same specialisation as the render kernel.
+    fn texture_kernel(&mut self) -> (wgpu::BindGroupLayout, wgpu::ComputePipeline) {
+        if let Some(k) = &self.texture_kernel {
+            return k.clone();
+        }
+        let layout = self.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("output texture"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::StorageTexture {
+                    access: wgpu::StorageTextureAccess::WriteOnly,
+                    format: wgpu::TextureFormat::Rgba16Float,
+                    view_dimension: wgpu::TextureViewDimension::D2,
+                },
+                count: None,
+            }],
+        });
+        let layouts = [&self.scene_layout, &self.frame_layout, &layout];
+        let pipeline =
+            make_pipeline(&self.device, &layouts, &self.spec, shaders::texture_source(), shaders::TEXTURE_ENTRY);
+        self.texture_kernel = Some((layout.clone(), pipeline.clone()));
+        (layout, pipeline)
+    }
+}

@@ -30,26 +30,31 @@ fn main() -> Result<(), gridtrace::Error> {
     println!("adapter: {}", ctx.describe());
     let base = GpuOptions::default();
     let variants = [
-        ("loop checks on, 128x64 tiles", base),
+        ("loop checks on, 128x64 tiles", GpuOptions { loop_bounding: true, ..base }),
         ("loop checks off, 128x64 tiles", GpuOptions { loop_bounding: false, ..base }),
-        ("loop checks on, 256x128 tiles", GpuOptions { tile_width: 256, tile_height: 128, ..base }),
+        (
+            "loop checks on, 256x128 tiles",
+            GpuOptions { tile_width: 256, tile_height: 128, loop_bounding: true, ..base },
+        ),
         (
             "loop checks off, 256x128 tiles",
             GpuOptions { tile_width: 256, tile_height: 128, loop_bounding: false, ..base },
         ),
     ];
+    let mut tracers = Vec::new();
     for (name, options) in variants {
-        let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options)?;
-        tracer.render(&frame, &RenderSettings { width: 8, height: 8, ..settings }, &|_| {})?;
-        let mut best = f64::MAX;
-        for _ in 0..2 {
-            best = best.min(tracer.render(&frame, &settings, &|_| {})?.render_ms);
+        let tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options)?;
+        println!("gpu {name}: upload {:.0} ms", tracer.timings().upload_ms);
+        tracers.push((name, tracer, f64::MAX));
+    }
+    // Interleaved rounds, best of each: the machine's other load hits every variant alike.
+    for _ in 0..3 {
+        for (_, tracer, best) in &mut tracers {
+            *best = best.min(tracer.render(&frame, &settings, &|_| {})?.render_ms);
         }
-        println!(
-            "gpu {name}: upload {:.0} ms, best render {best:.0} ms, {:.2} Mrays/s",
-            tracer.timings().upload_ms,
-            rays / (best * 1e3)
-        );
+    }
+    for (name, _, best) in &tracers {
+        println!("gpu {name}: best render {best:.0} ms, {:.2} Mrays/s", rays / (best * 1e3));
     }
     Ok(())
 }

@@ -164,6 +164,12 @@ fn parse_aov(s: &str) -> Result<(AovKind, PathBuf), String> {
 }
 
 fn main() -> ExitCode {
+    // Headless (no XDG_RUNTIME_DIR), Mesa's device-selection Vulkan layer can only print
+    // "error: XDG_RUNTIME_DIR is invalid" while probing for a display; adapters are chosen
+    // here anyway (--adapter). Set before any thread starts.
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() && std::env::var_os("NODEVICE_SELECT").is_none() {
+        std::env::set_var("NODEVICE_SELECT", "1");
+    }
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) if !e.use_stderr() => {

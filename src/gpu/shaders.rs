@@ -45,7 +45,7 @@ pub const TEXTURE_ENTRY: &str = "render_texture_main";
 /// Entry point of the render kernel.
 pub const RENDER_ENTRY: &str = "render_main";
 
-/// Workgroup size of the render kernel in pixels (x, y); must match `@workgroup_size` in render.wgsl.
+/// Pixels one workgroup covers (x, y); must match `@workgroup_size` in the kernels.
 pub const WORKGROUP: (u32, u32) = (8, 8);
 
 /// Every joined module the crate compiles, by name, for validation tests.

@@ -27,9 +27,10 @@ pub struct GpuOptions {
     pub tile_height: u32,
     /// Longest wait for one tile before giving up with an error.
     pub timeout: Duration,
-    /// Keep naga's injected loop-bounding counters. Every loop in the kernel is already bounded
-    /// (the walk by `nx + ny + nz + 3`, triangle loops by cell sizes, light and sample loops by
-    /// uniforms), so they are redundant; see the report for the measured difference.
+    /// Keep naga's injected loop-bounding counters (off by default). Every loop in the kernels
+    /// terminates on its own (the walk within `nx + ny + nz + 3` steps, triangle loops within a
+    /// cell's entries, the light loop within a uniform count), so they are redundant; on
+    /// lavapipe (Sponza, 512x384) turning them off was 7-22% faster.
     pub loop_bounding: bool,
     /// Largest heap chunk in bytes, below the device's binding limit (tests use it to split
     /// small scenes over several bindings); `None`: the device limit.
@@ -42,7 +43,7 @@ impl Default for GpuOptions {
             tile_width: 128,
             tile_height: 64,
             timeout: Duration::from_secs(120),
-            loop_bounding: true,
+            loop_bounding: false,
             max_chunk_bytes: None,
         }
     }

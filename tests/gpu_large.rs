@@ -102,3 +102,35 @@ fn a_multi_million_triangle_scene_over_one_binding_matches_the_cpu() {
     assert_eq!(cpu.color, gpu.color);
     assert!(cpu.prim.unwrap().iter().any(|&p| p >= 0.0));
 }
+
+/// A 1x1x1 grid over Sponza puts all 262k triangles in one cell: one ray needs about 65k
+/// iterations of the 4-wide triangle loop, over llvmpipe's 65535 per invocation. The tracer must
+/// refuse the image there (never return a wrong one), and match the CPU on drivers without the cap.
+#[test]
+fn work_cut_short_by_the_driver_is_an_error_never_a_wrong_image() {
+    let Some(ctx) = context() else { return };
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/models/Sponza/Sponza.geom.gltf");
+    if !path.exists() {
+        return;
+    }
+    let mut scene = scene::load(&path, &LoadOptions::default()).unwrap();
+    let grid = Grid::build(&scene, &GridOptions { dims: Some([1, 1, 1]), ..GridOptions::default() }).unwrap();
+    let camera = scene.default_camera();
+    let probe = CpuTracer::new(&scene, &grid);
+    let light = scene.default_light(&camera, |a, b| probe.segment_clear(a, b));
+    scene.lights.push(light);
+    let settings = RenderSettings { width: 4, height: 4, aovs: ALL_AOVS, ..Default::default() };
+    let frame = camera.frame(4, 4).unwrap();
+    let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+    match tracer.render(&frame, &settings, &|_| {}) {
+        Err(e) => {
+            println!("refused as expected: {e}");
+            assert!(e.to_string().contains("loop iterations"), "{e}");
+        }
+        Ok(gpu) => {
+            assert!(!ctx.info.name.contains("llvmpipe"), "llvmpipe cannot have finished this image");
+            let cpu = CpuTracer::new(&scene, &grid).render(&frame, &settings, &|_| {});
+            assert_eq!((cpu.prim, cpu.color), (gpu.prim, gpu.color));
+        }
+    }
+}

@@ -330,3 +330,39 @@ pub fn reflection() -> Vec<StructLayout> {
         }),
     ]
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::AovSet;
+
+    #[test]
+    fn spot_light_constants_are_the_cpu_ones() {
+        let light = Light {
+            kind: LightKind::Spot { inner_cone: 0.2, outer_cone: 0.4 },
+            position: Vec3::new(1.0, 2.0, 3.0),
+            direction: -Vec3::Y,
+            color: Vec3::new(1.0, 0.5, 0.25),
+            intensity: 4.0,
+            range: Some(7.0),
+        };
+        let g = GpuLight::from(&light);
+        let scale = 1.0 / (0.2f32.cos() - 0.4f32.cos()).max(0.001);
+        assert_eq!((g.kind, g.spot_scale, g.spot_offset), (light_kind::SPOT, scale, -0.4f32.cos() * scale));
+        assert_eq!((g.position, g.radiant), ([1.0, 2.0, 3.0, 7.0], [4.0, 2.0, 1.0, 0.0]));
+        let unlimited = GpuLight::from(&Light { range: Some(0.0), kind: LightKind::Directional, ..light });
+        assert_eq!((unlimited.kind, unlimited.position[3]), (light_kind::DIRECTIONAL, 0.0));
+    }
+
+    #[test]
+    fn camera_uniform_carries_the_sampling_grid_and_seed() {
+        let cam = crate::camera::Camera { eye: Vec3::ZERO, target: -Vec3::Z, up: Vec3::Y, yfov: 1.0 };
+        let frame = cam.frame(30, 20).unwrap();
+        let settings = RenderSettings { width: 30, height: 20, spp: 10, seed: 0x1_0000_0002, aovs: AovSet::default() };
+        let u = CameraUniform::new(&frame, &settings);
+        assert_eq!((u.cols, u.rows, u.seed_lo, u.seed_hi, u.want_centre), (4, 3, 2, 1, 0));
+        assert_eq!((u.width_f, u.height_f, u.scale_x), (30.0, 20.0, frame.scale_x));
+        let with_aovs = RenderSettings { aovs: AovSet { depth: true, ..AovSet::default() }, ..settings };
+        assert_eq!(CameraUniform::new(&frame, &with_aovs).want_centre, 1);
+    }
+}

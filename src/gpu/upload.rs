@@ -125,3 +125,37 @@ pub(crate) fn buffer_entry(binding: u32, ty: wgpu::BufferBindingType, min: u64) 
         count: None,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::GridOptions;
+    use glam::Vec3;
+
+    #[test]
+    fn heap_places_every_array_on_a_vec4_boundary_with_its_contents() {
+        let scene = Scene::from_triangles(&[
+            [Vec3::ZERO, Vec3::X, Vec3::Y],
+            [Vec3::Z, Vec3::new(1.0, 0.0, 1.0), Vec3::new(0.0, 1.0, 1.0)],
+        ]);
+        let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+        let heap = SceneHeap::new(&scene, &grid).unwrap();
+        let g = heap.grid;
+        let bases = [g.cell_start_base, g.prim_ids_base, g.triangles_base, g.triangle_materials_base, g.materials_base];
+        assert!(bases.iter().all(|b| b % 4 == 0) && heap.words.len() % 4 == 0);
+        let at = |base: u32, n: usize| &heap.words[base as usize..base as usize + n];
+        assert_eq!(at(g.cell_start_base, grid.cell_start.len()), &grid.cell_start[..]);
+        assert_eq!(at(g.prim_ids_base, grid.prim_ids.len()), &grid.prim_ids[..]);
+        assert_eq!(f32::from_bits(at(g.triangles_base, 12)[4]), 1.0); // corner 1 is +X
+        assert!(!heap.has_normals && !heap.has_lights);
+    }
+
+    #[test]
+    fn chunk_shift_fits_the_binding_limit_and_the_cap() {
+        let limits = wgpu::Limits { max_storage_buffer_binding_size: 128 << 20, ..wgpu::Limits::defaults() };
+        assert_eq!(SceneHeap::chunk_shift(&limits, None), 25);
+        assert_eq!(SceneHeap::chunk_shift(&limits, Some(100_000)), 14);
+        let huge = wgpu::Limits { max_storage_buffer_binding_size: 1 << 40, max_buffer_size: 1 << 40, ..limits };
+        assert_eq!(SceneHeap::chunk_shift(&huge, None), 29);
+    }
+}

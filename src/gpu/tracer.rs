@@ -1,7 +1,7 @@
 //! The GPU tracer: the scene and grid uploaded once to a caller's device, images rendered tile
-//! by tile (one dispatch and one submit per tile, so no single submission runs long enough to
-//! trip a driver watchdog or to hang lavapipe) and read back into the CPU path's
-//! [`RenderOutput`].
+//! by tile (one dispatch and one submit per tile and sample, so no single submission runs long
+//! enough to trip a driver watchdog or to hang lavapipe, and every wait has a timeout) and read
+//! back into the CPU path's [`RenderOutput`].
 
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
@@ -54,7 +54,8 @@ impl Default for GpuOptions {
 pub struct GpuTimings {
     /// Building and uploading the scene buffers and compiling the pipeline, in ms.
     pub upload_ms: f64,
-    /// Time spent waiting for and copying tile results back in the last render, in ms.
+    /// Time spent copying mapped tile results back to the host in the last render, in ms
+    /// (after the GPU finished each tile; waiting for the GPU counts as render time).
     pub readback_ms: f64,
 }
 

@@ -120,7 +120,7 @@ fn check(ctx: &GpuContext, path: &Path, width: u32, height: u32) {
     let name = path.file_name().unwrap().to_string_lossy();
     println!(
         "parity {name} {width}x{height}: {} hit px, prim {:.4}%, max depth rel err {:.2e}, max color diff {}/255 \
-         ({} px > 2), visibility mask {:.4}%, cpu {:.0} ms, gpu {:.0} ms",
+         ({} px > 2), visibility mask {:.4}%, cpu {:.0} ms, gpu {:.0} ms ({} tile(s) retraced)",
         p.hits,
         100.0 * p.prim_match,
         p.max_depth_rel,
@@ -129,6 +129,7 @@ fn check(ctx: &GpuContext, path: &Path, width: u32, height: u32) {
         100.0 * p.visibility_match,
         cpu.render_ms,
         gpu.render_ms,
+        tracer.timings().retraced_tiles,
     );
     assert!(p.prim_match >= 0.999, "{name}: primitive ids agree on only {:.4}%", 100.0 * p.prim_match);
     assert!(p.max_depth_rel <= 1e-4, "{name}: depth differs by {:.2e} relative", p.max_depth_rel);

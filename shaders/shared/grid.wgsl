@@ -93,10 +93,13 @@ fn grid_walk_advance(w: ptr<function, GridWalk>, ray: Ray, axis: u32) -> bool {
 }
 
 // llvmpipe (Mesa lavapipe) ends every loop of an invocation once 65535 loop iterations have
-// run in it, all loops together (LP_MAX_TGSI_LOOP_ITERATIONS). So: triangle loops test four
-// triangles per iteration, each dispatch traces one sample, and every loop checks afterwards
-// whether it stopped with its condition still true. Such a truncated result sets
-// `truncated` and the host refuses the image rather than return a wrong one.
+// run in it, all loops together (LP_MAX_TGSI_LOOP_ITERATIONS). So every loop checks afterwards
+// whether it stopped with its condition still true, and such a truncated result sets
+// `truncated`. The host then traces the tile again with TRI_UNROLL = 4 (four triangle tests per
+// loop iteration: a quarter of the iterations, but about twice the time on llvmpipe, which runs
+// the bodies of `if`s whether or not any lane takes them), and refuses the image if even that
+// is cut short. Each dispatch traces one sample, which keeps the per-invocation count low too.
+override TRI_UNROLL: u32 = 1u;
 
 // One closest-hit candidate test, with the CPU's tie rule (lower primitive id at equal t).
 fn grid_test_closest(ray: Ray, k: u32, t_min: f32, best: ptr<function, GridHit>) {
@@ -123,16 +126,18 @@ fn grid_closest_hit(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>
         let last = scene_cell_start(index + 1u);
         (*c).tests += last - first;
         var k = first;
-        for (; k < last; k += 4u) {
+        for (; k < last; k += TRI_UNROLL) {
             grid_test_closest(ray, k, t_min, &best);
-            if k + 1u < last {
-                grid_test_closest(ray, k + 1u, t_min, &best);
-            }
-            if k + 2u < last {
-                grid_test_closest(ray, k + 2u, t_min, &best);
-            }
-            if k + 3u < last {
-                grid_test_closest(ray, k + 3u, t_min, &best);
+            if TRI_UNROLL == 4u {
+                if k + 1u < last {
+                    grid_test_closest(ray, k + 1u, t_min, &best);
+                }
+                if k + 2u < last {
+                    grid_test_closest(ray, k + 2u, t_min, &best);
+                }
+                if k + 3u < last {
+                    grid_test_closest(ray, k + 3u, t_min, &best);
+                }
             }
         }
         (*c).truncated |= u32(k < last);
@@ -160,16 +165,18 @@ fn grid_any_hit(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>) ->
         let first = scene_cell_start(index);
         let last = scene_cell_start(index + 1u);
         var k = first;
-        for (; k < last && !blocked; k += 4u) {
+        for (; k < last && !blocked; k += TRI_UNROLL) {
             blocked = grid_test_any(ray, k, t_min, t_max, c);
-            if !blocked && k + 1u < last {
-                blocked = grid_test_any(ray, k + 1u, t_min, t_max, c);
-            }
-            if !blocked && k + 2u < last {
-                blocked = grid_test_any(ray, k + 2u, t_min, t_max, c);
-            }
-            if !blocked && k + 3u < last {
-                blocked = grid_test_any(ray, k + 3u, t_min, t_max, c);
+            if TRI_UNROLL == 4u {
+                if !blocked && k + 1u < last {
+                    blocked = grid_test_any(ray, k + 1u, t_min, t_max, c);
+                }
+                if !blocked && k + 2u < last {
+                    blocked = grid_test_any(ray, k + 2u, t_min, t_max, c);
+                }
+                if !blocked && k + 3u < last {
+                    blocked = grid_test_any(ray, k + 3u, t_min, t_max, c);
+                }
             }
         }
         (*c).truncated |= u32(k < last && !blocked);

@@ -11,6 +11,9 @@ pub(crate) struct Specialisation {
     pub shift: u32,
     pub chunks: u32,
     pub loop_bounding: bool,
+    /// Triangle tests per loop iteration: 1 (fast), or 4 (a quarter of the loop iterations,
+    /// for work that llvmpipe's per-invocation loop cap cut short).
+    pub unroll: u32,
 }
 
 /// Compiles entry point `entry` of `source` against `layouts` with the scene's constants.
@@ -41,6 +44,7 @@ pub(crate) fn make_pipeline(
         ("HAS_NORMALS", flag(spec.has_normals)),
         ("HEAP_SHIFT", spec.shift as f64),
         ("HEAP_CHUNKS", spec.chunks as f64),
+        ("TRI_UNROLL", spec.unroll as f64),
     ];
     device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
         label: Some(entry),

@@ -17,6 +17,8 @@ pub struct GpuReport {
     pub upload_ms: f64,
     /// Mapping and copying results back, ms.
     pub readback_ms: f64,
+    /// Tiles traced again with four triangle tests per loop iteration (llvmpipe's loop cap).
+    pub retraced_tiles: u32,
 }
 
 impl GpuReport {
@@ -29,6 +31,7 @@ impl GpuReport {
             gpu_backend: format!("{:?}", info.backend),
             upload_ms: timings.upload_ms,
             readback_ms: timings.readback_ms,
+            retraced_tiles: timings.retraced_tiles,
         }
     }
 

@@ -57,6 +57,9 @@ pub struct GpuTimings {
     /// Time spent copying mapped tile results back to the host in the last render, in ms
     /// (after the GPU finished each tile; waiting for the GPU counts as render time).
     pub readback_ms: f64,
+    /// Tiles of the last render traced a second time, four triangles per loop iteration,
+    /// because the driver's loop cap cut the first try short.
+    pub retraced_tiles: u32,
 }
 
 /// A scene ready to trace on a GPU.
@@ -64,6 +67,8 @@ pub struct GpuTracer {
     pub(super) device: wgpu::Device,
     pub(super) queue: wgpu::Queue,
     pipeline: wgpu::ComputePipeline,
+    /// The TRI_UNROLL = 4 variant, compiled the first time a tile is cut short (see grid.wgsl).
+    wide_pipeline: Option<wgpu::ComputePipeline>,
     pub(super) scene_group: wgpu::BindGroup,
     pub(super) frame_group: wgpu::BindGroup,
     pub(super) camera: wgpu::Buffer,
@@ -148,6 +153,7 @@ impl GpuTracer {
             shift,
             chunks,
             loop_bounding: options.loop_bounding,
+            unroll: 1,
         };
         let source = shaders::render_source();
         let pipeline = make_pipeline(device, &[&scene_layout, &frame_layout], &spec, source, shaders::RENDER_ENTRY);
@@ -158,6 +164,7 @@ impl GpuTracer {
             device: device.clone(),
             queue: queue.clone(),
             pipeline,
+            wide_pipeline: None,
             scene_group,
             frame_group,
             camera,
@@ -176,9 +183,21 @@ impl GpuTracer {
         // that cost in upload_ms instead of the first render. The zeroed camera gives a
         // non-finite ray, which ends at once.
         let mut warm_up = Duration::ZERO;
-        tracer.trace_tile([0, 0, 1, 1], &[CENTRE_SAMPLE], &mut warm_up)?;
+        tracer.trace_tile(&tracer.pipeline, [0, 0, 1, 1], &[CENTRE_SAMPLE], &mut warm_up)?;
         tracer.timings.upload_ms = start.elapsed().as_secs_f64() * 1e3;
         Ok(tracer)
+    }
+
+    /// The four-tests-per-iteration kernel, compiled on first use.
+    fn wide_pipeline(&mut self) -> wgpu::ComputePipeline {
+        if let Some(p) = &self.wide_pipeline {
+            return p.clone();
+        }
+        let spec = Specialisation { unroll: 4, ..self.spec };
+        let layouts = [&self.scene_layout, &self.frame_layout];
+        let p = make_pipeline(&self.device, &layouts, &spec, shaders::render_source(), shaders::RENDER_ENTRY);
+        self.wide_pipeline = Some(p.clone());
+        p
     }
 
     /// Bytes of scene data uploaded and how many storage bindings they were split over.
@@ -231,10 +250,18 @@ impl GpuTracer {
         }
         let mut readback = Duration::ZERO;
         let mut truncated = 0u64;
+        self.timings.retraced_tiles = 0;
         for y0 in (0..h).step_by(th as usize) {
             for x0 in (0..w).step_by(tw as usize) {
                 let (width, height) = (tw.min(w - x0), th.min(h - y0));
-                let pixels = self.trace_tile([x0, y0, width, height], &samples, &mut readback)?;
+                let rect = [x0, y0, width, height];
+                let mut pixels = self.trace_tile(&self.pipeline, rect, &samples, &mut readback)?;
+                if pixels.iter().any(|p| p.truncated != 0) {
+                    // Cut short by the driver's loop cap: again with a quarter of the iterations.
+                    let wide = self.wide_pipeline();
+                    pixels = self.trace_tile(&wide, rect, &samples, &mut readback)?;
+                    self.timings.retraced_tiles += 1;
+                }
                 truncated += pixels.iter().filter(|p| p.truncated != 0).count() as u64;
                 merge_tile(&mut out, [x0, y0, width], &pixels, settings.spp);
                 on_tile(pixels.len() as u64);
@@ -254,7 +281,13 @@ impl GpuTracer {
 
     /// Dispatches one tile, one submit per sample (the tile uniform is rewritten in between),
     /// then waits for it (bounded by the timeout) and returns its pixels.
-    fn trace_tile(&self, rect: [u32; 4], samples: &[u32], readback: &mut Duration) -> Result<Vec<GpuPixel>> {
+    fn trace_tile(
+        &self,
+        pipeline: &wgpu::ComputePipeline,
+        rect: [u32; 4],
+        samples: &[u32],
+        readback: &mut Duration,
+    ) -> Result<Vec<GpuPixel>> {
         let [x0, y0, width, height] = rect;
         let bytes = width as u64 * height as u64 * size_of::<GpuPixel>() as u64;
         for (i, &sample) in samples.iter().enumerate() {
@@ -265,7 +298,7 @@ impl GpuTracer {
             {
                 let mut pass = encoder
                     .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("trace"), timestamp_writes: None });
-                pass.set_pipeline(&self.pipeline);
+                pass.set_pipeline(pipeline);
                 pass.set_bind_group(0, &self.scene_group, &[]);
                 pass.set_bind_group(1, &self.frame_group, &[]);
                 let (gx, gy) = workgroups(width, height);

@@ -14,7 +14,29 @@ impl GpuTracer {
     /// which must be `Rgba16Float` with `STORAGE_BINDING` usage and the frame's size. Linear
     /// radiance goes to rgb; alpha is 1, or 0 where the driver cut the pixel's work short.
     /// The work is submitted (tile by tile) but not waited for: the queue orders it before the
-    /// caller's later submissions.
+    /// caller's later submissions. `examples/embed.rs` is a whole frame loop.
+    ///
+    /// ```no_run
+    /// # use gridtrace::{gpu::{GpuContext, GpuOptions, GpuTracer}, grid::{Grid, GridOptions}, scene};
+    /// # let scene = scene::load("model.gltf".as_ref(), &scene::LoadOptions::default())?;
+    /// # let grid = Grid::build(&scene, &GridOptions::default())?;
+    /// # let ctx = GpuContext::new(None)?;
+    /// let (device, queue) = (&ctx.device, &ctx.queue); // or the application's own
+    /// let mut tracer = GpuTracer::new(device, queue, &scene, &grid, GpuOptions::default())?;
+    /// let hdr = device.create_texture(&wgpu::TextureDescriptor {
+    ///     label: Some("hdr"),
+    ///     size: wgpu::Extent3d { width: 640, height: 480, depth_or_array_layers: 1 },
+    ///     mip_level_count: 1,
+    ///     sample_count: 1,
+    ///     dimension: wgpu::TextureDimension::D2,
+    ///     format: wgpu::TextureFormat::Rgba16Float,
+    ///     usage: wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::TEXTURE_BINDING,
+    ///     view_formats: &[],
+    /// });
+    /// tracer.render_to_texture(&scene.default_camera().frame(640, 480)?, &hdr)?;
+    /// // ... the application's own passes sample `hdr` ...
+    /// # Ok::<(), gridtrace::Error>(())
+    /// ```
     pub fn render_to_texture(&mut self, frame: &CameraFrame, texture: &wgpu::Texture) -> Result<()> {
         if texture.format() != wgpu::TextureFormat::Rgba16Float {
             return Err(Error::Gpu(format!(

@@ -40,12 +40,12 @@ struct RenderArgs {
     /// Render on the GPU through wgpu compute shaders.
     #[arg(long)]
     gpu: bool,
-    /// Image width in pixels.
-    #[arg(long, default_value_t = 640, allow_negative_numbers = true)]
-    width: u32,
-    /// Image height in pixels.
-    #[arg(long, default_value_t = 480, allow_negative_numbers = true)]
-    height: u32,
+    /// Image width in pixels [default: 640, or from --height and the camera's aspect ratio].
+    #[arg(long, allow_negative_numbers = true)]
+    width: Option<u32>,
+    /// Image height in pixels [default: from the width and the camera's aspect ratio, else 4:3].
+    #[arg(long, allow_negative_numbers = true)]
+    height: Option<u32>,
     /// Use the scene's camera number N (0-based, in node order).
     #[arg(long, value_name = "N")]
     camera: Option<usize>,
@@ -188,17 +188,14 @@ fn render(args: RenderArgs) -> Result<(), Error> {
             "--gpu is not available yet: the GPU path is not implemented in this build; use --cpu".into(),
         ));
     }
-    let settings = RenderSettings {
-        width: args.width,
-        height: args.height,
-        spp: args.spp,
-        seed: args.seed,
-        aovs: AovSet {
-            depth: args.aov.iter().any(|a| a.0 == AovKind::Depth),
-            prim: args.aov.iter().any(|a| a.0 == AovKind::Prim),
-            visibility: args.aov.iter().any(|a| a.0 == AovKind::Visibility),
-        },
+    let aovs = AovSet {
+        depth: args.aov.iter().any(|a| a.0 == AovKind::Depth),
+        prim: args.aov.iter().any(|a| a.0 == AovKind::Prim),
+        visibility: args.aov.iter().any(|a| a.0 == AovKind::Visibility),
     };
+    // Validate what can be validated before loading; the final size may depend on the camera.
+    let (w, h) = scene::image_size(args.width, args.height, None);
+    let settings = RenderSettings { width: w, height: h, spp: args.spp, seed: args.seed, aovs };
     settings.validate()?;
     if args.fov.is_some_and(|f| !(f > 0.0 && f < 180.0)) {
         return Err(Error::InvalidSetting(format!(
@@ -222,16 +219,21 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         eprintln!("warning: {w}");
     }
 
-    let base_camera = match args.camera {
-        Some(i) => *scene.cameras.get(i).ok_or(Error::NoSuchCamera { index: i, count: scene.cameras.len() })?,
-        None => match scene.cameras.first() {
-            Some(c) => *c,
-            None => {
-                eprintln!("note: the scene has no camera: using a default camera framing its bounding box");
-                scene.default_camera()
-            }
-        },
+    let camera_index = match args.camera {
+        Some(i) if i >= scene.cameras.len() => return Err(Error::NoSuchCamera { index: i, count: scene.cameras.len() }),
+        Some(i) => Some(i),
+        None => (!scene.cameras.is_empty()).then_some(0),
     };
+    let (base_camera, aspect) = match camera_index {
+        Some(i) => (scene.cameras[i], scene.camera_aspect_ratios.get(i).copied().flatten()),
+        None => {
+            eprintln!("note: the scene has no camera: using a default camera framing its bounding box");
+            (scene.default_camera(), None)
+        }
+    };
+    let (width, height) = scene::image_size(args.width, args.height, aspect);
+    let settings = RenderSettings { width, height, ..settings };
+    settings.validate()?;
     let overrides = CameraOverrides { eye: args.eye, target: args.target, up: args.up, fov_degrees: args.fov };
     let camera = overrides.apply(base_camera);
     let frame = camera.frame(settings.width, settings.height)?;

@@ -178,7 +178,10 @@ impl Loader<'_> {
         }
         if let Some(cam) = node.camera() {
             match cam.projection() {
-                gltf::camera::Projection::Perspective(p) => self.scene.cameras.push(camera_from_node(&world, p.yfov())),
+                gltf::camera::Projection::Perspective(p) => {
+                    self.scene.cameras.push(camera_from_node(&world, p.yfov()));
+                    self.scene.camera_aspect_ratios.push(p.aspect_ratio());
+                }
                 gltf::camera::Projection::Orthographic(_) => {
                     self.scene.warnings.push(format!("camera {} is orthographic: not supported, skipped", cam.index()))
                 }

@@ -79,6 +79,8 @@ pub struct Scene {
     pub lights: Vec<Light>,
     /// Cameras found in the scene, in node order.
     pub cameras: Vec<Camera>,
+    /// Each camera's `aspectRatio` (width / height), when the file gives one; parallel to `cameras`.
+    pub camera_aspect_ratios: Vec<Option<f32>>,
     /// Human-readable notes the loader produced (ignored features, defaults applied).
     pub warnings: Vec<String>,
 }
@@ -130,6 +132,22 @@ impl Scene {
     }
 }
 
+/// Image size when the user gives neither width nor height.
+pub const DEFAULT_WIDTH: u32 = 640;
+
+/// Fills in a missing width or height from the camera's aspect ratio (4:3 without one).
+pub fn image_size(width: Option<u32>, height: Option<u32>, aspect: Option<f32>) -> (u32, u32) {
+    let aspect = aspect.filter(|a| a.is_finite() && *a > 0.0).unwrap_or(4.0 / 3.0) as f64;
+    let h_for = |w: u32| ((w as f64 / aspect).round() as u32).max(1);
+    let w_for = |h: u32| ((h as f64 * aspect).round().min(u32::MAX as f64) as u32).max(1);
+    match (width, height) {
+        (Some(w), Some(h)) => (w, h),
+        (Some(w), None) => (w, h_for(w)),
+        (None, Some(h)) => (w_for(h), h),
+        (None, None) => (DEFAULT_WIDTH, h_for(DEFAULT_WIDTH)),
+    }
+}
+
 /// Vertical field of view of the default camera.
 pub const DEFAULT_FOV_DEGREES: f32 = 45.0;
 
@@ -163,6 +181,39 @@ impl Scene {
             color: Vec3::ONE,
             intensity: std::f32::consts::PI * d2,
             range: None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn image_size_follows_the_camera_aspect_ratio() {
+        assert_eq!(image_size(None, None, None), (640, 480));
+        assert_eq!(image_size(None, None, Some(16.0 / 9.0)), (640, 360));
+        assert_eq!(image_size(Some(100), None, Some(2.0)), (100, 50));
+        assert_eq!(image_size(None, Some(100), Some(2.0)), (200, 100));
+        assert_eq!(image_size(Some(30), Some(20), Some(2.0)), (30, 20));
+        assert_eq!(image_size(Some(1), None, Some(1e9)), (1, 1));
+    }
+
+    #[test]
+    fn default_camera_sees_the_whole_box() {
+        let s = Scene::from_triangles(&[[Vec3::ZERO, Vec3::X * 10.0, Vec3::Y * 3.0]]);
+        let cam = s.default_camera();
+        let frame = cam.frame(64, 64).unwrap();
+        let b = s.bounds();
+        // Every box corner projects inside the image: the angle to the view axis is within the half fov.
+        for i in 0..8 {
+            let corner = Vec3::new(
+                if i & 1 == 0 { b.min.x } else { b.max.x },
+                if i & 2 == 0 { b.min.y } else { b.max.y },
+                if i & 4 == 0 { b.min.z } else { b.max.z },
+            );
+            let d = (corner - cam.eye).normalize();
+            assert!(d.dot(frame.forward).acos() < cam.yfov * 0.5, "corner {corner:?}");
         }
     }
 }

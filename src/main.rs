@@ -220,7 +220,9 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     }
 
     let camera_index = match args.camera {
-        Some(i) if i >= scene.cameras.len() => return Err(Error::NoSuchCamera { index: i, count: scene.cameras.len() }),
+        Some(i) if i >= scene.cameras.len() => {
+            return Err(Error::NoSuchCamera { index: i, count: scene.cameras.len() })
+        }
         Some(i) => Some(i),
         None => (!scene.cameras.is_empty()).then_some(0),
     };

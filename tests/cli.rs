@@ -117,6 +117,25 @@ fn aovs_are_written_and_consistent() {
         }
     }
     assert!(hits > 0 && hits < 32 * 24);
+
+    // The linear EXR color equals the PFM color of the same render, pixel for pixel.
+    let pfm = dir.path().join("c.pfm");
+    let r = gridtrace(&["render", s(&box_path), "-o", s(&pfm), "--width", "32", "--height", "24", "--quiet"]);
+    assert!(r.status.success());
+    let exr = image::open(&out).unwrap().to_rgb32f();
+    let (_, _, channels, linear) = gridtrace::output::read_pfm(&pfm).unwrap();
+    assert_eq!((exr.dimensions(), channels), ((32, 24), 3));
+    assert_eq!(exr.as_raw(), &linear);
+    assert!(linear.iter().any(|&v| v > 0.0));
+    use exr::prelude::*;
+    let layer = read().no_deep_data().largest_resolution_level().all_channels().first_valid_layer().all_attributes();
+    let image = layer.from_file(&vis).unwrap();
+    let channels = &image.layer_data.channel_data.list;
+    assert_eq!(channels.len(), 1);
+    assert_eq!(channels[0].name, Text::from("visibility"));
+    let values: Vec<f32> = channels[0].sample_data.values_as_f32().collect();
+    assert_eq!(values.len(), 32 * 24);
+    assert!(values.iter().all(|v| (0.0..=1.0).contains(v)) && values.iter().any(|&v| v > 0.0));
 }
 
 #[test]

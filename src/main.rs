@@ -82,6 +82,9 @@ struct RenderArgs {
     /// Extra outputs: depth=PATH, prim=PATH, visibility=PATH (.pfm or .exr); repeatable.
     #[arg(long, value_name = "KIND=PATH", value_parser = parse_aov)]
     aov: Vec<(AovKind, PathBuf)>,
+    /// Per-ray mailbox: test a triangle that spans several cells once per ray.
+    #[arg(long, value_enum, default_value_t = Switch::On)]
+    mailbox: Switch,
     /// Print one JSON object of build and render statistics on stdout.
     #[arg(long)]
     stats: bool,
@@ -94,6 +97,12 @@ struct RenderArgs {
     /// Load the file even though it requires this unsupported extension; repeatable.
     #[arg(long, value_name = "NAME")]
     ignore_extension: Vec<String>,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Switch {
+    On,
+    Off,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -259,7 +268,8 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         let light = scene.default_light(&camera, |from, to| probe.segment_clear(from, to));
         scene.lights.push(light);
     }
-    let tracer = CpuTracer::new(&scene, &grid);
+    let mailbox = args.mailbox == Switch::On;
+    let tracer = CpuTracer::new(&scene, &grid).with_mailbox(mailbox);
 
     let total = settings.width as u64 * settings.height as u64;
     let bar = if args.quiet || !std::io::stderr().is_terminal() {
@@ -291,7 +301,7 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         }
     }
     if args.stats {
-        let stats = RenderStats::new("cpu", &grid, &image, settings.spp, scene.lights.len(), load_ms);
+        let stats = RenderStats::new("cpu", &grid, &image, settings.spp, scene.lights.len(), load_ms, mailbox);
         println!("{}", serde_json::to_string_pretty(&stats).unwrap_or_default());
     }
     Ok(())

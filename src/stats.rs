@@ -16,12 +16,20 @@ pub struct RayStats {
     pub tests_per_ray: f64,
     /// Rays with non-finite origin or direction (ended as misses).
     pub non_finite: u64,
+    /// Mean triangle tests per ray the mailbox saved (0 with `--mailbox off`).
+    pub mailbox_skips_per_ray: f64,
 }
 
 impl RayStats {
     fn of(c: &TraversalCounters) -> RayStats {
         let per = |x: u64| if c.rays == 0 { 0.0 } else { x as f64 / c.rays as f64 };
-        RayStats { rays: c.rays, cells_per_ray: per(c.cells), tests_per_ray: per(c.tests), non_finite: c.non_finite }
+        RayStats {
+            rays: c.rays,
+            cells_per_ray: per(c.cells),
+            tests_per_ray: per(c.tests),
+            non_finite: c.non_finite,
+            mailbox_skips_per_ray: per(c.mailbox_skips),
+        }
     }
 }
 
@@ -76,6 +84,8 @@ pub struct RenderStats {
     pub mean_cells_per_ray: f64,
     /// Mean triangle tests per ray, all kinds.
     pub mean_tests_per_ray: f64,
+    /// Whether the per-ray mailbox was on.
+    pub mailbox: bool,
     /// Camera-ray costs.
     pub primary: RayStats,
     /// Shadow-ray costs.
@@ -84,7 +94,15 @@ pub struct RenderStats {
 
 impl RenderStats {
     /// Collects the report from a grid and a finished render.
-    pub fn new(backend: &str, grid: &Grid, out: &RenderOutput, spp: u32, lights: usize, load_ms: f64) -> RenderStats {
+    pub fn new(
+        backend: &str,
+        grid: &Grid,
+        out: &RenderOutput,
+        spp: u32,
+        lights: usize,
+        load_ms: f64,
+        mailbox: bool,
+    ) -> RenderStats {
         let mut all = out.primary;
         all.add(&out.shadow);
         let total = RayStats::of(&all);
@@ -114,6 +132,7 @@ impl RenderStats {
             mrays_per_s: if out.render_ms > 0.0 { all.rays as f64 / (out.render_ms * 1e3) } else { 0.0 },
             mean_cells_per_ray: total.cells_per_ray,
             mean_tests_per_ray: total.tests_per_ray,
+            mailbox,
             primary: RayStats::of(&out.primary),
             shadow: RayStats::of(&out.shadow),
         }

@@ -7,7 +7,7 @@ use common::{models_dir, scene_files, test_rays, MODELS};
 use glam::Vec3;
 use gridtrace::brute::{brute_force_any_hit, brute_force_closest_hit};
 use gridtrace::geometry::Ray;
-use gridtrace::grid::{Grid, GridOptions, Insertion, TraversalCounters};
+use gridtrace::grid::{Grid, GridOptions, Insertion, Mailbox, TraversalCounters};
 use gridtrace::render::CpuTracer;
 use gridtrace::scene::{self, LoadOptions, Scene};
 use proptest::prelude::*;
@@ -32,6 +32,12 @@ fn compare(scene: &Scene, grid: &Grid, rays: &[Ray]) -> Agreement {
             let mut c = TraversalCounters::default();
             let g = grid.closest_hit(tris, ray, 0.0, f32::MAX, &mut c);
             let b = brute_force_closest_hit(tris, |i| scene.is_degenerate(i), ray, 0.0, f32::MAX);
+            // The mailbox skips repeated tests only: the hit is identical, tests never more.
+            let mut cm = TraversalCounters::default();
+            let gm = grid.closest_hit_filtered(tris, ray, 0.0, f32::MAX, &mut cm, &mut Mailbox::default());
+            if gm != g || cm.tests > c.tests || cm.cells != c.cells {
+                return (false, false, Some(format!("{ray:?}: mailbox changed the result {gm:?} vs {g:?}")));
+            }
             let cap = grid.dims.iter().map(|&d| d as u64).sum::<u64>() + 3;
             if c.cells > cap {
                 return (false, false, Some(format!("{ray:?}: {} cells exceeds the cap {cap}", c.cells)));
@@ -40,6 +46,10 @@ fn compare(scene: &Scene, grid: &Grid, rays: &[Ray]) -> Agreement {
             let seg = b.map_or(1.0, |h| h.t * 0.5);
             let any_g = grid.any_hit(tris, ray, 0.0, seg, &mut c);
             let any_b = brute_force_any_hit(tris, |i| scene.is_degenerate(i), ray, 0.0, seg);
+            let any_m = grid.any_hit_filtered(tris, ray, 0.0, seg, &mut cm, &mut Mailbox::default());
+            if any_m != any_g {
+                return (false, false, Some(format!("{ray:?}: mailbox changed any-hit")));
+            }
             if any_g != any_b {
                 return (false, false, Some(format!("{ray:?}: any-hit grid {any_g} brute {any_b}")));
             }

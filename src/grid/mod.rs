@@ -7,7 +7,7 @@ mod overlap;
 mod traverse;
 
 pub use build::{resolution, GridOptions, Insertion};
-pub use traverse::{Hit, TraversalCounters};
+pub use traverse::{Hit, Mailbox, NoMailbox, TestFilter, TraversalCounters, MAILBOX_SLOTS};
 
 use glam::Vec3;
 

@@ -33,6 +33,8 @@ pub struct TraversalCounters {
     pub tests: u64,
     /// Rays with non-finite origin or direction, ended at once as misses.
     pub non_finite: u64,
+    /// Triangle tests skipped because the ray's mailbox had already tested that triangle.
+    pub mailbox_skips: u64,
 }
 
 impl TraversalCounters {
@@ -42,6 +44,65 @@ impl TraversalCounters {
         self.cells += o.cells;
         self.tests += o.tests;
         self.non_finite += o.non_finite;
+        self.mailbox_skips += o.mailbox_skips;
+    }
+}
+
+/// Decides whether a triangle met in a cell still needs its ray/triangle test.
+pub trait TestFilter {
+    /// True when triangle `id` has not been tested by this ray yet (and records it).
+    fn first_test(&mut self, id: u32) -> bool;
+}
+
+/// Tests every triangle in every cell it is met in.
+pub struct NoMailbox;
+
+impl TestFilter for NoMailbox {
+    #[inline(always)]
+    fn first_test(&mut self, _id: u32) -> bool {
+        true
+    }
+}
+
+/// Slots of the per-ray mailbox (a power of two): chosen by measuring tests saved on the
+/// shared models (see README).
+pub const MAILBOX_SLOTS: usize = 16;
+
+/// The lecture's optimised mailbox: a small per-ray hash table of triangle ids already tested,
+/// kept on the stack (in private memory on the GPU), so a triangle spanning several cells is
+/// tested once. Direct-mapped: a colliding id evicts the older one, which can only cost a
+/// repeated test, never a lost hit (a repeated test returns the same answer).
+pub struct Mailbox {
+    slots: [u32; MAILBOX_SLOTS],
+    /// Tests skipped so far.
+    pub skipped: u64,
+}
+
+impl Default for Mailbox {
+    fn default() -> Self {
+        Mailbox { slots: [u32::MAX; MAILBOX_SLOTS], skipped: 0 }
+    }
+}
+
+impl Mailbox {
+    /// Slot of triangle `id`: a multiplicative (Fibonacci) hash, as ids of one region are close.
+    #[inline(always)]
+    pub fn slot(id: u32) -> usize {
+        (id.wrapping_mul(0x9E37_79B9) >> (32 - MAILBOX_SLOTS.trailing_zeros())) as usize
+    }
+}
+
+impl TestFilter for Mailbox {
+    #[inline(always)]
+    fn first_test(&mut self, id: u32) -> bool {
+        let slot = &mut self.slots[Self::slot(id)];
+        if *slot == id {
+            self.skipped += 1;
+            false
+        } else {
+            *slot = id;
+            true
+        }
     }
 }
 
@@ -124,11 +185,29 @@ impl Grid {
         t_max: f32,
         counters: &mut TraversalCounters,
     ) -> Option<Hit> {
+        self.closest_hit_filtered(triangles, ray, t_min, t_max, counters, &mut NoMailbox)
+    }
+
+    /// [`Grid::closest_hit`] with a test filter (a [`Mailbox`]). Skipping a repeated test is
+    /// exact even with the current-cell rule: the first test's hit, if any, is already the
+    /// candidate or was beaten by a closer one.
+    pub fn closest_hit_filtered(
+        &self,
+        triangles: &[[Vec3; 3]],
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+        counters: &mut TraversalCounters,
+        filter: &mut impl TestFilter,
+    ) -> Option<Hit> {
         let mut best: Option<Hit> = None;
         let mut best_t = t_max;
         let mut tests = 0u64;
         let confirmed = self.walk(ray, t_min, t_max, counters, |cell, cell_exit| {
             for &id in self.cell(cell) {
+                if !filter.first_test(id) {
+                    continue;
+                }
                 tests += 1;
                 if let Some(h) = intersect_triangle(ray, &triangles[id as usize], t_min, best_t) {
                     if h.t < best_t || best.is_none_or(|b| id < b.prim) {
@@ -155,9 +234,25 @@ impl Grid {
         t_max: f32,
         counters: &mut TraversalCounters,
     ) -> bool {
+        self.any_hit_filtered(triangles, ray, t_min, t_max, counters, &mut NoMailbox)
+    }
+
+    /// [`Grid::any_hit`] with a test filter (a [`Mailbox`]).
+    pub fn any_hit_filtered(
+        &self,
+        triangles: &[[Vec3; 3]],
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+        counters: &mut TraversalCounters,
+        filter: &mut impl TestFilter,
+    ) -> bool {
         let mut tests = 0u64;
         let hit = self.walk(ray, t_min, t_max, counters, |cell, _| {
             for &id in self.cell(cell) {
+                if !filter.first_test(id) {
+                    continue;
+                }
                 tests += 1;
                 if intersect_triangle(ray, &triangles[id as usize], t_min, t_max).is_some() {
                     return ControlFlow::Break(());

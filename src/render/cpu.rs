@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use super::{incident_light, luminance, sample_offset, RenderOutput, RenderSettings};
 use crate::camera::CameraFrame;
 use crate::geometry::Ray;
-use crate::grid::{Grid, Hit, TraversalCounters};
+use crate::grid::{Grid, Hit, Mailbox, TraversalCounters};
 use crate::scene::Scene;
 
 /// Tile edge in pixels: small enough to balance load, large enough to amortise scheduling.
@@ -28,13 +28,21 @@ pub struct CpuTracer<'a> {
     scene: &'a Scene,
     grid: &'a Grid,
     triangles: Vec<[Vec3; 3]>,
+    mailbox: bool,
 }
 
 impl<'a> CpuTracer<'a> {
     /// Prepares `scene` (already indexed by `grid`) for tracing.
     pub fn new(scene: &'a Scene, grid: &'a Grid) -> Self {
         let triangles = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
-        CpuTracer { scene, grid, triangles }
+        CpuTracer { scene, grid, triangles, mailbox: true }
+    }
+
+    /// Turns the per-ray mailbox on or off (on by default). The image is the same either way;
+    /// only the number of triangle tests changes.
+    pub fn with_mailbox(mut self, on: bool) -> Self {
+        self.mailbox = on;
+        self
     }
 
     /// Triangles by global primitive id, as the traversal reads them.
@@ -44,7 +52,26 @@ impl<'a> CpuTracer<'a> {
 
     /// Closest hit of a ray (t in `(0, inf)`).
     pub fn closest_hit(&self, ray: &Ray, counters: &mut TraversalCounters) -> Option<Hit> {
-        self.grid.closest_hit(&self.triangles, ray, 0.0, f32::MAX, counters)
+        if self.mailbox {
+            let mut mailbox = Mailbox::default();
+            let hit = self.grid.closest_hit_filtered(&self.triangles, ray, 0.0, f32::MAX, counters, &mut mailbox);
+            counters.mailbox_skips += mailbox.skipped;
+            hit
+        } else {
+            self.grid.closest_hit(&self.triangles, ray, 0.0, f32::MAX, counters)
+        }
+    }
+
+    /// True when a triangle lies on the ray within `(t_min, t_max]` (shadow rays).
+    pub fn any_hit(&self, ray: &Ray, t_min: f32, t_max: f32, counters: &mut TraversalCounters) -> bool {
+        if self.mailbox {
+            let mut mailbox = Mailbox::default();
+            let hit = self.grid.any_hit_filtered(&self.triangles, ray, t_min, t_max, counters, &mut mailbox);
+            counters.mailbox_skips += mailbox.skipped;
+            hit
+        } else {
+            self.grid.any_hit(&self.triangles, ray, t_min, t_max, counters)
+        }
     }
 
     /// True when nothing blocks the open segment between two points.
@@ -55,7 +82,7 @@ impl<'a> CpuTracer<'a> {
             return true;
         }
         let ray = Ray::new(from, d / len);
-        !self.grid.any_hit(&self.triangles, &ray, 0.0, len, &mut TraversalCounters::default())
+        !self.any_hit(&ray, 0.0, len, &mut TraversalCounters::default())
     }
 
     /// Renders an image. `on_tile(pixels)` is called as each tile finishes (for progress bars).
@@ -179,7 +206,7 @@ impl<'a> CpuTracer<'a> {
             possible += weight;
             let shadow_ray = Ray::new(origin, inc.to_light);
             let t_max = if inc.distance == f32::MAX { f32::MAX } else { inc.distance - offset };
-            if !self.grid.any_hit(&self.triangles, &shadow_ray, 0.0, t_max, shadow) {
+            if !self.any_hit(&shadow_ray, 0.0, t_max, shadow) {
                 color += material.base_color * (1.0 / PI) * e;
                 reaching += weight;
             }

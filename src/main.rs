@@ -9,7 +9,7 @@ use std::time::Instant;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use glam::Vec3;
 use gridtrace::camera::CameraOverrides;
-use gridtrace::grid::{Grid, GridOptions, Insertion, DEFAULT_DENSITY, DEFAULT_MAX_CELLS};
+use gridtrace::grid::{Grid, GridOptions, Insertion, Storage, DEFAULT_DENSITY, DEFAULT_MAX_CELLS};
 use gridtrace::render::{AovSet, CpuTracer, RenderSettings};
 use gridtrace::scene::{self, LoadOptions};
 use gridtrace::{output, stats::RenderStats, Error};
@@ -82,6 +82,10 @@ struct RenderArgs {
     /// Extra outputs: depth=PATH, prim=PATH, visibility=PATH (.pfm or .exr); repeatable.
     #[arg(long, value_name = "KIND=PATH", value_parser = parse_aov)]
     aov: Vec<(AovKind, PathBuf)>,
+    /// Cell storage: dense `cell_start`, a hash table of the non-empty cells, or auto (hashed
+    /// when that halves the memory, i.e. more than about 83% of the cells are empty).
+    #[arg(long, value_enum, default_value_t = StorageArg::Dense)]
+    grid_storage: StorageArg,
     /// Per-ray mailbox: test a triangle that spans several cells once per ray.
     #[arg(long, value_enum, default_value_t = Switch::On)]
     mailbox: Switch,
@@ -103,6 +107,13 @@ struct RenderArgs {
 enum Switch {
     On,
     Off,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum StorageArg {
+    Dense,
+    Hashed,
+    Auto,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -256,6 +267,11 @@ fn render(args: RenderArgs) -> Result<(), Error> {
             InsertionArg::Exact => Insertion::Exact,
         },
         max_cells: args.max_cells,
+        storage: match args.grid_storage {
+            StorageArg::Dense => Storage::Dense,
+            StorageArg::Hashed => Storage::Hashed,
+            StorageArg::Auto => Storage::Auto,
+        },
     };
     let mut grid = Grid::build(&scene, &grid_options)?;
     if args.stats && grid.info.references_exact.is_none() {

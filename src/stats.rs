@@ -66,8 +66,14 @@ pub struct RenderStats {
     pub insertion: crate::grid::Insertion,
     /// Density lambda (absent when dims were explicit).
     pub grid_density: Option<f32>,
-    /// Bytes of `cell_start` + `prim_ids`.
+    /// Dense or hashed.
+    pub grid_storage: crate::grid::Storage,
+    /// Bytes of the grid in use (cell storage + `prim_ids`).
     pub grid_bytes: u64,
+    /// Bytes the dense layout takes or would take.
+    pub grid_bytes_dense: u64,
+    /// Bytes the hashed layout takes or would take.
+    pub grid_bytes_hashed: u64,
     /// Scene load time.
     pub load_ms: f64,
     /// Grid build time.
@@ -123,7 +129,13 @@ impl RenderStats {
             references_exact: info.references_exact,
             insertion: info.insertion,
             grid_density: info.density,
+            grid_storage: info.storage,
             grid_bytes: grid.memory_bytes(),
+            grid_bytes_dense: grid.dense_bytes(),
+            grid_bytes_hashed: grid
+                .hashed
+                .as_ref()
+                .map_or(grid.hashed_bytes(), |h| h.memory_bytes() + 4 * grid.prim_ids.len() as u64),
             load_ms,
             build_ms: info.build_ms,
             render_ms: out.render_ms,

@@ -19,6 +19,7 @@ fn empty_grid(bounds: Aabb, dims: [u32; 3]) -> Grid {
         cell_size,
         inv_cell_size: cell_size.recip(),
         cell_start: Vec::new(),
+        hashed: None,
         prim_ids: Vec::new(),
         info: GridInfo::default(),
     }

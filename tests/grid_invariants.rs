@@ -139,3 +139,50 @@ fn scenes_and_models_hold_the_bbox_invariants() {
         check_invariants(&path.display().to_string(), &scene, &grid);
     }
 }
+
+#[test]
+fn hashed_storage_lists_the_same_cells_as_dense() {
+    use gridtrace::grid::Storage;
+    let mut scenes =
+        vec![("soup".to_owned(), random_soup(2000, 3, false)), ("flat".to_owned(), random_soup(500, 4, true))];
+    for path in scene_files() {
+        scenes.push((path.display().to_string(), scene::load(&path, &LoadOptions::default()).unwrap()));
+    }
+    for (name, scene) in scenes {
+        for insertion in [Insertion::Bbox, Insertion::Exact] {
+            let opts = GridOptions { insertion, ..Default::default() };
+            let dense = Grid::build(&scene, &opts).unwrap();
+            let hashed = Grid::build(&scene, &GridOptions { storage: Storage::Hashed, ..opts }).unwrap();
+            assert_eq!(dense.dims, hashed.dims);
+            assert!(hashed.cell_start.is_empty() && hashed.hashed.is_some());
+            assert_eq!(hashed.info.storage, Storage::Hashed);
+            for c in 0..dense.cell_count() as usize {
+                assert_eq!(dense.cell(c), hashed.cell(c), "{name}: cell {c}");
+            }
+            assert_eq!(dense.info.empty_cells, hashed.info.empty_cells, "{name}");
+            assert_eq!(dense.prim_ids.len(), hashed.prim_ids.len());
+        }
+    }
+}
+
+#[test]
+fn auto_storage_hashes_sparse_grids_and_keeps_dense_ones() {
+    use gridtrace::grid::Storage;
+    // A cluster of triangles in one corner of a big box (set by two specks): almost every cell empty.
+    let speck = |p: Vec3| [p, p + Vec3::X * 0.01, p + Vec3::Y * 0.01];
+    let mut tris = vec![speck(Vec3::ZERO), speck(Vec3::splat(100.0))];
+    let mut rng = Rng(11);
+    for _ in 0..300 {
+        let c = Vec3::splat(1.0) + rng.unit() * 0.5;
+        tris.push([c, c + rng.unit() * 0.1, c + rng.unit() * 0.1]);
+    }
+    let sparse = Scene::from_triangles(&tris);
+    let grid =
+        Grid::build(&sparse, &GridOptions { storage: Storage::Auto, dims: Some([64, 64, 64]), ..Default::default() })
+            .unwrap();
+    assert_eq!(grid.info.storage, Storage::Hashed);
+    assert!(grid.memory_bytes() * 2 <= grid.dense_bytes());
+    let dense_scene = random_soup(4000, 8, false);
+    let grid = Grid::build(&dense_scene, &GridOptions { storage: Storage::Auto, ..Default::default() }).unwrap();
+    assert_eq!(grid.info.storage, Storage::Dense);
+}

@@ -7,7 +7,7 @@ use common::{models_dir, scene_files, test_rays, MODELS};
 use glam::Vec3;
 use gridtrace::brute::{brute_force_any_hit, brute_force_closest_hit};
 use gridtrace::geometry::Ray;
-use gridtrace::grid::{Grid, GridOptions, Insertion, Mailbox, TraversalCounters};
+use gridtrace::grid::{Grid, GridOptions, Insertion, Mailbox, Storage, TraversalCounters};
 use gridtrace::render::CpuTracer;
 use gridtrace::scene::{self, LoadOptions, Scene};
 use proptest::prelude::*;
@@ -89,12 +89,14 @@ fn camera_rays(scene: &Scene, w: u32, h: u32) -> Vec<Ray> {
 }
 
 fn check_scene(name: &str, scene: &Scene, rays_n: usize) {
-    for insertion in [Insertion::Bbox, Insertion::Exact] {
-        let grid = Grid::build(scene, &GridOptions { insertion, ..Default::default() }).unwrap();
+    let layouts =
+        [(Insertion::Bbox, Storage::Dense), (Insertion::Exact, Storage::Dense), (Insertion::Bbox, Storage::Hashed)];
+    for (insertion, storage) in layouts {
+        let grid = Grid::build(scene, &GridOptions { insertion, storage, ..Default::default() }).unwrap();
         let mut rays = test_rays(&grid.bounds, rays_n, 0xC0FFEE);
         rays.extend(camera_rays(scene, 48, 36));
         let a = compare(scene, &grid, &rays);
-        println!("{name} ({insertion:?}): {} rays, {} hits, {} ties", a.rays, a.hits, a.ties);
+        println!("{name} ({insertion:?}, {storage:?}): {} rays, {} hits, {} ties", a.rays, a.hits, a.ties);
         assert!(a.failures.is_empty(), "{name}: {} disagreements, first: {}", a.failures.len(), a.failures[0]);
         assert!(a.hits > a.rays / 20, "{name}: too few hits ({}) for the test to mean anything", a.hits);
     }

@@ -7,6 +7,7 @@ use std::time::Instant;
 use glam::Vec3;
 use rayon::prelude::*;
 
+use super::hashed::{HashedCells, EMPTY_KEY};
 use super::overlap::triangle_overlaps_box;
 use super::{Grid, GridInfo, DEFAULT_DENSITY, DEFAULT_MAX_CELLS};
 use crate::error::{Error, Result};
@@ -24,6 +25,23 @@ pub enum Insertion {
     Exact,
 }
 
+/// How the cells are stored.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Storage {
+    /// `cell_start` with one entry per cell (plus one): the compact dense layout.
+    #[default]
+    Dense,
+    /// A hash table of the non-empty cells only.
+    Hashed,
+    /// Hashed when that takes at most half the bytes of dense (that is, when more than about
+    /// 83% of the cells are empty), dense otherwise.
+    Auto,
+}
+
+/// Most cells a hashed grid may have: cell indices are `u32` keys and `u32::MAX` marks a free slot.
+pub const MAX_HASHED_CELLS: u64 = u32::MAX as u64 - 1;
+
 /// Settings for building a grid.
 #[derive(Clone, Copy, Debug)]
 pub struct GridOptions {
@@ -33,13 +51,21 @@ pub struct GridOptions {
     pub dims: Option<[u32; 3]>,
     /// Insertion method.
     pub insertion: Insertion,
-    /// Upper bound on the number of cells.
+    /// Upper bound on the number of cells of a dense grid (and of any grid sized by density).
     pub max_cells: u64,
+    /// Dense, hashed, or chosen by sparsity.
+    pub storage: Storage,
 }
 
 impl Default for GridOptions {
     fn default() -> Self {
-        GridOptions { density: DEFAULT_DENSITY, dims: None, insertion: Insertion::Bbox, max_cells: DEFAULT_MAX_CELLS }
+        GridOptions {
+            density: DEFAULT_DENSITY,
+            dims: None,
+            insertion: Insertion::Bbox,
+            max_cells: DEFAULT_MAX_CELLS,
+            storage: Storage::Dense,
+        }
     }
 }
 
@@ -115,10 +141,14 @@ impl Grid {
         let dims = match options.dims {
             Some(d) => {
                 let cells: u64 = d.iter().map(|&x| x as u64).product();
-                if d.contains(&0) || cells > options.max_cells {
+                let cap = if options.storage == Storage::Dense { options.max_cells } else { MAX_HASHED_CELLS };
+                if d.contains(&0) || cells > cap {
                     return Err(Error::InvalidSetting(format!(
-                        "grid {}x{}x{} is invalid: each axis needs at least 1 cell and at most {} cells in all",
-                        d[0], d[1], d[2], options.max_cells
+                        "grid {}x{}x{} is invalid: each axis needs at least 1 cell and at most {cap} cells in all{}",
+                        d[0],
+                        d[1],
+                        d[2],
+                        if options.storage == Storage::Dense { " (--grid-storage hashed allows more)" } else { "" }
                     )));
                 }
                 d
@@ -140,11 +170,24 @@ impl Grid {
             cell_size,
             inv_cell_size: cell_size.recip(),
             cell_start: Vec::new(),
+            hashed: None,
             prim_ids: Vec::new(),
             info: GridInfo::default(),
         };
-        grid.fill(&triangles, &valid, options.insertion)?;
-        let empty_cells = grid.cell_start.windows(2).filter(|w| w[0] == w[1]).count() as u64;
+        let hashed = match options.storage {
+            Storage::Dense => false,
+            Storage::Hashed => true,
+            Storage::Auto => grid.cell_count() > options.max_cells,
+        };
+        if hashed {
+            grid.fill_hashed(&triangles, &valid, options.insertion)?;
+        } else {
+            grid.fill(&triangles, &valid, options.insertion)?;
+        }
+        let empty_cells = match &grid.hashed {
+            None => grid.cell_start.windows(2).filter(|w| w[0] == w[1]).count() as u64,
+            Some(h) => grid.cell_count() - h.slots.iter().filter(|s| s.key != EMPTY_KEY).count() as u64,
+        };
         let references_bbox = match options.insertion {
             Insertion::Bbox => grid.prim_ids.len() as u64,
             Insertion::Exact => valid.par_iter().map(|&i| grid.bbox_reference_count(&triangles[i as usize])).sum(),
@@ -157,10 +200,62 @@ impl Grid {
             references_bbox,
             references_exact: (options.insertion == Insertion::Exact).then_some(grid.prim_ids.len() as u64),
             insertion: options.insertion,
+            storage: if grid.hashed.is_some() { Storage::Hashed } else { Storage::Dense },
             density: options.dims.is_none().then_some(options.density),
-            build_ms: start.elapsed().as_secs_f64() * 1e3,
+            build_ms: 0.0,
         };
+        if options.storage == Storage::Auto && grid.hashed.is_none() && 2 * grid.hashed_bytes() <= grid.dense_bytes() {
+            grid.convert_to_hashed();
+        }
+        grid.info.build_ms = start.elapsed().as_secs_f64() * 1e3;
         Ok(grid)
+    }
+
+    /// Replaces `cell_start` by a hash table of the non-empty cells; `prim_ids` is unchanged.
+    fn convert_to_hashed(&mut self) {
+        let cells: Vec<(u32, u32, u32)> = (0..self.cell_count() as usize)
+            .filter(|&c| self.cell_start[c + 1] > self.cell_start[c])
+            .map(|c| (c as u32, self.cell_start[c], self.cell_start[c + 1] - self.cell_start[c]))
+            .collect();
+        self.hashed = Some(HashedCells::new(cells.into_iter()));
+        self.cell_start = Vec::new();
+        self.info.storage = Storage::Hashed;
+    }
+
+    /// Fills a hashed grid: (cell, triangle) pairs sorted by cell, so no array of all cells is
+    /// ever allocated and resolutions far beyond the dense cap fit in memory.
+    fn fill_hashed(&mut self, triangles: &[[Vec3; 3]], valid: &[u32], insertion: Insertion) -> Result<()> {
+        let upper: u64 = valid.par_iter().map(|&i| self.bbox_reference_count(&triangles[i as usize])).sum();
+        if upper > MAX_REFERENCES {
+            return Err(self.too_many_references());
+        }
+        let mut pairs: Vec<(u32, u32)> = valid
+            .par_iter()
+            .flat_map_iter(|&i| {
+                let mut cells = Vec::new();
+                self.for_each_cell(&triangles[i as usize], insertion, |c| cells.push((c as u32, i)));
+                cells
+            })
+            .collect();
+        pairs.par_sort_unstable();
+        let mut cells = Vec::new();
+        let mut start = 0usize;
+        while start < pairs.len() {
+            let key = pairs[start].0;
+            let end = start + pairs[start..].partition_point(|p| p.0 == key);
+            cells.push((key, start as u32, (end - start) as u32));
+            start = end;
+        }
+        self.prim_ids = pairs.into_iter().map(|p| p.1).collect();
+        self.hashed = Some(HashedCells::new(cells.into_iter()));
+        Ok(())
+    }
+
+    fn too_many_references(&self) -> Error {
+        Error::InvalidSetting(format!(
+            "grid {}x{}x{} would hold more than {MAX_REFERENCES} triangle references: lower --grid-density or --grid",
+            self.dims[0], self.dims[1], self.dims[2]
+        ))
     }
 
     /// How many references `insertion` would make for these triangles in this grid's cells,
@@ -217,10 +312,7 @@ impl Grid {
         for c in &counts {
             total += c.load(Ordering::Relaxed) as u64;
             if total > MAX_REFERENCES {
-                return Err(Error::InvalidSetting(format!(
-                    "grid {}x{}x{} would hold more than {MAX_REFERENCES} triangle references: lower --grid-density or --grid",
-                    self.dims[0], self.dims[1], self.dims[2]
-                )));
+                return Err(self.too_many_references());
             }
             cell_start.push(total as u32);
         }

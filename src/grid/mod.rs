@@ -3,10 +3,12 @@
 //! exactly the two arrays the GPU path uploads.
 
 mod build;
+mod hashed;
 mod overlap;
 mod traverse;
 
-pub use build::{resolution, GridOptions, Insertion};
+pub use build::{resolution, GridOptions, Insertion, Storage};
+pub use hashed::{hash_cell, HashSlot, HashedCells, EMPTY_KEY};
 pub use traverse::{Hit, Mailbox, NoMailbox, TestFilter, TraversalCounters, MAILBOX_SLOTS};
 
 use glam::Vec3;
@@ -33,7 +35,10 @@ pub struct Grid {
     /// Reciprocal of `cell_size`.
     pub inv_cell_size: Vec3,
     /// Prefix sums of per-cell reference counts; length `cells + 1`, last entry = references.
+    /// Empty when the cells are hashed.
     pub cell_start: Vec<u32>,
+    /// The non-empty cells in a hash table, replacing `cell_start` for sparse scenes.
+    pub hashed: Option<HashedCells>,
     /// Triangle ids (global primitive ids) of all cells, cell after cell.
     pub prim_ids: Vec<u32>,
     /// Facts about the build, for `--stats`.
@@ -58,6 +63,8 @@ pub struct GridInfo {
     pub references_exact: Option<u64>,
     /// Which insertion method filled the cells.
     pub insertion: Insertion,
+    /// Dense or hashed cell storage.
+    pub storage: Storage,
     /// The density `lambda` used (none when dims were given explicitly).
     pub density: Option<f32>,
     /// Wall time of the build in milliseconds.
@@ -86,7 +93,13 @@ impl Grid {
     /// The triangles listed in cell `index`.
     #[inline]
     pub fn cell(&self, index: usize) -> &[u32] {
-        &self.prim_ids[self.cell_start[index] as usize..self.cell_start[index + 1] as usize]
+        match &self.hashed {
+            None => &self.prim_ids[self.cell_start[index] as usize..self.cell_start[index + 1] as usize],
+            Some(h) => {
+                let (start, count) = h.lookup(index as u32);
+                &self.prim_ids[start as usize..(start + count) as usize]
+            }
+        }
     }
 
     /// The box of cell `c` as insertion and traversal see it.
@@ -126,8 +139,23 @@ impl Grid {
         (i0, i1)
     }
 
-    /// Bytes used by the two flat arrays.
+    /// Bytes of the cell storage in use plus `prim_ids`.
     pub fn memory_bytes(&self) -> u64 {
-        4 * (self.cell_start.len() + self.prim_ids.len()) as u64
+        match &self.hashed {
+            None => self.dense_bytes(),
+            Some(h) => h.memory_bytes() + 4 * self.prim_ids.len() as u64,
+        }
+    }
+
+    /// Bytes the dense layout (`cell_start` + `prim_ids`) takes or would take.
+    pub fn dense_bytes(&self) -> u64 {
+        4 * (self.cell_count() + 1 + self.prim_ids.len() as u64)
+    }
+
+    /// Bytes the hashed layout (table at load factor 1/2 + `prim_ids`) takes or would take.
+    pub fn hashed_bytes(&self) -> u64 {
+        let non_empty = self.cell_count() - self.info.empty_cells;
+        let slots = (non_empty * 2).max(2).next_power_of_two();
+        slots * std::mem::size_of::<HashSlot>() as u64 + 4 * self.prim_ids.len() as u64
     }
 }

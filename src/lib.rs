@@ -21,6 +21,7 @@ pub mod camera;
 pub mod error;
 pub mod geometry;
 pub mod grid;
+pub mod light_buffer;
 pub mod output;
 pub mod render;
 pub mod scene;

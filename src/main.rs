@@ -10,9 +10,11 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use glam::Vec3;
 use gridtrace::camera::CameraOverrides;
 use gridtrace::grid::{Grid, GridOptions, Insertion, Storage, DEFAULT_DENSITY, DEFAULT_MAX_CELLS};
+use gridtrace::light_buffer::{LightBuffer, LightBufferOptions};
 use gridtrace::render::{AovSet, CpuTracer, RenderSettings};
 use gridtrace::scene::{self, LoadOptions};
-use gridtrace::{output, stats::RenderStats, Error};
+use gridtrace::stats::{LightBufferStats, RenderStats};
+use gridtrace::{output, Error};
 
 #[derive(Parser)]
 #[command(name = "gridtrace", version, about = "Ray tracing through a uniform grid, on the CPU or (soon) the GPU")]
@@ -89,6 +91,14 @@ struct RenderArgs {
     /// Per-ray mailbox: test a triangle that spans several cells once per ray.
     #[arg(long, value_enum, default_value_t = Switch::On)]
     mailbox: Switch,
+    /// Light buffer: a direction cube of R x R cells per face for each point and spot light (a
+    /// parallel R x R grid for directional lights) listing the triangles in each direction;
+    /// shadow rays test only their cell's list. 0 turns it off.
+    #[arg(long, value_name = "R", default_value_t = 0)]
+    light_buffer: u32,
+    /// Light-buffer cache: try each cell's last occluder first (the lecture's on-demand variant).
+    #[arg(long, value_enum, default_value_t = Switch::Off)]
+    light_buffer_cache: Switch,
     /// Print one JSON object of build and render statistics on stdout.
     #[arg(long)]
     stats: bool,
@@ -285,7 +295,17 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         scene.lights.push(light);
     }
     let mailbox = args.mailbox == Switch::On;
-    let tracer = CpuTracer::new(&scene, &grid).with_mailbox(mailbox);
+    let light_buffer = (args.light_buffer > 0 && !scene.lights.is_empty()).then(|| {
+        let triangles: Vec<[Vec3; 3]> = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
+        let options = LightBufferOptions { resolution: args.light_buffer, ..Default::default() };
+        LightBuffer::build(&scene, &triangles, &options)
+    });
+    for w in light_buffer.iter().flat_map(|b| &b.warnings) {
+        eprintln!("warning: {w}");
+    }
+    let tracer = CpuTracer::new(&scene, &grid)
+        .with_mailbox(mailbox)
+        .with_light_buffer(light_buffer.as_ref(), args.light_buffer_cache == Switch::On);
 
     let total = settings.width as u64 * settings.height as u64;
     let bar = if args.quiet || !std::io::stderr().is_terminal() {
@@ -317,7 +337,8 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         }
     }
     if args.stats {
-        let stats = RenderStats::new("cpu", &grid, &image, settings.spp, scene.lights.len(), load_ms, mailbox);
+        let mut stats = RenderStats::new("cpu", &grid, &image, settings.spp, scene.lights.len(), load_ms, mailbox);
+        stats.light_buffer = light_buffer.as_ref().map(LightBufferStats::new);
         println!("{}", serde_json::to_string_pretty(&stats).unwrap_or_default());
     }
     Ok(())

@@ -33,6 +33,37 @@ impl RayStats {
     }
 }
 
+/// The light buffer's size and build cost.
+#[derive(Clone, Debug, Serialize)]
+pub struct LightBufferStats {
+    /// Cells per face edge actually used (after any reduction to fit).
+    pub resolution: u32,
+    /// Cells over all lights.
+    pub cells: usize,
+    /// Empty cells (shadow rays there need no test at all).
+    pub empty_cells: usize,
+    /// Triangle references over all cells.
+    pub references: usize,
+    /// Bytes of its arrays.
+    pub bytes: u64,
+    /// Build time.
+    pub build_ms: f64,
+}
+
+impl LightBufferStats {
+    /// Collects the figures of a built light buffer.
+    pub fn new(b: &crate::light_buffer::LightBuffer) -> LightBufferStats {
+        LightBufferStats {
+            resolution: b.resolution,
+            cells: b.cell_count(),
+            empty_cells: b.cell_start.windows(2).filter(|w| w[0] == w[1]).count(),
+            references: b.prim_ids.len(),
+            bytes: b.memory_bytes(),
+            build_ms: b.build_ms,
+        }
+    }
+}
+
 /// Everything `--stats` prints.
 #[derive(Clone, Debug, Serialize)]
 pub struct RenderStats {
@@ -92,6 +123,8 @@ pub struct RenderStats {
     pub mean_tests_per_ray: f64,
     /// Whether the per-ray mailbox was on.
     pub mailbox: bool,
+    /// The light buffer, when shadow rays used one.
+    pub light_buffer: Option<LightBufferStats>,
     /// Camera-ray costs.
     pub primary: RayStats,
     /// Shadow-ray costs.
@@ -145,6 +178,7 @@ impl RenderStats {
             mean_cells_per_ray: total.cells_per_ray,
             mean_tests_per_ray: total.tests_per_ray,
             mailbox,
+            light_buffer: None,
             primary: RayStats::of(&out.primary),
             shadow: RayStats::of(&out.shadow),
         }

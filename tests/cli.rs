@@ -73,6 +73,25 @@ fn stats_is_valid_json_with_the_documented_fields() {
     }
     assert_eq!(v["primary_rays"], 40 * 30);
     assert!(v["triangles"].as_u64().unwrap() > 0);
+    assert!(v["light_buffer"].is_null());
+    let r = gridtrace(&[
+        "render",
+        s(&scene),
+        "-o",
+        s(&out),
+        "--width",
+        "40",
+        "--height",
+        "30",
+        "--stats",
+        "-q",
+        "--light-buffer",
+        "8",
+    ]);
+    let lb: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert_eq!(lb["light_buffer"]["resolution"], 8);
+    assert!(lb["light_buffer"]["references"].as_u64().unwrap() > 0);
+    assert_eq!(lb["shadow"]["cells_per_ray"], 1.0, "one light-buffer cell per shadow ray");
     let dims: Vec<u64> = v["grid_dims"].as_array().unwrap().iter().map(|d| d.as_u64().unwrap()).collect();
     assert_eq!(dims.iter().product::<u64>(), v["cells"].as_u64().unwrap());
 }

@@ -11,6 +11,7 @@ use super::{incident_light, luminance, sample_offset, RenderOutput, RenderSettin
 use crate::camera::CameraFrame;
 use crate::geometry::Ray;
 use crate::grid::{Grid, Hit, Mailbox, TraversalCounters};
+use crate::light_buffer::LightBuffer;
 use crate::scene::Scene;
 
 /// Tile edge in pixels: small enough to balance load, large enough to amortise scheduling.
@@ -29,13 +30,14 @@ pub struct CpuTracer<'a> {
     grid: &'a Grid,
     triangles: Vec<[Vec3; 3]>,
     mailbox: bool,
+    light_buffer: Option<(&'a LightBuffer, bool)>,
 }
 
 impl<'a> CpuTracer<'a> {
     /// Prepares `scene` (already indexed by `grid`) for tracing.
     pub fn new(scene: &'a Scene, grid: &'a Grid) -> Self {
         let triangles = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
-        CpuTracer { scene, grid, triangles, mailbox: true }
+        CpuTracer { scene, grid, triangles, mailbox: true, light_buffer: None }
     }
 
     /// Turns the per-ray mailbox on or off (on by default). The image is the same either way;
@@ -48,6 +50,13 @@ impl<'a> CpuTracer<'a> {
     /// Triangles by global primitive id, as the traversal reads them.
     pub fn triangles(&self) -> &[[Vec3; 3]] {
         &self.triangles
+    }
+
+    /// Shadow rays use `buffer` (built for this scene's lights) instead of the grid; with
+    /// `cache`, each cell's last occluder is tried first. The image is the same either way.
+    pub fn with_light_buffer(mut self, buffer: Option<&'a LightBuffer>, cache: bool) -> Self {
+        self.light_buffer = buffer.map(|b| (b, cache));
+        self
     }
 
     /// Closest hit of a ray (t in `(0, inf)`).
@@ -195,7 +204,7 @@ impl<'a> CpuTracer<'a> {
         // Offset the shadow origin off the surface; a scale-aware offset until the robust one lands.
         let offset = 1e-5 * self.grid.bounds.extent().max_element() + 1e-6 * p.abs().max_element();
         let origin = p + ng * offset;
-        for light in &self.scene.lights {
+        for (index, light) in self.scene.lights.iter().enumerate() {
             let Some(inc) = incident_light(light, p) else { continue };
             let cos = n.dot(inc.to_light);
             if cos <= 0.0 || ng.dot(inc.to_light) <= 0.0 {
@@ -206,7 +215,11 @@ impl<'a> CpuTracer<'a> {
             possible += weight;
             let shadow_ray = Ray::new(origin, inc.to_light);
             let t_max = if inc.distance == f32::MAX { f32::MAX } else { inc.distance - offset };
-            if !self.any_hit(&shadow_ray, 0.0, t_max, shadow) {
+            let blocked = match self.light_buffer {
+                Some((buffer, cache)) => buffer.occluded(index, &self.triangles, &shadow_ray, t_max, cache, shadow),
+                None => self.any_hit(&shadow_ray, 0.0, t_max, shadow),
+            };
+            if !blocked {
                 color += material.base_color * (1.0 / PI) * e;
                 reaching += weight;
             }

@@ -52,8 +52,8 @@ pub struct Ray {
     pub origin: Vec3,
     /// Unit direction.
     pub dir: Vec3,
-    /// Per-axis reciprocal of `dir`, with 0 where the reciprocal is not finite (the axis is
-    /// treated as parallel: no inf or NaN ever enters the traversal, as WGSL does not promise them).
+    /// Per-axis reciprocal of `dir`, with 0 for zero or denormal components (the axis is treated
+    /// as parallel: no inf or NaN ever enters the traversal, as WGSL does not promise them).
     pub inv_dir: Vec3,
 }
 
@@ -76,14 +76,15 @@ impl Ray {
     }
 }
 
-/// `1/x`, or 0 when that is not finite (x is 0, -0, or so small the reciprocal overflows).
+/// `1/x`, or 0 when `x` is zero, `-0` or denormal (the axis is then treated as parallel). The
+/// reciprocal of every normal float is finite, so no infinity is ever made; and deciding on `x`
+/// rather than on the result gives the same answer on GPUs, where denormals are unspecified.
 #[inline]
 pub fn safe_recip(x: f32) -> f32 {
-    let r = 1.0 / x;
-    if r.is_finite() {
-        r
-    } else {
+    if x.abs() < f32::MIN_POSITIVE {
         0.0
+    } else {
+        1.0 / x
     }
 }
 

@@ -9,6 +9,7 @@ use std::time::Instant;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use glam::Vec3;
 use gridtrace::camera::CameraOverrides;
+use gridtrace::gpu::{GpuContext, GpuOptions, GpuReport, GpuTracer};
 use gridtrace::grid::{Grid, GridOptions, Insertion, Storage, DEFAULT_DENSITY, DEFAULT_MAX_CELLS};
 use gridtrace::light_buffer::{LightBuffer, LightBufferOptions};
 use gridtrace::render::{AovSet, CpuTracer, RenderSettings};
@@ -17,7 +18,7 @@ use gridtrace::stats::{LightBufferStats, RenderStats};
 use gridtrace::{output, Error};
 
 #[derive(Parser)]
-#[command(name = "gridtrace", version, about = "Ray tracing through a uniform grid, on the CPU or (soon) the GPU")]
+#[command(name = "gridtrace", version, about = "Ray tracing through a uniform grid, on the CPU or the GPU")]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -36,12 +37,18 @@ struct RenderArgs {
     /// Output image: .png (8-bit sRGB), .exr or .pfm (linear float).
     #[arg(short, long)]
     output: PathBuf,
-    /// Render on the CPU (the default until the GPU path lands).
+    /// Render on the CPU (the default).
     #[arg(long, conflicts_with = "gpu")]
     cpu: bool,
     /// Render on the GPU through wgpu compute shaders.
     #[arg(long)]
     gpu: bool,
+    /// With --gpu: use the first adapter whose name contains NAME (case-insensitive).
+    #[arg(long, value_name = "NAME", requires = "gpu")]
+    adapter: Option<String>,
+    /// Print what runs where (the GPU adapter and driver) on stderr.
+    #[arg(short, long)]
+    verbose: bool,
     /// Image width in pixels [default: 640, or from --height and the camera's aspect ratio].
     #[arg(long, allow_negative_numbers = true)]
     width: Option<u32>,
@@ -213,11 +220,6 @@ fn main() -> ExitCode {
 }
 
 fn render(args: RenderArgs) -> Result<(), Error> {
-    if args.gpu {
-        return Err(Error::NotYet(
-            "--gpu is not available yet: the GPU path is not implemented in this build; use --cpu".into(),
-        ));
-    }
     let aovs = AovSet {
         depth: args.aov.iter().any(|a| a.0 == AovKind::Depth),
         prim: args.aov.iter().any(|a| a.0 == AovKind::Prim),
@@ -280,6 +282,8 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         storage: match args.grid_storage {
             StorageArg::Dense => Storage::Dense,
             StorageArg::Hashed => Storage::Hashed,
+            // The GPU path reads dense grids only (so far).
+            StorageArg::Auto if args.gpu => Storage::Dense,
             StorageArg::Auto => Storage::Auto,
         },
     };
@@ -294,7 +298,15 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         let light = scene.default_light(&camera, |from, to| probe.segment_clear(from, to));
         scene.lights.push(light);
     }
-    let mailbox = args.mailbox == Switch::On;
+    let mailbox = args.mailbox == Switch::On && !args.gpu;
+    if args.gpu && args.light_buffer > 0 {
+        return Err(Error::NotYet("--light-buffer is not implemented on the GPU path yet: use it with --cpu".into()));
+    }
+    if args.gpu && grid.hashed.is_some() {
+        return Err(Error::NotYet(
+            "hashed grid storage is not implemented on the GPU path yet: use --grid-storage dense with --gpu".into(),
+        ));
+    }
     let light_buffer = (args.light_buffer > 0 && !scene.lights.is_empty()).then(|| {
         let triangles: Vec<[Vec3; 3]> = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
         let options = LightBufferOptions { resolution: args.light_buffer, ..Default::default() };
@@ -303,9 +315,6 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     for w in light_buffer.iter().flat_map(|b| &b.warnings) {
         eprintln!("warning: {w}");
     }
-    let tracer = CpuTracer::new(&scene, &grid)
-        .with_mailbox(mailbox)
-        .with_light_buffer(light_buffer.as_ref(), args.light_buffer_cache == Switch::On);
 
     let total = settings.width as u64 * settings.height as u64;
     let bar = if args.quiet || !std::io::stderr().is_terminal() {
@@ -317,7 +326,23 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         }
         bar
     };
-    let image = tracer.render(&frame, &settings, &|pixels| bar.inc(pixels));
+    let mut gpu_report = None;
+    let image = if args.gpu {
+        // Exactly what an embedding application does: its own device, then a tracer on it.
+        let ctx = GpuContext::new(args.adapter.as_deref())?;
+        if args.verbose {
+            eprintln!("gpu adapter: {}", ctx.describe());
+        }
+        let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default())?;
+        let image = tracer.render(&frame, &settings, &|pixels| bar.inc(pixels))?;
+        gpu_report = Some(GpuReport::new(&ctx, tracer.timings()));
+        image
+    } else {
+        CpuTracer::new(&scene, &grid)
+            .with_mailbox(mailbox)
+            .with_light_buffer(light_buffer.as_ref(), args.light_buffer_cache == Switch::On)
+            .render(&frame, &settings, &|pixels| bar.inc(pixels))
+    };
     bar.finish_and_clear();
 
     let gain = args.exposure.exp2();
@@ -337,9 +362,14 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         }
     }
     if args.stats {
-        let mut stats = RenderStats::new("cpu", &grid, &image, settings.spp, scene.lights.len(), load_ms, mailbox);
+        let backend = if args.gpu { "gpu" } else { "cpu" };
+        let mut stats = RenderStats::new(backend, &grid, &image, settings.spp, scene.lights.len(), load_ms, mailbox);
         stats.light_buffer = light_buffer.as_ref().map(LightBufferStats::new);
-        println!("{}", serde_json::to_string_pretty(&stats).unwrap_or_default());
+        let mut json = serde_json::to_value(&stats).unwrap_or_default();
+        if let Some(report) = &gpu_report {
+            report.merge_into(&mut json);
+        }
+        println!("{}", serde_json::to_string_pretty(&json).unwrap_or_default());
     }
     Ok(())
 }

@@ -22,6 +22,7 @@ pub mod error;
 pub mod geometry;
 pub mod gpu;
 pub mod grid;
+pub mod light_buffer;
 pub mod output;
 pub mod render;
 pub mod scene;

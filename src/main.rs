@@ -10,10 +10,12 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use glam::Vec3;
 use gridtrace::camera::CameraOverrides;
 use gridtrace::gpu::{GpuContext, GpuOptions, GpuReport, GpuTracer};
-use gridtrace::grid::{Grid, GridOptions, Insertion, DEFAULT_DENSITY, DEFAULT_MAX_CELLS};
+use gridtrace::grid::{Grid, GridOptions, Insertion, Storage, DEFAULT_DENSITY, DEFAULT_MAX_CELLS};
+use gridtrace::light_buffer::{LightBuffer, LightBufferOptions};
 use gridtrace::render::{AovSet, CpuTracer, RenderSettings};
 use gridtrace::scene::{self, LoadOptions};
-use gridtrace::{output, stats::RenderStats, Error};
+use gridtrace::stats::{LightBufferStats, RenderStats};
+use gridtrace::{output, Error};
 
 #[derive(Parser)]
 #[command(name = "gridtrace", version, about = "Ray tracing through a uniform grid, on the CPU or the GPU")]
@@ -47,12 +49,12 @@ struct RenderArgs {
     /// Print what runs where (the GPU adapter and driver) on stderr.
     #[arg(short, long)]
     verbose: bool,
-    /// Image width in pixels.
-    #[arg(long, default_value_t = 640, allow_negative_numbers = true)]
-    width: u32,
-    /// Image height in pixels.
-    #[arg(long, default_value_t = 480, allow_negative_numbers = true)]
-    height: u32,
+    /// Image width in pixels [default: 640, or from --height and the camera's aspect ratio].
+    #[arg(long, allow_negative_numbers = true)]
+    width: Option<u32>,
+    /// Image height in pixels [default: from the width and the camera's aspect ratio, else 4:3].
+    #[arg(long, allow_negative_numbers = true)]
+    height: Option<u32>,
     /// Use the scene's camera number N (0-based, in node order).
     #[arg(long, value_name = "N")]
     camera: Option<usize>,
@@ -89,6 +91,21 @@ struct RenderArgs {
     /// Extra outputs: depth=PATH, prim=PATH, visibility=PATH (.pfm or .exr); repeatable.
     #[arg(long, value_name = "KIND=PATH", value_parser = parse_aov)]
     aov: Vec<(AovKind, PathBuf)>,
+    /// Cell storage: dense `cell_start`, a hash table of the non-empty cells, or auto (hashed
+    /// when that halves the memory, i.e. more than about 83% of the cells are empty).
+    #[arg(long, value_enum, default_value_t = StorageArg::Dense)]
+    grid_storage: StorageArg,
+    /// Per-ray mailbox: test a triangle that spans several cells once per ray.
+    #[arg(long, value_enum, default_value_t = Switch::On)]
+    mailbox: Switch,
+    /// Light buffer: a direction cube of R x R cells per face for each point and spot light (a
+    /// parallel R x R grid for directional lights) listing the triangles in each direction;
+    /// shadow rays test only their cell's list. 0 turns it off.
+    #[arg(long, value_name = "R", default_value_t = 0)]
+    light_buffer: u32,
+    /// Light-buffer cache: try each cell's last occluder first (the lecture's on-demand variant).
+    #[arg(long, value_enum, default_value_t = Switch::Off)]
+    light_buffer_cache: Switch,
     /// Print one JSON object of build and render statistics on stdout.
     #[arg(long)]
     stats: bool,
@@ -101,6 +118,19 @@ struct RenderArgs {
     /// Load the file even though it requires this unsupported extension; repeatable.
     #[arg(long, value_name = "NAME")]
     ignore_extension: Vec<String>,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Switch {
+    On,
+    Off,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum StorageArg {
+    Dense,
+    Hashed,
+    Auto,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -196,17 +226,14 @@ fn main() -> ExitCode {
 }
 
 fn render(args: RenderArgs) -> Result<(), Error> {
-    let settings = RenderSettings {
-        width: args.width,
-        height: args.height,
-        spp: args.spp,
-        seed: args.seed,
-        aovs: AovSet {
-            depth: args.aov.iter().any(|a| a.0 == AovKind::Depth),
-            prim: args.aov.iter().any(|a| a.0 == AovKind::Prim),
-            visibility: args.aov.iter().any(|a| a.0 == AovKind::Visibility),
-        },
+    let aovs = AovSet {
+        depth: args.aov.iter().any(|a| a.0 == AovKind::Depth),
+        prim: args.aov.iter().any(|a| a.0 == AovKind::Prim),
+        visibility: args.aov.iter().any(|a| a.0 == AovKind::Visibility),
     };
+    // Validate what can be validated before loading; the final size may depend on the camera.
+    let (w, h) = scene::image_size(args.width, args.height, None);
+    let settings = RenderSettings { width: w, height: h, spp: args.spp, seed: args.seed, aovs };
     settings.validate()?;
     if args.fov.is_some_and(|f| !(f > 0.0 && f < 180.0)) {
         return Err(Error::InvalidSetting(format!(
@@ -230,16 +257,23 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         eprintln!("warning: {w}");
     }
 
-    let base_camera = match args.camera {
-        Some(i) => *scene.cameras.get(i).ok_or(Error::NoSuchCamera { index: i, count: scene.cameras.len() })?,
-        None => match scene.cameras.first() {
-            Some(c) => *c,
-            None => {
-                eprintln!("note: the scene has no camera: using a default camera framing its bounding box");
-                scene.default_camera()
-            }
-        },
+    let camera_index = match args.camera {
+        Some(i) if i >= scene.cameras.len() => {
+            return Err(Error::NoSuchCamera { index: i, count: scene.cameras.len() })
+        }
+        Some(i) => Some(i),
+        None => (!scene.cameras.is_empty()).then_some(0),
     };
+    let (base_camera, aspect) = match camera_index {
+        Some(i) => (scene.cameras[i], scene.camera_aspect_ratios.get(i).copied().flatten()),
+        None => {
+            eprintln!("note: the scene has no camera: using a default camera framing its bounding box");
+            (scene.default_camera(), None)
+        }
+    };
+    let (width, height) = scene::image_size(args.width, args.height, aspect);
+    let settings = RenderSettings { width, height, ..settings };
+    settings.validate()?;
     let overrides = CameraOverrides { eye: args.eye, target: args.target, up: args.up, fov_degrees: args.fov };
     let camera = overrides.apply(base_camera);
     let frame = camera.frame(settings.width, settings.height)?;
@@ -251,6 +285,13 @@ fn render(args: RenderArgs) -> Result<(), Error> {
             InsertionArg::Exact => Insertion::Exact,
         },
         max_cells: args.max_cells,
+        storage: match args.grid_storage {
+            StorageArg::Dense => Storage::Dense,
+            StorageArg::Hashed => Storage::Hashed,
+            // The GPU path reads dense grids only (so far).
+            StorageArg::Auto if args.gpu => Storage::Dense,
+            StorageArg::Auto => Storage::Auto,
+        },
     };
     let mut grid = Grid::build(&scene, &grid_options)?;
     if args.stats && grid.info.references_exact.is_none() {
@@ -262,6 +303,23 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         let probe = CpuTracer::new(&scene, &grid);
         let light = scene.default_light(&camera, |from, to| probe.segment_clear(from, to));
         scene.lights.push(light);
+    }
+    let mailbox = args.mailbox == Switch::On && !args.gpu;
+    if args.gpu && args.light_buffer > 0 {
+        return Err(Error::NotYet("--light-buffer is not implemented on the GPU path yet: use it with --cpu".into()));
+    }
+    if args.gpu && grid.hashed.is_some() {
+        return Err(Error::NotYet(
+            "hashed grid storage is not implemented on the GPU path yet: use --grid-storage dense with --gpu".into(),
+        ));
+    }
+    let light_buffer = (args.light_buffer > 0 && !scene.lights.is_empty()).then(|| {
+        let triangles: Vec<[Vec3; 3]> = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
+        let options = LightBufferOptions { resolution: args.light_buffer, ..Default::default() };
+        LightBuffer::build(&scene, &triangles, &options)
+    });
+    for w in light_buffer.iter().flat_map(|b| &b.warnings) {
+        eprintln!("warning: {w}");
     }
 
     let total = settings.width as u64 * settings.height as u64;
@@ -286,7 +344,10 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         gpu_report = Some(GpuReport::new(&ctx, tracer.timings()));
         image
     } else {
-        CpuTracer::new(&scene, &grid).render(&frame, &settings, &|pixels| bar.inc(pixels))
+        CpuTracer::new(&scene, &grid)
+            .with_mailbox(mailbox)
+            .with_light_buffer(light_buffer.as_ref(), args.light_buffer_cache == Switch::On)
+            .render(&frame, &settings, &|pixels| bar.inc(pixels))
     };
     bar.finish_and_clear();
 
@@ -307,7 +368,9 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         }
     }
     if args.stats {
-        let stats = RenderStats::new("cpu", &grid, &image, settings.spp, scene.lights.len(), load_ms);
+        let backend = if args.gpu { "gpu" } else { "cpu" };
+        let mut stats = RenderStats::new(backend, &grid, &image, settings.spp, scene.lights.len(), load_ms, mailbox);
+        stats.light_buffer = light_buffer.as_ref().map(LightBufferStats::new);
         let mut json = serde_json::to_value(&stats).unwrap_or_default();
         if let Some(report) = &gpu_report {
             report.merge_into(&mut json);

@@ -16,12 +16,51 @@ pub struct RayStats {
     pub tests_per_ray: f64,
     /// Rays with non-finite origin or direction (ended as misses).
     pub non_finite: u64,
+    /// Mean triangle tests per ray the mailbox saved (0 with `--mailbox off`).
+    pub mailbox_skips_per_ray: f64,
 }
 
 impl RayStats {
     fn of(c: &TraversalCounters) -> RayStats {
         let per = |x: u64| if c.rays == 0 { 0.0 } else { x as f64 / c.rays as f64 };
-        RayStats { rays: c.rays, cells_per_ray: per(c.cells), tests_per_ray: per(c.tests), non_finite: c.non_finite }
+        RayStats {
+            rays: c.rays,
+            cells_per_ray: per(c.cells),
+            tests_per_ray: per(c.tests),
+            non_finite: c.non_finite,
+            mailbox_skips_per_ray: per(c.mailbox_skips),
+        }
+    }
+}
+
+/// The light buffer's size and build cost.
+#[derive(Clone, Debug, Serialize)]
+pub struct LightBufferStats {
+    /// Cells per face edge actually used (after any reduction to fit).
+    pub resolution: u32,
+    /// Cells over all lights.
+    pub cells: usize,
+    /// Empty cells (shadow rays there need no test at all).
+    pub empty_cells: usize,
+    /// Triangle references over all cells.
+    pub references: usize,
+    /// Bytes of its arrays.
+    pub bytes: u64,
+    /// Build time.
+    pub build_ms: f64,
+}
+
+impl LightBufferStats {
+    /// Collects the figures of a built light buffer.
+    pub fn new(b: &crate::light_buffer::LightBuffer) -> LightBufferStats {
+        LightBufferStats {
+            resolution: b.resolution,
+            cells: b.cell_count(),
+            empty_cells: b.cell_start.windows(2).filter(|w| w[0] == w[1]).count(),
+            references: b.prim_ids.len(),
+            bytes: b.memory_bytes(),
+            build_ms: b.build_ms,
+        }
     }
 }
 
@@ -58,8 +97,14 @@ pub struct RenderStats {
     pub insertion: crate::grid::Insertion,
     /// Density lambda (absent when dims were explicit).
     pub grid_density: Option<f32>,
-    /// Bytes of `cell_start` + `prim_ids`.
+    /// Dense or hashed.
+    pub grid_storage: crate::grid::Storage,
+    /// Bytes of the grid in use (cell storage + `prim_ids`).
     pub grid_bytes: u64,
+    /// Bytes the dense layout takes or would take.
+    pub grid_bytes_dense: u64,
+    /// Bytes the hashed layout takes or would take.
+    pub grid_bytes_hashed: u64,
     /// Scene load time.
     pub load_ms: f64,
     /// Grid build time.
@@ -76,6 +121,10 @@ pub struct RenderStats {
     pub mean_cells_per_ray: f64,
     /// Mean triangle tests per ray, all kinds.
     pub mean_tests_per_ray: f64,
+    /// Whether the per-ray mailbox was on.
+    pub mailbox: bool,
+    /// The light buffer, when shadow rays used one.
+    pub light_buffer: Option<LightBufferStats>,
     /// Camera-ray costs.
     pub primary: RayStats,
     /// Shadow-ray costs.
@@ -84,7 +133,15 @@ pub struct RenderStats {
 
 impl RenderStats {
     /// Collects the report from a grid and a finished render.
-    pub fn new(backend: &str, grid: &Grid, out: &RenderOutput, spp: u32, lights: usize, load_ms: f64) -> RenderStats {
+    pub fn new(
+        backend: &str,
+        grid: &Grid,
+        out: &RenderOutput,
+        spp: u32,
+        lights: usize,
+        load_ms: f64,
+        mailbox: bool,
+    ) -> RenderStats {
         let mut all = out.primary;
         all.add(&out.shadow);
         let total = RayStats::of(&all);
@@ -105,7 +162,13 @@ impl RenderStats {
             references_exact: info.references_exact,
             insertion: info.insertion,
             grid_density: info.density,
+            grid_storage: info.storage,
             grid_bytes: grid.memory_bytes(),
+            grid_bytes_dense: grid.dense_bytes(),
+            grid_bytes_hashed: grid
+                .hashed
+                .as_ref()
+                .map_or(grid.hashed_bytes(), |h| h.memory_bytes() + 4 * grid.prim_ids.len() as u64),
             load_ms,
             build_ms: info.build_ms,
             render_ms: out.render_ms,
@@ -114,6 +177,8 @@ impl RenderStats {
             mrays_per_s: if out.render_ms > 0.0 { all.rays as f64 / (out.render_ms * 1e3) } else { 0.0 },
             mean_cells_per_ray: total.cells_per_ray,
             mean_tests_per_ray: total.tests_per_ray,
+            mailbox,
+            light_buffer: None,
             primary: RayStats::of(&out.primary),
             shadow: RayStats::of(&out.shadow),
         }

@@ -366,6 +366,7 @@ fn merge_tile(out: &mut RenderOutput, tile: [u32; 3], pixels: &[GpuPixel], spp: 
                 cells: cells as u64,
                 tests: tests as u64,
                 non_finite: non_finite as u64,
+                mailbox_skips: 0,
             })
         };
         add(&mut out.primary, p.primary_rays, p.primary_cells, p.primary_tests, p.primary_non_finite);

@@ -288,8 +288,6 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         storage: match args.grid_storage {
             StorageArg::Dense => Storage::Dense,
             StorageArg::Hashed => Storage::Hashed,
-            // The GPU path reads dense grids only (so far).
-            StorageArg::Auto if args.gpu => Storage::Dense,
             StorageArg::Auto => Storage::Auto,
         },
     };
@@ -307,11 +305,6 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     let mailbox = args.mailbox == Switch::On && !args.gpu;
     if args.gpu && args.light_buffer > 0 {
         return Err(Error::NotYet("--light-buffer is not implemented on the GPU path yet: use it with --cpu".into()));
-    }
-    if args.gpu && grid.hashed.is_some() {
-        return Err(Error::NotYet(
-            "hashed grid storage is not implemented on the GPU path yet: use --grid-storage dense with --gpu".into(),
-        ));
     }
     let light_buffer = (args.light_buffer > 0 && !scene.lights.is_empty()).then(|| {
         let triangles: Vec<[Vec3; 3]> = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();

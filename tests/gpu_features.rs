@@ -174,3 +174,33 @@ fn render_to_texture_matches_the_cpu_within_half_precision() {
     println!("render_to_texture: worst relative difference {worst:.2e}");
     assert!(worst < 2e-3, "texture differs from the CPU image by {worst:.2e} relative");
 }
+
+#[test]
+fn hashed_cell_storage_matches_the_cpu() {
+    let Some(ctx) = context() else { return };
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    for name in ["scenes/many-nodes.gltf", "scenes/teapot-stadium.glb"] {
+        let path = dir.join(name);
+        if !path.exists() {
+            continue;
+        }
+        let scene = scene::load(&path, &LoadOptions::default()).unwrap();
+        let options = GridOptions { storage: gridtrace::grid::Storage::Hashed, ..GridOptions::default() };
+        let grid = Grid::build(&scene, &options).unwrap();
+        assert!(grid.hashed.is_some());
+        let settings = RenderSettings {
+            width: 48,
+            height: 32,
+            aovs: AovSet { depth: true, prim: true, visibility: true },
+            ..Default::default()
+        };
+        let frame = scene.cameras[0].frame(48, 32).unwrap();
+        let cpu = CpuTracer::new(&scene, &grid).render(&frame, &settings, &|_| {});
+        let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+        let gpu = tracer.render(&frame, &settings, &|_| {}).unwrap();
+        assert_eq!((&cpu.prim, &cpu.depth, &cpu.visibility), (&gpu.prim, &gpu.depth, &gpu.visibility), "{name}");
+        assert_eq!(max_diff(&cpu, &gpu), 0.0, "{name}");
+        // Cells walked agree; tests do not have to (the CPU's mailbox skips repeated ones).
+        assert_eq!(cpu.primary.cells, gpu.primary.cells, "{name}");
+    }
+}

@@ -122,8 +122,9 @@ fn grid_closest_hit(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>
         let cell_exit = min(w.next[axis], w.t_exit);
         (*c).cells += 1u;
         let index = grid_walk_index(w);
-        let first = scene_cell_start(index);
-        let last = scene_cell_start(index + 1u);
+        let range = scene_cell_range(index);
+        let first = range.x;
+        let last = range.y;
         (*c).tests += last - first;
         var k = first;
         for (; k < last; k += TRI_UNROLL) {
@@ -162,8 +163,9 @@ fn grid_any_hit(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>) ->
     for (; walking && i < grid.max_steps; i++) {
         (*c).cells += 1u;
         let index = grid_walk_index(w);
-        let first = scene_cell_start(index);
-        let last = scene_cell_start(index + 1u);
+        let range = scene_cell_range(index);
+        let first = range.x;
+        let last = range.y;
         var k = first;
         for (; k < last && !blocked; k += TRI_UNROLL) {
             blocked = grid_test_any(ray, k, t_min, t_max, c);

@@ -40,6 +40,39 @@ fn scene_cell_start(i: u32) -> u32 {
     return scene_word(grid.cell_start_base + i);
 }
 
+// grid::hash_cell, murmur3's 32-bit finaliser.
+fn scene_hash_cell(key: u32) -> u32 {
+    var k = key;
+    k ^= k >> 16u;
+    k *= 0x85ebca6bu;
+    k ^= k >> 13u;
+    k *= 0xc2b2ae35u;
+    return k ^ (k >> 16u);
+}
+
+// The range of `prim_ids` cell `index` lists, as (first, last): Grid::cell for both storages.
+// The hashed lookup is HashedCells::lookup: linear probing, at most hash_max_probe slots, an
+// empty slot ends the search early.
+fn scene_cell_range(index: u32) -> vec2<u32> {
+    if !HASHED {
+        return vec2<u32>(scene_cell_start(index), scene_cell_start(index + 1u));
+    }
+    var range = vec2<u32>(0u, 0u);
+    var slot = scene_hash_cell(index) & grid.hash_mask;
+    var searching = true;
+    for (var p = 0u; searching && p < grid.hash_max_probe; p++) {
+        let w = grid.hash_slots_base + 3u * slot;
+        let key = scene_word(w);
+        if key == index {
+            let start = scene_word(w + 1u);
+            range = vec2<u32>(start, start + scene_word(w + 2u));
+        }
+        searching = key != index && key != EMPTY_KEY;
+        slot = (slot + 1u) & grid.hash_mask;
+    }
+    return range;
+}
+
 fn scene_prim_id(k: u32) -> u32 {
     return scene_word(grid.prim_ids_base + k);
 }

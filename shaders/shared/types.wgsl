@@ -6,6 +6,8 @@
 const NEVER: f32 = 3.40282347e38;
 // Primitive id of a miss.
 const NO_PRIM: u32 = 0xffffffffu;
+// Key of a free hash slot (grid::EMPTY_KEY).
+const EMPTY_KEY: u32 = 0xffffffffu;
 // Smallest normal f32: below it 1/x may overflow on the CPU and denormals are unspecified here.
 const MIN_NORMAL: f32 = 1.17549435e-38;
 const INV_PI: f32 = 0.31830987;
@@ -32,9 +34,11 @@ struct GridUniform {
     triangle_materials_base: u32,
     materials_base: u32,
     lights_base: u32,
-    _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
+    // Hashed cell storage (HASHED): table of (key, start, count) slots, power-of-two size.
+    hash_slots_base: u32,
+    hash_mask: u32,
+    // Longest probe sequence of any stored key: bounds every lookup.
+    hash_max_probe: u32,
 }
 
 // Twin: layout::CameraUniform. CameraFrame plus the sampling parameters of one render.
@@ -146,6 +150,8 @@ override HAS_NORMALS: bool = true;
 // log2 of the words in one heap chunk, and how many chunks the scene uses (1 to 4).
 override HEAP_SHIFT: u32 = 25u;
 override HEAP_CHUNKS: u32 = 1u;
+// Cells in a hash table of the non-empty ones (grid::HashedCells) instead of cell_start.
+override HASHED: bool = false;
 
 @group(0) @binding(0) var<uniform> grid: GridUniform;
 // The scene heap: every array (cell_start, prim_ids, triangles, normals, materials, lights)

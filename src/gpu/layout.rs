@@ -37,9 +37,9 @@ pub struct GridUniform {
     pub triangle_materials_base: u32,
     pub materials_base: u32,
     pub lights_base: u32,
-    pub _pad0: u32,
-    pub _pad1: u32,
-    pub _pad2: u32,
+    pub hash_slots_base: u32,
+    pub hash_mask: u32,
+    pub hash_max_probe: u32,
 }
 
 /// Where each scene array starts in the GPU's scene heap, in u32 words.
@@ -53,6 +53,7 @@ pub struct HeapBases {
     pub triangle_materials: u32,
     pub materials: u32,
     pub lights: u32,
+    pub hash_slots: u32,
 }
 
 impl GridUniform {
@@ -78,9 +79,9 @@ impl GridUniform {
             triangle_materials_base: bases.triangle_materials,
             materials_base: bases.materials,
             lights_base: bases.lights,
-            _pad0: 0,
-            _pad1: 0,
-            _pad2: 0,
+            hash_slots_base: bases.hash_slots,
+            hash_mask: grid.hashed.as_ref().map_or(0, |h| h.slots.len() as u32 - 1),
+            hash_max_probe: grid.hashed.as_ref().map_or(0, |h| h.max_probe),
         }
     }
 }
@@ -287,9 +288,9 @@ pub fn reflection() -> Vec<StructLayout> {
             triangle_materials_base,
             materials_base,
             lights_base,
-            _pad0,
-            _pad1,
-            _pad2
+            hash_slots_base,
+            hash_mask,
+            hash_max_probe
         }),
         describe!(CameraUniform {
             eye,

@@ -8,6 +8,7 @@ use super::shaders;
 pub(crate) struct Specialisation {
     pub has_lights: bool,
     pub has_normals: bool,
+    pub hashed: bool,
     pub shift: u32,
     pub chunks: u32,
     pub loop_bounding: bool,
@@ -42,6 +43,7 @@ pub(crate) fn make_pipeline(
     let constants = [
         ("HAS_LIGHTS", flag(spec.has_lights)),
         ("HAS_NORMALS", flag(spec.has_normals)),
+        ("HASHED", flag(spec.hashed)),
         ("HEAP_SHIFT", spec.shift as f64),
         ("HEAP_CHUNKS", spec.chunks as f64),
         ("TRI_UNROLL", spec.unroll as f64),

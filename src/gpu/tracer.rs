@@ -150,6 +150,7 @@ impl GpuTracer {
         let spec = Specialisation {
             has_lights: heap.has_lights,
             has_normals: heap.has_normals,
+            hashed: heap.hashed,
             shift,
             chunks,
             loop_bounding: options.loop_bounding,

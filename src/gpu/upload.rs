@@ -22,6 +22,7 @@ pub(crate) struct SceneHeap {
     pub words: Vec<u32>,
     pub has_normals: bool,
     pub has_lights: bool,
+    pub hashed: bool,
 }
 
 /// Appends `data` to the heap at a 4-word boundary (a vec4 never straddles two chunks) and
@@ -41,7 +42,7 @@ impl SceneHeap {
     /// Packs everything the kernel reads from `scene` and `grid` (which must index `scene`).
     pub fn new(scene: &Scene, grid: &Grid) -> Result<SceneHeap> {
         let count = scene.triangle_count();
-        if grid.cell_start.len() as u64 != grid.cell_count() + 1 {
+        if grid.hashed.is_none() && grid.cell_start.len() as u64 != grid.cell_count() + 1 {
             return Err(Error::Gpu("grid cell_start does not match its dimensions".into()));
         }
         let has_normals = !scene.normals.is_empty();
@@ -51,6 +52,9 @@ impl SceneHeap {
             prim_ids: push(&mut words, &grid.prim_ids)?,
             ..HeapBases::default()
         };
+        if let Some(hashed) = &grid.hashed {
+            bases.hash_slots = push(&mut words, &hashed.slots)?;
+        }
         let triangles: Vec<GpuTriangle> = (0..count as u32).map(|i| GpuTriangle::new(scene.triangle(i))).collect();
         bases.triangles = push(&mut words, &triangles)?;
         drop(triangles);
@@ -75,6 +79,7 @@ impl SceneHeap {
             words,
             has_normals,
             has_lights: !scene.lights.is_empty(),
+            hashed: grid.hashed.is_some(),
         })
     }
 

@@ -4,7 +4,6 @@
 // sample order, and the host divides by spp exactly as the CPU does. One sample per dispatch
 // keeps each invocation's loop count far below llvmpipe's per-invocation cap (see grid.wgsl).
 
-
 @compute @workgroup_size(8, 8, 1)
 fn render_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if gid.x < tile.width && gid.y < tile.height {

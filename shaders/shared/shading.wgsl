@@ -12,8 +12,8 @@ fn shading_luminance(c: vec3<f32>) -> f32 {
 }
 
 // lighting::incident_light: what `light` sends to `p` before the cosine and shadowing.
-// Written with a single exit: llvmpipe (Mesa 22.3) was seen to drop later loop iterations in
-// lanes that had taken an early `return` of an inlined function inside a divergent loop.
+// Written with a single exit, like every function the light loop calls: loop exits are kept
+// in loop conditions so that the truncation checks of grid.wgsl see every way out.
 fn shading_incident(light: GpuLight, p: vec3<f32>) -> Incident {
     var inc = Incident(-light.direction.xyz, NEVER, light.radiant.xyz, true);
     if light.kind != 2u {
@@ -59,8 +59,8 @@ fn shading_normal(hit: GridHit, w: f32, ng: vec3<f32>) -> vec3<f32> {
 }
 
 // CpuTracer::shade: emission plus Lambertian reflection of each light an any-hit shadow ray
-// reaches. Returns rgb color and the visibility AOV in w. One exit only (see shading_incident):
-// with an early `return` for misses, llvmpipe ran the light loop once in lanes next to a miss.
+// reaches. Returns rgb color and the visibility AOV in w. One exit only (see shading_incident);
+// the light loop checks afterwards whether the driver cut it short (see grid.wgsl).
 fn shading_shade(ray: Ray, hit: GridHit, c: ptr<function, Counters>) -> vec4<f32> {
     var color = vec3<f32>(0.0);
     var reaching = 0.0;

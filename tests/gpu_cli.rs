@@ -2,6 +2,8 @@
 //! clear line for an adapter that does not exist. Skips (with a reason) when no adapter exists,
 //! except on CI, where that fails.
 
+mod gpu_common;
+
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -10,14 +12,7 @@ fn gridtrace(args: &[&str]) -> Output {
 }
 
 fn have_adapter() -> bool {
-    match gridtrace::gpu::GpuContext::new(None) {
-        Ok(_) => true,
-        Err(e) if std::env::var("CI").as_deref() == Ok("true") => panic!("CI=true but no GPU adapter: {e}"),
-        Err(e) => {
-            eprintln!("skipping GPU CLI test: {e}");
-            false
-        }
-    }
+    gpu_common::context().is_some()
 }
 
 fn scene() -> String {

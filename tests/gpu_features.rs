@@ -1,23 +1,15 @@
 //! GPU features beyond the single-sample parity test: stratified samples (spp > 1), scenes
 //! without lights or normals (specialised away), and camera updates on an uploaded scene.
 
+mod gpu_common;
+
 use glam::Vec3;
+use gpu_common::context;
 use gridtrace::camera::Camera;
 use gridtrace::gpu::{GpuContext, GpuOptions, GpuTracer};
 use gridtrace::grid::{Grid, GridOptions};
 use gridtrace::render::{AovSet, CpuTracer, RenderOutput, RenderSettings};
 use gridtrace::scene::{self, LoadOptions, Scene};
-
-fn context() -> Option<GpuContext> {
-    match GpuContext::new(None) {
-        Ok(c) => Some(c),
-        Err(e) if std::env::var("CI").as_deref() == Ok("true") => panic!("CI=true but no GPU adapter: {e}"),
-        Err(e) => {
-            eprintln!("skipping GPU test: {e}");
-            None
-        }
-    }
-}
 
 fn max_diff(a: &RenderOutput, b: &RenderOutput) -> f32 {
     a.color.iter().zip(&b.color).map(|(x, y)| (*x - *y).abs().max_element()).fold(0.0, f32::max)

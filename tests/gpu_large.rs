@@ -2,23 +2,15 @@
 //! A small scene split artificially (tiny chunk cap) must render exactly as unsplit, and a
 //! generated multi-million-triangle scene (over lavapipe's 128 MiB per binding) must match the CPU.
 
+mod gpu_common;
+
 use glam::Vec3;
+use gpu_common::context;
 use gridtrace::camera::Camera;
-use gridtrace::gpu::{GpuContext, GpuOptions, GpuTracer};
+use gridtrace::gpu::{GpuOptions, GpuTracer};
 use gridtrace::grid::{Grid, GridOptions};
 use gridtrace::render::{AovSet, CpuTracer, RenderSettings};
 use gridtrace::scene::{self, LoadOptions, Scene};
-
-fn context() -> Option<GpuContext> {
-    match GpuContext::new(None) {
-        Ok(c) => Some(c),
-        Err(e) if std::env::var("CI").as_deref() == Ok("true") => panic!("CI=true but no GPU adapter: {e}"),
-        Err(e) => {
-            eprintln!("skipping GPU test: {e}");
-            None
-        }
-    }
-}
 
 const ALL_AOVS: AovSet = AovSet { depth: true, prim: true, visibility: true };
 

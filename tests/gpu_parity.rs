@@ -2,8 +2,11 @@
 //! scene in `scenes/`, rendered by both tracers, must agree hit for hit. Figures are printed
 //! (`cargo test --release --test gpu_parity -- --nocapture`) so they can be reported.
 
+mod gpu_common;
+
 use std::path::{Path, PathBuf};
 
+use gpu_common::context;
 use gridtrace::camera::Camera;
 use gridtrace::gpu::{GpuContext, GpuOptions, GpuTracer};
 use gridtrace::grid::{Grid, GridOptions};
@@ -21,22 +24,6 @@ const MODELS: &[&str] = &[
     "2CylinderEngine/2CylinderEngine.gltf",
     "Sponza/Sponza.geom.gltf",
 ];
-
-/// A device, or None (with the reason printed) when there is no adapter; on CI a missing
-/// adapter fails the test instead of skipping it silently.
-fn context() -> Option<GpuContext> {
-    match GpuContext::new(None) {
-        Ok(c) => {
-            eprintln!("adapter: {}", c.describe());
-            Some(c)
-        }
-        Err(e) if std::env::var("CI").as_deref() == Ok("true") => panic!("CI=true but no GPU adapter: {e}"),
-        Err(e) => {
-            eprintln!("skipping GPU test: {e}");
-            None
-        }
-    }
-}
 
 /// Every shared model that is present, then every scene file in `scenes/`.
 fn scene_paths() -> Vec<PathBuf> {

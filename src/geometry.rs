@@ -55,13 +55,19 @@ pub struct Ray {
     /// Per-axis reciprocal of `dir`, with 0 for zero or denormal components (the axis is treated
     /// as parallel: no inf or NaN ever enters the traversal, as WGSL does not promise them).
     pub inv_dir: Vec3,
+    /// Watertight-test frame (Woop, Benthin and Wald 2013): axes `[kx, ky, kz]` with `kz` the
+    /// dominant direction axis (kx, ky swapped when `dir[kz] < 0`, keeping the winding).
+    pub axes: [usize; 3],
+    /// Shear `(dir[kx] / dir[kz], dir[ky] / dir[kz], 1 / dir[kz])`.
+    pub shear: Vec3,
 }
 
 impl Ray {
     /// Makes a ray; `dir` should already be normalized.
     #[inline]
     pub fn new(origin: Vec3, dir: Vec3) -> Ray {
-        Ray { origin, dir, inv_dir: Vec3::new(safe_recip(dir.x), safe_recip(dir.y), safe_recip(dir.z)) }
+        let (axes, shear) = shear_frame(dir);
+        Ray { origin, dir, inv_dir: Vec3::new(safe_recip(dir.x), safe_recip(dir.y), safe_recip(dir.z)), axes, shear }
     }
 
     /// The point at distance `t`.
@@ -74,6 +80,29 @@ impl Ray {
     pub fn is_finite(&self) -> bool {
         self.origin.is_finite() && self.dir.is_finite()
     }
+}
+
+/// The dominant axis of `d` (ties: x, then y) and the shear of the watertight test. A zero
+/// or non-finite direction gets a zero shear; such rays are stopped before any test.
+#[inline]
+fn shear_frame(d: Vec3) -> ([usize; 3], Vec3) {
+    let a = d.abs();
+    let kz = if a.x >= a.y && a.x >= a.z {
+        0
+    } else if a.y >= a.z {
+        1
+    } else {
+        2
+    };
+    let (mut kx, mut ky) = ((kz + 1) % 3, (kz + 2) % 3);
+    if d[kz] < 0.0 {
+        std::mem::swap(&mut kx, &mut ky);
+    }
+    if !(a[kz] >= f32::MIN_POSITIVE) {
+        return ([kx, ky, kz], Vec3::ZERO);
+    }
+    let inv = 1.0 / d[kz];
+    ([kx, ky, kz], Vec3::new(d[kx] * inv, d[ky] * inv, inv))
 }
 
 /// `1/x`, or 0 when `x` is zero, `-0` or denormal (the axis is then treated as parallel). The
@@ -125,30 +154,74 @@ pub struct TriangleHit {
     pub v: f32,
 }
 
-/// Moller-Trumbore ray/triangle test, two-sided, accepting `t` in `(t_min, t_max]`.
-/// The operation order is written out (no fused multiply-add) to match the WGSL twin.
+/// The 2D edge function `q.x * p.y - q.y * p.x` of the sheared edge from `p` to `q`, always
+/// evaluated with its endpoints in one canonical (lexicographic) order and negated when swapped.
+/// Two triangles sharing an edge therefore compute bit-identical magnitudes of opposite sign for
+/// it, whatever the compiler does with the products (fused or not): no ray slips between them.
+#[inline(always)]
+fn edge_function(p: (f32, f32), q: (f32, f32)) -> f32 {
+    if p.0 < q.0 || (p.0 == q.0 && p.1 <= q.1) {
+        q.0 * p.1 - q.1 * p.0
+    } else {
+        -(p.0 * q.1 - p.1 * q.0)
+    }
+}
+
+/// Watertight ray/triangle test (Woop, Benthin and Wald, JCGT 2013), two-sided, accepting `t`
+/// in `(t_min, t_max]`. Vertices are translated to the ray origin, permuted so the ray's
+/// dominant axis is z and sheared so the ray is the z axis; the hit is decided by the signs of
+/// three 2D edge functions with no division before the decision. An edge function that is
+/// exactly zero counts as inside, for both triangles sharing that edge, so a ray through an
+/// edge or a vertex hits at least one of them (a tie then goes to the lower primitive id). The
+/// paper's double-precision fallback is not needed for that: WGSL has no f64, and only the
+/// side of an exact zero is decided here, not its true sign. Written out without fused
+/// multiply-add, in the same order as the WGSL twin.
 #[inline]
 pub fn intersect_triangle(ray: &Ray, tri: &[Vec3; 3], t_min: f32, t_max: f32) -> Option<TriangleHit> {
-    let e1 = tri[1] - tri[0];
-    let e2 = tri[2] - tri[0];
-    let pvec = ray.dir.cross(e2);
-    let det = e1.dot(pvec);
+    let [kx, ky, kz] = ray.axes;
+    let s = ray.shear;
+    let a = tri[0] - ray.origin;
+    let b = tri[1] - ray.origin;
+    let c = tri[2] - ray.origin;
+    let sheared = |p: Vec3| (p[kx] - s.x * p[kz], p[ky] - s.y * p[kz]);
+    let (pa, pb, pc) = (sheared(a), sheared(b), sheared(c));
+    let u = edge_function(pb, pc);
+    let v = edge_function(pc, pa);
+    let w = edge_function(pa, pb);
+    if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
+        return None;
+    }
+    let det = u + v + w;
     if det == 0.0 {
         return None;
     }
+    let t_scaled = u * (s.z * a[kz]) + v * (s.z * b[kz]) + w * (s.z * c[kz]);
     let inv_det = 1.0 / det;
-    let tvec = ray.origin - tri[0];
-    let u = tvec.dot(pvec) * inv_det;
-    if !(0.0..=1.0).contains(&u) {
-        return None;
-    }
-    let qvec = tvec.cross(e1);
-    let v = ray.dir.dot(qvec) * inv_det;
-    if v < 0.0 || u + v > 1.0 {
-        return None;
-    }
-    let t = e2.dot(qvec) * inv_det;
-    (t > t_min && t <= t_max).then_some(TriangleHit { t, u, v })
+    let t = t_scaled * inv_det;
+    (t > t_min && t <= t_max).then_some(TriangleHit { t, u: v * inv_det, v: w * inv_det })
+}
+
+/// Moves a surface point off its surface along the normal `n` (facing the side the new ray
+/// leaves from), so the ray cannot hit the surface it starts on (Wachter and Binder, Ray
+/// Tracing Gems chapter 6): by a fixed number of units in the last place of each coordinate,
+/// which scales with the coordinates' magnitude, and by a small absolute distance near the
+/// origin, where ulps become too small. Integer arithmetic on the float bits, same on the GPU.
+#[inline]
+pub fn offset_ray_origin(p: Vec3, n: Vec3) -> Vec3 {
+    const ORIGIN: f32 = 1.0 / 32.0;
+    const FLOAT_SCALE: f32 = 1.0 / 65536.0;
+    const INT_SCALE: f32 = 256.0;
+    let step = |p: f32, n: f32| -> f32 {
+        let of = (INT_SCALE * n) as i32;
+        let bits = p.to_bits() as i32;
+        let moved = f32::from_bits(if p < 0.0 { bits.wrapping_sub(of) } else { bits.wrapping_add(of) } as u32);
+        if p.abs() < ORIGIN {
+            p + FLOAT_SCALE * n
+        } else {
+            moved
+        }
+    };
+    Vec3::new(step(p.x, n.x), step(p.y, n.y), step(p.z, n.z))
 }
 
 #[cfg(test)]

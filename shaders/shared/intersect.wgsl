@@ -37,9 +37,30 @@ fn intersect_safe_recip(x: f32) -> f32 {
     return 1.0 / x;
 }
 
+// geometry::shear_frame: the dominant axis kz (ties: x, then y), kx and ky after it (swapped
+// when dir[kz] < 0), and the shear (dir[kx] / dir[kz], dir[ky] / dir[kz], 1 / dir[kz]).
 fn intersect_make_ray(origin: vec3<f32>, dir: vec3<f32>) -> Ray {
     let inv = vec3<f32>(intersect_safe_recip(dir.x), intersect_safe_recip(dir.y), intersect_safe_recip(dir.z));
-    return Ray(origin, dir, inv);
+    let a = abs(dir);
+    var kz = 2u;
+    if a.x >= a.y && a.x >= a.z {
+        kz = 0u;
+    } else if a.y >= a.z {
+        kz = 1u;
+    }
+    var kx = (kz + 1u) % 3u;
+    var ky = (kz + 2u) % 3u;
+    if dir[kz] < 0.0 {
+        let tmp = kx;
+        kx = ky;
+        ky = tmp;
+    }
+    var shear = vec3<f32>(0.0);
+    if a[kz] >= MIN_NORMAL {
+        let r = 1.0 / dir[kz];
+        shear = vec3<f32>(dir[kx] * r, dir[ky] * r, r);
+    }
+    return Ray(origin, dir, inv, vec3<u32>(kx, ky, kz), shear);
 }
 
 // Ray::is_finite, as far as WGSL lets us ask: NaN fails x == x, infinity fails |x| <= MAX.
@@ -87,31 +108,63 @@ struct TriangleHit {
     hit: bool,
 }
 
-// geometry::intersect_triangle: two-sided Moller-Trumbore accepting t in (t_min, t_max].
+// geometry::edge_function: q.x * p.y - q.y * p.x with the endpoints in canonical order, so the
+// two triangles sharing an edge get bit-identical magnitudes of opposite sign (fused or not).
+fn intersect_edge(p: vec2<f32>, q: vec2<f32>) -> f32 {
+    if p.x < q.x || (p.x == q.x && p.y <= q.y) {
+        return q.x * p.y - q.y * p.x;
+    }
+    return -(p.x * q.y - p.y * q.x);
+}
+
+fn intersect_shear(p: vec3<f32>, ray: Ray) -> vec2<f32> {
+    return vec2<f32>(p[ray.axes.x] - ray.shear.x * p[ray.axes.z], p[ray.axes.y] - ray.shear.y * p[ray.axes.z]);
+}
+
+// geometry::intersect_triangle: the watertight test of Woop, Benthin and Wald (see the Rust twin
+// for why an exactly-zero edge function counting as inside keeps shared edges closed), two-sided,
+// accepting t in (t_min, t_max].
 fn intersect_triangle(ray: Ray, tri: GpuTriangle, t_min: f32, t_max: f32) -> TriangleHit {
-    let none = TriangleHit(0.0, 0.0, 0.0, false);
-    let p0 = tri.v0.xyz;
-    let e1 = tri.v1.xyz - p0;
-    let e2 = tri.v2.xyz - p0;
-    let pvec = vec_cross(ray.dir, e2);
-    let det = vec_dot(e1, pvec);
-    if det == 0.0 {
-        return none;
+    var result = TriangleHit(0.0, 0.0, 0.0, false);
+    let a = tri.v0.xyz - ray.origin;
+    let b = tri.v1.xyz - ray.origin;
+    let c = tri.v2.xyz - ray.origin;
+    let pa = intersect_shear(a, ray);
+    let pb = intersect_shear(b, ray);
+    let pc = intersect_shear(c, ray);
+    let u = intersect_edge(pb, pc);
+    let v = intersect_edge(pc, pa);
+    let w = intersect_edge(pa, pb);
+    let outside = (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0);
+    let det = u + v + w;
+    if !outside && det != 0.0 {
+        let kz = ray.axes.z;
+        let t_scaled = u * (ray.shear.z * a[kz]) + v * (ray.shear.z * b[kz]) + w * (ray.shear.z * c[kz]);
+        let inv_det = 1.0 / det;
+        let t = t_scaled * inv_det;
+        if t > t_min && t <= t_max {
+            result = TriangleHit(t, v * inv_det, w * inv_det, true);
+        }
     }
-    let inv_det = 1.0 / det;
-    let tvec = ray.origin - p0;
-    let u = vec_dot(tvec, pvec) * inv_det;
-    if !(u >= 0.0 && u <= 1.0) {
-        return none;
+    return result;
+}
+
+// geometry::offset_ray_origin (Wachter and Binder): 256 ulps along n per coordinate, by integer
+// arithmetic on the float bits, or 1/65536 absolute within 1/32 of the origin.
+fn intersect_offset_origin(p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
+    var out = p;
+    for (var k = 0u; k < 3u; k++) {
+        let ulps = i32(256.0 * n[k]);
+        let bits = bitcast<i32>(p[k]);
+        var moved = bitcast<f32>(bits + ulps);
+        if p[k] < 0.0 {
+            moved = bitcast<f32>(bits - ulps);
+        }
+        if abs(p[k]) < 1.0 / 32.0 {
+            out[k] = p[k] + (1.0 / 65536.0) * n[k];
+        } else {
+            out[k] = moved;
+        }
     }
-    let qvec = vec_cross(tvec, e1);
-    let v = vec_dot(ray.dir, qvec) * inv_det;
-    if v < 0.0 || u + v > 1.0 {
-        return none;
-    }
-    let t = vec_dot(e2, qvec) * inv_det;
-    if t > t_min && t <= t_max {
-        return TriangleHit(t, u, v, true);
-    }
-    return none;
+    return out;
 }

@@ -76,8 +76,7 @@ fn shading_shade(ray: Ray, hit: GridHit, c: ptr<function, Counters>) -> vec4<f32
         let n = shading_normal(hit, w, ng);
         let material = materials[triangle_materials[hit.prim]];
         color = material.emissive.xyz;
-        let offset = grid.offset_scale + 1e-6 * vec_max_element(abs(p));
-        let origin = p + ng * offset;
+        let origin = intersect_offset_origin(p, ng);
         let light_count = select(0u, grid.light_count, HAS_LIGHTS);
         var i = 0u;
         for (; i < light_count; i++) {
@@ -90,7 +89,8 @@ fn shading_shade(ray: Ray, hit: GridHit, c: ptr<function, Counters>) -> vec4<f32
                 let shadow_ray = intersect_make_ray(origin, inc.to_light);
                 var t_max = NEVER;
                 if inc.distance != NEVER {
-                    t_max = inc.distance - offset;
+                    let to_light = lights[i].position.xyz - origin;
+                    t_max = sqrt(vec_dot(to_light, to_light)) * SHADOW_REACH;
                 }
                 if !grid_any_hit(shadow_ray, 0.0, t_max, c) {
                     color += material.base_color.xyz * INV_PI * e;

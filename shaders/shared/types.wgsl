@@ -4,6 +4,8 @@
 
 // Stands in for "no plane crossing" and "no hit" without infinity (WGSL promises none).
 const NEVER: f32 = 3.40282347e38;
+// render::cpu::SHADOW_REACH: the fraction of the distance to a point light a shadow ray covers.
+const SHADOW_REACH: f32 = 0.9999847412109375;
 // Primitive id of a miss.
 const NO_PRIM: u32 = 0xffffffffu;
 // Smallest normal f32: below it 1/x may overflow on the CPU and denormals are unspecified here.
@@ -119,6 +121,9 @@ struct Ray {
     origin: vec3<f32>,
     dir: vec3<f32>,
     inv_dir: vec3<f32>,
+    // Watertight-test frame: [kx, ky, kz] and the shear (geometry::shear_frame).
+    axes: vec3<u32>,
+    shear: vec3<f32>,
 }
 
 struct Counters {

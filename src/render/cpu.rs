@@ -9,10 +9,13 @@ use rayon::prelude::*;
 
 use super::{incident_light, luminance, sample_offset, RenderOutput, RenderSettings};
 use crate::camera::CameraFrame;
-use crate::geometry::Ray;
+use crate::geometry::{offset_ray_origin, Ray};
 use crate::grid::{Grid, Hit, Mailbox, TraversalCounters};
 use crate::light_buffer::LightBuffer;
 use crate::scene::Scene;
+
+/// Fraction of the distance to a point light a shadow ray covers.
+pub const SHADOW_REACH: f32 = 1.0 - 1.0 / 65536.0;
 
 /// Tile edge in pixels: small enough to balance load, large enough to amortise scheduling.
 const TILE: u32 = 32;
@@ -201,9 +204,8 @@ impl<'a> CpuTracer<'a> {
         let material = &self.scene.materials[self.scene.triangle_materials[hit.prim as usize] as usize];
         let mut color = material.emissive;
         let (mut reaching, mut possible) = (0.0, 0.0);
-        // Offset the shadow origin off the surface; a scale-aware offset until the robust one lands.
-        let offset = 1e-5 * self.grid.bounds.extent().max_element() + 1e-6 * p.abs().max_element();
-        let origin = p + ng * offset;
+        // Off the surface on the side facing the viewer, robustly at any scale.
+        let origin = offset_ray_origin(p, ng);
         for (index, light) in self.scene.lights.iter().enumerate() {
             let Some(inc) = incident_light(light, p) else { continue };
             let cos = n.dot(inc.to_light);
@@ -214,7 +216,9 @@ impl<'a> CpuTracer<'a> {
             let weight = luminance(e);
             possible += weight;
             let shadow_ray = Ray::new(origin, inc.to_light);
-            let t_max = if inc.distance == f32::MAX { f32::MAX } else { inc.distance - offset };
+            // Stop just short of the light: a surface at the light itself does not shadow it.
+            let t_max =
+                if inc.distance == f32::MAX { f32::MAX } else { (light.position - origin).length() * SHADOW_REACH };
             let blocked = match self.light_buffer {
                 Some((buffer, cache)) => buffer.occluded(index, &self.triangles, &shadow_ray, t_max, cache, shadow),
                 None => self.any_hit(&shadow_ray, 0.0, t_max, shadow),

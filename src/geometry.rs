@@ -154,16 +154,20 @@ pub struct TriangleHit {
     pub v: f32,
 }
 
-/// The 2D edge function `q.x * p.y - q.y * p.x` of the sheared edge from `p` to `q`, always
-/// evaluated with its endpoints in one canonical (lexicographic) order and negated when swapped.
-/// Two triangles sharing an edge therefore compute bit-identical magnitudes of opposite sign for
-/// it, whatever the compiler does with the products (fused or not): no ray slips between them.
+/// The 2D edge function `q.x * p.y - q.y * p.x` of the sheared edge from `p` to `q` (the ray
+/// is the origin), evaluated as `(q - p) x (-p)`: `(q.x - p.x) * p.y - (q.y - p.y) * p.x`. That
+/// form multiplies the short edge by the distance instead of subtracting two nearly equal large
+/// products, so a small triangle far from the ray never cancels to a false zero (a plain
+/// `q.x * p.y - q.y * p.x` does, and an exact zero counts as inside). The endpoints are always
+/// taken in one canonical (lexicographic) order, the value negated when swapped: two triangles
+/// sharing an edge then compute bit-identical magnitudes of opposite sign for it, whatever the
+/// compiler does with the products (fused or not), so no ray slips between them.
 #[inline(always)]
 fn edge_function(p: (f32, f32), q: (f32, f32)) -> f32 {
     if p.0 < q.0 || (p.0 == q.0 && p.1 <= q.1) {
-        q.0 * p.1 - q.1 * p.0
+        (q.0 - p.0) * p.1 - (q.1 - p.1) * p.0
     } else {
-        -(p.0 * q.1 - p.1 * q.0)
+        -((p.0 - q.0) * q.1 - (p.1 - q.1) * q.0)
     }
 }
 

@@ -108,13 +108,14 @@ struct TriangleHit {
     hit: bool,
 }
 
-// geometry::edge_function: q.x * p.y - q.y * p.x with the endpoints in canonical order, so the
-// two triangles sharing an edge get bit-identical magnitudes of opposite sign (fused or not).
+// geometry::edge_function: q.x * p.y - q.y * p.x evaluated as (q - p) x (-p), free of the
+// cancellation that gives far, small triangles false zeros, with the endpoints in canonical
+// order so two triangles sharing an edge get bit-identical magnitudes of opposite sign.
 fn intersect_edge(p: vec2<f32>, q: vec2<f32>) -> f32 {
     if p.x < q.x || (p.x == q.x && p.y <= q.y) {
-        return q.x * p.y - q.y * p.x;
+        return (q.x - p.x) * p.y - (q.y - p.y) * p.x;
     }
-    return -(p.x * q.y - p.y * q.x);
+    return -((p.x - q.x) * q.y - (p.y - q.y) * q.x);
 }
 
 fn intersect_shear(p: vec3<f32>, ray: Ray) -> vec2<f32> {

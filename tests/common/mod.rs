@@ -164,3 +164,16 @@ pub fn write_gltf(path: &Path, positions: &[[f32; 3]], indices: Option<&[u32]>, 
     }
     std::fs::write(path, serde_json::to_vec_pretty(&doc).unwrap()).unwrap();
 }
+
+/// A GPU device, or `None` (with the reason printed) when there is no adapter; under `CI=true`
+/// a missing adapter fails the test instead of skipping it silently.
+pub fn gpu_context() -> Option<gridtrace::gpu::GpuContext> {
+    match gridtrace::gpu::GpuContext::new(None) {
+        Ok(c) => Some(c),
+        Err(e) if std::env::var("CI").as_deref() == Ok("true") => panic!("CI=true but no GPU adapter: {e}"),
+        Err(e) => {
+            eprintln!("skipping the GPU half of this test: {e}");
+            None
+        }
+    }
+}

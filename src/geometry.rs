@@ -98,7 +98,7 @@ fn shear_frame(d: Vec3) -> ([usize; 3], Vec3) {
     if d[kz] < 0.0 {
         std::mem::swap(&mut kx, &mut ky);
     }
-    if !(a[kz] >= f32::MIN_POSITIVE) {
+    if a[kz].is_nan() || a[kz] < f32::MIN_POSITIVE {
         return ([kx, ky, kz], Vec3::ZERO);
     }
     let inv = 1.0 / d[kz];
@@ -182,7 +182,20 @@ fn edge_function(p: (f32, f32), q: (f32, f32)) -> f32 {
 /// multiply-add, in the same order as the WGSL twin.
 #[inline]
 pub fn intersect_triangle(ray: &Ray, tri: &[Vec3; 3], t_min: f32, t_max: f32) -> Option<TriangleHit> {
-    let [kx, ky, kz] = ray.axes;
+    crate::with_ray_axes!(ray.axes, intersect_triangle_in(ray, tri, t_min, t_max))
+}
+
+/// [`intersect_triangle`] for a ray whose `axes` are `[KX, KY, KZ]`: the permutation is known at
+/// compile time, so hot loops dispatch once per ray (with [`with_ray_axes!`]) instead of
+/// indexing vectors at run time in every test.
+#[inline(always)]
+pub fn intersect_triangle_in<const KX: usize, const KY: usize, const KZ: usize>(
+    ray: &Ray,
+    tri: &[Vec3; 3],
+    t_min: f32,
+    t_max: f32,
+) -> Option<TriangleHit> {
+    let (kx, ky, kz) = (KX, KY, KZ);
     let s = ray.shear;
     let a = tri[0] - ray.origin;
     let b = tri[1] - ray.origin;
@@ -203,6 +216,21 @@ pub fn intersect_triangle(ray: &Ray, tri: &[Vec3; 3], t_min: f32, t_max: f32) ->
     let inv_det = 1.0 / det;
     let t = t_scaled * inv_det;
     (t > t_min && t <= t_max).then_some(TriangleHit { t, u: v * inv_det, v: w * inv_det })
+}
+
+/// Calls `$f::<KX, KY, KZ>(args)` with the ray's axis permutation as const parameters.
+#[macro_export]
+macro_rules! with_ray_axes {
+    ($axes:expr, $f:ident ( $($arg:expr),* $(,)? )) => {
+        match $axes {
+            [1, 2, 0] => $f::<1, 2, 0>($($arg),*),
+            [2, 1, 0] => $f::<2, 1, 0>($($arg),*),
+            [2, 0, 1] => $f::<2, 0, 1>($($arg),*),
+            [0, 2, 1] => $f::<0, 2, 1>($($arg),*),
+            [0, 1, 2] => $f::<0, 1, 2>($($arg),*),
+            _ => $f::<1, 0, 2>($($arg),*),
+        }
+    };
 }
 
 /// Moves a surface point off its surface along the normal `n` (facing the side the new ray

@@ -7,7 +7,7 @@ use std::ops::ControlFlow;
 use glam::Vec3;
 
 use super::Grid;
-use crate::geometry::{intersect_triangle, ray_box, Ray};
+use crate::geometry::{intersect_triangle_in, ray_box, Ray};
 
 /// A confirmed closest hit.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -200,29 +200,7 @@ impl Grid {
         counters: &mut TraversalCounters,
         filter: &mut impl TestFilter,
     ) -> Option<Hit> {
-        let mut best: Option<Hit> = None;
-        let mut best_t = t_max;
-        let mut tests = 0u64;
-        let confirmed = self.walk(ray, t_min, t_max, counters, |cell, cell_exit| {
-            for &id in self.cell(cell) {
-                if !filter.first_test(id) {
-                    continue;
-                }
-                tests += 1;
-                if let Some(h) = intersect_triangle(ray, &triangles[id as usize], t_min, best_t) {
-                    if h.t < best_t || best.is_none_or(|b| id < b.prim) {
-                        best_t = h.t;
-                        best = Some(Hit { t: h.t, prim: id, u: h.u, v: h.v });
-                    }
-                }
-            }
-            match best {
-                Some(b) if b.t <= cell_exit => ControlFlow::Break(b),
-                _ => ControlFlow::Continue(()),
-            }
-        });
-        counters.tests += tests;
-        confirmed.or(best)
+        crate::with_ray_axes!(ray.axes, closest_hit_in(self, triangles, ray, t_min, t_max, counters, filter))
     }
 
     /// True when any triangle is hit in `(t_min, t_max]`; stops at the first one found.
@@ -247,21 +225,7 @@ impl Grid {
         counters: &mut TraversalCounters,
         filter: &mut impl TestFilter,
     ) -> bool {
-        let mut tests = 0u64;
-        let hit = self.walk(ray, t_min, t_max, counters, |cell, _| {
-            for &id in self.cell(cell) {
-                if !filter.first_test(id) {
-                    continue;
-                }
-                tests += 1;
-                if intersect_triangle(ray, &triangles[id as usize], t_min, t_max).is_some() {
-                    return ControlFlow::Break(());
-                }
-            }
-            ControlFlow::Continue(())
-        });
-        counters.tests += tests;
-        hit.is_some()
+        crate::with_ray_axes!(ray.axes, any_hit_in(self, triangles, ray, t_min, t_max, counters, filter))
     }
 
     /// The cells a ray visits, in order (for tests and debugging).
@@ -275,4 +239,68 @@ impl Grid {
         });
         out
     }
+}
+
+/// The body of [`Grid::closest_hit_filtered`] for one axis permutation of the ray.
+#[inline(always)]
+fn closest_hit_in<const KX: usize, const KY: usize, const KZ: usize>(
+    grid: &Grid,
+    triangles: &[[Vec3; 3]],
+    ray: &Ray,
+    t_min: f32,
+    t_max: f32,
+    counters: &mut TraversalCounters,
+    filter: &mut impl TestFilter,
+) -> Option<Hit> {
+    let mut best: Option<Hit> = None;
+    let mut best_t = t_max;
+    let mut tests = 0u64;
+    let confirmed = grid.walk(ray, t_min, t_max, counters, |cell, cell_exit| {
+        for &id in grid.cell(cell) {
+            if !filter.first_test(id) {
+                continue;
+            }
+            tests += 1;
+            if let Some(h) = intersect_triangle_in::<KX, KY, KZ>(ray, &triangles[id as usize], t_min, best_t) {
+                if h.t < best_t || best.is_none_or(|b| id < b.prim) {
+                    best_t = h.t;
+                    best = Some(Hit { t: h.t, prim: id, u: h.u, v: h.v });
+                }
+            }
+        }
+        match best {
+            Some(b) if b.t <= cell_exit => ControlFlow::Break(b),
+            _ => ControlFlow::Continue(()),
+        }
+    });
+    counters.tests += tests;
+    confirmed.or(best)
+}
+
+/// The body of [`Grid::any_hit_filtered`] for one axis permutation of the ray.
+#[inline(always)]
+fn any_hit_in<const KX: usize, const KY: usize, const KZ: usize>(
+    grid: &Grid,
+    triangles: &[[Vec3; 3]],
+    ray: &Ray,
+    t_min: f32,
+    t_max: f32,
+    counters: &mut TraversalCounters,
+    filter: &mut impl TestFilter,
+) -> bool {
+    let mut tests = 0u64;
+    let hit = grid.walk(ray, t_min, t_max, counters, |cell, _| {
+        for &id in grid.cell(cell) {
+            if !filter.first_test(id) {
+                continue;
+            }
+            tests += 1;
+            if intersect_triangle_in::<KX, KY, KZ>(ray, &triangles[id as usize], t_min, t_max).is_some() {
+                return ControlFlow::Break(());
+            }
+        }
+        ControlFlow::Continue(())
+    });
+    counters.tests += tests;
+    hit.is_some()
 }

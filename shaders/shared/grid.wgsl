@@ -27,6 +27,24 @@ fn grid_dim(axis: u32) -> i32 {
     return i32(vec3<u32>(grid.nx, grid.ny, grid.nz)[axis]);
 }
 
+// Entry cell and first crossing on one axis. Called per axis rather than in a loop, so that
+// llvmpipe's loop cap cannot cut it short unnoticed (see below).
+fn grid_walk_start_axis(w: ptr<function, GridWalk>, ray: Ray, entry: vec3<f32>, a: u32) {
+    let n = grid_dim(a);
+    let f = floor((entry[a] - grid.bounds_min[a]) * grid.inv_cell_size[a]);
+    // Clamped as a float first: out-of-range float-to-int conversion is not portable.
+    let cell = i32(clamp(f, 0.0, f32(n - 1)));
+    (*w).cell[a] = cell;
+    let inv = ray.inv_dir[a];
+    if inv > 0.0 {
+        (*w).step[a] = 1;
+        (*w).next[a] = (grid_plane(a, cell + 1) - ray.origin[a]) * inv;
+    } else if inv < 0.0 {
+        (*w).step[a] = -1;
+        (*w).next[a] = (grid_plane(a, cell) - ray.origin[a]) * inv;
+    }
+}
+
 // Grid::walk up to the loop: slab test, entry cell by floor + clamp, first crossings.
 fn grid_walk_start(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>) -> GridWalk {
     var w = GridWalk(vec3<i32>(0), vec3<i32>(0), vec3<f32>(NEVER), 0.0, false);
@@ -42,20 +60,9 @@ fn grid_walk_start(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>)
     w.t_exit = span.y;
     w.alive = true;
     let entry = ray.origin + ray.dir * span.x;
-    for (var a = 0u; a < 3u; a++) {
-        let n = grid_dim(a);
-        let f = floor((entry[a] - grid.bounds_min[a]) * grid.inv_cell_size[a]);
-        // Clamped as a float first: out-of-range float-to-int conversion is not portable.
-        w.cell[a] = i32(clamp(f, 0.0, f32(n - 1)));
-        let inv = ray.inv_dir[a];
-        if inv > 0.0 {
-            w.step[a] = 1;
-            w.next[a] = (grid_plane(a, w.cell[a] + 1) - ray.origin[a]) * inv;
-        } else if inv < 0.0 {
-            w.step[a] = -1;
-            w.next[a] = (grid_plane(a, w.cell[a]) - ray.origin[a]) * inv;
-        }
-    }
+    grid_walk_start_axis(&w, ray, entry, 0u);
+    grid_walk_start_axis(&w, ray, entry, 1u);
+    grid_walk_start_axis(&w, ray, entry, 2u);
     return w;
 }
 
@@ -123,6 +130,7 @@ fn grid_closest_hit(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>
         (*c).cells += 1u;
         let index = grid_walk_index(w);
         let range = scene_cell_range(index);
+        (*c).truncated |= range.z;
         let first = range.x;
         let last = range.y;
         (*c).tests += last - first;
@@ -164,6 +172,7 @@ fn grid_any_hit(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>) ->
         (*c).cells += 1u;
         let index = grid_walk_index(w);
         let range = scene_cell_range(index);
+        (*c).truncated |= range.z;
         let first = range.x;
         let last = range.y;
         var k = first;

@@ -70,32 +70,36 @@ fn intersect_ray_is_finite(ray: Ray) -> bool {
     return all(o <= vec3<f32>(NEVER)) && all(d <= vec3<f32>(NEVER));
 }
 
+// One axis of the slab test: the span (t0, t1) narrowed to the slab, t0 > t1 once missed.
+// The three axes are three calls, not a loop: llvmpipe's per-invocation loop cap (grid.wgsl)
+// could otherwise cut this loop short without any later loop noticing.
+fn intersect_slab(span: vec2<f32>, o: f32, inv: f32, lo: f32, hi: f32) -> vec2<f32> {
+    if inv == 0.0 {
+        if o < lo || o > hi {
+            return vec2<f32>(1.0, 0.0);
+        }
+        return span;
+    }
+    var near = (lo - o) * inv;
+    var far = (hi - o) * inv;
+    if near > far {
+        let tmp = near;
+        near = far;
+        far = tmp;
+    }
+    // A miss stays a miss: t0 only grows from >= 1 and t1 only shrinks from <= 0.
+    return vec2<f32>(max(span.x, near), min(span.y, far));
+}
+
 // geometry::ray_box: the interval where the ray is inside the box, clipped to [t_min, t_max];
 // x > y means a miss.
 fn intersect_ray_box(ray: Ray, lo: vec3<f32>, hi: vec3<f32>, t_min: f32, t_max: f32) -> vec2<f32> {
-    var t0 = t_min;
-    var t1 = t_max;
-    for (var a = 0u; a < 3u; a++) {
-        let o = ray.origin[a];
-        let inv = ray.inv_dir[a];
-        if inv == 0.0 {
-            if o < lo[a] || o > hi[a] {
-                return vec2<f32>(1.0, 0.0);
-            }
-            continue;
-        }
-        var near = (lo[a] - o) * inv;
-        var far = (hi[a] - o) * inv;
-        if near > far {
-            let tmp = near;
-            near = far;
-            far = tmp;
-        }
-        t0 = max(t0, near);
-        t1 = min(t1, far);
-    }
-    if t0 <= t1 {
-        return vec2<f32>(t0, t1);
+    var span = vec2<f32>(t_min, t_max);
+    span = intersect_slab(span, ray.origin.x, ray.inv_dir.x, lo.x, hi.x);
+    span = intersect_slab(span, ray.origin.y, ray.inv_dir.y, lo.y, hi.y);
+    span = intersect_slab(span, ray.origin.z, ray.inv_dir.z, lo.z, hi.z);
+    if span.x <= span.y {
+        return span;
     }
     return vec2<f32>(1.0, 0.0);
 }
@@ -152,20 +156,19 @@ fn intersect_triangle(ray: Ray, tri: GpuTriangle, t_min: f32, t_max: f32) -> Tri
 
 // geometry::offset_ray_origin (Wachter and Binder): 256 ulps along n per coordinate, by integer
 // arithmetic on the float bits, or 1/65536 absolute within 1/32 of the origin.
-fn intersect_offset_origin(p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
-    var out = p;
-    for (var k = 0u; k < 3u; k++) {
-        let ulps = i32(256.0 * n[k]);
-        let bits = bitcast<i32>(p[k]);
-        var moved = bitcast<f32>(bits + ulps);
-        if p[k] < 0.0 {
-            moved = bitcast<f32>(bits - ulps);
-        }
-        if abs(p[k]) < 1.0 / 32.0 {
-            out[k] = p[k] + (1.0 / 65536.0) * n[k];
-        } else {
-            out[k] = moved;
-        }
+fn intersect_offset_coord(p: f32, n: f32) -> f32 {
+    if abs(p) < 1.0 / 32.0 {
+        return p + (1.0 / 65536.0) * n;
     }
-    return out;
+    let ulps = i32(256.0 * n);
+    let bits = bitcast<i32>(p);
+    if p < 0.0 {
+        return bitcast<f32>(bits - ulps);
+    }
+    return bitcast<f32>(bits + ulps);
+}
+
+// One call per coordinate rather than a loop, for the loop-cap reason of intersect_slab.
+fn intersect_offset_origin(p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
+    return vec3<f32>(intersect_offset_coord(p.x, n.x), intersect_offset_coord(p.y, n.y), intersect_offset_coord(p.z, n.z));
 }

@@ -50,26 +50,28 @@ fn scene_hash_cell(key: u32) -> u32 {
     return k ^ (k >> 16u);
 }
 
-// The range of `prim_ids` cell `index` lists, as (first, last): Grid::cell for both storages.
-// The hashed lookup is HashedCells::lookup: linear probing, at most hash_max_probe slots, an
-// empty slot ends the search early.
-fn scene_cell_range(index: u32) -> vec2<u32> {
+// The range of `prim_ids` cell `index` lists, as (first, last, truncated): Grid::cell for both
+// storages. The hashed lookup is HashedCells::lookup: linear probing, at most hash_max_probe
+// slots, an empty slot ends the search early; z is 1 when the driver cut the probe loop short.
+fn scene_cell_range(index: u32) -> vec3<u32> {
     if !HASHED {
-        return vec2<u32>(scene_cell_start(index), scene_cell_start(index + 1u));
+        return vec3<u32>(scene_cell_start(index), scene_cell_start(index + 1u), 0u);
     }
-    var range = vec2<u32>(0u, 0u);
+    var range = vec3<u32>(0u, 0u, 0u);
     var slot = scene_hash_cell(index) & grid.hash_mask;
     var searching = true;
-    for (var p = 0u; searching && p < grid.hash_max_probe; p++) {
+    var p = 0u;
+    for (; searching && p < grid.hash_max_probe; p++) {
         let w = grid.hash_slots_base + 3u * slot;
         let key = scene_word(w);
         if key == index {
             let start = scene_word(w + 1u);
-            range = vec2<u32>(start, start + scene_word(w + 2u));
+            range = vec3<u32>(start, start + scene_word(w + 2u), 0u);
         }
         searching = key != index && key != EMPTY_KEY;
         slot = (slot + 1u) & grid.hash_mask;
     }
+    range.z = u32(searching && p < grid.hash_max_probe);
     return range;
 }
 

@@ -30,7 +30,8 @@ pub struct GpuOptions {
     /// Keep naga's injected loop-bounding counters (off by default). Every loop in the kernels
     /// terminates on its own (the walk within `nx + ny + nz + 3` steps, triangle loops within a
     /// cell's entries, the light loop within a uniform count), so they are redundant; on
-    /// lavapipe (Sponza, 512x384) turning them off was 7-22% faster.
+    /// lavapipe (Sponza, `examples/gpu_timing`) turning them off was 18-35% faster with
+    /// 128x64 tiles and within noise with 256x128 tiles.
     pub loop_bounding: bool,
     /// Largest heap chunk in bytes, below the device's binding limit (tests use it to split
     /// small scenes over several bindings); `None`: the device limit.

@@ -118,19 +118,7 @@ impl<'a> CpuTracer<'a> {
             })
             .collect();
 
-        let n = w as usize * h as usize;
-        let aovs = settings.aovs;
-        let mut out = RenderOutput {
-            width: w,
-            height: h,
-            color: vec![Vec3::ZERO; n],
-            depth: aovs.depth.then(|| vec![f32::INFINITY; n]),
-            prim: aovs.prim.then(|| vec![-1.0; n]),
-            visibility: aovs.visibility.then(|| vec![0.0; n]),
-            primary: TraversalCounters::default(),
-            shadow: TraversalCounters::default(),
-            render_ms: 0.0,
-        };
+        let mut out = RenderOutput::blank(settings);
         for r in results {
             out.primary.add(&r.primary);
             out.shadow.add(&r.shadow);

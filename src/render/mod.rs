@@ -99,6 +99,26 @@ pub struct RenderOutput {
     pub render_ms: f64,
 }
 
+impl RenderOutput {
+    /// An image of `settings`' size with the requested AOVs at their miss values (black, depth
+    /// +inf, prim -1, visibility 0) and zero counters: what every backend fills in.
+    pub fn blank(settings: &RenderSettings) -> RenderOutput {
+        let n = settings.width as usize * settings.height as usize;
+        let aovs = settings.aovs;
+        RenderOutput {
+            width: settings.width,
+            height: settings.height,
+            color: vec![Vec3::ZERO; n],
+            depth: aovs.depth.then(|| vec![f32::INFINITY; n]),
+            prim: aovs.prim.then(|| vec![-1.0; n]),
+            visibility: aovs.visibility.then(|| vec![0.0; n]),
+            primary: TraversalCounters::default(),
+            shadow: TraversalCounters::default(),
+            render_ms: 0.0,
+        }
+    }
+}
+
 /// Sub-pixel position of sample `s` of `spp` in pixel (`x`, `y`): one sample is the exact
 /// centre; more are stratified on a near-square grid of strata, jittered by a hash of
 /// pixel, sample and seed (deterministic).

@@ -230,19 +230,8 @@ impl GpuTracer {
         let start = Instant::now();
         self.set_camera(frame, settings);
         let (w, h) = (settings.width, settings.height);
-        let n = w as usize * h as usize;
         let aovs = settings.aovs;
-        let mut out = RenderOutput {
-            width: w,
-            height: h,
-            color: vec![Vec3::ZERO; n],
-            depth: aovs.depth.then(|| vec![f32::INFINITY; n]),
-            prim: aovs.prim.then(|| vec![-1.0; n]),
-            visibility: aovs.visibility.then(|| vec![0.0; n]),
-            primary: TraversalCounters::default(),
-            shadow: TraversalCounters::default(),
-            render_ms: 0.0,
-        };
+        let mut out = RenderOutput::blank(settings);
         let (tw, th) = (self.options.tile_width, self.options.tile_height);
         // The centre ray first (AOVs, or the color at spp 1), then the samples in order.
         let want_centre = settings.spp == 1 || aovs.any();

@@ -14,7 +14,7 @@ const EMPTY_KEY: u32 = 0xffffffffu;
 const MIN_NORMAL: f32 = 1.17549435e-38;
 const INV_PI: f32 = 0.31830987;
 
-// Twin: layout::GridUniform. Scene box, resolution and the per-scene shadow offset.
+// Twin: layout::GridUniform. Scene box, resolution, walk cap, lights and the heap layout.
 struct GridUniform {
     bounds_min: vec4<f32>,
     bounds_max: vec4<f32>,
@@ -25,9 +25,8 @@ struct GridUniform {
     nz: u32,
     // nx + ny + nz + 3: more cells than any straight line can cross.
     max_steps: u32,
-    // 1e-5 * largest extent of the grid box, the scene part of the shadow-ray offset.
-    offset_scale: f32,
     light_count: u32,
+    _pad0: u32,
     // Where each array starts in the scene heap, in u32 words (multiples of 4).
     cell_start_base: u32,
     prim_ids_base: u32,

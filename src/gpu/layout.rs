@@ -15,7 +15,8 @@ fn vec4(v: Vec3, w: f32) -> [f32; 4] {
     [v.x, v.y, v.z, w]
 }
 
-/// WGSL twin: `GridUniform`. Grid box, resolution, walk cap and the scene part of the shadow offset.
+/// WGSL twin: `GridUniform`. Grid box, resolution, walk cap, light count and where every array
+/// lies in the scene heap (and the hash table's shape for hashed cells).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]
 #[allow(missing_docs)]
@@ -28,8 +29,8 @@ pub struct GridUniform {
     pub ny: u32,
     pub nz: u32,
     pub max_steps: u32,
-    pub offset_scale: f32,
     pub light_count: u32,
+    pub _pad0: u32,
     pub cell_start_base: u32,
     pub prim_ids_base: u32,
     pub triangles_base: u32,
@@ -69,9 +70,8 @@ impl GridUniform {
             ny,
             nz,
             max_steps: nx + ny + nz + 3,
-            // Same expression as CpuTracer::shade, evaluated once here.
-            offset_scale: 1e-5 * grid.bounds.extent().max_element(),
             light_count,
+            _pad0: 0,
             cell_start_base: bases.cell_start,
             prim_ids_base: bases.prim_ids,
             triangles_base: bases.triangles,
@@ -279,8 +279,8 @@ pub fn reflection() -> Vec<StructLayout> {
             ny,
             nz,
             max_steps,
-            offset_scale,
             light_count,
+            _pad0,
             cell_start_base,
             prim_ids_base,
             triangles_base,

@@ -23,6 +23,7 @@ pub mod geometry;
 pub mod gpu;
 pub mod grid;
 pub mod light_buffer;
+pub mod metrics;
 pub mod output;
 pub mod render;
 pub mod scene;

@@ -15,7 +15,7 @@ use gridtrace::light_buffer::{LightBuffer, LightBufferOptions};
 use gridtrace::render::{AovSet, CpuTracer, RenderSettings};
 use gridtrace::scene::{self, LoadOptions};
 use gridtrace::stats::{LightBufferStats, RenderStats};
-use gridtrace::{output, Error};
+use gridtrace::{metrics, output, Error};
 
 #[derive(Parser)]
 #[command(name = "gridtrace", version, about = "Ray tracing through a uniform grid, on the CPU or the GPU")]
@@ -28,6 +28,22 @@ struct Cli {
 enum Command {
     /// Render a glTF 2.0 scene (.gltf or .glb) to an image.
     Render(RenderArgs),
+    /// Compare an image against a reference: RMSE and PSNR (linear), mean FLIP.
+    Compare(CompareArgs),
+}
+
+#[derive(Args)]
+struct CompareArgs {
+    /// The reference image (.png, .exr or .pfm).
+    reference: PathBuf,
+    /// The image to measure (.png, .exr or .pfm).
+    test: PathBuf,
+    /// Write the FLIP error map (magma colors) to this PNG.
+    #[arg(long, value_name = "PATH")]
+    diff: Option<PathBuf>,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -209,6 +225,7 @@ fn main() -> ExitCode {
     };
     let result = match cli.command {
         Command::Render(args) => render(args),
+        Command::Compare(args) => compare(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -217,6 +234,31 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+fn compare(args: CompareArgs) -> Result<(), Error> {
+    if let Some(d) = &args.diff {
+        output::Format::from_path(d, &[output::Format::Png])?;
+        output::check_writable(d)?;
+    }
+    let (w, h, reference) = metrics::read_linear(&args.reference)?;
+    let (tw, th, test) = metrics::read_linear(&args.test)?;
+    if (w, h) != (tw, th) {
+        return Err(Error::InvalidSetting(format!("image sizes differ: {w}x{h} and {tw}x{th}")));
+    }
+    let c = metrics::compare(w, h, &reference, &test)?;
+    if let Some(d) = &args.diff {
+        output::write_srgb8(d, w, h, &metrics::flip_error_image(w, h, &reference, &test))?;
+    }
+    if args.json {
+        println!("{}", serde_json::to_string(&c).unwrap_or_default());
+    } else {
+        println!(
+            "rmse     {:.6}\npsnr     {:.2} dB\nflip     {:.5}\nmax_abs  {:.6}",
+            c.rmse, c.psnr_db, c.flip, c.max_abs
+        );
+    }
+    Ok(())
 }
 
 fn render(args: RenderArgs) -> Result<(), Error> {

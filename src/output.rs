@@ -139,6 +139,16 @@ pub fn write_rgb(path: &Path, width: u32, height: u32, pixels: &[Vec3]) -> Resul
     })
 }
 
+/// Writes 8-bit RGB bytes (already display-encoded) as a PNG.
+pub fn write_srgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
+    check_size(path, width, height, rgb.len() / 3)?;
+    Format::from_path(path, &[Format::Png])?;
+    write_atomically(path, |tmp| {
+        image::save_buffer_with_format(tmp, rgb, width, height, image::ColorType::Rgb8, image::ImageFormat::Png)
+            .map_err(|e| e.to_string())
+    })
+}
+
 /// Writes a one-channel float image (an AOV) as PFM or single-channel EXR named `channel`.
 pub fn write_gray(path: &Path, width: u32, height: u32, values: &[f32], channel: &str) -> Result<()> {
     check_size(path, width, height, values.len())?;

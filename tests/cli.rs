@@ -282,3 +282,29 @@ fn defaults_for_camera_and_light_are_stated() {
     let stderr = String::from_utf8_lossy(&r.stderr);
     assert!(stderr.contains("no camera") && stderr.contains("no lights"), "{stderr}");
 }
+
+#[test]
+fn compare_reports_error_metrics_and_writes_a_flip_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = some_scene(dir.path());
+    let (one, many, small) = (dir.path().join("one.png"), dir.path().join("many.exr"), dir.path().join("small.png"));
+    for (out, extra) in [(&one, "1"), (&many, "9")] {
+        let r =
+            gridtrace(&["render", s(&scene), "-o", s(out), "--width", "48", "--height", "48", "--spp", extra, "-q"]);
+        assert!(r.status.success());
+    }
+    let diff = dir.path().join("diff.png");
+    let r = gridtrace(&["compare", s(&many), s(&one), "--diff", s(&diff), "--json"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert!(v["rmse"].as_f64().unwrap() > 0.0 && v["flip"].as_f64().unwrap() > 0.0);
+    assert_eq!(image::open(&diff).unwrap().to_rgb8().dimensions(), (48, 48));
+    let same = gridtrace(&["compare", s(&many), s(&many), "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&same.stdout).unwrap();
+    assert_eq!((v["rmse"].as_f64(), v["flip"].as_f64()), (Some(0.0), Some(0.0)));
+    let r = gridtrace(&["render", s(&scene), "-o", s(&small), "--width", "16", "--height", "16", "-q"]);
+    assert!(r.status.success());
+    let out = dir.path().join("d2.png");
+    assert_refused(&["compare", s(&one), s(&small), "--diff", s(&out)], &out, "sizes differ");
+    assert_refused(&["compare", s(&one), s(&dir.path().join("absent.png")), "--diff", s(&out)], &out, "absent.png");
+}

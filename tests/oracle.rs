@@ -23,54 +23,17 @@ struct Agreement {
     failures: Vec<String>,
 }
 
-fn compare(scene: &Scene, grid: &Grid, rays: &[Ray]) -> Agreement {
-    let tracer = CpuTracer::new(scene, grid);
+/// Compares every grid with brute force on every ray; brute force runs once per ray.
+fn compare(scene: &Scene, grids: &[Grid], rays: &[Ray]) -> Agreement {
+    let tracer = CpuTracer::new(scene, &grids[0]);
     let tris = tracer.triangles();
     let results: Vec<(bool, bool, Option<String>)> = rays
         .par_iter()
-        .map(|ray| {
-            let mut c = TraversalCounters::default();
-            let g = grid.closest_hit(tris, ray, 0.0, f32::MAX, &mut c);
+        .flat_map_iter(|ray| {
             let b = brute_force_closest_hit(tris, |i| scene.is_degenerate(i), ray, 0.0, f32::MAX);
-            // The mailbox skips repeated tests only: the hit is identical, tests never more.
-            let mut cm = TraversalCounters::default();
-            let gm = grid.closest_hit_filtered(tris, ray, 0.0, f32::MAX, &mut cm, &mut Mailbox::default());
-            if gm != g || cm.tests > c.tests || cm.cells != c.cells {
-                return (false, false, Some(format!("{ray:?}: mailbox changed the result {gm:?} vs {g:?}")));
-            }
-            let cap = grid.dims.iter().map(|&d| d as u64).sum::<u64>() + 3;
-            if c.cells > cap {
-                return (false, false, Some(format!("{ray:?}: {} cells exceeds the cap {cap}", c.cells)));
-            }
-            // Shadow rays: any-hit over the same segment agrees with brute force too.
             let seg = b.map_or(1.0, |h| h.t * 0.5);
-            let any_g = grid.any_hit(tris, ray, 0.0, seg, &mut c);
             let any_b = brute_force_any_hit(tris, |i| scene.is_degenerate(i), ray, 0.0, seg);
-            let any_m = grid.any_hit_filtered(tris, ray, 0.0, seg, &mut cm, &mut Mailbox::default());
-            if any_m != any_g {
-                return (false, false, Some(format!("{ray:?}: mailbox changed any-hit")));
-            }
-            if any_g != any_b {
-                return (false, false, Some(format!("{ray:?}: any-hit grid {any_g} brute {any_b}")));
-            }
-            match (g, b) {
-                (None, None) => (false, false, None),
-                (Some(g), Some(b)) if g.prim == b.prim => {
-                    let ok = g.t == b.t;
-                    (true, false, (!ok).then(|| format!("{ray:?}: same prim, t {} vs {}", g.t, b.t)))
-                }
-                (Some(g), Some(b)) => {
-                    let tie = (g.t - b.t).abs() <= 1e-6 * b.t.abs().max(1e-6);
-                    (
-                        true,
-                        tie,
-                        (!tie).then(|| {
-                            format!("{ray:?}: grid prim {} t {} vs brute prim {} t {}", g.prim, g.t, b.prim, b.t)
-                        }),
-                    )
-                }
-                (g, b) => (false, false, Some(format!("{ray:?}: grid {g:?} brute {b:?}"))),
-            }
+            grids.iter().map(move |grid| check_ray(grid, tris, ray, b, seg, any_b))
         })
         .collect();
     let mut a = Agreement { rays: rays.len(), ..Default::default() };
@@ -82,6 +45,54 @@ fn compare(scene: &Scene, grid: &Grid, rays: &[Ray]) -> Agreement {
     a
 }
 
+/// One grid against the brute-force answers `b` (closest) and `any_b` (any-hit up to `seg`).
+fn check_ray(
+    grid: &Grid,
+    tris: &[[glam::Vec3; 3]],
+    ray: &Ray,
+    b: Option<gridtrace::grid::Hit>,
+    seg: f32,
+    any_b: bool,
+) -> (bool, bool, Option<String>) {
+    let mut c = TraversalCounters::default();
+    let g = grid.closest_hit(tris, ray, 0.0, f32::MAX, &mut c);
+    // The mailbox skips repeated tests only: the hit is identical, tests never more.
+    let mut cm = TraversalCounters::default();
+    let gm = grid.closest_hit_filtered(tris, ray, 0.0, f32::MAX, &mut cm, &mut Mailbox::default());
+    if gm != g || cm.tests > c.tests || cm.cells != c.cells {
+        return (false, false, Some(format!("{ray:?}: mailbox changed the result {gm:?} vs {g:?}")));
+    }
+    let cap = grid.dims.iter().map(|&d| d as u64).sum::<u64>() + 3;
+    if c.cells > cap {
+        return (false, false, Some(format!("{ray:?}: {} cells exceeds the cap {cap}", c.cells)));
+    }
+    // Shadow rays: any-hit over the same segment agrees with brute force too.
+    let any_g = grid.any_hit(tris, ray, 0.0, seg, &mut c);
+    let any_m = grid.any_hit_filtered(tris, ray, 0.0, seg, &mut cm, &mut Mailbox::default());
+    if any_m != any_g {
+        return (false, false, Some(format!("{ray:?}: mailbox changed any-hit")));
+    }
+    if any_g != any_b {
+        return (false, false, Some(format!("{ray:?}: any-hit grid {any_g} brute {any_b}")));
+    }
+    match (g, b) {
+        (None, None) => (false, false, None),
+        (Some(g), Some(b)) if g.prim == b.prim => {
+            let ok = g.t == b.t;
+            (true, false, (!ok).then(|| format!("{ray:?}: same prim, t {} vs {}", g.t, b.t)))
+        }
+        (Some(g), Some(b)) => {
+            let tie = (g.t - b.t).abs() <= 1e-6 * b.t.abs().max(1e-6);
+            (
+                true,
+                tie,
+                (!tie).then(|| format!("{ray:?}: grid prim {} t {} vs brute prim {} t {}", g.prim, g.t, b.prim, b.t)),
+            )
+        }
+        (g, b) => (false, false, Some(format!("{ray:?}: grid {g:?} brute {b:?}"))),
+    }
+}
+
 fn camera_rays(scene: &Scene, w: u32, h: u32) -> Vec<Ray> {
     let cam = scene.cameras.first().copied().unwrap_or_else(|| scene.default_camera());
     let frame = cam.frame(w, h).unwrap();
@@ -91,15 +102,19 @@ fn camera_rays(scene: &Scene, w: u32, h: u32) -> Vec<Ray> {
 fn check_scene(name: &str, scene: &Scene, rays_n: usize) {
     let layouts =
         [(Insertion::Bbox, Storage::Dense), (Insertion::Exact, Storage::Dense), (Insertion::Bbox, Storage::Hashed)];
-    for (insertion, storage) in layouts {
-        let grid = Grid::build(scene, &GridOptions { insertion, storage, ..Default::default() }).unwrap();
-        let mut rays = test_rays(&grid.bounds, rays_n, 0xC0FFEE);
-        rays.extend(camera_rays(scene, 48, 36));
-        let a = compare(scene, &grid, &rays);
-        println!("{name} ({insertion:?}, {storage:?}): {} rays, {} hits, {} ties", a.rays, a.hits, a.ties);
-        assert!(a.failures.is_empty(), "{name}: {} disagreements, first: {}", a.failures.len(), a.failures[0]);
-        assert!(a.hits > a.rays / 20, "{name}: too few hits ({}) for the test to mean anything", a.hits);
-    }
+    let grids: Vec<Grid> = layouts
+        .iter()
+        .map(|&(insertion, storage)| {
+            Grid::build(scene, &GridOptions { insertion, storage, ..Default::default() }).unwrap()
+        })
+        .collect();
+    assert!(grids.iter().all(|g| g.bounds == grids[0].bounds && g.dims == grids[0].dims));
+    let mut rays = test_rays(&grids[0].bounds, rays_n, 0xC0FFEE);
+    rays.extend(camera_rays(scene, 48, 36));
+    let a = compare(scene, &grids, &rays);
+    println!("{name} ({layouts:?}): {} rays, {} grid answers that hit, {} ties", a.rays, a.hits, a.ties);
+    assert!(a.failures.is_empty(), "{name}: {} disagreements, first: {}", a.failures.len(), a.failures[0]);
+    assert!(a.hits > a.rays * grids.len() / 20, "{name}: too few hits ({}) for the test to mean anything", a.hits);
 }
 
 #[test]
@@ -152,7 +167,7 @@ proptest! {
         let scene = Scene::from_triangles(&tris);
         let grid = Grid::build(&scene, &GridOptions { density, ..Default::default() }).unwrap();
         let rays = test_rays(&grid.bounds, 200, seed);
-        let a = compare(&scene, &grid, &rays);
+        let a = compare(&scene, std::slice::from_ref(&grid), &rays);
         prop_assert!(a.failures.is_empty(), "{} disagreements, first: {}", a.failures.len(), a.failures[0]);
     }
 }

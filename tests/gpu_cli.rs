@@ -58,3 +58,45 @@ fn unknown_adapter_is_one_clear_line() {
     assert!(line.contains("no-such-gpu-xyz") && line.contains("available"), "{line}");
     assert!(!out.exists());
 }
+
+#[test]
+fn gpu_aovs_and_samples_are_byte_identical_to_cpu_files() {
+    if !have_adapter() {
+        return;
+    }
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/many-nodes.gltf");
+    if !scene.exists() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let file = |b: &str, name: &str| dir.path().join(format!("{b}-{name}")).to_string_lossy().into_owned();
+    for b in ["cpu", "gpu"] {
+        let (png, depth, prim, vis) = (file(b, "c.png"), file(b, "d.pfm"), file(b, "p.pfm"), file(b, "v.exr"));
+        let args = [
+            "render",
+            scene.to_str().unwrap(),
+            "-o",
+            &png,
+            &format!("--{b}"),
+            "--width",
+            "80",
+            "--height",
+            "48",
+            "--spp",
+            "3",
+            "--quiet",
+            "--aov",
+            &format!("depth={depth}"),
+            "--aov",
+            &format!("prim={prim}"),
+            "--aov",
+            &format!("visibility={vis}"),
+        ];
+        let r = gridtrace(&args);
+        assert!(r.status.success(), "{b}: {}", String::from_utf8_lossy(&r.stderr));
+    }
+    for name in ["c.png", "d.pfm", "p.pfm", "v.exr"] {
+        let (a, b) = (std::fs::read(file("cpu", name)).unwrap(), std::fs::read(file("gpu", name)).unwrap());
+        assert!(a == b, "{name} differs between --cpu and --gpu");
+    }
+}

@@ -20,6 +20,7 @@ mod pipeline;
 mod report;
 pub mod shaders;
 mod texture;
+mod tiles;
 mod tracer;
 mod upload;
 

@@ -6,15 +6,14 @@
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use glam::Vec3;
-
 use super::layout::{CameraUniform, GpuPixel, TileUniform, CENTRE_SAMPLE};
 use super::pipeline::{make_pipeline, workgroups, Specialisation};
 use super::shaders;
+use super::tiles::{bind_all, merge_tile};
 use super::upload::{buffer_entry, scene_min_sizes, SceneHeap, HEAP_BINDINGS};
 use crate::camera::CameraFrame;
 use crate::error::{Error, Result};
-use crate::grid::{Grid, TraversalCounters};
+use crate::grid::Grid;
 use crate::render::{RenderOutput, RenderSettings};
 use crate::scene::Scene;
 
@@ -330,52 +329,4 @@ impl GpuTracer {
         self.staging.unmap();
         Ok(mapped)
     }
-}
-
-/// Scatters a tile's pixels (`[x0, y0, width]`) into the image and adds its counters. For
-/// spp > 1 the GPU returns the sum of the samples; the division is the CPU's `sum / spp`.
-fn merge_tile(out: &mut RenderOutput, tile: [u32; 3], pixels: &[GpuPixel], spp: u32) {
-    let [x0, y0, width] = tile;
-    for (i, p) in pixels.iter().enumerate() {
-        let (lx, ly) = (i as u32 % width, i as u32 / width);
-        let index = (y0 + ly) as usize * out.width as usize + (x0 + lx) as usize;
-        let color = Vec3::new(p.color[0], p.color[1], p.color[2]);
-        out.color[index] = if spp == 1 { color } else { color / spp as f32 };
-        let hit = p.prim != u32::MAX;
-        if let Some(d) = &mut out.depth {
-            d[index] = if hit { p.depth } else { f32::INFINITY };
-        }
-        if let Some(d) = &mut out.prim {
-            d[index] = if hit { p.prim as f32 } else { -1.0 };
-        }
-        if let Some(d) = &mut out.visibility {
-            d[index] = p.color[3];
-        }
-        let add = |c: &mut TraversalCounters, rays: u32, cells: u32, tests: u32, non_finite: u32| {
-            c.add(&TraversalCounters {
-                rays: rays as u64,
-                cells: cells as u64,
-                tests: tests as u64,
-                non_finite: non_finite as u64,
-                mailbox_skips: 0,
-            })
-        };
-        add(&mut out.primary, p.primary_rays, p.primary_cells, p.primary_tests, p.primary_non_finite);
-        add(&mut out.shadow, p.shadow_rays, p.shadow_cells, p.shadow_tests, p.shadow_non_finite);
-    }
-}
-
-/// A bind group binding `buffers` whole, in order, to bindings 0, 1, 2, ...
-fn bind_all(
-    device: &wgpu::Device,
-    label: &str,
-    layout: &wgpu::BindGroupLayout,
-    buffers: &[wgpu::Buffer],
-) -> wgpu::BindGroup {
-    let entries: Vec<wgpu::BindGroupEntry> = buffers
-        .iter()
-        .enumerate()
-        .map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() })
-        .collect();
-    device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout, entries: &entries })
 }

@@ -16,6 +16,7 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod bench;
 pub mod brute;
 pub mod camera;
 pub mod error;

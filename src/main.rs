@@ -30,6 +30,20 @@ enum Command {
     Render(RenderArgs),
     /// Compare an image against a reference: RMSE and PSNR (linear), mean FLIP.
     Compare(CompareArgs),
+    /// Run a benchmark sweep (benches/sweep-quick.json, benches/sweep-full.json).
+    Bench(BenchArgs),
+}
+
+#[derive(Args)]
+struct BenchArgs {
+    /// The sweep description (JSON).
+    sweep: PathBuf,
+    /// Also write one JSON object per configuration to this file (JSON lines).
+    #[arg(long, value_name = "PATH")]
+    out: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(short, long)]
+    quiet: bool,
 }
 
 #[derive(Args)]
@@ -226,6 +240,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Render(args) => render(args),
         Command::Compare(args) => compare(args),
+        Command::Bench(args) => bench(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -234,6 +249,63 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+fn bench(args: BenchArgs) -> Result<(), Error> {
+    use gridtrace::bench::{run_config, table_row, Sweep, TABLE_HEADER};
+    let sweep = Sweep::load(&args.sweep)?;
+    if let Some(out) = &args.out {
+        output::check_writable(out)?;
+    }
+    let scenes: Vec<&PathBuf> = sweep.scenes.iter().filter(|p| p.exists()).collect();
+    for missing in sweep.scenes.iter().filter(|p| !p.exists()) {
+        eprintln!("note: {} not found: skipped", missing.display());
+    }
+    let gpu = if sweep.configs.iter().any(|c| c.backend == "gpu") {
+        match GpuContext::new(None) {
+            Ok(c) => Some(c),
+            Err(e) => {
+                eprintln!("note: gpu configurations skipped: {e}");
+                None
+            }
+        }
+    } else {
+        None
+    };
+    let total = (scenes.len() * sweep.configs.len()) as u64;
+    let bar = if args.quiet || !std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(total)
+    };
+    let mut lines = String::new();
+    println!("{TABLE_HEADER}");
+    for scene in scenes {
+        for config in &sweep.configs {
+            bar.set_message(format!("{} {}", scene.display(), config.name));
+            if config.backend == "gpu" && gpu.is_none() {
+                bar.inc(1);
+                continue;
+            }
+            match run_config(scene, &sweep, config, gpu.as_ref()) {
+                Ok(r) => {
+                    bar.suspend(|| println!("{}", table_row(&r)));
+                    lines.push_str(&serde_json::to_string(&r).unwrap_or_default());
+                    lines.push('\n');
+                }
+                Err(Error::NotYet(why)) => {
+                    bar.suspend(|| eprintln!("note: {} {}: {why}", scene.display(), config.name))
+                }
+                Err(e) => return Err(e),
+            }
+            bar.inc(1);
+        }
+    }
+    bar.finish_and_clear();
+    if let Some(out) = &args.out {
+        output::write_text(out, &lines)?;
+    }
+    Ok(())
 }
 
 fn compare(args: CompareArgs) -> Result<(), Error> {

@@ -139,6 +139,11 @@ pub fn write_rgb(path: &Path, width: u32, height: u32, pixels: &[Vec3]) -> Resul
     })
 }
 
+/// Writes a text file (through a temporary file and a rename, like the images).
+pub fn write_text(path: &Path, text: &str) -> Result<()> {
+    write_atomically(path, |tmp| std::fs::write(tmp, text).map_err(|e| e.to_string()))
+}
+
 /// Writes 8-bit RGB bytes (already display-encoded) as a PNG.
 pub fn write_srgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
     check_size(path, width, height, rgb.len() / 3)?;

@@ -308,3 +308,30 @@ fn compare_reports_error_metrics_and_writes_a_flip_map() {
     assert_refused(&["compare", s(&one), s(&small), "--diff", s(&out)], &out, "sizes differ");
     assert_refused(&["compare", s(&one), s(&dir.path().join("absent.png")), "--diff", s(&out)], &out, "absent.png");
 }
+
+#[test]
+fn bench_quick_preset_runs_end_to_end_and_writes_json_lines() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("quick.jsonl");
+    let sweep = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/sweep-quick.json");
+    let r = gridtrace(&["bench", s(&sweep), "--out", s(&out), "-q"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let text = std::fs::read_to_string(&out).unwrap();
+    let rows: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert!(rows.len() >= 4, "{} configurations measured", rows.len());
+    for row in &rows {
+        for field in ["render_ms_median", "shadow_ms", "primary_tests_per_ray", "grid_bytes", "primary_mrays_per_s"] {
+            assert!(row[field].is_number(), "{field} missing in {row}");
+        }
+        assert!(row["render_ms_median"].as_f64().unwrap() > 0.0);
+    }
+    // The table on stdout has one row per configuration.
+    assert_eq!(String::from_utf8_lossy(&r.stdout).lines().filter(|l| l.starts_with("| cornell")).count(), rows.len());
+    let bad = dir.path().join("bad.json");
+    std::fs::write(&bad, "{\"scenes\": []}").unwrap();
+    assert_refused(
+        &["bench", s(&bad), "--out", s(&dir.path().join("o.jsonl"))],
+        &dir.path().join("o.jsonl"),
+        "invalid sweep",
+    );
+}

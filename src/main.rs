@@ -224,6 +224,12 @@ fn parse_aov(s: &str) -> Result<(AovKind, PathBuf), String> {
 }
 
 fn main() -> ExitCode {
+    // Headless (no XDG_RUNTIME_DIR), Mesa's device-selection Vulkan layer can only print
+    // "error: XDG_RUNTIME_DIR is invalid" while probing for a display; adapters are chosen
+    // here anyway (--adapter). Set before any thread starts.
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() && std::env::var_os("NODEVICE_SELECT").is_none() {
+        std::env::set_var("NODEVICE_SELECT", "1");
+    }
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) if !e.use_stderr() => {
@@ -396,8 +402,6 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         storage: match args.grid_storage {
             StorageArg::Dense => Storage::Dense,
             StorageArg::Hashed => Storage::Hashed,
-            // The GPU path reads dense grids only (so far).
-            StorageArg::Auto if args.gpu => Storage::Dense,
             StorageArg::Auto => Storage::Auto,
         },
     };
@@ -415,11 +419,6 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     let mailbox = args.mailbox == Switch::On && !args.gpu;
     if args.gpu && args.light_buffer > 0 {
         return Err(Error::NotYet("--light-buffer is not implemented on the GPU path yet: use it with --cpu".into()));
-    }
-    if args.gpu && grid.hashed.is_some() {
-        return Err(Error::NotYet(
-            "hashed grid storage is not implemented on the GPU path yet: use --grid-storage dense with --gpu".into(),
-        ));
     }
     let light_buffer = (args.light_buffer > 0 && !scene.lights.is_empty()).then(|| {
         let triangles: Vec<[Vec3; 3]> = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();

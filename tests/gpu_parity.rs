@@ -2,8 +2,11 @@
 //! scene in `scenes/`, rendered by both tracers, must agree hit for hit. Figures are printed
 //! (`cargo test --release --test gpu_parity -- --nocapture`) so they can be reported.
 
+mod gpu_common;
+
 use std::path::{Path, PathBuf};
 
+use gpu_common::context;
 use gridtrace::camera::Camera;
 use gridtrace::gpu::{GpuContext, GpuOptions, GpuTracer};
 use gridtrace::grid::{Grid, GridOptions};
@@ -21,22 +24,6 @@ const MODELS: &[&str] = &[
     "2CylinderEngine/2CylinderEngine.gltf",
     "Sponza/Sponza.geom.gltf",
 ];
-
-/// A device, or None (with the reason printed) when there is no adapter; on CI a missing
-/// adapter fails the test instead of skipping it silently.
-fn context() -> Option<GpuContext> {
-    match GpuContext::new(None) {
-        Ok(c) => {
-            eprintln!("adapter: {}", c.describe());
-            Some(c)
-        }
-        Err(e) if std::env::var("CI").as_deref() == Ok("true") => panic!("CI=true but no GPU adapter: {e}"),
-        Err(e) => {
-            eprintln!("skipping GPU test: {e}");
-            None
-        }
-    }
-}
 
 /// Every shared model that is present, then every scene file in `scenes/`.
 fn scene_paths() -> Vec<PathBuf> {
@@ -120,7 +107,7 @@ fn check(ctx: &GpuContext, path: &Path, width: u32, height: u32) {
     let name = path.file_name().unwrap().to_string_lossy();
     println!(
         "parity {name} {width}x{height}: {} hit px, prim {:.4}%, max depth rel err {:.2e}, max color diff {}/255 \
-         ({} px > 2), visibility mask {:.4}%, cpu {:.0} ms, gpu {:.0} ms",
+         ({} px > 2), visibility mask {:.4}%, cpu {:.0} ms, gpu {:.0} ms ({} tile(s) retraced)",
         p.hits,
         100.0 * p.prim_match,
         p.max_depth_rel,
@@ -129,6 +116,7 @@ fn check(ctx: &GpuContext, path: &Path, width: u32, height: u32) {
         100.0 * p.visibility_match,
         cpu.render_ms,
         gpu.render_ms,
+        tracer.timings().retraced_tiles,
     );
     assert!(p.prim_match >= 0.999, "{name}: primitive ids agree on only {:.4}%", 100.0 * p.prim_match);
     assert!(p.max_depth_rel <= 1e-4, "{name}: depth differs by {:.2e} relative", p.max_depth_rel);

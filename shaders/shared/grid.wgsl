@@ -27,6 +27,24 @@ fn grid_dim(axis: u32) -> i32 {
     return i32(vec3<u32>(grid.nx, grid.ny, grid.nz)[axis]);
 }
 
+// Entry cell and first crossing on one axis. Called per axis rather than in a loop, so that
+// llvmpipe's loop cap cannot cut it short unnoticed (see below).
+fn grid_walk_start_axis(w: ptr<function, GridWalk>, ray: Ray, entry: vec3<f32>, a: u32) {
+    let n = grid_dim(a);
+    let f = floor((entry[a] - grid.bounds_min[a]) * grid.inv_cell_size[a]);
+    // Clamped as a float first: out-of-range float-to-int conversion is not portable.
+    let cell = i32(clamp(f, 0.0, f32(n - 1)));
+    (*w).cell[a] = cell;
+    let inv = ray.inv_dir[a];
+    if inv > 0.0 {
+        (*w).step[a] = 1;
+        (*w).next[a] = (grid_plane(a, cell + 1) - ray.origin[a]) * inv;
+    } else if inv < 0.0 {
+        (*w).step[a] = -1;
+        (*w).next[a] = (grid_plane(a, cell) - ray.origin[a]) * inv;
+    }
+}
+
 // Grid::walk up to the loop: slab test, entry cell by floor + clamp, first crossings.
 fn grid_walk_start(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>) -> GridWalk {
     var w = GridWalk(vec3<i32>(0), vec3<i32>(0), vec3<f32>(NEVER), 0.0, false);
@@ -42,20 +60,9 @@ fn grid_walk_start(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>)
     w.t_exit = span.y;
     w.alive = true;
     let entry = ray.origin + ray.dir * span.x;
-    for (var a = 0u; a < 3u; a++) {
-        let n = grid_dim(a);
-        let f = floor((entry[a] - grid.bounds_min[a]) * grid.inv_cell_size[a]);
-        // Clamped as a float first: out-of-range float-to-int conversion is not portable.
-        w.cell[a] = i32(clamp(f, 0.0, f32(n - 1)));
-        let inv = ray.inv_dir[a];
-        if inv > 0.0 {
-            w.step[a] = 1;
-            w.next[a] = (grid_plane(a, w.cell[a] + 1) - ray.origin[a]) * inv;
-        } else if inv < 0.0 {
-            w.step[a] = -1;
-            w.next[a] = (grid_plane(a, w.cell[a]) - ray.origin[a]) * inv;
-        }
-    }
+    grid_walk_start_axis(&w, ray, entry, 0u);
+    grid_walk_start_axis(&w, ray, entry, 1u);
+    grid_walk_start_axis(&w, ray, entry, 2u);
     return w;
 }
 
@@ -93,15 +100,18 @@ fn grid_walk_advance(w: ptr<function, GridWalk>, ray: Ray, axis: u32) -> bool {
 }
 
 // llvmpipe (Mesa lavapipe) ends every loop of an invocation once 65535 loop iterations have
-// run in it, all loops together (LP_MAX_TGSI_LOOP_ITERATIONS). So: triangle loops test four
-// triangles per iteration, each dispatch traces one sample, and every loop checks afterwards
-// whether it stopped with its condition still true. Such a truncated result sets
-// `truncated` and the host refuses the image rather than return a wrong one.
+// run in it, all loops together (LP_MAX_TGSI_LOOP_ITERATIONS). So every loop checks afterwards
+// whether it stopped with its condition still true, and such a truncated result sets
+// `truncated`. The host then traces the tile again with TRI_UNROLL = 4 (four triangle tests per
+// loop iteration: a quarter of the iterations, but about twice the time on llvmpipe, which runs
+// the bodies of `if`s whether or not any lane takes them), and refuses the image if even that
+// is cut short. Each dispatch traces one sample, which keeps the per-invocation count low too.
+override TRI_UNROLL: u32 = 1u;
 
 // One closest-hit candidate test, with the CPU's tie rule (lower primitive id at equal t).
 fn grid_test_closest(ray: Ray, k: u32, t_min: f32, best: ptr<function, GridHit>) {
-    let id = prim_ids[k];
-    let h = intersect_triangle(ray, triangles[id], t_min, (*best).t);
+    let id = scene_prim_id(k);
+    let h = intersect_triangle(ray, scene_triangle(id), t_min, (*best).t);
     if h.hit && (h.t < (*best).t || !(*best).found || id < (*best).prim) {
         *best = GridHit(h.t, id, h.u, h.v, true);
     }
@@ -119,20 +129,24 @@ fn grid_closest_hit(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>
         let cell_exit = min(w.next[axis], w.t_exit);
         (*c).cells += 1u;
         let index = grid_walk_index(w);
-        let first = cell_start[index];
-        let last = cell_start[index + 1u];
+        let range = scene_cell_range(index);
+        (*c).truncated |= range.z;
+        let first = range.x;
+        let last = range.y;
         (*c).tests += last - first;
         var k = first;
-        for (; k < last; k += 4u) {
+        for (; k < last; k += TRI_UNROLL) {
             grid_test_closest(ray, k, t_min, &best);
-            if k + 1u < last {
-                grid_test_closest(ray, k + 1u, t_min, &best);
-            }
-            if k + 2u < last {
-                grid_test_closest(ray, k + 2u, t_min, &best);
-            }
-            if k + 3u < last {
-                grid_test_closest(ray, k + 3u, t_min, &best);
+            if TRI_UNROLL == 4u {
+                if k + 1u < last {
+                    grid_test_closest(ray, k + 1u, t_min, &best);
+                }
+                if k + 2u < last {
+                    grid_test_closest(ray, k + 2u, t_min, &best);
+                }
+                if k + 3u < last {
+                    grid_test_closest(ray, k + 3u, t_min, &best);
+                }
             }
         }
         (*c).truncated |= u32(k < last);
@@ -145,7 +159,7 @@ fn grid_closest_hit(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>
 // One any-hit test; counts itself.
 fn grid_test_any(ray: Ray, k: u32, t_min: f32, t_max: f32, c: ptr<function, Counters>) -> bool {
     (*c).tests += 1u;
-    return intersect_triangle(ray, triangles[prim_ids[k]], t_min, t_max).hit;
+    return intersect_triangle(ray, scene_triangle(scene_prim_id(k)), t_min, t_max).hit;
 }
 
 // Grid::any_hit: true when any triangle is hit in (t_min, t_max]; stops at the first one.
@@ -157,19 +171,23 @@ fn grid_any_hit(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>) ->
     for (; walking && i < grid.max_steps; i++) {
         (*c).cells += 1u;
         let index = grid_walk_index(w);
-        let first = cell_start[index];
-        let last = cell_start[index + 1u];
+        let range = scene_cell_range(index);
+        (*c).truncated |= range.z;
+        let first = range.x;
+        let last = range.y;
         var k = first;
-        for (; k < last && !blocked; k += 4u) {
+        for (; k < last && !blocked; k += TRI_UNROLL) {
             blocked = grid_test_any(ray, k, t_min, t_max, c);
-            if !blocked && k + 1u < last {
-                blocked = grid_test_any(ray, k + 1u, t_min, t_max, c);
-            }
-            if !blocked && k + 2u < last {
-                blocked = grid_test_any(ray, k + 2u, t_min, t_max, c);
-            }
-            if !blocked && k + 3u < last {
-                blocked = grid_test_any(ray, k + 3u, t_min, t_max, c);
+            if TRI_UNROLL == 4u {
+                if !blocked && k + 1u < last {
+                    blocked = grid_test_any(ray, k + 1u, t_min, t_max, c);
+                }
+                if !blocked && k + 2u < last {
+                    blocked = grid_test_any(ray, k + 2u, t_min, t_max, c);
+                }
+                if !blocked && k + 3u < last {
+                    blocked = grid_test_any(ray, k + 3u, t_min, t_max, c);
+                }
             }
         }
         (*c).truncated |= u32(k < last && !blocked);

@@ -12,8 +12,8 @@ fn shading_luminance(c: vec3<f32>) -> f32 {
 }
 
 // lighting::incident_light: what `light` sends to `p` before the cosine and shadowing.
-// Written with a single exit: llvmpipe (Mesa 22.3) was seen to drop later loop iterations in
-// lanes that had taken an early `return` of an inlined function inside a divergent loop.
+// Written with a single exit, like every function the light loop calls: loop exits are kept
+// in loop conditions so that the truncation checks of grid.wgsl see every way out.
 fn shading_incident(light: GpuLight, p: vec3<f32>) -> Incident {
     var inc = Incident(-light.direction.xyz, NEVER, light.radiant.xyz, true);
     if light.kind != 2u {
@@ -48,7 +48,7 @@ fn shading_normal(hit: GridHit, w: f32, ng: vec3<f32>) -> vec3<f32> {
     if !HAS_NORMALS {
         return ng;
     }
-    let ns = normals[hit.prim];
+    let ns = scene_normals(hit.prim);
     let n = vec_normalize_or_zero(ns.v0.xyz * w + ns.v1.xyz * hit.u + ns.v2.xyz * hit.v);
     if all(n == vec3<f32>(0.0)) {
         return ng;
@@ -59,14 +59,14 @@ fn shading_normal(hit: GridHit, w: f32, ng: vec3<f32>) -> vec3<f32> {
 }
 
 // CpuTracer::shade: emission plus Lambertian reflection of each light an any-hit shadow ray
-// reaches. Returns rgb color and the visibility AOV in w. One exit only (see shading_incident):
-// with an early `return` for misses, llvmpipe ran the light loop once in lanes next to a miss.
+// reaches. Returns rgb color and the visibility AOV in w. One exit only (see shading_incident);
+// the light loop checks afterwards whether the driver cut it short (see grid.wgsl).
 fn shading_shade(ray: Ray, hit: GridHit, c: ptr<function, Counters>) -> vec4<f32> {
     var color = vec3<f32>(0.0);
     var reaching = 0.0;
     var possible = 0.0;
     if hit.found {
-        let tri = triangles[hit.prim];
+        let tri = scene_triangle(hit.prim);
         let w = 1.0 - hit.u - hit.v;
         let p = tri.v0.xyz * w + tri.v1.xyz * hit.u + tri.v2.xyz * hit.v;
         var ng = vec_normalize(vec_cross(tri.v1.xyz - tri.v0.xyz, tri.v2.xyz - tri.v0.xyz));
@@ -74,13 +74,14 @@ fn shading_shade(ray: Ray, hit: GridHit, c: ptr<function, Counters>) -> vec4<f32
             ng = -ng;
         }
         let n = shading_normal(hit, w, ng);
-        let material = materials[triangle_materials[hit.prim]];
+        let material = scene_material_of(hit.prim);
         color = material.emissive.xyz;
         let origin = intersect_offset_origin(p, ng);
         let light_count = select(0u, grid.light_count, HAS_LIGHTS);
         var i = 0u;
         for (; i < light_count; i++) {
-            let inc = shading_incident(lights[i], p);
+            let light = scene_light(i);
+            let inc = shading_incident(light, p);
             let cos = vec_dot(n, inc.to_light);
             if inc.valid && cos > 0.0 && vec_dot(ng, inc.to_light) > 0.0 {
                 let e = inc.irradiance * cos;
@@ -89,7 +90,7 @@ fn shading_shade(ray: Ray, hit: GridHit, c: ptr<function, Counters>) -> vec4<f32
                 let shadow_ray = intersect_make_ray(origin, inc.to_light);
                 var t_max = NEVER;
                 if inc.distance != NEVER {
-                    let to_light = lights[i].position.xyz - origin;
+                    let to_light = light.position.xyz - origin;
                     t_max = sqrt(vec_dot(to_light, to_light)) * SHADOW_REACH;
                 }
                 if !grid_any_hit(shadow_ray, 0.0, t_max, c) {

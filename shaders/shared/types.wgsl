@@ -8,11 +8,13 @@ const NEVER: f32 = 3.40282347e38;
 const SHADOW_REACH: f32 = 0.9999847412109375;
 // Primitive id of a miss.
 const NO_PRIM: u32 = 0xffffffffu;
+// Key of a free hash slot (grid::EMPTY_KEY).
+const EMPTY_KEY: u32 = 0xffffffffu;
 // Smallest normal f32: below it 1/x may overflow on the CPU and denormals are unspecified here.
 const MIN_NORMAL: f32 = 1.17549435e-38;
 const INV_PI: f32 = 0.31830987;
 
-// Twin: layout::GridUniform. Scene box, resolution and the per-scene shadow offset.
+// Twin: layout::GridUniform. Scene box, resolution, walk cap, lights and the heap layout.
 struct GridUniform {
     bounds_min: vec4<f32>,
     bounds_max: vec4<f32>,
@@ -23,11 +25,21 @@ struct GridUniform {
     nz: u32,
     // nx + ny + nz + 3: more cells than any straight line can cross.
     max_steps: u32,
-    // 1e-5 * largest extent of the grid box, the scene part of the shadow-ray offset.
-    offset_scale: f32,
     light_count: u32,
     _pad0: u32,
-    _pad1: u32,
+    // Where each array starts in the scene heap, in u32 words (multiples of 4).
+    cell_start_base: u32,
+    prim_ids_base: u32,
+    triangles_base: u32,
+    normals_base: u32,
+    triangle_materials_base: u32,
+    materials_base: u32,
+    lights_base: u32,
+    // Hashed cell storage (HASHED): table of (key, start, count) slots, power-of-two size.
+    hash_slots_base: u32,
+    hash_mask: u32,
+    // Longest probe sequence of any stored key: bounds every lookup.
+    hash_max_probe: u32,
 }
 
 // Twin: layout::CameraUniform. CameraFrame plus the sampling parameters of one render.
@@ -139,16 +151,20 @@ struct Counters {
 override HAS_LIGHTS: bool = true;
 override HAS_NORMALS: bool = true;
 
+// log2 of the words in one heap chunk, and how many chunks the scene uses (1 to 4).
+override HEAP_SHIFT: u32 = 25u;
+override HEAP_CHUNKS: u32 = 1u;
+// Cells in a hash table of the non-empty ones (grid::HashedCells) instead of cell_start.
+override HASHED: bool = false;
+
 @group(0) @binding(0) var<uniform> grid: GridUniform;
-@group(0) @binding(1) var<storage, read> cell_start: array<u32>;
-@group(0) @binding(2) var<storage, read> prim_ids: array<u32>;
-@group(0) @binding(3) var<storage, read> triangles: array<GpuTriangle>;
-// Per-corner vertex normals gathered like the triangles; one dummy entry when the scene has none.
-@group(0) @binding(4) var<storage, read> normals: array<GpuTriangle>;
-@group(0) @binding(5) var<storage, read> triangle_materials: array<u32>;
-@group(0) @binding(6) var<storage, read> materials: array<GpuMaterial>;
-// One dummy entry when the scene has no lights.
-@group(0) @binding(7) var<storage, read> lights: array<GpuLight>;
+// The scene heap: every array (cell_start, prim_ids, triangles, normals, materials, lights)
+// back to back, split into chunks that each fit one storage binding (lavapipe: 128 MiB), so a
+// scene may be larger than a binding. Unused chunks are bound to a 16-byte dummy.
+@group(0) @binding(1) var<storage, read> heap0: array<vec4<u32>>;
+@group(0) @binding(2) var<storage, read> heap1: array<vec4<u32>>;
+@group(0) @binding(3) var<storage, read> heap2: array<vec4<u32>>;
+@group(0) @binding(4) var<storage, read> heap3: array<vec4<u32>>;
 
 @group(1) @binding(0) var<uniform> camera: CameraUniform;
 @group(1) @binding(1) var<uniform> tile: TileUniform;

@@ -15,7 +15,8 @@ fn vec4(v: Vec3, w: f32) -> [f32; 4] {
     [v.x, v.y, v.z, w]
 }
 
-/// WGSL twin: `GridUniform`. Grid box, resolution, walk cap and the scene part of the shadow offset.
+/// WGSL twin: `GridUniform`. Grid box, resolution, walk cap, light count and where every array
+/// lies in the scene heap (and the hash table's shape for hashed cells).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]
 #[allow(missing_docs)]
@@ -28,15 +29,37 @@ pub struct GridUniform {
     pub ny: u32,
     pub nz: u32,
     pub max_steps: u32,
-    pub offset_scale: f32,
     pub light_count: u32,
     pub _pad0: u32,
-    pub _pad1: u32,
+    pub cell_start_base: u32,
+    pub prim_ids_base: u32,
+    pub triangles_base: u32,
+    pub normals_base: u32,
+    pub triangle_materials_base: u32,
+    pub materials_base: u32,
+    pub lights_base: u32,
+    pub hash_slots_base: u32,
+    pub hash_mask: u32,
+    pub hash_max_probe: u32,
+}
+
+/// Where each scene array starts in the GPU's scene heap, in u32 words.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[allow(missing_docs)]
+pub struct HeapBases {
+    pub cell_start: u32,
+    pub prim_ids: u32,
+    pub triangles: u32,
+    pub normals: u32,
+    pub triangle_materials: u32,
+    pub materials: u32,
+    pub lights: u32,
+    pub hash_slots: u32,
 }
 
 impl GridUniform {
-    /// From a built grid and the number of lights the scene has.
-    pub fn new(grid: &Grid, light_count: u32) -> GridUniform {
+    /// From a built grid, the number of lights the scene has and where the arrays lie in the heap.
+    pub fn new(grid: &Grid, light_count: u32, bases: HeapBases) -> GridUniform {
         let [nx, ny, nz] = grid.dims;
         GridUniform {
             bounds_min: vec4(grid.bounds.min, 0.0),
@@ -47,11 +70,18 @@ impl GridUniform {
             ny,
             nz,
             max_steps: nx + ny + nz + 3,
-            // Same expression as CpuTracer::shade, evaluated once here.
-            offset_scale: 1e-5 * grid.bounds.extent().max_element(),
             light_count,
             _pad0: 0,
-            _pad1: 0,
+            cell_start_base: bases.cell_start,
+            prim_ids_base: bases.prim_ids,
+            triangles_base: bases.triangles,
+            normals_base: bases.normals,
+            triangle_materials_base: bases.triangle_materials,
+            materials_base: bases.materials,
+            lights_base: bases.lights,
+            hash_slots_base: bases.hash_slots,
+            hash_mask: grid.hashed.as_ref().map_or(0, |h| h.slots.len() as u32 - 1),
+            hash_max_probe: grid.hashed.as_ref().map_or(0, |h| h.max_probe),
         }
     }
 }
@@ -249,10 +279,18 @@ pub fn reflection() -> Vec<StructLayout> {
             ny,
             nz,
             max_steps,
-            offset_scale,
             light_count,
             _pad0,
-            _pad1
+            cell_start_base,
+            prim_ids_base,
+            triangles_base,
+            normals_base,
+            triangle_materials_base,
+            materials_base,
+            lights_base,
+            hash_slots_base,
+            hash_mask,
+            hash_max_probe
         }),
         describe!(CameraUniform {
             eye,
@@ -292,4 +330,40 @@ pub fn reflection() -> Vec<StructLayout> {
             _pad0
         }),
     ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::AovSet;
+
+    #[test]
+    fn spot_light_constants_are_the_cpu_ones() {
+        let light = Light {
+            kind: LightKind::Spot { inner_cone: 0.2, outer_cone: 0.4 },
+            position: Vec3::new(1.0, 2.0, 3.0),
+            direction: -Vec3::Y,
+            color: Vec3::new(1.0, 0.5, 0.25),
+            intensity: 4.0,
+            range: Some(7.0),
+        };
+        let g = GpuLight::from(&light);
+        let scale = 1.0 / (0.2f32.cos() - 0.4f32.cos()).max(0.001);
+        assert_eq!((g.kind, g.spot_scale, g.spot_offset), (light_kind::SPOT, scale, -0.4f32.cos() * scale));
+        assert_eq!((g.position, g.radiant), ([1.0, 2.0, 3.0, 7.0], [4.0, 2.0, 1.0, 0.0]));
+        let unlimited = GpuLight::from(&Light { range: Some(0.0), kind: LightKind::Directional, ..light });
+        assert_eq!((unlimited.kind, unlimited.position[3]), (light_kind::DIRECTIONAL, 0.0));
+    }
+
+    #[test]
+    fn camera_uniform_carries_the_sampling_grid_and_seed() {
+        let cam = crate::camera::Camera { eye: Vec3::ZERO, target: -Vec3::Z, up: Vec3::Y, yfov: 1.0 };
+        let frame = cam.frame(30, 20).unwrap();
+        let settings = RenderSettings { width: 30, height: 20, spp: 10, seed: 0x1_0000_0002, aovs: AovSet::default() };
+        let u = CameraUniform::new(&frame, &settings);
+        assert_eq!((u.cols, u.rows, u.seed_lo, u.seed_hi, u.want_centre), (4, 3, 2, 1, 0));
+        assert_eq!((u.width_f, u.height_f, u.scale_x), (30.0, 20.0, frame.scale_x));
+        let with_aovs = RenderSettings { aovs: AovSet { depth: true, ..AovSet::default() }, ..settings };
+        assert_eq!(CameraUniform::new(&frame, &with_aovs).want_centre, 1);
+    }
 }

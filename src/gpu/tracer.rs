@@ -1,7 +1,7 @@
 //! The GPU tracer: the scene and grid uploaded once to a caller's device, images rendered tile
-//! by tile (one dispatch and one submit per tile, so no single submission runs long enough to
-//! trip a driver watchdog or to hang lavapipe) and read back into the CPU path's
-//! [`RenderOutput`].
+//! by tile (one dispatch and one submit per tile and sample, so no single submission runs long
+//! enough to trip a driver watchdog or to hang lavapipe, and every wait has a timeout) and read
+//! back into the CPU path's [`RenderOutput`].
 
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
@@ -9,8 +9,9 @@ use std::time::{Duration, Instant};
 use glam::Vec3;
 
 use super::layout::{CameraUniform, GpuPixel, TileUniform, CENTRE_SAMPLE};
+use super::pipeline::{make_pipeline, workgroups, Specialisation};
 use super::shaders;
-use super::upload::{buffer_entry, scene_min_sizes, SceneArrays};
+use super::upload::{buffer_entry, scene_min_sizes, SceneHeap, HEAP_BINDINGS};
 use crate::camera::CameraFrame;
 use crate::error::{Error, Result};
 use crate::grid::{Grid, TraversalCounters};
@@ -26,15 +27,26 @@ pub struct GpuOptions {
     pub tile_height: u32,
     /// Longest wait for one tile before giving up with an error.
     pub timeout: Duration,
-    /// Keep naga's injected loop-bounding counters. Every loop in the kernel is already bounded
-    /// (the walk by `nx + ny + nz + 3`, triangle loops by cell sizes, light and sample loops by
-    /// uniforms), so they are redundant; see the report for the measured difference.
+    /// Keep naga's injected loop-bounding counters (off by default). Every loop in the kernels
+    /// terminates on its own (the walk within `nx + ny + nz + 3` steps, triangle loops within a
+    /// cell's entries, the light loop within a uniform count), so they are redundant; on
+    /// lavapipe (Sponza, `examples/gpu_timing`) turning them off was 18-35% faster with
+    /// 128x64 tiles and within noise with 256x128 tiles.
     pub loop_bounding: bool,
+    /// Largest heap chunk in bytes, below the device's binding limit (tests use it to split
+    /// small scenes over several bindings); `None`: the device limit.
+    pub max_chunk_bytes: Option<u64>,
 }
 
 impl Default for GpuOptions {
     fn default() -> Self {
-        GpuOptions { tile_width: 128, tile_height: 64, timeout: Duration::from_secs(120), loop_bounding: true }
+        GpuOptions {
+            tile_width: 128,
+            tile_height: 64,
+            timeout: Duration::from_secs(120),
+            loop_bounding: false,
+            max_chunk_bytes: None,
+        }
     }
 }
 
@@ -43,23 +55,35 @@ impl Default for GpuOptions {
 pub struct GpuTimings {
     /// Building and uploading the scene buffers and compiling the pipeline, in ms.
     pub upload_ms: f64,
-    /// Time spent waiting for and copying tile results back in the last render, in ms.
+    /// Time spent copying mapped tile results back to the host in the last render, in ms
+    /// (after the GPU finished each tile; waiting for the GPU counts as render time).
     pub readback_ms: f64,
+    /// Tiles of the last render traced a second time, four triangles per loop iteration,
+    /// because the driver's loop cap cut the first try short.
+    pub retraced_tiles: u32,
 }
 
 /// A scene ready to trace on a GPU.
 pub struct GpuTracer {
-    device: wgpu::Device,
-    queue: wgpu::Queue,
+    pub(super) device: wgpu::Device,
+    pub(super) queue: wgpu::Queue,
     pipeline: wgpu::ComputePipeline,
-    scene_group: wgpu::BindGroup,
-    frame_group: wgpu::BindGroup,
-    camera: wgpu::Buffer,
-    tile: wgpu::Buffer,
+    /// The TRI_UNROLL = 4 variant, compiled the first time a tile is cut short (see grid.wgsl).
+    wide_pipeline: Option<wgpu::ComputePipeline>,
+    pub(super) scene_group: wgpu::BindGroup,
+    pub(super) frame_group: wgpu::BindGroup,
+    pub(super) camera: wgpu::Buffer,
+    pub(super) tile: wgpu::Buffer,
     pixels: wgpu::Buffer,
     staging: wgpu::Buffer,
-    options: GpuOptions,
+    pub(super) options: GpuOptions,
     timings: GpuTimings,
+    heap: (u64, u32),
+    pub(super) spec: Specialisation,
+    pub(super) scene_layout: wgpu::BindGroupLayout,
+    pub(super) frame_layout: wgpu::BindGroupLayout,
+    /// The embedding kernel and its texture layout, made on first use.
+    pub(super) texture_kernel: Option<(wgpu::BindGroupLayout, wgpu::ComputePipeline)>,
 }
 
 impl GpuTracer {
@@ -76,17 +100,18 @@ impl GpuTracer {
         if options.tile_width == 0 || options.tile_height == 0 {
             return Err(Error::InvalidSetting("GPU tile size has a zero side".into()));
         }
-        let arrays = SceneArrays::new(scene, grid)?;
-        arrays.check_limits(&device.limits())?;
+        let heap = SceneHeap::new(scene, grid)?;
+        let shift = SceneHeap::chunk_shift(&device.limits(), options.max_chunk_bytes);
         let tile_bytes = options.tile_width as u64 * options.tile_height as u64 * size_of::<GpuPixel>() as u64;
         if tile_bytes > device.limits().max_storage_buffer_binding_size {
             return Err(Error::InvalidSetting("GPU tile is larger than one storage binding".into()));
         }
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let buffers = arrays.upload(device);
+        let (buffers, chunks) = heap.upload(device, shift)?;
         let storage = wgpu::BufferBindingType::Storage { read_only: true };
         let mut scene_entries = vec![buffer_entry(0, wgpu::BufferBindingType::Uniform, scene_min_sizes()[0])];
-        scene_entries.extend((1..8).map(|b| buffer_entry(b, storage, scene_min_sizes()[b as usize])));
+        let heap_slots = 1..=HEAP_BINDINGS as u32;
+        scene_entries.extend(heap_slots.map(|b| buffer_entry(b, storage, scene_min_sizes()[b as usize])));
         let scene_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("scene"),
             entries: &scene_entries,
@@ -123,15 +148,25 @@ impl GpuTracer {
             mapped_at_creation: false,
         });
         let frame_group = bind_all(device, "frame", &frame_layout, &[camera.clone(), tile.clone(), pixels.clone()]);
-        let pipeline = make_pipeline(device, &[&scene_layout, &frame_layout], &arrays, options.loop_bounding);
+        let spec = Specialisation {
+            has_lights: heap.has_lights,
+            has_normals: heap.has_normals,
+            hashed: heap.hashed,
+            shift,
+            chunks,
+            loop_bounding: options.loop_bounding,
+            unroll: 1,
+        };
+        let source = shaders::render_source();
+        let pipeline = make_pipeline(device, &[&scene_layout, &frame_layout], &spec, source, shaders::RENDER_ENTRY);
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("cannot set up the GPU tracer: {e}")));
         }
-        let timings = GpuTimings { upload_ms: start.elapsed().as_secs_f64() * 1e3, readback_ms: 0.0 };
-        Ok(GpuTracer {
+        let mut tracer = GpuTracer {
             device: device.clone(),
             queue: queue.clone(),
             pipeline,
+            wide_pipeline: None,
             scene_group,
             frame_group,
             camera,
@@ -139,8 +174,37 @@ impl GpuTracer {
             pixels,
             staging,
             options,
-            timings,
-        })
+            timings: GpuTimings::default(),
+            heap: (heap.words.len() as u64 * 4, chunks),
+            spec,
+            scene_layout,
+            frame_layout,
+            texture_kernel: None,
+        };
+        // Drivers compile lazily, lavapipe at the first dispatch: one 1x1 dispatch here puts
+        // that cost in upload_ms instead of the first render. The zeroed camera gives a
+        // non-finite ray, which ends at once.
+        let mut warm_up = Duration::ZERO;
+        tracer.trace_tile(&tracer.pipeline, [0, 0, 1, 1], &[CENTRE_SAMPLE], &mut warm_up)?;
+        tracer.timings.upload_ms = start.elapsed().as_secs_f64() * 1e3;
+        Ok(tracer)
+    }
+
+    /// The four-tests-per-iteration kernel, compiled on first use.
+    fn wide_pipeline(&mut self) -> wgpu::ComputePipeline {
+        if let Some(p) = &self.wide_pipeline {
+            return p.clone();
+        }
+        let spec = Specialisation { unroll: 4, ..self.spec };
+        let layouts = [&self.scene_layout, &self.frame_layout];
+        let p = make_pipeline(&self.device, &layouts, &spec, shaders::render_source(), shaders::RENDER_ENTRY);
+        self.wide_pipeline = Some(p.clone());
+        p
+    }
+
+    /// Bytes of scene data uploaded and how many storage bindings they were split over.
+    pub fn heap_layout(&self) -> (u64, u32) {
+        self.heap
     }
 
     /// Upload and readback costs so far.
@@ -166,19 +230,8 @@ impl GpuTracer {
         let start = Instant::now();
         self.set_camera(frame, settings);
         let (w, h) = (settings.width, settings.height);
-        let n = w as usize * h as usize;
         let aovs = settings.aovs;
-        let mut out = RenderOutput {
-            width: w,
-            height: h,
-            color: vec![Vec3::ZERO; n],
-            depth: aovs.depth.then(|| vec![f32::INFINITY; n]),
-            prim: aovs.prim.then(|| vec![-1.0; n]),
-            visibility: aovs.visibility.then(|| vec![0.0; n]),
-            primary: TraversalCounters::default(),
-            shadow: TraversalCounters::default(),
-            render_ms: 0.0,
-        };
+        let mut out = RenderOutput::blank(settings);
         let (tw, th) = (self.options.tile_width, self.options.tile_height);
         // The centre ray first (AOVs, or the color at spp 1), then the samples in order.
         let want_centre = settings.spp == 1 || aovs.any();
@@ -188,10 +241,18 @@ impl GpuTracer {
         }
         let mut readback = Duration::ZERO;
         let mut truncated = 0u64;
+        self.timings.retraced_tiles = 0;
         for y0 in (0..h).step_by(th as usize) {
             for x0 in (0..w).step_by(tw as usize) {
                 let (width, height) = (tw.min(w - x0), th.min(h - y0));
-                let pixels = self.trace_tile([x0, y0, width, height], &samples, &mut readback)?;
+                let rect = [x0, y0, width, height];
+                let mut pixels = self.trace_tile(&self.pipeline, rect, &samples, &mut readback)?;
+                if pixels.iter().any(|p| p.truncated != 0) {
+                    // Cut short by the driver's loop cap: again with a quarter of the iterations.
+                    let wide = self.wide_pipeline();
+                    pixels = self.trace_tile(&wide, rect, &samples, &mut readback)?;
+                    self.timings.retraced_tiles += 1;
+                }
                 truncated += pixels.iter().filter(|p| p.truncated != 0).count() as u64;
                 merge_tile(&mut out, [x0, y0, width], &pixels, settings.spp);
                 on_tile(pixels.len() as u64);
@@ -211,10 +272,15 @@ impl GpuTracer {
 
     /// Dispatches one tile, one submit per sample (the tile uniform is rewritten in between),
     /// then waits for it (bounded by the timeout) and returns its pixels.
-    fn trace_tile(&self, rect: [u32; 4], samples: &[u32], readback: &mut Duration) -> Result<Vec<GpuPixel>> {
+    fn trace_tile(
+        &self,
+        pipeline: &wgpu::ComputePipeline,
+        rect: [u32; 4],
+        samples: &[u32],
+        readback: &mut Duration,
+    ) -> Result<Vec<GpuPixel>> {
         let [x0, y0, width, height] = rect;
         let bytes = width as u64 * height as u64 * size_of::<GpuPixel>() as u64;
-        let (gx, gy) = shaders::WORKGROUP;
         for (i, &sample) in samples.iter().enumerate() {
             let tile = TileUniform { x0, y0, width, height, sample, first: (i == 0) as u32, _pad0: 0, _pad1: 0 };
             self.queue.write_buffer(&self.tile, 0, bytemuck::bytes_of(&tile));
@@ -223,10 +289,11 @@ impl GpuTracer {
             {
                 let mut pass = encoder
                     .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("trace"), timestamp_writes: None });
-                pass.set_pipeline(&self.pipeline);
+                pass.set_pipeline(pipeline);
                 pass.set_bind_group(0, &self.scene_group, &[]);
                 pass.set_bind_group(1, &self.frame_group, &[]);
-                pass.dispatch_workgroups(width.div_ceil(gx), height.div_ceil(gy), 1);
+                let (gx, gy) = workgroups(width, height);
+                pass.dispatch_workgroups(gx, gy, 1);
             }
             self.queue.submit([encoder.finish()]);
         }
@@ -311,44 +378,4 @@ fn bind_all(
         .map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() })
         .collect();
     device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout, entries: &entries })
-}
-
-/// Compiles the render kernel with the scene's specialisation constants.
-fn make_pipeline(
-    device: &wgpu::Device,
-    layouts: &[&wgpu::BindGroupLayout],
-    arrays: &SceneArrays,
-    loop_bounding: bool,
-) -> wgpu::ComputePipeline {
-    let source = shaders::render_source();
-    let desc =
-        wgpu::ShaderModuleDescriptor { label: Some("render.wgsl"), source: wgpu::ShaderSource::Wgsl(source.into()) };
-    let checks =
-        wgpu::ShaderRuntimeChecks { force_loop_bounding: loop_bounding, ..wgpu::ShaderRuntimeChecks::checked() };
-    // SAFETY: only loop bounding may be turned off, and every loop in the kernel terminates on
-    // its own: the DDA walk runs at most `max_steps` (nx + ny + nz + 3) iterations, triangle
-    // loops run over one cell's entries, and light and sample loops over uniform counts.
-    // Bounds checks stay on.
-    let module = unsafe { device.create_shader_module_trusted(desc, checks) };
-    let layout_refs: Vec<Option<&wgpu::BindGroupLayout>> = layouts.iter().map(|l| Some(*l)).collect();
-    let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-        label: Some("render"),
-        bind_group_layouts: &layout_refs,
-        immediate_size: 0,
-    });
-    let constants = [
-        ("HAS_LIGHTS", if arrays.has_lights { 1.0 } else { 0.0 }),
-        ("HAS_NORMALS", if arrays.has_normals { 1.0 } else { 0.0 }),
-    ];
-    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some("render"),
-        layout: Some(&layout),
-        module: &module,
-        entry_point: Some(shaders::RENDER_ENTRY),
-        compilation_options: wgpu::PipelineCompilationOptions {
-            constants: &constants,
-            zero_initialize_workgroup_memory: false,
-        },
-        cache: None,
-    })
 }

@@ -64,8 +64,9 @@ fn default_spp() -> u32 {
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Sweep {
-    /// Scene files; missing ones are skipped with a note (shared models may be absent).
-    pub scenes: Vec<PathBuf>,
+    /// Scene files, each a path or `{"path": ..., "width": W, "height": H}` to render that
+    /// scene at its own size; missing files are skipped with a note (shared models may be absent).
+    pub scenes: Vec<SceneEntry>,
     /// Image width.
     pub width: u32,
     /// Image height.
@@ -76,6 +77,40 @@ pub struct Sweep {
     pub configs: Vec<BenchConfig>,
 }
 
+/// A scene of a sweep, optionally with its own image size.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(untagged)]
+pub enum SceneEntry {
+    /// Just the file, at the sweep's size.
+    Path(PathBuf),
+    /// The file at its own size (slow scenes, like the teapot in a stadium, render smaller).
+    Sized {
+        /// The file.
+        path: PathBuf,
+        /// Image width.
+        width: u32,
+        /// Image height.
+        height: u32,
+    },
+}
+
+impl SceneEntry {
+    /// The scene file.
+    pub fn path(&self) -> &Path {
+        match self {
+            SceneEntry::Path(p) | SceneEntry::Sized { path: p, .. } => p,
+        }
+    }
+
+    /// This scene's image size in `sweep`.
+    pub fn size(&self, sweep: &Sweep) -> (u32, u32) {
+        match self {
+            SceneEntry::Path(_) => (sweep.width, sweep.height),
+            SceneEntry::Sized { width, height, .. } => (*width, *height),
+        }
+    }
+}
+
 impl Sweep {
     /// Reads a sweep file; scene paths are resolved against the file's directory.
     pub fn load(path: &Path) -> Result<Sweep> {
@@ -84,7 +119,11 @@ impl Sweep {
         let mut sweep: Sweep = serde_json::from_str(&text)
             .map_err(|e| Error::InvalidSetting(format!("invalid sweep {}: {e}", path.display())))?;
         let base = path.parent().unwrap_or(Path::new("."));
-        sweep.scenes = sweep.scenes.iter().map(|s| base.join(s)).collect();
+        for entry in &mut sweep.scenes {
+            match entry {
+                SceneEntry::Path(p) | SceneEntry::Sized { path: p, .. } => *p = base.join(&*p),
+            }
+        }
         if sweep.repetitions == 0 || sweep.configs.is_empty() {
             return Err(Error::InvalidSetting(format!("sweep {} needs repetitions and configs", path.display())));
         }
@@ -166,7 +205,7 @@ pub fn run_config(path: &Path, sweep: &Sweep, config: &BenchConfig, gpu: Option<
     };
     let grid = Grid::build(&scene, &GridOptions { density: config.grid_density, storage, ..Default::default() })?;
     let camera = prepare_view(&mut scene, &grid);
-    let settings = RenderSettings { width: sweep.width, height: sweep.height, spp: config.spp, ..Default::default() };
+    let settings = RenderSettings { width, height, spp: config.spp, ..Default::default() };
     settings.validate()?;
     let frame = camera.frame(settings.width, settings.height)?;
     let light_buffer = (config.light_buffer > 0).then(|| {

@@ -263,9 +263,9 @@ fn bench(args: BenchArgs) -> Result<(), Error> {
     if let Some(out) = &args.out {
         output::check_writable(out)?;
     }
-    let scenes: Vec<&PathBuf> = sweep.scenes.iter().filter(|p| p.exists()).collect();
-    for missing in sweep.scenes.iter().filter(|p| !p.exists()) {
-        eprintln!("note: {} not found: skipped", missing.display());
+    let scenes: Vec<_> = sweep.scenes.iter().filter(|s| s.path().exists()).collect();
+    for missing in sweep.scenes.iter().filter(|s| !s.path().exists()) {
+        eprintln!("note: {} not found: skipped", missing.path().display());
     }
     let gpu = if sweep.configs.iter().any(|c| c.backend == "gpu") {
         match GpuContext::new(None) {
@@ -288,7 +288,7 @@ fn bench(args: BenchArgs) -> Result<(), Error> {
     println!("{TABLE_HEADER}");
     for scene in scenes {
         for config in &sweep.configs {
-            bar.set_message(format!("{} {}", scene.display(), config.name));
+            bar.set_message(format!("{} {}", scene.path().display(), config.name));
             if config.backend == "gpu" && gpu.is_none() {
                 bar.inc(1);
                 continue;
@@ -301,7 +301,7 @@ fn bench(args: BenchArgs) -> Result<(), Error> {
                 }
                 // One configuration that cannot run (a feature missing on a backend) does not
                 // stop the sweep; the note says which and why.
-                Err(e) => bar.suspend(|| eprintln!("note: {} {} skipped: {e}", scene.display(), config.name)),
+                Err(e) => bar.suspend(|| eprintln!("note: {} {} skipped: {e}", scene.path().display(), config.name)),
             }
             bar.inc(1);
         }

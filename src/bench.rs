@@ -196,7 +196,14 @@ pub fn prepare_view(scene: &mut Scene, grid: &Grid) -> Camera {
 }
 
 /// Runs one configuration on one scene.
-pub fn run_config(path: &Path, sweep: &Sweep, config: &BenchConfig, gpu: Option<&GpuContext>) -> Result<BenchResult> {
+pub fn run_config(
+    entry: &SceneEntry,
+    sweep: &Sweep,
+    config: &BenchConfig,
+    gpu: Option<&GpuContext>,
+) -> Result<BenchResult> {
+    let path = entry.path();
+    let (width, height) = entry.size(sweep);
     let mut scene = scene::load(path, &LoadOptions::default())?;
     let storage = match config.grid_storage.as_str() {
         "dense" => Storage::Dense,

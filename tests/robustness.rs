@@ -162,7 +162,7 @@ fn rays_from_inside_closed_meshes_never_escape() {
         println!("closed {name}: {rays} CPU rays from inside (vertices, edge midpoints, random), {misses} misses");
         assert_eq!(misses, 0, "{name}: rays escaped");
         scene.lights.clear();
-        let (rays, cpu, gpu) = cube_map_misses(&scene, &grid, inside[1], 160);
+        let (rays, cpu, gpu) = cube_map_misses(&scene, &grid, inside[1], 236);
         println!("closed {name}: cube map of {rays} rays: CPU misses {cpu}, GPU misses {gpu:?}");
         assert_eq!(cpu, 0);
         assert!(gpu.is_none_or(|g| g == 0), "{name}: GPU rays escaped: {gpu:?}");

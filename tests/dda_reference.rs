@@ -8,21 +8,11 @@ mod common;
 use common::Rng;
 use glam::{DVec3, Vec3};
 use gridtrace::geometry::{Aabb, Ray};
-use gridtrace::grid::{Grid, GridInfo};
+use gridtrace::grid::Grid;
 
 /// A grid with geometry but no triangles: the walk needs only bounds and dims.
 fn empty_grid(bounds: Aabb, dims: [u32; 3]) -> Grid {
-    let cell_size = bounds.extent() / Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32);
-    Grid {
-        bounds,
-        dims,
-        cell_size,
-        inv_cell_size: cell_size.recip(),
-        cell_start: Vec::new(),
-        hashed: None,
-        prim_ids: Vec::new(),
-        info: GridInfo::default(),
-    }
+    Grid::without_cells(bounds, dims)
 }
 
 /// Per axis, the cell indices a segment may be assigned to: one, or the two neighbours of a

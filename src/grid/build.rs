@@ -163,17 +163,7 @@ impl Grid {
                 resolution(bounds.extent(), valid.len(), options.density, options.max_cells)
             }
         };
-        let cell_size = bounds.extent() / Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32);
-        let mut grid = Grid {
-            bounds,
-            dims,
-            cell_size,
-            inv_cell_size: cell_size.recip(),
-            cell_start: Vec::new(),
-            hashed: None,
-            prim_ids: Vec::new(),
-            info: GridInfo::default(),
-        };
+        let mut grid = Grid::without_cells(bounds, dims);
         let hashed = match options.storage {
             Storage::Dense => false,
             Storage::Hashed => true,

@@ -72,6 +72,22 @@ pub struct GridInfo {
 }
 
 impl Grid {
+    /// The geometry of a grid (box, dims, cell size) with no cell filled yet: what the build
+    /// starts from, and all a walk needs (tests of the DDA alone use it).
+    pub fn without_cells(bounds: Aabb, dims: [u32; 3]) -> Grid {
+        let cell_size = bounds.extent() / Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32);
+        Grid {
+            bounds,
+            dims,
+            cell_size,
+            inv_cell_size: cell_size.recip(),
+            cell_start: Vec::new(),
+            hashed: None,
+            prim_ids: Vec::new(),
+            info: GridInfo::default(),
+        }
+    }
+
     /// Total number of cells.
     pub fn cell_count(&self) -> u64 {
         self.dims.iter().map(|&d| d as u64).product()

@@ -1,5 +1,7 @@
 //! Times the GPU tracer under different options on one scene (loop-bounding checks on and off,
-//! tile sizes), each after a warm-up render so shader compilation is not counted.
+//! tile sizes), each after a warm-up render so shader compilation is not counted; then the same
+//! scene without lights, with the kernel specialised on that (`HAS_LIGHTS` off) and with the
+//! generic lighting kernel, to measure that a scene pays nothing for lighting it does not use.
 //!
 //! `cargo run --release --example gpu_timing -- ../shared/models/Sponza/Sponza.geom.gltf 1024 768`
 
@@ -55,6 +57,26 @@ fn main() -> Result<(), gridtrace::Error> {
     }
     for (name, _, best) in &tracers {
         println!("gpu {name}: best render {best:.0} ms, {:.2} Mrays/s", rays / (best * 1e3));
+    }
+
+    let mut dark = scene.clone();
+    dark.lights.clear();
+    let specialised = GpuTracer::new(&ctx.device, &ctx.queue, &dark, &grid, base)?;
+    let generic = GpuTracer::new(&ctx.device, &ctx.queue, &dark, &grid, GpuOptions { generic_lighting: true, ..base })?;
+    let mut pair = [
+        ("no lights, specialised kernel", specialised, f64::MAX, None),
+        ("no lights, generic kernel", generic, f64::MAX, None),
+    ];
+    for _ in 0..3 {
+        for (_, tracer, best, image) in &mut pair {
+            let out = tracer.render(&frame, &settings, &|_| {})?;
+            *best = best.min(out.render_ms);
+            *image = Some(out.color);
+        }
+    }
+    assert_eq!(pair[0].3, pair[1].3, "the specialisation must not change the image");
+    for (name, _, best, _) in &pair {
+        println!("gpu {name}: best render {best:.0} ms");
     }
     Ok(())
 }

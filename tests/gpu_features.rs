@@ -196,3 +196,30 @@ fn hashed_cell_storage_matches_the_cpu() {
         assert_eq!(cpu.primary.cells, gpu.primary.cells, "{name}");
     }
 }
+
+#[test]
+fn the_generic_lighting_kernel_renders_an_unlit_scene_identically() {
+    let Some(ctx) = context() else { return };
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/many-nodes.gltf");
+    let mut scene = scene::load(&path, &LoadOptions::default()).unwrap();
+    scene.lights.clear();
+    let camera = scene.cameras[0];
+    let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+    let settings = RenderSettings {
+        width: 48,
+        height: 32,
+        aovs: AovSet { prim: true, ..Default::default() },
+        ..Default::default()
+    };
+    let frame = camera.frame(settings.width, settings.height).unwrap();
+    let render = |options: GpuOptions| {
+        let mut t = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options).unwrap();
+        t.render(&frame, &settings, &|_| {}).unwrap()
+    };
+    let specialised = render(GpuOptions::default());
+    let generic = render(GpuOptions { generic_lighting: true, ..GpuOptions::default() });
+    assert_eq!(specialised.color, generic.color);
+    assert_eq!(specialised.prim, generic.prim);
+    assert_eq!(specialised.shadow.rays, 0);
+    assert!(specialised.prim.as_ref().unwrap().iter().any(|&p| p >= 0.0));
+}

@@ -32,6 +32,10 @@ pub struct GpuOptions {
     /// lavapipe (Sponza, `examples/gpu_timing`) turning them off was 18-35% faster with
     /// 128x64 tiles and within noise with 256x128 tiles.
     pub loop_bounding: bool,
+    /// Compile the lighting code even for a scene without lights (off by default): only to
+    /// measure what the `HAS_LIGHTS` specialisation saves (`examples/gpu_timing`). The light
+    /// loop then runs over a count of zero, so the image is the same.
+    pub generic_lighting: bool,
     /// Largest heap chunk in bytes, below the device's binding limit (tests use it to split
     /// small scenes over several bindings); `None`: the device limit.
     pub max_chunk_bytes: Option<u64>,
@@ -44,6 +48,7 @@ impl Default for GpuOptions {
             tile_height: 64,
             timeout: Duration::from_secs(120),
             loop_bounding: false,
+            generic_lighting: false,
             max_chunk_bytes: None,
         }
     }
@@ -148,7 +153,7 @@ impl GpuTracer {
         });
         let frame_group = bind_all(device, "frame", &frame_layout, &[camera.clone(), tile.clone(), pixels.clone()]);
         let spec = Specialisation {
-            has_lights: heap.has_lights,
+            has_lights: heap.has_lights || options.generic_lighting,
             has_normals: heap.has_normals,
             hashed: heap.hashed,
             shift,

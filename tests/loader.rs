@@ -49,7 +49,7 @@ fn unmodified_models_load_despite_missing_images_and_vendor_extensions() {
         let options = LoadOptions { ignore_extensions: ignore.iter().map(|s| s.to_string()).collect() };
         let s = scene::load(&dir.join(file), &options).unwrap_or_else(|e| panic!("{file}: {e}"));
         assert_eq!(s.triangle_count(), expected, "{file}");
-        let image_warnings = s.warnings.iter().filter(|w| w.contains("image")).count();
+        let image_warnings = s.warnings.iter().filter(|w| w.contains("image(s) not read")).count();
         assert_eq!(image_warnings, images, "{file}: {:?}", s.warnings);
     }
 }
@@ -216,4 +216,16 @@ fn bad_meshes_are_errors_naming_the_mesh() {
     assert!(e.contains("out of range"), "{e}");
     write_gltf(&path, &TRI, None, json!({"nodes": [{}]}));
     assert!(matches!(scene::load(&path, &LoadOptions::default()), Err(Error::EmptyScene { .. })));
+}
+
+#[test]
+fn emission_through_an_unread_texture_is_left_out() {
+    let Some(dir) = models_dir() else { return };
+    // The unmodified helmet emits factor (1,1,1) times an emissive texture that is never read.
+    let s = scene::load(&dir.join("DamagedHelmet/DamagedHelmet.gltf"), &LoadOptions::default()).unwrap();
+    assert!(s.materials.iter().all(|m| m.emissive == Vec3::ZERO));
+    assert_eq!(s.warnings.iter().filter(|w| w.contains("emit through a texture")).count(), 1, "{:?}", s.warnings);
+    // The geometry-only copy has lost the texture reference: its factor is plain emission.
+    let g = scene::load(&dir.join("DamagedHelmet/DamagedHelmet.geom.gltf"), &LoadOptions::default()).unwrap();
+    assert!(g.materials.iter().any(|m| m.emissive == Vec3::ONE));
 }

@@ -63,14 +63,25 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene> {
         has_normals: false,
     };
     loader.scene.materials.push(Material::default());
+    let mut textured_emission = 0;
     for m in document.materials() {
         let pbr = m.pbr_metallic_roughness();
         let [r, g, b, _] = pbr.base_color_factor();
         let strength = m.emissive_strength().unwrap_or(1.0);
-        loader
-            .scene
-            .materials
-            .push(Material { base_color: Vec3::new(r, g, b), emissive: Vec3::from(m.emissive_factor()) * strength });
+        // Emission is factor x texture. Without the texture (never read) the factor alone would
+        // make the whole surface glow (DamagedHelmet's factor is 1): such emission is left out.
+        let emissive = if m.emissive_texture().is_some() {
+            textured_emission += 1;
+            Vec3::ZERO
+        } else {
+            Vec3::from(m.emissive_factor()) * strength
+        };
+        loader.scene.materials.push(Material { base_color: Vec3::new(r, g, b), emissive });
+    }
+    if textured_emission > 0 {
+        loader.scene.warnings.push(format!(
+            "{textured_emission} material(s) emit through a texture, which gridtrace does not read: their emission is left out"
+        ));
     }
     let roots: Vec<gltf::Node> = match document.default_scene().or_else(|| document.scenes().next()) {
         Some(s) => s.nodes().collect(),

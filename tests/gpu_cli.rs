@@ -60,7 +60,7 @@ fn unknown_adapter_is_one_clear_line() {
 }
 
 #[test]
-fn gpu_aovs_and_samples_are_byte_identical_to_cpu_files() {
+fn gpu_aov_files_match_cpu_files_within_parity_tolerances() {
     if !have_adapter() {
         return;
     }
@@ -95,8 +95,44 @@ fn gpu_aovs_and_samples_are_byte_identical_to_cpu_files() {
         let r = gridtrace(&args);
         assert!(r.status.success(), "{b}: {}", String::from_utf8_lossy(&r.stderr));
     }
-    for name in ["c.png", "d.pfm", "p.pfm", "v.exr"] {
-        let (a, b) = (std::fs::read(file("cpu", name)).unwrap(), std::fs::read(file("gpu", name)).unwrap());
-        assert!(a == b, "{name} differs between --cpu and --gpu");
+    let n = 80 * 48;
+    // The tolerances of tests/gpu_parity.rs: lavapipe's division, sqrt and reciprocal may differ by
+    // a few ulps from the CPU's on some hosts, so values are close, not byte-identical.
+    let (cpu_png, gpu_png) = (read_png(&file("cpu", "c.png")), read_png(&file("gpu", "c.png")));
+    let color_bad = (0..n).filter(|&i| (0..3).any(|c| cpu_png[3 * i + c].abs_diff(gpu_png[3 * i + c]) > 2)).count();
+    assert!(color_bad <= n / 1000, "{color_bad} of {n} pixels differ by more than 2/255");
+
+    let (cpu_prim, gpu_prim) = (read_aov(&file("cpu", "p.pfm")), read_aov(&file("gpu", "p.pfm")));
+    let prim_same = (0..n).filter(|&i| cpu_prim[i] == gpu_prim[i]).count();
+    assert!(prim_same * 1000 >= n * 999, "primitive ids agree on {prim_same} of {n} pixels");
+    assert!(cpu_prim.iter().any(|&p| p >= 0.0), "the view shows nothing, so the comparison proves nothing");
+
+    let (cpu_depth, gpu_depth) = (read_aov(&file("cpu", "d.pfm")), read_aov(&file("gpu", "d.pfm")));
+    for i in (0..n).filter(|&i| cpu_prim[i] == gpu_prim[i] && cpu_prim[i] >= 0.0) {
+        let rel = (cpu_depth[i] - gpu_depth[i]).abs() / cpu_depth[i].abs().max(1e-30);
+        assert!(rel <= 1e-4, "pixel {i}: depth {} vs {}", cpu_depth[i], gpu_depth[i]);
     }
+
+    let (cpu_vis, gpu_vis) = (read_aov(&file("cpu", "v.exr")), read_aov(&file("gpu", "v.exr")));
+    assert_eq!(cpu_vis.len(), n);
+    let vis_close = (0..n).filter(|&i| (cpu_vis[i] - gpu_vis[i]).abs() <= 1e-4).count();
+    assert!(vis_close * 1000 >= n * 999, "visibility agrees on {vis_close} of {n} pixels");
+    assert!(cpu_vis.iter().any(|&v| v > 0.0 && v < 1.0), "no partly lit pixel: --spp 3 was not averaged");
+}
+
+fn read_png(path: &str) -> Vec<u8> {
+    image::open(path).unwrap().to_rgb8().into_raw()
+}
+
+/// One-channel AOV from a PFM or single-channel EXR file, top row first.
+fn read_aov(path: &str) -> Vec<f32> {
+    if path.ends_with(".pfm") {
+        let (_, _, channels, values) = gridtrace::output::read_pfm(Path::new(path)).unwrap();
+        assert_eq!(channels, 1);
+        return values;
+    }
+    let image = exr::prelude::read_first_flat_layer_from_file(path).unwrap();
+    let channels = &image.layer_data.channel_data.list;
+    assert_eq!(channels.len(), 1, "{path}: one channel expected");
+    channels[0].sample_data.values_as_f32().collect()
 }

@@ -5,7 +5,7 @@
 mod gpu_common;
 
 use glam::Vec3;
-use gpu_common::context;
+use gpu_common::{assert_parity, context};
 use gridtrace::camera::Camera;
 use gridtrace::gpu::{GpuOptions, GpuTracer};
 use gridtrace::grid::{Grid, GridOptions};
@@ -89,10 +89,7 @@ fn a_multi_million_triangle_scene_over_one_binding_matches_the_cpu() {
     if bytes > binding {
         assert!(chunks >= 2);
     }
-    assert_eq!(cpu.prim, gpu.prim);
-    assert_eq!(cpu.depth, gpu.depth);
-    assert_eq!(cpu.color, gpu.color);
-    assert!(cpu.prim.unwrap().iter().any(|&p| p >= 0.0));
+    assert_parity("height field", &cpu, &gpu);
 }
 
 /// A 1x1x1 grid over Sponza puts all 262k triangles in one cell: one ray needs about 65k
@@ -122,7 +119,7 @@ fn work_cut_short_by_the_driver_is_an_error_never_a_wrong_image() {
         Ok(gpu) => {
             assert!(!ctx.info.name.contains("llvmpipe"), "llvmpipe cannot have finished this image");
             let cpu = CpuTracer::new(&scene, &grid).render(&frame, &settings, &|_| {});
-            assert_eq!((cpu.prim, cpu.color), (gpu.prim, gpu.color));
+            assert_parity("Sponza in one cell", &cpu, &gpu);
         }
     }
 }

@@ -1,5 +1,5 @@
 //! Times the GPU tracer under different options on one scene (loop-bounding checks on and off,
-//! tile sizes), each after a warm-up render so shader compilation is not counted; then the same
+//! tile sizes, the per-ray mailbox on and off), each after a warm-up render so shader compilation is not counted; then the same
 //! scene without lights, with the kernel specialised on that (`HAS_LIGHTS` off) and with the
 //! generic lighting kernel, to measure that a scene pays nothing for lighting it does not use.
 //!
@@ -42,6 +42,7 @@ fn main() -> Result<(), gridtrace::Error> {
             "loop checks off, 256x128 tiles",
             GpuOptions { tile_width: 256, tile_height: 128, loop_bounding: false, ..base },
         ),
+        ("mailbox off, loop checks off, 128x64 tiles", GpuOptions { mailbox: false, ..base }),
     ];
     let mut tracers = Vec::new();
     for (name, options) in variants {

@@ -10,12 +10,12 @@ fn render_main(@builtin(global_invocation_id) gid: vec3<u32>) {
         let x = tile.x0 + gid.x;
         let y = tile.y0 + gid.y;
         let index = gid.y * tile.width + gid.x;
-        var px = GpuPixel(vec4<f32>(0.0), NEVER, NO_PRIM, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u);
+        var px = GpuPixel(vec4<f32>(0.0), NEVER, NO_PRIM, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u);
         if tile.first == 0u {
             px = pixels[index];
         }
-        var primary = Counters(0u, 0u, 0u, 0u, 0u);
-        var shadow = Counters(0u, 0u, 0u, 0u, 0u);
+        var primary = Counters(0u, 0u, 0u, 0u, 0u, 0u);
+        var shadow = Counters(0u, 0u, 0u, 0u, 0u, 0u);
         if tile.sample == CENTRE {
             let ray = camera_ray(f32(x) + 0.5, f32(y) + 0.5);
             let hit = grid_closest_hit(ray, 0.0, NEVER, &primary);
@@ -43,6 +43,8 @@ fn render_main(@builtin(global_invocation_id) gid: vec3<u32>) {
         px.shadow_cells += shadow.cells;
         px.shadow_tests += shadow.tests;
         px.shadow_non_finite += shadow.non_finite;
+        px.primary_mailbox_skips += primary.mailbox_skips;
+        px.shadow_mailbox_skips += shadow.mailbox_skips;
         px.truncated |= primary.truncated | shadow.truncated;
         pixels[index] = px;
     }

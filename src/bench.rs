@@ -32,9 +32,10 @@ pub struct BenchConfig {
     /// `dense` or `hashed`.
     #[serde(default = "default_storage")]
     pub grid_storage: String,
-    /// Per-ray mailbox (CPU).
-    #[serde(default = "default_true")]
-    pub mailbox: bool,
+    /// Per-ray mailbox; absent: the backend's default (on for the CPU, off for the GPU, where
+    /// it measured slower on lavapipe).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mailbox: Option<bool>,
     /// Light-buffer resolution, 0 for off (CPU).
     #[serde(default)]
     pub light_buffer: u32,
@@ -51,9 +52,6 @@ fn default_density() -> f32 {
 }
 fn default_storage() -> String {
     "dense".into()
-}
-fn default_true() -> bool {
-    true
 }
 fn default_spp() -> u32 {
     1
@@ -234,20 +232,22 @@ pub fn run_config(
     };
     let (lit, dark_times, adapter) = match (config.backend.as_str(), gpu) {
         ("cpu", _) => {
-            let tracer = CpuTracer::new(&scene, &grid)
-                .with_mailbox(config.mailbox)
-                .with_light_buffer(light_buffer.as_ref(), false);
-            let dark_tracer = CpuTracer::new(&dark, &grid).with_mailbox(config.mailbox);
+            let mailbox = config.mailbox.unwrap_or(true);
+            let tracer =
+                CpuTracer::new(&scene, &grid).with_mailbox(mailbox).with_light_buffer(light_buffer.as_ref(), false);
+            let dark_tracer = CpuTracer::new(&dark, &grid).with_mailbox(mailbox);
             let lit = timed(&mut || Ok(tracer.render(&frame, &settings, &|_| {})))?;
             let dark_times = timed(&mut || Ok(dark_tracer.render(&frame, &settings, &|_| {})))?;
             (lit, dark_times, None)
         }
         ("gpu", Some(ctx)) => {
-            if light_buffer.is_some() || !config.mailbox {
-                return Err(Error::NotYet("light buffer and mailbox switches are CPU-only so far".into()));
+            if light_buffer.is_some() {
+                return Err(Error::NotYet("the light buffer is CPU-only so far".into()));
             }
-            let mut t = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default())?;
-            let mut td = GpuTracer::new(&ctx.device, &ctx.queue, &dark, &grid, GpuOptions::default())?;
+            let defaults = GpuOptions::default();
+            let options = GpuOptions { mailbox: config.mailbox.unwrap_or(defaults.mailbox), ..defaults };
+            let mut t = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options)?;
+            let mut td = GpuTracer::new(&ctx.device, &ctx.queue, &dark, &grid, options)?;
             let lit = timed(&mut || t.render(&frame, &settings, &|_| {}))?;
             let dark_times = timed(&mut || td.render(&frame, &settings, &|_| {}))?;
             (lit, dark_times, Some(ctx.describe()))

@@ -125,9 +125,10 @@ struct RenderArgs {
     /// when that halves the memory, i.e. more than about 83% of the cells are empty).
     #[arg(long, value_enum, default_value_t = StorageArg::Dense)]
     grid_storage: StorageArg,
-    /// Per-ray mailbox: test a triangle that spans several cells once per ray.
-    #[arg(long, value_enum, default_value_t = Switch::On)]
-    mailbox: Switch,
+    /// Per-ray mailbox: test a triangle that spans several cells once per ray. auto: on for the
+    /// CPU, off for the GPU (where it measured slower on lavapipe).
+    #[arg(long, value_enum, default_value_t = MailboxArg::Auto)]
+    mailbox: MailboxArg,
     /// Light buffer: a direction cube of R x R cells per face for each point and spot light (a
     /// parallel R x R grid for directional lights) listing the triangles in each direction;
     /// shadow rays test only their cell's list. 0 turns it off.
@@ -152,6 +153,13 @@ struct RenderArgs {
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Switch {
+    On,
+    Off,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum MailboxArg {
+    Auto,
     On,
     Off,
 }
@@ -420,7 +428,16 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         let light = scene.default_light(&camera, |from, to| probe.segment_clear(from, to));
         scene.lights.push(light);
     }
-    let mailbox = args.mailbox == Switch::On && !args.gpu;
+    let mailbox = match args.mailbox {
+        MailboxArg::Auto => {
+            if args.gpu {
+                GpuOptions::default().mailbox
+            } else {
+                true
+            }
+        }
+        other => other == MailboxArg::On,
+    };
     if args.gpu && args.light_buffer > 0 {
         return Err(Error::NotYet("--light-buffer is not implemented on the GPU path yet: use it with --cpu".into()));
     }
@@ -450,7 +467,8 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         if args.verbose {
             eprintln!("gpu adapter: {}", ctx.describe());
         }
-        let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default())?;
+        let options = GpuOptions { mailbox, ..GpuOptions::default() };
+        let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options)?;
         let image = tracer.render(&frame, &settings, &|pixels| bar.inc(pixels))?;
         gpu_report = Some(GpuReport::new(&ctx, tracer.timings()));
         image

@@ -225,3 +225,64 @@ fn the_generic_lighting_kernel_renders_an_unlit_scene_identically() {
     assert_eq!(specialised.shadow.rays, 0);
     assert!(specialised.prim.as_ref().unwrap().iter().any(|&p| p >= 0.0));
 }
+
+/// The GPU mailbox (`GpuOptions::mailbox`) skips repeated tests only: on every scene of
+/// `scenes/` and the shared models, the image and AOVs are bit-identical with it on and off,
+/// tests saved plus tests run equal the tests without it, and it saves what the CPU's saves.
+#[test]
+fn the_gpu_mailbox_changes_no_pixel_and_saves_what_the_cpu_saves() {
+    let Some(ctx) = context() else { return };
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut paths: Vec<_> = std::fs::read_dir(root.join("scenes"))
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "gltf" || e == "glb"))
+        .collect();
+    paths.sort();
+    for model in
+        ["Sponza/Sponza.geom.gltf", "StanfordBunny/stanford-bunny.gltf", "DamagedHelmet/DamagedHelmet.geom.gltf"]
+    {
+        paths.push(root.join("../shared/models").join(model));
+    }
+    let mut checked = 0;
+    for path in paths.iter().filter(|p| p.exists()) {
+        let mut scene = scene::load(path, &LoadOptions::default()).unwrap();
+        let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+        let camera = scene.cameras.first().copied().unwrap_or_else(|| scene.default_camera());
+        if scene.lights.is_empty() {
+            let probe = CpuTracer::new(&scene, &grid);
+            let light = scene.default_light(&camera, |a, b| probe.segment_clear(a, b));
+            scene.lights.push(light);
+        }
+        let settings = RenderSettings {
+            width: 64,
+            height: 48,
+            aovs: AovSet { depth: true, prim: true, visibility: true },
+            ..Default::default()
+        };
+        let frame = camera.frame(64, 48).unwrap();
+        let render = |mailbox: bool| {
+            let options = GpuOptions { mailbox, ..GpuOptions::default() };
+            GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options).unwrap().render(&frame, &settings, &|_| {})
+        };
+        let (on, off) = (render(true).unwrap(), render(false).unwrap());
+        let name = path.file_name().unwrap().to_string_lossy();
+        assert_eq!(
+            (&on.color, &on.prim, &on.depth, &on.visibility),
+            (&off.color, &off.prim, &off.depth, &off.visibility)
+        );
+        for (kind, a, b) in [("primary", &on.primary, &off.primary), ("shadow", &on.shadow, &off.shadow)] {
+            assert_eq!(off.primary.mailbox_skips + off.shadow.mailbox_skips, 0, "{name}: skips with the mailbox off");
+            assert_eq!(a.tests + a.mailbox_skips, b.tests, "{name} {kind}: tests run + skipped != tests without");
+        }
+        let cpu = CpuTracer::new(&scene, &grid).with_mailbox(true).render(&frame, &settings, &|_| {});
+        let (c, g) = (cpu.primary.mailbox_skips as f64, on.primary.mailbox_skips as f64);
+        println!(
+            "{name}: primary tests {} -> {} with the mailbox (CPU skips {c}, GPU {g})",
+            off.primary.tests, on.primary.tests
+        );
+        assert!((c - g).abs() <= 1e-3 * c.max(1.0), "{name}: CPU mailbox skips {c}, GPU {g}");
+        checked += 1;
+    }
+    assert!(checked >= 3, "only {checked} scenes found");
+}

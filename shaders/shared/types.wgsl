@@ -126,7 +126,11 @@ struct GpuPixel {
     shadow_non_finite: u32,
     // Non-zero when a loop was cut short by the driver: the pixel is not to be trusted.
     truncated: u32,
+    primary_mailbox_skips: u32,
+    shadow_mailbox_skips: u32,
     _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 struct Ray {
@@ -145,6 +149,8 @@ struct Counters {
     non_finite: u32,
     // 1 when a loop was cut short by the driver (see grid.wgsl).
     truncated: u32,
+    // Triangle tests the ray's mailbox skipped (see grid.wgsl).
+    mailbox_skips: u32,
 }
 
 // Overridable at pipeline creation: a scene without lights or normals pays for neither.

@@ -256,7 +256,11 @@ pub struct GpuPixel {
     pub primary_non_finite: u32,
     pub shadow_non_finite: u32,
     pub truncated: u32,
+    pub primary_mailbox_skips: u32,
+    pub shadow_mailbox_skips: u32,
     pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
 }
 
 /// One shared struct as Rust lays it out: (WGSL name, size, [(member, offset)]).
@@ -327,7 +331,11 @@ pub fn reflection() -> Vec<StructLayout> {
             primary_non_finite,
             shadow_non_finite,
             truncated,
-            _pad0
+            primary_mailbox_skips,
+            shadow_mailbox_skips,
+            _pad0,
+            _pad1,
+            _pad2
         }),
     ]
 }

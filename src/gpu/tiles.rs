@@ -26,17 +26,21 @@ pub(crate) fn merge_tile(out: &mut RenderOutput, tile: [u32; 3], pixels: &[GpuPi
         if let Some(d) = &mut out.visibility {
             d[index] = p.color[3];
         }
-        let add = |c: &mut TraversalCounters, rays: u32, cells: u32, tests: u32, non_finite: u32| {
+        let add = |c: &mut TraversalCounters, [rays, cells, tests, non_finite, skips]: [u32; 5]| {
             c.add(&TraversalCounters {
                 rays: rays as u64,
                 cells: cells as u64,
                 tests: tests as u64,
                 non_finite: non_finite as u64,
-                mailbox_skips: 0,
+                mailbox_skips: skips as u64,
             })
         };
-        add(&mut out.primary, p.primary_rays, p.primary_cells, p.primary_tests, p.primary_non_finite);
-        add(&mut out.shadow, p.shadow_rays, p.shadow_cells, p.shadow_tests, p.shadow_non_finite);
+        let primary = [p.primary_rays, p.primary_cells, p.primary_tests, p.primary_non_finite, p.primary_mailbox_skips];
+        add(&mut out.primary, primary);
+        add(
+            &mut out.shadow,
+            [p.shadow_rays, p.shadow_cells, p.shadow_tests, p.shadow_non_finite, p.shadow_mailbox_skips],
+        );
     }
 }
 

@@ -39,6 +39,11 @@ pub struct GpuOptions {
     /// Largest heap chunk in bytes, below the device's binding limit (tests use it to split
     /// small scenes over several bindings); `None`: the device limit.
     pub max_chunk_bytes: Option<u64>,
+    /// The per-ray mailbox (`MAILBOX` override), as `CpuTracer::with_mailbox`: the image is the
+    /// same either way; the counters say how many tests it skipped. Off by default: on lavapipe
+    /// its private-memory table (a gather and scatter per test across the SIMD lanes) made
+    /// Sponza and the bunny about 20% slower, for 7-9% fewer tests (`examples/gpu_timing`).
+    pub mailbox: bool,
 }
 
 impl Default for GpuOptions {
@@ -50,6 +55,7 @@ impl Default for GpuOptions {
             loop_bounding: false,
             generic_lighting: false,
             max_chunk_bytes: None,
+            mailbox: false,
         }
     }
 }
@@ -156,6 +162,7 @@ impl GpuTracer {
             has_lights: heap.has_lights || options.generic_lighting,
             has_normals: heap.has_normals,
             hashed: heap.hashed,
+            mailbox: options.mailbox,
             shift,
             chunks,
             loop_bounding: options.loop_bounding,

@@ -36,7 +36,7 @@ pub struct BenchConfig {
     /// it measured slower on lavapipe).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mailbox: Option<bool>,
-    /// Light-buffer resolution, 0 for off (CPU).
+    /// Light-buffer resolution, 0 for off.
     #[serde(default)]
     pub light_buffer: u32,
     /// Samples per pixel.
@@ -241,12 +241,10 @@ pub fn run_config(
             (lit, dark_times, None)
         }
         ("gpu", Some(ctx)) => {
-            if light_buffer.is_some() {
-                return Err(Error::NotYet("the light buffer is CPU-only so far".into()));
-            }
             let defaults = GpuOptions::default();
             let options = GpuOptions { mailbox: config.mailbox.unwrap_or(defaults.mailbox), ..defaults };
-            let mut t = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options)?;
+            let lb = light_buffer.as_ref();
+            let mut t = GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, &scene, &grid, lb, options)?;
             let mut td = GpuTracer::new(&ctx.device, &ctx.queue, &dark, &grid, options)?;
             let lit = timed(&mut || t.render(&frame, &settings, &|_| {}))?;
             let dark_times = timed(&mut || td.render(&frame, &settings, &|_| {}))?;

@@ -438,9 +438,6 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         }
         other => other == MailboxArg::On,
     };
-    if args.gpu && args.light_buffer > 0 {
-        return Err(Error::NotYet("--light-buffer is not implemented on the GPU path yet: use it with --cpu".into()));
-    }
     let light_buffer = (args.light_buffer > 0 && !scene.lights.is_empty()).then(|| {
         let triangles: Vec<[Vec3; 3]> = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
         let options = LightBufferOptions { resolution: args.light_buffer, ..Default::default() };
@@ -467,8 +464,10 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         if args.verbose {
             eprintln!("gpu adapter: {}", ctx.describe());
         }
-        let options = GpuOptions { mailbox, ..GpuOptions::default() };
-        let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options)?;
+        let cache = args.light_buffer_cache == Switch::On;
+        let options = GpuOptions { mailbox, light_buffer_cache: cache, ..GpuOptions::default() };
+        let mut tracer =
+            GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, &scene, &grid, light_buffer.as_ref(), options)?;
         let image = tracer.render(&frame, &settings, &|pixels| bar.inc(pixels))?;
         gpu_report = Some(GpuReport::new(&ctx, tracer.timings()));
         image

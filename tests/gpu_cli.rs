@@ -136,3 +136,31 @@ fn read_aov(path: &str) -> Vec<f32> {
     assert_eq!(channels.len(), 1, "{path}: one channel expected");
     channels[0].sample_data.values_as_f32().collect()
 }
+
+#[test]
+fn gpu_light_buffer_from_the_command_line_matches_the_cpu() {
+    if !have_adapter() || !Path::new(&scene()).exists() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let mut stats = Vec::new();
+    let mut images = Vec::new();
+    for b in ["--cpu", "--gpu"] {
+        let png = dir.path().join(format!("{b}.png"));
+        let args = ["render", &scene(), "-o", png.to_str().unwrap(), b, "--light-buffer", "16", "--width", "64"];
+        let cached = gridtrace(&[&args[..], &["--height", "48", "-q", "--light-buffer-cache", "on"]].concat());
+        assert!(cached.status.success(), "{b} with the cache: {}", String::from_utf8_lossy(&cached.stderr));
+        // Without the cache the counts are deterministic, so CPU and GPU can be compared.
+        let r = gridtrace(&[&args[..], &["--height", "48", "-q", "--stats"]].concat());
+        assert!(r.status.success(), "{b}: {}", String::from_utf8_lossy(&r.stderr));
+        stats.push(serde_json::from_slice::<serde_json::Value>(&r.stdout).expect("stats JSON"));
+        images.push(image::open(&png).unwrap().to_rgb8());
+    }
+    for s in &stats {
+        assert_eq!(s["shadow"]["cells_per_ray"], 1.0, "one light-buffer cell per shadow ray: {s}");
+        assert_eq!(s["light_buffer"]["resolution"], 16);
+    }
+    assert_eq!(stats[0]["shadow"]["tests_per_ray"], stats[1]["shadow"]["tests_per_ray"]);
+    let worst = images[0].as_raw().iter().zip(images[1].as_raw()).map(|(x, y)| x.abs_diff(*y)).max().unwrap();
+    assert!(worst <= 2, "GPU PNG differs from CPU PNG by {worst}/255");
+}

@@ -1,13 +1,15 @@
 //! The light buffer must answer every shadow query exactly as the grid's any-hit traversal does:
 //! random queries on adversarial geometry (triangles straddling cube faces and the light's
 //! planes, a light inside a closed box, a light on a triangle's plane, directional lights), and
-//! pixel-exact visibility images on the committed scenes and the shared models.
+//! pixel-exact visibility images on the committed scenes and the shared models, on the CPU and
+//! on the GPU.
 
 mod common;
 
-use common::{models_dir, scene_files, Rng};
+use common::{gpu_context, models_dir, scene_files, Rng};
 use glam::Vec3;
 use gridtrace::geometry::Ray;
+use gridtrace::gpu::{GpuContext, GpuOptions, GpuTracer};
 use gridtrace::grid::{Grid, GridOptions, TraversalCounters};
 use gridtrace::light_buffer::{LightBuffer, LightBufferOptions};
 use gridtrace::render::{AovSet, CpuTracer, RenderSettings};
@@ -90,6 +92,7 @@ fn straddling_and_surrounding_triangles_around_a_point_light() {
         let (blocked, total) = assert_queries_agree("straddling", &scene, r, 1500);
         assert!(blocked > total / 10 && blocked < total, "{blocked} of {total} blocked: the test should see both");
     }
+    visibility_images_agree("straddling", scene, gpu_context().as_ref());
 }
 
 #[test]
@@ -128,6 +131,7 @@ fn light_inside_a_closed_box_shadows_everything_outside() {
         assert!(!lb.occluded(0, &tris_all, &ray, d.length() * 0.999, false, &mut c), "{inside:?} shadowed inside");
     }
     assert_queries_agree("box", &scene, 8, 1000);
+    visibility_images_agree("box", scene, gpu_context().as_ref());
 }
 
 #[test]
@@ -146,9 +150,13 @@ fn light_on_a_triangle_plane_and_directional_lights() {
         let (blocked, total) = assert_queries_agree("plane+sun", &scene, r, 1500);
         assert!(blocked > 0 && blocked < total);
     }
+    visibility_images_agree("plane+sun", scene, gpu_context().as_ref());
 }
 
-fn visibility_images_agree(name: &str, mut scene: Scene) {
+/// Renders `scene` with and without the light buffer (R 4 and 32, cache off and on) on the CPU
+/// and, with `gpu`, on the GPU: visibility and color must be pixel-exact on each path, and the
+/// GPU's light-buffer shadow rays must test what the CPU's test.
+fn visibility_images_agree(name: &str, mut scene: Scene, gpu: Option<&GpuContext>) {
     let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
     let camera = scene.cameras.first().copied().unwrap_or_else(|| scene.default_camera());
     if scene.lights.is_empty() {
@@ -162,6 +170,14 @@ fn visibility_images_agree(name: &str, mut scene: Scene) {
     };
     let frame = camera.frame(settings.width, settings.height).unwrap();
     let reference = CpuTracer::new(&scene, &grid).render(&frame, &settings, &|_| {});
+    let gpu_render = |lb: Option<&LightBuffer>, cache: bool| {
+        gpu.map(|ctx| {
+            let options = GpuOptions { light_buffer_cache: cache, ..GpuOptions::default() };
+            let mut t = GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, &scene, &grid, lb, options).unwrap();
+            t.render(&frame, &settings, &|_| {}).unwrap()
+        })
+    };
+    let gpu_reference = gpu_render(None, false);
     let tris: Vec<[Vec3; 3]> = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
     for r in [4, 32] {
         let lb = LightBuffer::build(&scene, &tris, &LightBufferOptions { resolution: r, ..Default::default() });
@@ -171,6 +187,18 @@ fn visibility_images_agree(name: &str, mut scene: Scene) {
             assert_eq!(out.visibility, reference.visibility, "{name}: visibility differs at R {r} cache {cache}");
             assert_eq!(out.color, reference.color, "{name}: color differs at R {r} cache {cache}");
             assert_eq!(out.shadow.rays, reference.shadow.rays);
+            let (Some(g), Some(g_ref)) = (gpu_render(Some(&lb), cache), &gpu_reference) else { continue };
+            let (gv, rv) = (g.visibility.as_ref().unwrap(), g_ref.visibility.as_ref().unwrap());
+            let differ = gv.iter().zip(rv).filter(|(a, b)| a != b).count();
+            assert_eq!(differ, 0, "{name}: GPU visibility differs on {differ} px at R {r} cache {cache}");
+            assert!(g.color == g_ref.color, "{name}: GPU color differs at R {r} cache {cache}");
+            assert_eq!(g.shadow.rays, g_ref.shadow.rays);
+            assert_eq!(g.shadow.cells, g.shadow.rays, "{name}: one light-buffer cell per GPU shadow ray");
+            if !cache {
+                // Deterministic without the cache (whose contents depend on the order rays run).
+                let (c, t) = (out.shadow.tests as f64, g.shadow.tests as f64);
+                assert!((c - t).abs() <= 1e-3 * c.max(1.0), "{name}: CPU light buffer tested {c}, GPU {t}");
+            }
         }
     }
 }
@@ -189,8 +217,9 @@ fn images_are_identical_with_and_without_the_light_buffer() {
             paths.push(dir.join(f));
         }
     }
+    let gpu = gpu_context();
     for path in paths {
         let scene = scene::load(&path, &LoadOptions::default()).unwrap();
-        visibility_images_agree(&path.display().to_string(), scene);
+        visibility_images_agree(&path.display().to_string(), scene, gpu.as_ref());
     }
 }

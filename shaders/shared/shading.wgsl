@@ -93,7 +93,13 @@ fn shading_shade(ray: Ray, hit: GridHit, c: ptr<function, Counters>) -> vec4<f32
                     let to_light = light.position.xyz - origin;
                     t_max = sqrt(vec_dot(to_light, to_light)) * SHADOW_REACH;
                 }
-                if !grid_any_hit(shadow_ray, 0.0, t_max, c) {
+                var blocked = false;
+                if LIGHT_BUFFER {
+                    blocked = lb_occluded(i, shadow_ray, t_max, c);
+                } else {
+                    blocked = grid_any_hit(shadow_ray, 0.0, t_max, c);
+                }
+                if !blocked {
                     color += material.base_color.xyz * INV_PI * e;
                     reaching += weight;
                 }

@@ -40,6 +40,15 @@ struct GridUniform {
     hash_mask: u32,
     // Longest probe sequence of any stored key: bounds every lookup.
     hash_max_probe: u32,
+    // Light buffer (LIGHT_BUFFER): cells per face edge, and where its arrays start.
+    lb_resolution: u32,
+    lb_cell_start_base: u32,
+    lb_prim_ids_base: u32,
+    lb_keys_base: u32,
+    lb_frames_base: u32,
+    _pad1: u32,
+    _pad2: u32,
+    _pad3: u32,
 }
 
 // Twin: layout::CameraUniform. CameraFrame plus the sampling parameters of one render.
@@ -93,6 +102,20 @@ struct GpuTriangle {
 struct GpuMaterial {
     base_color: vec4<f32>,
     emissive: vec4<f32>,
+}
+
+// Twin: layout::GpuLightFrame. One light's light_buffer::LightFrame: kind 0 a direction cube
+// around origin.xyz; kind 1 a parallel grid, origin.xyz the unit vector towards the light, axes
+// e1.xyz and e2.xyz with the grid's minimum coordinates in their w, scale0/1 cells per unit.
+struct GpuLightFrame {
+    origin: vec4<f32>,
+    e1: vec4<f32>,
+    e2: vec4<f32>,
+    kind: u32,
+    // The light's first cell.
+    base: u32,
+    scale0: f32,
+    scale1: f32,
 }
 
 // Twin: layout::GpuLight. Kind 0 point, 1 spot, 2 directional.
@@ -171,6 +194,8 @@ override HASHED: bool = false;
 @group(0) @binding(2) var<storage, read> heap1: array<vec4<u32>>;
 @group(0) @binding(3) var<storage, read> heap2: array<vec4<u32>>;
 @group(0) @binding(4) var<storage, read> heap3: array<vec4<u32>>;
+// The light buffer's on-demand cache (LightBuffer::last_occluder): one word per cell.
+@group(0) @binding(5) var<storage, read_write> lb_last_occluder: array<atomic<u32>>;
 
 @group(1) @binding(0) var<uniform> camera: CameraUniform;
 @group(1) @binding(1) var<uniform> tile: TileUniform;

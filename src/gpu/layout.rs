@@ -8,6 +8,7 @@ use glam::Vec3;
 
 use crate::camera::CameraFrame;
 use crate::grid::Grid;
+use crate::light_buffer::LightFrame;
 use crate::render::RenderSettings;
 use crate::scene::{Light, LightKind, Material};
 
@@ -41,6 +42,14 @@ pub struct GridUniform {
     pub hash_slots_base: u32,
     pub hash_mask: u32,
     pub hash_max_probe: u32,
+    pub lb_resolution: u32,
+    pub lb_cell_start_base: u32,
+    pub lb_prim_ids_base: u32,
+    pub lb_keys_base: u32,
+    pub lb_frames_base: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
+    pub _pad3: u32,
 }
 
 /// Where each scene array starts in the GPU's scene heap, in u32 words.
@@ -55,11 +64,15 @@ pub struct HeapBases {
     pub materials: u32,
     pub lights: u32,
     pub hash_slots: u32,
+    pub lb_cell_start: u32,
+    pub lb_prim_ids: u32,
+    pub lb_keys: u32,
+    pub lb_frames: u32,
 }
 
 impl GridUniform {
     /// From a built grid, the number of lights the scene has and where the arrays lie in the heap.
-    pub fn new(grid: &Grid, light_count: u32, bases: HeapBases) -> GridUniform {
+    pub fn new(grid: &Grid, light_count: u32, bases: HeapBases, lb_resolution: u32) -> GridUniform {
         let [nx, ny, nz] = grid.dims;
         GridUniform {
             bounds_min: vec4(grid.bounds.min, 0.0),
@@ -82,6 +95,14 @@ impl GridUniform {
             hash_slots_base: bases.hash_slots,
             hash_mask: grid.hashed.as_ref().map_or(0, |h| h.slots.len() as u32 - 1),
             hash_max_probe: grid.hashed.as_ref().map_or(0, |h| h.max_probe),
+            lb_resolution,
+            lb_cell_start_base: bases.lb_cell_start,
+            lb_prim_ids_base: bases.lb_prim_ids,
+            lb_keys_base: bases.lb_keys,
+            lb_frames_base: bases.lb_frames,
+            _pad1: 0,
+            _pad2: 0,
+            _pad3: 0,
         }
     }
 }
@@ -214,6 +235,49 @@ pub struct GpuLight {
     pub _pad0: u32,
 }
 
+/// WGSL twin: `GpuLightFrame`. How one light maps a shadow-ray origin to its light-buffer cell
+/// (`LightFrame`): a cube around `origin` (kind 0), or a parallel grid (kind 1) with `origin` the
+/// unit vector towards the light, axes `e1`, `e2` (their w: the grid's minimum coordinates) and
+/// `scale` cells per unit. `base`: the light's first cell.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+#[allow(missing_docs)]
+pub struct GpuLightFrame {
+    pub origin: [f32; 4],
+    pub e1: [f32; 4],
+    pub e2: [f32; 4],
+    pub kind: u32,
+    pub base: u32,
+    pub scale0: f32,
+    pub scale1: f32,
+}
+
+impl GpuLightFrame {
+    /// The GPU form of one light's frame and first cell.
+    pub fn new(frame: &LightFrame, base: u32) -> GpuLightFrame {
+        match *frame {
+            LightFrame::Cube { position } => GpuLightFrame {
+                origin: vec4(position, 0.0),
+                e1: [0.0; 4],
+                e2: [0.0; 4],
+                kind: 0,
+                base,
+                scale0: 0.0,
+                scale1: 0.0,
+            },
+            LightFrame::Parallel { to_light, e1, e2, min, scale } => GpuLightFrame {
+                origin: vec4(to_light, 0.0),
+                e1: vec4(e1, min[0]),
+                e2: vec4(e2, min[1]),
+                kind: 1,
+                base,
+                scale0: scale[0],
+                scale1: scale[1],
+            },
+        }
+    }
+}
+
 impl From<&Light> for GpuLight {
     fn from(l: &Light) -> GpuLight {
         let (kind, spot_scale, spot_offset) = match l.kind {
@@ -294,7 +358,15 @@ pub fn reflection() -> Vec<StructLayout> {
             lights_base,
             hash_slots_base,
             hash_mask,
-            hash_max_probe
+            hash_max_probe,
+            lb_resolution,
+            lb_cell_start_base,
+            lb_prim_ids_base,
+            lb_keys_base,
+            lb_frames_base,
+            _pad1,
+            _pad2,
+            _pad3
         }),
         describe!(CameraUniform {
             eye,
@@ -318,6 +390,7 @@ pub fn reflection() -> Vec<StructLayout> {
         describe!(GpuTriangle { v0, v1, v2 }),
         describe!(GpuMaterial { base_color, emissive }),
         describe!(GpuLight { position, direction, radiant, kind, spot_scale, spot_offset, _pad0 }),
+        describe!(GpuLightFrame { origin, e1, e2, kind, base, scale0, scale1 }),
         describe!(GpuPixel {
             color,
             depth,

@@ -24,6 +24,7 @@ pub const RENDER_FILES: &[ShaderFile] = &[
     shader_file!("shared/intersect.wgsl"),
     shader_file!("shared/camera.wgsl"),
     shader_file!("shared/grid.wgsl"),
+    shader_file!("shared/light_buffer.wgsl"),
     shader_file!("shared/shading.wgsl"),
     shader_file!("render.wgsl"),
 ];
@@ -35,6 +36,7 @@ pub const TEXTURE_FILES: &[ShaderFile] = &[
     shader_file!("shared/intersect.wgsl"),
     shader_file!("shared/camera.wgsl"),
     shader_file!("shared/grid.wgsl"),
+    shader_file!("shared/light_buffer.wgsl"),
     shader_file!("shared/shading.wgsl"),
     shader_file!("render_texture.wgsl"),
 ];

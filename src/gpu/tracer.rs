@@ -14,6 +14,7 @@ use super::upload::{buffer_entry, scene_min_sizes, SceneHeap, HEAP_BINDINGS};
 use crate::camera::CameraFrame;
 use crate::error::{Error, Result};
 use crate::grid::Grid;
+use crate::light_buffer::LightBuffer;
 use crate::render::{RenderOutput, RenderSettings};
 use crate::scene::Scene;
 
@@ -44,6 +45,9 @@ pub struct GpuOptions {
     /// its private-memory table (a gather and scatter per test across the SIMD lanes) made
     /// Sponza and the bunny about 20% slower, for 7-9% fewer tests (`examples/gpu_timing`).
     pub mailbox: bool,
+    /// With a light buffer (`GpuTracer::with_light_buffer`): try each cell's last occluder
+    /// first, the lecture's on-demand variant (`--light-buffer-cache`).
+    pub light_buffer_cache: bool,
 }
 
 impl Default for GpuOptions {
@@ -56,6 +60,7 @@ impl Default for GpuOptions {
             generic_lighting: false,
             max_chunk_bytes: None,
             mailbox: false,
+            light_buffer_cache: false,
         }
     }
 }
@@ -106,11 +111,25 @@ impl GpuTracer {
         grid: &Grid,
         options: GpuOptions,
     ) -> Result<GpuTracer> {
+        GpuTracer::with_light_buffer(device, queue, scene, grid, None, options)
+    }
+
+    /// [`GpuTracer::new`] with a light buffer (built for `scene`'s lights): shadow rays then
+    /// test only their direction's list, as `CpuTracer::with_light_buffer` does, and
+    /// `options.light_buffer_cache` turns on the per-cell last-occluder cache.
+    pub fn with_light_buffer(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        scene: &Scene,
+        grid: &Grid,
+        light_buffer: Option<&LightBuffer>,
+        options: GpuOptions,
+    ) -> Result<GpuTracer> {
         let start = Instant::now();
         if options.tile_width == 0 || options.tile_height == 0 {
             return Err(Error::InvalidSetting("GPU tile size has a zero side".into()));
         }
-        let heap = SceneHeap::new(scene, grid)?;
+        let heap = SceneHeap::new(scene, grid, light_buffer)?;
         let shift = SceneHeap::chunk_shift(&device.limits(), options.max_chunk_bytes);
         let tile_bytes = options.tile_width as u64 * options.tile_height as u64 * size_of::<GpuPixel>() as u64;
         if tile_bytes > device.limits().max_storage_buffer_binding_size {
@@ -122,6 +141,9 @@ impl GpuTracer {
         let mut scene_entries = vec![buffer_entry(0, wgpu::BufferBindingType::Uniform, scene_min_sizes()[0])];
         let heap_slots = 1..=HEAP_BINDINGS as u32;
         scene_entries.extend(heap_slots.map(|b| buffer_entry(b, storage, scene_min_sizes()[b as usize])));
+        let cache_slot = HEAP_BINDINGS as u32 + 1;
+        let read_write = wgpu::BufferBindingType::Storage { read_only: false };
+        scene_entries.push(buffer_entry(cache_slot, read_write, scene_min_sizes()[cache_slot as usize]));
         let scene_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("scene"),
             entries: &scene_entries,
@@ -163,6 +185,8 @@ impl GpuTracer {
             has_normals: heap.has_normals,
             hashed: heap.hashed,
             mailbox: options.mailbox,
+            light_buffer: heap.light_buffer_cells.is_some(),
+            light_buffer_cache: options.light_buffer_cache,
             shift,
             chunks,
             loop_bounding: options.loop_bounding,

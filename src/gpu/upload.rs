@@ -8,9 +8,10 @@ use std::num::NonZeroU64;
 use bytemuck::Pod;
 use wgpu::util::DeviceExt;
 
-use super::layout::{GpuLight, GpuMaterial, GpuTriangle, GridUniform, HeapBases};
+use super::layout::{GpuLight, GpuLightFrame, GpuMaterial, GpuTriangle, GridUniform, HeapBases};
 use crate::error::{Error, Result};
 use crate::grid::Grid;
+use crate::light_buffer::LightBuffer;
 use crate::scene::Scene;
 
 /// Chunk bindings of the heap (`heap0` .. `heap3` in types.wgsl).
@@ -23,6 +24,8 @@ pub(crate) struct SceneHeap {
     pub has_normals: bool,
     pub has_lights: bool,
     pub hashed: bool,
+    /// Cells of the light buffer, when one was packed (its on-demand cache has one word each).
+    pub light_buffer_cells: Option<usize>,
 }
 
 /// Appends `data` to the heap at a 4-word boundary (a vec4 never straddles two chunks) and
@@ -39,8 +42,9 @@ fn too_large(bytes: u64) -> Error {
 }
 
 impl SceneHeap {
-    /// Packs everything the kernel reads from `scene` and `grid` (which must index `scene`).
-    pub fn new(scene: &Scene, grid: &Grid) -> Result<SceneHeap> {
+    /// Packs everything the kernel reads from `scene` and `grid` (which must index `scene`), and
+    /// the light buffer's arrays when one is given (built for `scene`'s lights).
+    pub fn new(scene: &Scene, grid: &Grid, light_buffer: Option<&LightBuffer>) -> Result<SceneHeap> {
         let count = scene.triangle_count();
         if grid.hashed.is_none() && grid.cell_start.len() as u64 != grid.cell_count() + 1 {
             return Err(Error::Gpu("grid cell_start does not match its dimensions".into()));
@@ -69,17 +73,28 @@ impl SceneHeap {
         bases.materials = push(&mut words, &materials)?;
         let lights: Vec<GpuLight> = scene.lights.iter().map(GpuLight::from).collect();
         bases.lights = push(&mut words, &lights)?;
+        if let Some(lb) = light_buffer {
+            if lb.frames.len() != scene.lights.len() {
+                return Err(Error::Gpu("the light buffer was built for another set of lights".into()));
+            }
+            bases.lb_cell_start = push(&mut words, &lb.cell_start)?;
+            bases.lb_prim_ids = push(&mut words, &lb.prim_ids)?;
+            bases.lb_keys = push(&mut words, &lb.keys)?;
+            let frames: Vec<GpuLightFrame> = lb.frames.iter().map(|(f, base)| GpuLightFrame::new(f, *base)).collect();
+            bases.lb_frames = push(&mut words, &frames)?;
+        }
         // Never empty, and whole vec4s.
         words.resize((words.len() + 1).next_multiple_of(4), 0);
         if words.len() as u64 >= 1 << 32 {
             return Err(too_large(words.len() as u64 * 4));
         }
         Ok(SceneHeap {
-            grid: GridUniform::new(grid, scene.lights.len() as u32, bases),
+            grid: GridUniform::new(grid, scene.lights.len() as u32, bases, light_buffer.map_or(0, |b| b.resolution)),
             words,
             has_normals,
             has_lights: !scene.lights.is_empty(),
             hashed: grid.hashed.is_some(),
+            light_buffer_cells: light_buffer.map(|b| b.cell_count()),
         })
     }
 
@@ -91,7 +106,8 @@ impl SceneHeap {
         (63 - words.leading_zeros()).min(29)
     }
 
-    /// Uploads the uniform and the heap chunks; unused chunk slots get a 16-byte dummy. Returns
+    /// Uploads the uniform, the heap chunks (unused chunk slots get a 16-byte dummy) and the
+    /// light-buffer cache (one word when there is no light buffer). Returns
     /// the buffers in binding order and the number of chunks used.
     pub fn upload(&self, device: &wgpu::Device, shift: u32) -> Result<(Vec<wgpu::Buffer>, u32)> {
         let chunk = 1usize << shift;
@@ -112,13 +128,16 @@ impl SceneHeap {
             let words = self.words.chunks(chunk).nth(i).unwrap_or(&[0; 4]);
             buffers.push(init(&format!("scene heap {i}"), bytemuck::cast_slice(words), wgpu::BufferUsages::STORAGE));
         }
+        // The light buffer's on-demand cache: per cell, the last occluder found (none yet).
+        let cache = vec![u32::MAX; self.light_buffer_cells.unwrap_or(1).max(1)];
+        buffers.push(init("light-buffer cache", bytemuck::cast_slice(&cache), wgpu::BufferUsages::STORAGE));
         Ok((buffers, chunks as u32))
     }
 }
 
 /// Smallest valid binding of each slot of group 0 (`min_binding_size`).
-pub(crate) fn scene_min_sizes() -> [u64; 1 + HEAP_BINDINGS] {
-    [size_of::<GridUniform>() as u64, 16, 16, 16, 16]
+pub(crate) fn scene_min_sizes() -> [u64; 2 + HEAP_BINDINGS] {
+    [size_of::<GridUniform>() as u64, 16, 16, 16, 16, 4]
 }
 
 /// A bind-group-layout entry for a compute-visible buffer.
@@ -144,7 +163,7 @@ mod tests {
             [Vec3::Z, Vec3::new(1.0, 0.0, 1.0), Vec3::new(0.0, 1.0, 1.0)],
         ]);
         let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
-        let heap = SceneHeap::new(&scene, &grid).unwrap();
+        let heap = SceneHeap::new(&scene, &grid, None).unwrap();
         let g = heap.grid;
         let bases = [g.cell_start_base, g.prim_ids_base, g.triangles_base, g.triangle_materials_base, g.materials_base];
         assert!(bases.iter().all(|b| b % 4 == 0) && heap.words.len() % 4 == 0);

@@ -131,8 +131,9 @@ struct RenderArgs {
     mailbox: MailboxArg,
     /// Light buffer: a direction cube of R x R cells per face for each point and spot light (a
     /// parallel R x R grid for directional lights) listing the triangles in each direction;
-    /// shadow rays test only their cell's list. 0 turns it off.
-    #[arg(long, value_name = "R", default_value_t = 0)]
+    /// shadow rays test only their cell's list. Off (0) unless given; `--light-buffer` alone
+    /// uses R = 128, chosen by measurement (see README).
+    #[arg(long, value_name = "R", default_value_t = 0, num_args = 0..=1, default_missing_value = "128")]
     light_buffer: u32,
     /// Light-buffer cache: try each cell's last occluder first (the lecture's on-demand variant).
     #[arg(long, value_enum, default_value_t = Switch::Off)]

@@ -92,6 +92,22 @@ fn stats_is_valid_json_with_the_documented_fields() {
     assert_eq!(lb["light_buffer"]["resolution"], 8);
     assert!(lb["light_buffer"]["references"].as_u64().unwrap() > 0);
     assert_eq!(lb["shadow"]["cells_per_ray"], 1.0, "one light-buffer cell per shadow ray");
+    // `--light-buffer` alone (last, so no value follows) is the measured default resolution.
+    let r = gridtrace(&[
+        "render",
+        s(&scene),
+        "-o",
+        s(&out),
+        "--width",
+        "40",
+        "--height",
+        "30",
+        "--stats",
+        "-q",
+        "--light-buffer",
+    ]);
+    let default: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert_eq!(default["light_buffer"]["resolution"], gridtrace::light_buffer::DEFAULT_RESOLUTION);
     let dims: Vec<u64> = v["grid_dims"].as_array().unwrap().iter().map(|d| d.as_u64().unwrap()).collect();
     assert_eq!(dims.iter().product::<u64>(), v["cells"].as_u64().unwrap());
 }

@@ -7,7 +7,7 @@ use std::time::Instant;
 use glam::Vec3;
 use rayon::prelude::*;
 
-use super::project::{face_footprint, CubeFace};
+use super::project::{face_rows, scan_convex, CubeFace};
 use super::{LightBuffer, LightFrame};
 use crate::geometry::Aabb;
 use crate::scene::{LightKind, Scene};
@@ -84,33 +84,32 @@ impl LightBuffer {
                 let rel = [tri[0] - position, tri[1] - position, tri[2] - position];
                 let key = box_distance(Vec3::ZERO, &Aabb::of_triangle(&rel));
                 for face in CubeFace::ALL {
-                    if let Some((i0, i1, j0, j1)) = face_footprint(&rel, face, r) {
-                        let face_base = base + face.index() * r * r;
-                        for j in j0..=j1 {
-                            for i in i0..=i1 {
-                                f(face_base + j * r + i, key);
-                            }
+                    let face_base = base + face.index() * r * r;
+                    face_rows(&rel, face, r, |j, i0, i1| {
+                        for i in i0..=i1 {
+                            f(face_base + j * r + i, key);
                         }
-                    }
+                    });
                 }
             }
             LightFrame::Parallel { to_light, e1, e2, min, scale } => {
-                let cell = |x: f32, k: usize| ((x - min[k]) * scale[k]).floor().clamp(0.0, (r - 1) as f32) as u32;
-                let (mut lo, mut hi) = ([f32::MAX; 2], [f32::MIN; 2]);
-                for p in tri {
-                    for (k, e) in [e1, e2].into_iter().enumerate() {
-                        lo[k] = lo[k].min(p.dot(e));
-                        hi[k] = hi[k].max(p.dot(e));
-                    }
-                }
-                // Margin against rounding, relative to a cell and to the coordinates.
-                let margin = |k: usize| 1e-4 / scale[k] + 1e-6 * lo[k].abs().max(hi[k].abs());
+                // The triangle's projection across the light, in cell units, scan-converted.
+                let at = |p: Vec3| ((p.dot(e1) - min[0]) * scale[0], (p.dot(e2) - min[1]) * scale[1]);
+                let projected = tri.map(at);
+                // Margin against rounding: a ten-thousandth of a cell, and relative to the
+                // coordinates (as cells) so that large scenes far from the origin are covered too.
+                let extent = tri
+                    .iter()
+                    .map(|p| p.dot(e1).abs() * scale[0])
+                    .fold(0.0, f32::max)
+                    .max(tri.iter().map(|p| p.dot(e2).abs() * scale[1]).fold(0.0, f32::max));
+                let margin = 1e-4 + 1e-6 * extent;
                 let key = -tri.iter().map(|p| p.dot(to_light)).fold(f32::MIN, f32::max);
-                for j in cell(lo[1] - margin(1), 1)..=cell(hi[1] + margin(1), 1) {
-                    for i in cell(lo[0] - margin(0), 0)..=cell(hi[0] + margin(0), 0) {
+                scan_convex(&projected, r, margin, |j, i0, i1| {
+                    for i in i0..=i1 {
                         f(base + j * r + i, key);
                     }
-                }
+                });
             }
         }
     }

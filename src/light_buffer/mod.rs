@@ -21,8 +21,9 @@ use glam::Vec3;
 use crate::geometry::{intersect_triangle, Ray};
 use crate::grid::TraversalCounters;
 
-/// Default resolution R of each face, chosen by measurement (see README).
-pub const DEFAULT_RESOLUTION: u32 = 32;
+/// Default resolution R of each face, chosen by measurement (see README): from 128 to 256 the
+/// shadow tests per ray still halve on the shared models, but memory triples.
+pub const DEFAULT_RESOLUTION: u32 = 128;
 
 /// How one light maps a point to a cell.
 #[derive(Clone, Copy, Debug, PartialEq)]

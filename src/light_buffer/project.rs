@@ -1,7 +1,7 @@
 //! Projection of directions and triangles onto the faces of a light's direction cube, and of
-//! triangles onto a directional light's parallel grid. Triangle footprints are conservative:
-//! clipped to the half-space in front of each face, so triangles that straddle the light's
-//! planes or surround the light are handled, and padded by a small margin against rounding.
+//! triangles onto a directional light's parallel grid. Triangle footprints are conservative scan
+//! conversions: clipped to each face's frustum, so triangles that straddle the light's planes or
+//! surround the light are handled, and padded by a small margin against rounding.
 
 use glam::Vec3;
 
@@ -36,8 +36,6 @@ impl CubeFace {
     }
 }
 
-/// Face coordinates beyond the face's edge stand for "off this face" (finite, no inf).
-const OFF_FACE: f32 = 2.0;
 /// Margin added around every footprint, in face coordinates (a face spans [-1, 1]).
 const MARGIN: f32 = 1e-4;
 
@@ -73,65 +71,106 @@ pub fn cube_cell(d: Vec3, r: u32) -> (u32, u32, u32) {
     (face.index(), face_cell(d[ua] / m, r), face_cell(d[va] / m, r))
 }
 
-/// Face coordinates of a clipped polygon vertex `p` (relative to the light) on `face`.
-fn project(p: Vec3, face: CubeFace) -> (f32, f32) {
-    let (ua, va) = face.uv_axes();
-    let depth = if face.positive { p[face.axis] } else { -p[face.axis] };
-    let coord = |x: f32| {
-        if depth > 0.0 {
-            (x / depth).clamp(-OFF_FACE, OFF_FACE)
-        } else if x == 0.0 {
-            // On the face plane, straight along it: stays where its neighbours put it.
-            0.0
-        } else {
-            // On the face plane: the projection runs off to infinity along this sign.
-            x.signum() * OFF_FACE
+/// Calls `row(j, i0, i1)` (inclusive) for every row `j` of an `r` x `r` grid that the convex
+/// polygon `poly` may overlap, with the span of cells it may overlap in that row: a conservative
+/// scan conversion. Coordinates are in cell units (cell `(i, j)` spans `[i, i + 1] x [j, j + 1]`),
+/// and every cell within `margin` of the polygon is included.
+pub fn scan_convex(poly: &[(f32, f32)], r: u32, margin: f32, mut row: impl FnMut(u32, u32, u32)) {
+    let Some(&first) = poly.first() else { return };
+    let (mut v_lo, mut v_hi) = (first.1, first.1);
+    for p in poly {
+        v_lo = v_lo.min(p.1);
+        v_hi = v_hi.max(p.1);
+    }
+    let top = r as f32;
+    if !(v_hi + margin >= 0.0 && v_lo - margin <= top) {
+        return;
+    }
+    let cell = |x: f32| x.floor().clamp(0.0, top - 1.0) as u32;
+    for j in cell(v_lo - margin)..=cell(v_hi + margin) {
+        // The polygon's u-extent within the slab of row j (padded): vertices inside the slab and
+        // the points where edges cross its two boundaries. A convex polygon that spans the slab's
+        // v-range has no other extreme points there.
+        let (lo, hi) = (j as f32 - margin, j as f32 + 1.0 + margin);
+        let (mut u_lo, mut u_hi) = (f32::MAX, f32::MIN);
+        let mut take = |u: f32| {
+            u_lo = u_lo.min(u);
+            u_hi = u_hi.max(u);
+        };
+        for (k, &p) in poly.iter().enumerate() {
+            if p.1 >= lo && p.1 <= hi {
+                take(p.0);
+            }
+            let q = poly[(k + 1) % poly.len()];
+            for y in [lo, hi] {
+                if (p.1 < y) != (q.1 < y) {
+                    take(p.0 + (q.0 - p.0) * ((y - p.1) / (q.1 - p.1)));
+                }
+            }
         }
-    };
-    (coord(p[ua]), coord(p[va]))
+        if u_lo > u_hi || !(u_hi + margin >= 0.0 && u_lo - margin <= top) {
+            continue;
+        }
+        row(j, cell(u_lo - margin), cell(u_hi + margin));
+    }
 }
 
-/// Cells `(i0, i1, j0, j1)` (inclusive) on `face` that triangle `tri` (relative to the light)
-/// may cover, or `None` when no part of it lies in front of the face within its frustum.
-pub fn face_footprint(tri: &[Vec3; 3], face: CubeFace, r: u32) -> Option<(u32, u32, u32, u32)> {
+/// How far past a face's edge its frustum is clipped (a slightly wider cone, so that nothing at
+/// the edge is lost to rounding; cells beyond the edge clamp to the edge cells).
+const FRUSTUM_SLACK: f32 = 1.01;
+
+/// Calls `row(j, i0, i1)` for every row of `face` (`r` x `r` cells) that triangle `tri`
+/// (relative to the light) may cover, with the span of cells it may cover there. The triangle is
+/// clipped in 3D to the face's frustum (so parts behind the light, or straddling its planes,
+/// are handled), projected, and scan-converted conservatively.
+pub fn face_rows(tri: &[Vec3; 3], face: CubeFace, r: u32, mut row: impl FnMut(u32, u32, u32)) {
+    let (ua, va) = face.uv_axes();
+    let all = |row: &mut dyn FnMut(u32, u32, u32)| (0..r).for_each(|j| row(j, 0, r - 1));
     if tri.contains(&Vec3::ZERO) {
         // The triangle touches the light: every direction may see it.
-        return Some((0, r - 1, 0, r - 1));
+        return all(&mut row);
     }
-    let side = |p: Vec3| if face.positive { p[face.axis] } else { -p[face.axis] };
-    // Sutherland-Hodgman against the plane through the light: keep depth >= 0.
-    let mut poly: [Vec3; 4] = [Vec3::ZERO; 4];
-    let mut n = 0;
-    for k in 0..3 {
-        let (p, q) = (tri[k], tri[(k + 1) % 3]);
-        let (fp, fq) = (side(p), side(q));
-        if fp >= 0.0 {
-            poly[n] = p;
-            n += 1;
+    let depth = |p: Vec3| if face.positive { p[face.axis] } else { -p[face.axis] };
+    // Sutherland-Hodgman against depth >= 0 and the four side planes |u|, |v| <= k * depth.
+    let k = FRUSTUM_SLACK;
+    let planes: [&dyn Fn(Vec3) -> f32; 5] =
+        [&|p| depth(p), &|p| k * depth(p) - p[ua], &|p| k * depth(p) + p[ua], &|p| k * depth(p) - p[va], &|p| {
+            k * depth(p) + p[va]
+        }];
+    let mut poly = [Vec3::ZERO; 8];
+    poly[..3].copy_from_slice(tri);
+    let mut n = 3;
+    for plane in planes {
+        let mut out = [Vec3::ZERO; 8];
+        let mut m = 0;
+        for i in 0..n {
+            let (p, q) = (poly[i], poly[(i + 1) % n]);
+            let (fp, fq) = (plane(p), plane(q));
+            if fp >= 0.0 {
+                out[m] = p;
+                m += 1;
+            }
+            if (fp >= 0.0) != (fq >= 0.0) {
+                out[m] = p + (q - p) * (fp / (fp - fq));
+                m += 1;
+            }
         }
-        if (fp >= 0.0) != (fq >= 0.0) {
-            poly[n] = p + (q - p) * (fp / (fp - fq));
-            n += 1;
+        (poly, n) = (out, m);
+        if n == 0 {
+            return;
         }
     }
-    if n == 0 {
-        return None;
+    let half = 0.5 * r as f32;
+    let mut projected = [(0.0f32, 0.0f32); 8];
+    for (out, p) in projected.iter_mut().zip(&poly[..n]) {
+        let d = depth(*p);
+        if !(d > 0.0) {
+            // A point of the triangle at the light itself: every direction may see it.
+            return all(&mut row);
+        }
+        *out = ((p[ua] / d + 1.0) * half, (p[va] / d + 1.0) * half);
     }
-    let (mut lo, mut hi) = ((f32::MAX, f32::MAX), (f32::MIN, f32::MIN));
-    for p in &poly[..n] {
-        let (u, v) = project(*p, face);
-        lo = (lo.0.min(u), lo.1.min(v));
-        hi = (hi.0.max(u), hi.1.max(v));
-    }
-    if lo.0 > 1.0 + MARGIN || lo.1 > 1.0 + MARGIN || hi.0 < -1.0 - MARGIN || hi.1 < -1.0 - MARGIN {
-        return None;
-    }
-    Some((
-        face_cell(lo.0 - MARGIN, r),
-        face_cell(hi.0 + MARGIN, r),
-        face_cell(lo.1 - MARGIN, r),
-        face_cell(hi.1 + MARGIN, r),
-    ))
+    scan_convex(&projected[..n], r, MARGIN * half, row);
 }
 
 #[cfg(test)]
@@ -147,16 +186,44 @@ mod tests {
         assert_eq!(cube_cell(Vec3::new(1.0, 1.0, 1.0), r), (0, 3, 3));
     }
 
+    /// The cells `(i, j)` that `face_rows` lists.
+    fn cells(tri: &[Vec3; 3], face: usize, r: u32) -> Vec<(u32, u32)> {
+        let mut out = Vec::new();
+        face_rows(tri, CubeFace::ALL[face], r, |j, i0, i1| out.extend((i0..=i1).map(|i| (i, j))));
+        out
+    }
+
     #[test]
     fn straddling_triangle_is_clipped_not_lost() {
         // A triangle crossing the light's x = 0 plane, in front of the +z face.
         let tri = [Vec3::new(-1.0, 0.0, 1.0), Vec3::new(1.0, 0.0, 1.0), Vec3::new(0.0, 1.0, -1.0)];
-        let z = face_footprint(&tri, CubeFace::ALL[4], 8).unwrap();
-        assert_eq!((z.0, z.1), (0, 7));
+        let z = cells(&tri, 4, 8);
+        assert!(z.contains(&(0, 4)) && z.contains(&(7, 4)), "{z:?}");
         // The part behind the light (z < 0) reaches the -z face too.
-        assert!(face_footprint(&tri, CubeFace::ALL[5], 8).is_some());
+        assert!(!cells(&tri, 5, 8).is_empty());
         // Nothing of it is in front of the -y face.
-        assert!(face_footprint(&tri, CubeFace::ALL[3], 8).is_none());
+        assert!(cells(&tri, 3, 8).is_empty());
+    }
+
+    #[test]
+    fn a_diagonal_sliver_covers_a_band_not_its_bounding_rectangle() {
+        // A thin triangle along the +z face's diagonal, 1 unit in front of the light.
+        let tri = [Vec3::new(-0.9, -0.9, 1.0), Vec3::new(0.9, 0.9, 1.0), Vec3::new(0.9, 0.88, 1.0)];
+        let covered = cells(&tri, 4, 64);
+        // The bounding rectangle has 58 x 58 cells; the diagonal band about 3 per row.
+        assert!(covered.len() < 4 * 58, "{} cells", covered.len());
+        assert!(covered.contains(&(32, 32)) && covered.contains(&(3, 3)) && covered.contains(&(60, 60)));
+        assert!(!covered.contains(&(3, 60)) && !covered.contains(&(60, 3)));
+    }
+
+    #[test]
+    fn scan_of_a_point_and_of_a_polygon_outside_the_grid() {
+        let mut rows = Vec::new();
+        scan_convex(&[(2.5, 3.5)], 8, 0.01, |j, i0, i1| rows.push((j, i0, i1)));
+        assert_eq!(rows, vec![(3, 2, 2)]);
+        rows.clear();
+        scan_convex(&[(9.0, 1.0), (12.0, 1.0), (10.0, 4.0)], 8, 0.01, |j, i0, i1| rows.push((j, i0, i1)));
+        assert!(rows.is_empty(), "{rows:?}");
     }
 
     #[test]
@@ -180,9 +247,8 @@ mod tests {
                 let (a, b) = if a + b > 1.0 { (1.0 - a, 1.0 - b) } else { (a, b) };
                 let p = tri[0] + (tri[1] - tri[0]) * a + (tri[2] - tri[0]) * b;
                 let (face, i, j) = cube_cell(p, r);
-                let fp = face_footprint(&tri, CubeFace::ALL[face as usize], r);
-                let (i0, i1, j0, j1) = fp.unwrap_or_else(|| panic!("{tri:?} point {p:?} face {face} missing"));
-                assert!(i0 <= i && i <= i1 && j0 <= j && j <= j1, "{tri:?} {p:?}: ({i},{j}) not in {fp:?}");
+                let covered = cells(&tri, face as usize, r);
+                assert!(covered.contains(&(i, j)), "{tri:?} {p:?}: face {face} cell ({i},{j}) not covered");
             }
         }
     }

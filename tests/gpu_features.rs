@@ -103,35 +103,28 @@ fn f16_to_f32(h: u16) -> f32 {
     f32::from_bits(bits)
 }
 
-#[test]
-fn render_to_texture_matches_the_cpu_within_half_precision() {
-    let Some(ctx) = context() else { return };
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
-    if !path.exists() {
-        return;
-    }
-    let (w, h) = (40u32, 30u32);
-    let scene = scene::load(&path, &LoadOptions::default()).unwrap();
-    let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
-    let frame = scene.cameras[0].frame(w, h).unwrap();
-    let cpu = CpuTracer::new(&scene, &grid).render(
-        &frame,
-        &RenderSettings { width: w, height: h, ..Default::default() },
-        &|_| {},
-    );
-    let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+/// Renders `scene` into a new texture of `format` and reads it back: `bytes_per_texel` bytes
+/// per pixel, rows of `row` bytes.
+fn render_into_texture(
+    ctx: &GpuContext,
+    tracer: &mut GpuTracer,
+    frame: &gridtrace::camera::CameraFrame,
+    format: wgpu::TextureFormat,
+    bytes_per_texel: u32,
+) -> (Vec<u8>, usize) {
+    let (w, h) = (frame.width, frame.height);
     let texture = ctx.device.create_texture(&wgpu::TextureDescriptor {
         label: None,
         size: wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
         mip_level_count: 1,
         sample_count: 1,
         dimension: wgpu::TextureDimension::D2,
-        format: wgpu::TextureFormat::Rgba16Float,
+        format,
         usage: wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_SRC,
         view_formats: &[],
     });
-    tracer.render_to_texture(&frame, &texture).unwrap();
-    let row = (w * 8).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+    tracer.render_to_texture(frame, &texture).unwrap();
+    let row = (w * bytes_per_texel).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
     let buffer = ctx.device.create_buffer(&wgpu::BufferDescriptor {
         label: None,
         size: (row * h) as u64,
@@ -149,12 +142,35 @@ fn render_to_texture_matches_the_cpu_within_half_precision() {
     buffer.slice(..).map_async(wgpu::MapMode::Read, |r| r.unwrap());
     let wait = wgpu::PollType::Wait { submission_index: None, timeout: Some(std::time::Duration::from_secs(60)) };
     ctx.device.poll(wait).unwrap();
-    let bytes = buffer.slice(..).get_mapped_range().unwrap();
+    let bytes = buffer.slice(..).get_mapped_range().unwrap().to_vec();
+    (bytes, row as usize)
+}
+
+#[test]
+fn render_to_texture_matches_the_cpu_in_both_formats() {
+    let Some(ctx) = context() else { return };
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    if !path.exists() {
+        return;
+    }
+    let (w, h) = (40u32, 30u32);
+    let scene = scene::load(&path, &LoadOptions::default()).unwrap();
+    let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+    let frame = scene.cameras[0].frame(w, h).unwrap();
+    let cpu = CpuTracer::new(&scene, &grid).render(
+        &frame,
+        &RenderSettings { width: w, height: h, ..Default::default() },
+        &|_| {},
+    );
+    let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+
+    // Rgba16Float: linear radiance within half precision.
+    let (bytes, row) = render_into_texture(&ctx, &mut tracer, &frame, wgpu::TextureFormat::Rgba16Float, 8);
     let mut worst = 0.0f32;
     for y in 0..h as usize {
         for x in 0..w as usize {
             let at = |c: usize| {
-                let o = y * row as usize + x * 8 + 2 * c;
+                let o = y * row + x * 8 + 2 * c;
                 f16_to_f32(u16::from_le_bytes([bytes[o], bytes[o + 1]]))
             };
             assert_eq!(at(3), 1.0, "pixel ({x}, {y}) marked untrusted");
@@ -164,8 +180,40 @@ fn render_to_texture_matches_the_cpu_within_half_precision() {
             }
         }
     }
-    println!("render_to_texture: worst relative difference {worst:.2e}");
+    println!("render_to_texture Rgba16Float: worst relative difference {worst:.2e}");
     assert!(worst < 2e-3, "texture differs from the CPU image by {worst:.2e} relative");
+
+    // Rgba8Unorm: sRGB-encoded like the CPU's PNG bytes.
+    let (bytes, row) = render_into_texture(&ctx, &mut tracer, &frame, wgpu::TextureFormat::Rgba8Unorm, 4);
+    let srgb = gridtrace::output::to_srgb8(&cpu.color);
+    let (mut worst, mut lit) = (0u8, 0);
+    for y in 0..h as usize {
+        for x in 0..w as usize {
+            let o = y * row + x * 4;
+            assert_eq!(bytes[o + 3], 255, "pixel ({x}, {y}) marked untrusted");
+            for c in 0..3 {
+                let want = srgb[3 * (y * w as usize + x) + c];
+                worst = worst.max(bytes[o + c].abs_diff(want));
+                lit += (want > 32) as usize;
+            }
+        }
+    }
+    println!("render_to_texture Rgba8Unorm: worst difference {worst}/255 from the CPU's sRGB bytes");
+    assert!(worst <= 1, "Rgba8Unorm texture differs from the CPU's sRGB bytes by {worst}/255");
+    assert!(lit > 0, "an image with nothing bright proves nothing about the encoding");
+
+    let depth = ctx.device.create_texture(&wgpu::TextureDescriptor {
+        label: None,
+        size: wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: wgpu::TextureFormat::R32Float,
+        usage: wgpu::TextureUsages::STORAGE_BINDING,
+        view_formats: &[],
+    });
+    let e = tracer.render_to_texture(&frame, &depth).unwrap_err().to_string();
+    assert!(e.contains("Rgba16Float or Rgba8Unorm"), "{e}");
 }
 
 #[test]

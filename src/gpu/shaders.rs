@@ -29,7 +29,7 @@ pub const RENDER_FILES: &[ShaderFile] = &[
     shader_file!("render.wgsl"),
 ];
 
-/// The files of the embedding kernel (renders into a caller's storage texture).
+/// The files of the embedding kernel for an Rgba16Float texture (linear radiance).
 pub const TEXTURE_FILES: &[ShaderFile] = &[
     shader_file!("shared/types.wgsl"),
     shader_file!("shared/scene.wgsl"),
@@ -38,6 +38,20 @@ pub const TEXTURE_FILES: &[ShaderFile] = &[
     shader_file!("shared/grid.wgsl"),
     shader_file!("shared/light_buffer.wgsl"),
     shader_file!("shared/shading.wgsl"),
+    shader_file!("texture_rgba16float.wgsl"),
+    shader_file!("render_texture.wgsl"),
+];
+
+/// The files of the embedding kernel for an Rgba8Unorm texture (sRGB-encoded).
+pub const TEXTURE_RGBA8_FILES: &[ShaderFile] = &[
+    shader_file!("shared/types.wgsl"),
+    shader_file!("shared/scene.wgsl"),
+    shader_file!("shared/intersect.wgsl"),
+    shader_file!("shared/camera.wgsl"),
+    shader_file!("shared/grid.wgsl"),
+    shader_file!("shared/light_buffer.wgsl"),
+    shader_file!("shared/shading.wgsl"),
+    shader_file!("texture_rgba8unorm.wgsl"),
     shader_file!("render_texture.wgsl"),
 ];
 
@@ -52,7 +66,11 @@ pub const WORKGROUP: (u32, u32) = (8, 8);
 
 /// Every joined module the crate compiles, by name, for validation tests.
 pub fn modules() -> Vec<(&'static str, String)> {
-    vec![("render", join(RENDER_FILES)), ("render_texture", join(TEXTURE_FILES))]
+    vec![
+        ("render", join(RENDER_FILES)),
+        ("render_texture", join(TEXTURE_FILES)),
+        ("render_texture_rgba8", join(TEXTURE_RGBA8_FILES)),
+    ]
 }
 
 /// The render kernel's full source.
@@ -60,9 +78,14 @@ pub fn render_source() -> String {
     join(RENDER_FILES)
 }
 
-/// The embedding kernel's full source.
-pub fn texture_source() -> String {
-    join(TEXTURE_FILES)
+/// The embedding kernel's full source for an output texture of `format` (Rgba16Float or
+/// Rgba8Unorm), or None for any other format.
+pub fn texture_source(format: wgpu::TextureFormat) -> Option<String> {
+    match format {
+        wgpu::TextureFormat::Rgba16Float => Some(join(TEXTURE_FILES)),
+        wgpu::TextureFormat::Rgba8Unorm => Some(join(TEXTURE_RGBA8_FILES)),
+        _ => None,
+    }
 }
 
 /// Concatenates `files`, each preceded by a comment naming it.

@@ -11,8 +11,10 @@ use crate::render::RenderSettings;
 
 impl GpuTracer {
     /// Renders the centre ray of every pixel (one sample, no AOVs) of `frame` into `texture`,
-    /// which must be `Rgba16Float` with `STORAGE_BINDING` usage and the frame's size. Linear
-    /// radiance goes to rgb; alpha is 1, or 0 where the driver cut the pixel's work short.
+    /// which must have `STORAGE_BINDING` usage, the frame's size, and one of two formats:
+    /// `Rgba16Float` (linear radiance) or `Rgba8Unorm` (sRGB-encoded, ready to display, as the
+    /// PNG the CPU writes; WebGPU cannot bind `*Srgb` formats for storage). Alpha is 1, or 0
+    /// where the driver cut the pixel's work short.
     /// The work is submitted (tile by tile) but not waited for: the queue orders it before the
     /// caller's later submissions. `examples/embed.rs` is a whole frame loop.
     ///
@@ -38,10 +40,10 @@ impl GpuTracer {
     /// # Ok::<(), gridtrace::Error>(())
     /// ```
     pub fn render_to_texture(&mut self, frame: &CameraFrame, texture: &wgpu::Texture) -> Result<()> {
-        if texture.format() != wgpu::TextureFormat::Rgba16Float {
+        let format = texture.format();
+        if shaders::texture_source(format).is_none() {
             return Err(Error::Gpu(format!(
-                "render_to_texture needs an Rgba16Float texture, not {:?}",
-                texture.format()
+                "render_to_texture needs an Rgba16Float or Rgba8Unorm texture, not {format:?}"
             )));
         }
         if !texture.usage().contains(wgpu::TextureUsages::STORAGE_BINDING) {
@@ -57,7 +59,7 @@ impl GpuTracer {
         let settings = RenderSettings { width: w, height: h, ..RenderSettings::default() };
         let uniform = CameraUniform::new(frame, &settings);
         self.queue.write_buffer(&self.camera, 0, bytemuck::bytes_of(&uniform));
-        let (layout, pipeline) = self.texture_kernel();
+        let (layout, pipeline) = self.texture_kernel(format);
         let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
         let group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("output texture"),
@@ -86,10 +88,11 @@ impl GpuTracer {
         Ok(())
     }
 
-    /// The embedding kernel, compiled on first use with the same specialisation as the render kernel.
-    fn texture_kernel(&mut self) -> (wgpu::BindGroupLayout, wgpu::ComputePipeline) {
-        if let Some(k) = &self.texture_kernel {
-            return k.clone();
+    /// The embedding kernel for `format`, compiled on first use with the same specialisation
+    /// as the render kernel.
+    fn texture_kernel(&mut self, format: wgpu::TextureFormat) -> (wgpu::BindGroupLayout, wgpu::ComputePipeline) {
+        if let Some((_, layout, pipeline)) = self.texture_kernels.iter().find(|k| k.0 == format) {
+            return (layout.clone(), pipeline.clone());
         }
         let layout = self.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("output texture"),
@@ -98,16 +101,16 @@ impl GpuTracer {
                 visibility: wgpu::ShaderStages::COMPUTE,
                 ty: wgpu::BindingType::StorageTexture {
                     access: wgpu::StorageTextureAccess::WriteOnly,
-                    format: wgpu::TextureFormat::Rgba16Float,
+                    format,
                     view_dimension: wgpu::TextureViewDimension::D2,
                 },
                 count: None,
             }],
         });
         let layouts = [&self.scene_layout, &self.frame_layout, &layout];
-        let pipeline =
-            make_pipeline(&self.device, &layouts, &self.spec, shaders::texture_source(), shaders::TEXTURE_ENTRY);
-        self.texture_kernel = Some((layout.clone(), pipeline.clone()));
+        let source = shaders::texture_source(format).expect("format checked by the caller");
+        let pipeline = make_pipeline(&self.device, &layouts, &self.spec, source, shaders::TEXTURE_ENTRY);
+        self.texture_kernels.push((format, layout.clone(), pipeline.clone()));
         (layout, pipeline)
     }
 }

@@ -97,8 +97,8 @@ pub struct GpuTracer {
     pub(super) spec: Specialisation,
     pub(super) scene_layout: wgpu::BindGroupLayout,
     pub(super) frame_layout: wgpu::BindGroupLayout,
-    /// The embedding kernel and its texture layout, made on first use.
-    pub(super) texture_kernel: Option<(wgpu::BindGroupLayout, wgpu::ComputePipeline)>,
+    /// The embedding kernels (per output format) and their texture layouts, made on first use.
+    pub(super) texture_kernels: Vec<(wgpu::TextureFormat, wgpu::BindGroupLayout, wgpu::ComputePipeline)>,
 }
 
 impl GpuTracer {
@@ -214,7 +214,7 @@ impl GpuTracer {
             spec,
             scene_layout,
             frame_layout,
-            texture_kernel: None,
+            texture_kernels: Vec::new(),
         };
         // Drivers compile lazily, lavapipe at the first dispatch: one 1x1 dispatch here puts
         // that cost in upload_ms instead of the first render. The zeroed camera gives a

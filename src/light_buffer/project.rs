@@ -164,7 +164,7 @@ pub fn face_rows(tri: &[Vec3; 3], face: CubeFace, r: u32, mut row: impl FnMut(u3
     let mut projected = [(0.0f32, 0.0f32); 8];
     for (out, p) in projected.iter_mut().zip(&poly[..n]) {
         let d = depth(*p);
-        if !(d > 0.0) {
+        if d <= 0.0 || d.is_nan() {
             // A point of the triangle at the light itself: every direction may see it.
             return all(&mut row);
         }

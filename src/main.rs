@@ -401,7 +401,14 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     let (width, height) = scene::image_size(args.width, args.height, aspect);
     let settings = RenderSettings { width, height, ..settings };
     settings.validate()?;
-    let overrides = CameraOverrides { eye: args.eye, target: args.target, up: args.up, fov_degrees: args.fov };
+    // --eye and --target are world coordinates; a recentred scene is traced relative to its origin.
+    let local = |p: Vec3| (p.as_dvec3() - scene.origin).as_vec3();
+    let overrides = CameraOverrides {
+        eye: args.eye.map(local),
+        target: args.target.map(local),
+        up: args.up,
+        fov_degrees: args.fov,
+    };
     let camera = overrides.apply(base_camera);
     let frame = camera.frame(settings.width, settings.height)?;
     let grid_options = GridOptions {

@@ -89,7 +89,9 @@ fn node_hierarchy_is_flattened_with_trs_and_matrices() {
         }),
     );
     let scene = scene::load(&path, &LoadOptions::default()).unwrap();
-    let p = scene.triangle(0);
+    // The triangle lies 7 times its size from the origin: recentred, world = local + origin.
+    assert!(scene.origin.length() > 10.0, "{:?}", scene.origin);
+    let p = scene.triangle(0).map(|v| (v.as_dvec3() + scene.origin).as_vec3());
     let close = |a: Vec3, b: Vec3| (a - b).length() < 1e-5;
     assert!(close(p[0], Vec3::new(10.0, 0.0, 10.0)), "{:?}", p[0]);
     assert!(close(p[1], Vec3::new(10.0, 2.0, 10.0)), "{:?}", p[1]);

@@ -220,6 +220,68 @@ fn axis_parallel_rays_in_grid_planes_match_brute_force() {
     }
 }
 
+/// Hits that lie exactly on a cell face (triangles in the grid's cell planes, oblique rays,
+/// some aimed at cell edges and corners) are never lost: the hit counts in the cell the walk is
+/// in once t <= that cell's exit, and a triangle touching a plane is listed in the cells on both
+/// sides, so a hit whose rounded t lands just past one cell's exit is taken in the next. This is
+/// why the cell exits need no Ize-style widening (which would accept a hit in the wrong cell and
+/// break the exact "closest hit, lowest id on ties" answer the oracle tests demand).
+#[test]
+fn hits_on_cell_faces_are_never_lost() {
+    let probe = Scene::from_triangles(&[[Vec3::ZERO, Vec3::new(8.0, 0.0, 0.0), Vec3::new(0.0, 8.0, 8.0)]]);
+    let dims = Some([8, 8, 8]);
+    let g0 = Grid::build(&probe, &GridOptions { dims, ..Default::default() }).unwrap();
+    let mut tris = vec![probe.triangle(0)];
+    let mut rng = Rng(17);
+    for _ in 0..300 {
+        let axis = (rng.next_u64() % 3) as usize;
+        let plane = g0.plane(axis, 1 + (rng.next_u64() % 7) as u32);
+        let inner = gridtrace::geometry::Aabb { min: Vec3::splat(0.5), max: Vec3::splat(7.5) };
+        let mut t = [rng.point_in(&inner), rng.point_in(&inner), rng.point_in(&inner)];
+        t.iter_mut().for_each(|p| p[axis] = plane);
+        tris.push(t);
+    }
+    let scene = Scene::from_triangles(&tris);
+    let grid = Grid::build(&scene, &GridOptions { dims, ..Default::default() }).unwrap();
+    assert_eq!(grid.bounds, g0.bounds);
+    let all: Vec<[Vec3; 3]> = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
+    let corner = |rng: &mut Rng| {
+        // A point on a cell edge or corner: two or three coordinates on planes.
+        let mut p = rng.point_in(&grid.bounds);
+        for a in 0..3 {
+            if rng.next_u64() % 3 != 0 {
+                p[a] = grid.plane(a, (rng.next_u64() % 9) as u32);
+            }
+        }
+        p
+    };
+    let (mut hits, mut rays) = (0, 0);
+    for q in 0..30_000 {
+        let o = rng.point_in(&grid.bounds) + rng.unit() * 6.0;
+        let target = if q % 2 == 0 { corner(&mut rng) } else { rng.point_in(&grid.bounds) };
+        let ray = Ray::new(o, (target - o).normalize_or_zero());
+        let b = brute_force_closest_hit(&all, |i| scene.is_degenerate(i), &ray, 0.0, f32::MAX);
+        let g = grid.closest_hit(&all, &ray, 0.0, f32::MAX, &mut TraversalCounters::default());
+        assert_eq!(g.map(|h| (h.t, h.prim)), b.map(|h| (h.t, h.prim)), "{ray:?}");
+        let mut mailbox = gridtrace::grid::Mailbox::default();
+        let m = grid.closest_hit_filtered(&all, &ray, 0.0, f32::MAX, &mut TraversalCounters::default(), &mut mailbox);
+        assert_eq!(m.map(|h| (h.t, h.prim)), b.map(|h| (h.t, h.prim)), "{ray:?} with the mailbox");
+        hits += b.is_some() as usize;
+        rays += 1;
+    }
+    println!("hits on cell faces: {rays} rays, {hits} hits, all equal to brute force (t and id)");
+    assert!(hits > rays / 4, "too few hits ({hits}) to prove anything");
+    // The GPU: a view straight into the stack of planes, against the CPU.
+    let eye = grid.bounds.min - Vec3::new(3.0, 2.0, 4.0);
+    let camera = Camera { eye, target: grid.bounds.center(), up: Vec3::Y, yfov: 0.9 };
+    let (cpu, gpu) = render_both(&scene, &grid, &camera, &all_aovs(128, 96));
+    if let Some(gpu) = gpu {
+        let agree = prim_agreement(&cpu, &gpu);
+        println!("hits on cell faces, GPU view: prim agreement with the CPU {:.4}%", agree * 100.0);
+        assert!(agree >= 0.999);
+    }
+}
+
 /// A large plane lit at grazing angles, `scale` and `offset` applied to everything.
 fn grazing_scene(scale: f32, offset: Vec3) -> (Scene, Camera) {
     let p = |x: f32, y: f32, z: f32| Vec3::new(x, y, z) * scale + offset;
@@ -350,8 +412,11 @@ fn scaled_and_translated_scenes_see_the_same_triangles() {
             Mat4::from_translation(Vec3::splat(1e5)) * Mat4::from_scale(Vec3::splat(1e4)),
             0.999,
         ),
-        // A 1 m box 1e5 m from the origin: f32 spacing there is 7.8 mm, 0.8% of the box, so
-        // edges move by a few percent of a pixel; 99.9% is out of reach for any f32 tracer.
+        // Vertices already rounded to f32 at 1e5 m (here by the test; in a file, by its
+        // buffers): f32 spacing there is 7.8 mm, 0.8% of the 1 m box, so the input itself
+        // moves edges by a few percent of a pixel and 99.9% is out of reach for any f32 input.
+        // Placed there by node transforms instead, the scene keeps its precision (see
+        // scenes_placed_far_away_by_their_nodes_render_as_near_the_origin).
         ("translate 1e5", Mat4::from_translation(Vec3::new(1e5, -1e5, 1e5)), 0.97),
     ];
     for (name, m, required) in cases {
@@ -366,6 +431,52 @@ fn scaled_and_translated_scenes_see_the_same_triangles() {
             let cg = prim_agreement(&cpu, &gpu);
             println!("{name}: GPU {:.3}% vs its unscaled render, {:.3}% vs the CPU", ag * 100.0, cg * 100.0);
             assert!(ag >= required && cg >= 0.999);
+        }
+    }
+}
+
+/// `scenes/cornell-box.gltf` with all its root nodes (camera and lights included) under one new
+/// node with `translation` and uniform `scale`, written to `dir`.
+fn cornell_box_placed(dir: &std::path::Path, translation: [f64; 3], scale: f64) -> std::path::PathBuf {
+    let source = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    let mut json: serde_json::Value = serde_json::from_slice(&std::fs::read(source).unwrap()).unwrap();
+    let roots = json["scenes"][0]["nodes"].clone();
+    let nodes = json["nodes"].as_array_mut().unwrap();
+    nodes.push(serde_json::json!({"translation": translation, "scale": [scale, scale, scale], "children": roots}));
+    let wrapper = nodes.len() - 1;
+    json["scenes"][0]["nodes"] = serde_json::json!([wrapper]);
+    let path = dir.join(format!("cornell-box-{}-{scale:e}.gltf", translation[0]));
+    std::fs::write(&path, serde_json::to_vec(&json).unwrap()).unwrap();
+    path
+}
+
+/// A scene placed far from the origin by its node transforms (as large-world glTF files are)
+/// renders as it does near the origin: the loader composes transforms in f64 and recentres.
+#[test]
+fn scenes_placed_far_away_by_their_nodes_render_as_near_the_origin() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    let scene = scene::load(&path, &LoadOptions::default()).unwrap();
+    let settings = all_aovs(160, 160);
+    let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+    let (reference, reference_gpu) = render_both(&scene, &grid, &scene.cameras[0], &settings);
+    let dir = tempfile::tempdir().unwrap();
+    for (name, translation, scale) in [
+        ("node translate 1e5", [1e5, -1e5, 1e5], 1.0),
+        ("node translate 1e7", [1e7, 1e7, -1e7], 1.0),
+        ("node scale 1e4, translate 1e5", [1e5, 1e5, 1e5], 1e4),
+        ("node scale 1e-4, translate 1e5", [1e5, 1e5, 1e5], 1e-4),
+    ] {
+        let placed = scene::load(&cornell_box_placed(dir.path(), translation, scale), &LoadOptions::default()).unwrap();
+        assert!(placed.origin.length() > 1e4, "{name}: not recentred ({:?})", placed.origin);
+        let g = Grid::build(&placed, &GridOptions::default()).unwrap();
+        let (cpu, gpu) = render_both(&placed, &g, &placed.cameras[0], &settings);
+        let a = prim_agreement(&reference, &cpu);
+        println!("{name}: CPU prim AOV equal to the original's on {:.3}% of pixels", a * 100.0);
+        assert!(a >= 0.999, "{name}: {a}");
+        if let (Some(gpu), Some(rg)) = (gpu, &reference_gpu) {
+            let (ag, cg) = (prim_agreement(rg, &gpu), prim_agreement(&cpu, &gpu));
+            println!("{name}: GPU {:.3}% vs the original, {:.3}% vs the CPU", ag * 100.0, cg * 100.0);
+            assert!(ag >= 0.999 && cg >= 0.999, "{name}: GPU {ag} {cg}");
         }
     }
 }

@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use glam::{Mat3, Mat4, Vec3};
+use glam::{DMat4, DVec3, Mat3, Vec3};
 use gltf::mesh::Mode;
 
 use super::{Light, LightKind, Material, Scene};
@@ -61,6 +61,9 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene> {
         scene: Scene { warnings, ..Default::default() },
         skipped_modes: BTreeMap::new(),
         has_normals: false,
+        positions: Vec::new(),
+        camera_eyes: Vec::new(),
+        light_positions: Vec::new(),
     };
     loader.scene.materials.push(Material::default());
     let mut textured_emission = 0;
@@ -96,7 +99,7 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene> {
         }
     };
     for node in roots {
-        loader.visit(&node, Mat4::IDENTITY, 0)?;
+        loader.visit(&node, DMat4::IDENTITY, 0)?;
     }
     loader.finish()
 }
@@ -168,20 +171,30 @@ struct Loader<'a> {
     scene: Scene,
     skipped_modes: BTreeMap<&'static str, usize>,
     has_normals: bool,
+    /// World-space positions, camera eyes and light positions in f64: node transforms are
+    /// composed and applied in f64, and the scene is recentred before rounding to f32.
+    positions: Vec<DVec3>,
+    camera_eyes: Vec<DVec3>,
+    light_positions: Vec<DVec3>,
 }
+
+/// A scene whose centre lies farther from the origin than this many times its size is
+/// recentred: traced in a frame centred on it, so f32 keeps its precision for the geometry.
+const RECENTRE_RATIO: f64 = 4.0;
 
 /// Deeper than any sane hierarchy; a cycle in a malformed file would otherwise recurse forever.
 const MAX_NODE_DEPTH: usize = 256;
 
 impl Loader<'_> {
-    fn visit(&mut self, node: &gltf::Node, parent: Mat4, depth: usize) -> Result<()> {
+    fn visit(&mut self, node: &gltf::Node, parent: DMat4, depth: usize) -> Result<()> {
         if depth > MAX_NODE_DEPTH {
             return Err(Error::GltfInvalid {
                 path: self.path.clone(),
                 message: format!("node hierarchy deeper than {MAX_NODE_DEPTH} at node {} (a cycle?)", node.index()),
             });
         }
-        let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
+        let local = node.transform().matrix().map(|column| column.map(f64::from));
+        let world = parent * DMat4::from_cols_array_2d(&local);
         if let Some(mesh) = node.mesh() {
             for primitive in mesh.primitives() {
                 self.add_primitive(&mesh, &primitive, &world)?;
@@ -190,7 +203,9 @@ impl Loader<'_> {
         if let Some(cam) = node.camera() {
             match cam.projection() {
                 gltf::camera::Projection::Perspective(p) => {
-                    self.scene.cameras.push(camera_from_node(&world, p.yfov()));
+                    let (eye, camera) = camera_from_node(&world, p.yfov());
+                    self.camera_eyes.push(eye);
+                    self.scene.cameras.push(camera);
                     self.scene.camera_aspect_ratios.push(p.aspect_ratio());
                 }
                 gltf::camera::Projection::Orthographic(_) => {
@@ -199,7 +214,9 @@ impl Loader<'_> {
             }
         }
         if let Some(light) = node.light() {
-            self.scene.lights.push(light_from_node(&world, &light));
+            let (position, light) = light_from_node(&world, &light);
+            self.light_positions.push(position);
+            self.scene.lights.push(light);
         }
         for child in node.children() {
             self.visit(&child, world, depth + 1)?;
@@ -207,7 +224,7 @@ impl Loader<'_> {
         Ok(())
     }
 
-    fn add_primitive(&mut self, mesh: &gltf::Mesh, primitive: &gltf::Primitive, world: &Mat4) -> Result<()> {
+    fn add_primitive(&mut self, mesh: &gltf::Mesh, primitive: &gltf::Primitive, world: &DMat4) -> Result<()> {
         let bad = |message: String| Error::BadMesh {
             path: self.path.clone(),
             mesh: mesh.index(),
@@ -242,9 +259,9 @@ impl Loader<'_> {
         }
         let corners = triangulate(mode, &indices);
 
-        let base = self.scene.positions.len() as u32;
-        self.scene.positions.extend(positions.iter().map(|&p| world.transform_point3(p)));
-        let normal_matrix = Mat3::from_mat4(*world).inverse().transpose();
+        let base = self.positions.len() as u32;
+        self.positions.extend(positions.iter().map(|&p| world.transform_point3(p.as_dvec3())));
+        let normal_matrix = Mat3::from_mat4(world.as_mat4()).inverse().transpose();
         let world_normals: Vec<Vec3> = match &normals {
             Some(n) if n.len() == positions.len() && normal_matrix.is_finite() => {
                 n.iter().map(|&v| (normal_matrix * v).normalize_or_zero()).collect()
@@ -276,11 +293,12 @@ impl Loader<'_> {
                 .push(format!("skipped {total} primitive(s) that are not triangles: {}", list.join(", ")));
         }
         if self.has_normals {
-            self.scene.normals.resize(self.scene.positions.len(), Vec3::ZERO);
+            self.scene.normals.resize(self.positions.len(), Vec3::ZERO);
         }
         if self.scene.triangles.is_empty() {
             return Err(Error::EmptyScene { path: self.path });
         }
+        self.recentre();
         // A glTF camera has a direction, not a target: put the target as far along the view
         // direction as the scene's centre, so overriding only --eye or --up keeps a sane view.
         let centre = self.scene.bounds().center();
@@ -289,6 +307,43 @@ impl Loader<'_> {
             cam.target = cam.eye + forward * (centre - cam.eye).length().max(1e-3);
         }
         Ok(self.scene)
+    }
+}
+
+impl Loader<'_> {
+    /// Rounds the f64 world positions to f32, in a frame centred on the scene when it lies far
+    /// from the origin (more than RECENTRE_RATIO times its size): there f32's spacing would be
+    /// a visible fraction of the scene (7.8 mm at 1e5 m), and a scene placed far away by its
+    /// node transforms would not render as the same scene near the origin.
+    fn recentre(&mut self) {
+        let (mut lo, mut hi) = (DVec3::splat(f64::MAX), DVec3::splat(f64::MIN));
+        for p in &self.positions {
+            lo = lo.min(*p);
+            hi = hi.max(*p);
+        }
+        let (centre, size) = ((lo + hi) * 0.5, (hi - lo).max_element());
+        if centre.abs().max_element() > RECENTRE_RATIO * size {
+            self.scene.origin = centre;
+            self.scene.warnings.push(format!(
+                "the scene lies {:.3e} from the origin, {:.0} times its size: traced in a frame centred on it \
+                 (world = local + ({:.6}, {:.6}, {:.6}); --eye and --target stay in world coordinates)",
+                centre.length(),
+                centre.length() / size.max(f64::MIN_POSITIVE),
+                centre.x,
+                centre.y,
+                centre.z
+            ));
+        }
+        let origin = self.scene.origin;
+        self.scene.positions = self.positions.iter().map(|p| (*p - origin).as_vec3()).collect();
+        for (camera, eye) in self.scene.cameras.iter_mut().zip(&self.camera_eyes) {
+            let forward = camera.target - camera.eye;
+            camera.eye = (*eye - origin).as_vec3();
+            camera.target = camera.eye + forward;
+        }
+        for (light, position) in self.scene.lights.iter_mut().zip(&self.light_positions) {
+            light.position = (*position - origin).as_vec3();
+        }
     }
 }
 
@@ -310,16 +365,18 @@ fn triangulate(mode: Mode, indices: &[u32]) -> Vec<u32> {
     }
 }
 
-/// A glTF camera looks down its local -Z with local +Y up.
-fn camera_from_node(world: &Mat4, yfov: f32) -> Camera {
-    let eye = world.transform_point3(Vec3::ZERO);
-    let forward = world.transform_vector3(-Vec3::Z).normalize_or_zero();
-    let up = world.transform_vector3(Vec3::Y).normalize_or_zero();
-    Camera { eye, target: eye + forward, up, yfov }
+/// A glTF camera looks down its local -Z with local +Y up. Returns its f64 eye too (the
+/// camera's own eye is set when the scene is recentred).
+fn camera_from_node(world: &DMat4, yfov: f32) -> (DVec3, Camera) {
+    let eye = world.transform_point3(DVec3::ZERO);
+    let forward = world.transform_vector3(-DVec3::Z).normalize_or_zero().as_vec3();
+    let up = world.transform_vector3(DVec3::Y).normalize_or_zero().as_vec3();
+    (eye, Camera { eye: Vec3::ZERO, target: forward, up, yfov })
 }
 
-fn light_from_node(world: &Mat4, light: &gltf::khr_lights_punctual::Light) -> Light {
-    let position = world.transform_point3(Vec3::ZERO);
+/// A light and its f64 world position (set in the light when the scene is recentred).
+fn light_from_node(world: &DMat4, light: &gltf::khr_lights_punctual::Light) -> (DVec3, Light) {
+    let position = world.transform_point3(DVec3::ZERO);
     let kind = match light.kind() {
         gltf::khr_lights_punctual::Kind::Point => LightKind::Point,
         gltf::khr_lights_punctual::Kind::Directional => LightKind::Directional,
@@ -327,12 +384,13 @@ fn light_from_node(world: &Mat4, light: &gltf::khr_lights_punctual::Light) -> Li
             LightKind::Spot { inner_cone: inner_cone_angle, outer_cone: outer_cone_angle }
         }
     };
-    Light {
+    let light = Light {
         kind,
-        position,
-        direction: world.transform_vector3(-Vec3::Z).normalize_or_zero(),
+        position: Vec3::ZERO,
+        direction: world.transform_vector3(-DVec3::Z).normalize_or_zero().as_vec3(),
         color: Vec3::from(light.color()),
         intensity: light.intensity(),
         range: light.range(),
-    }
+    };
+    (position, light)
 }

@@ -83,6 +83,9 @@ pub struct Scene {
     pub camera_aspect_ratios: Vec<Option<f32>>,
     /// Human-readable notes the loader produced (ignored features, defaults applied).
     pub warnings: Vec<String>,
+    /// World position of this scene's origin: the loader recentres a scene that lies far from
+    /// the world origin (positions, cameras and lights are then relative to this point).
+    pub origin: glam::DVec3,
 }
 
 impl Scene {

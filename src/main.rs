@@ -132,9 +132,11 @@ struct RenderArgs {
     /// Light buffer: a direction cube of R x R cells per face for each point and spot light (a
     /// parallel R x R grid for directional lights) listing the triangles in each direction;
     /// shadow rays test only their cell's list. Off (0) unless given; `--light-buffer` alone
-    /// uses R = 128, chosen by measurement (see README).
-    #[arg(long, value_name = "R", default_value_t = 0, num_args = 0..=1, default_missing_value = "128")]
-    light_buffer: u32,
+    /// (or `auto`) picks R by measurement: 256, halved while the lists would hold more than 16
+    /// references per triangle and light (see README).
+    #[arg(long, value_name = "R|auto", default_value = "0", num_args = 0..=1, default_missing_value = "auto",
+          value_parser = parse_light_buffer)]
+    light_buffer: LightBufferArg,
     /// Light-buffer cache: try each cell's last occluder first (the lecture's on-demand variant).
     #[arg(long, value_enum, default_value_t = Switch::Off)]
     light_buffer_cache: Switch,
@@ -156,6 +158,20 @@ struct RenderArgs {
 enum Switch {
     On,
     Off,
+}
+
+/// `--light-buffer`: a fixed resolution (0: off) or the automatic choice.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum LightBufferArg {
+    Fixed(u32),
+    Auto,
+}
+
+fn parse_light_buffer(s: &str) -> Result<LightBufferArg, String> {
+    match s {
+        "auto" => Ok(LightBufferArg::Auto),
+        _ => s.parse().map(LightBufferArg::Fixed).map_err(|_| format!("'{s}' is not a resolution (a number or auto)")),
+    }
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -446,9 +462,13 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         }
         other => other == MailboxArg::On,
     };
-    let light_buffer = (args.light_buffer > 0 && !scene.lights.is_empty()).then(|| {
+    let light_buffer_options = match args.light_buffer {
+        LightBufferArg::Fixed(0) => None,
+        LightBufferArg::Fixed(resolution) => Some(LightBufferOptions { resolution, ..Default::default() }),
+        LightBufferArg::Auto => Some(LightBufferOptions::auto()),
+    };
+    let light_buffer = light_buffer_options.filter(|_| !scene.lights.is_empty()).map(|options| {
         let triangles: Vec<[Vec3; 3]> = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
-        let options = LightBufferOptions { resolution: args.light_buffer, ..Default::default() };
         LightBuffer::build(&scene, &triangles, &options)
     });
     for w in light_buffer.iter().flat_map(|b| &b.warnings) {

@@ -106,8 +106,14 @@ fn stats_is_valid_json_with_the_documented_fields() {
         "-q",
         "--light-buffer",
     ]);
-    let default: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
-    assert_eq!(default["light_buffer"]["resolution"], gridtrace::light_buffer::DEFAULT_RESOLUTION);
+    let auto: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    let (res, refs) =
+        (auto["light_buffer"]["resolution"].as_u64().unwrap(), auto["light_buffer"]["references"].as_u64());
+    let budget = gridtrace::light_buffer::AUTO_REFERENCES_PER_TRIANGLE
+        * auto["triangles"].as_f64().unwrap()
+        * auto["lights"].as_f64().unwrap();
+    assert!(res.is_power_of_two() && res <= gridtrace::light_buffer::DEFAULT_RESOLUTION as u64, "{auto}");
+    assert!(res == 16 || refs.unwrap() as f64 <= budget, "auto resolution {res} over budget: {auto}");
     let dims: Vec<u64> = v["grid_dims"].as_array().unwrap().iter().map(|d| d.as_u64().unwrap()).collect();
     assert_eq!(dims.iter().product::<u64>(), v["cells"].as_u64().unwrap());
 }

@@ -223,3 +223,28 @@ fn images_are_identical_with_and_without_the_light_buffer() {
         visibility_images_agree(&path.display().to_string(), scene, gpu.as_ref());
     }
 }
+
+/// The automatic resolution keeps R high for many small triangles and lowers it for a few large
+/// ones (whose references grow with R squared), within its references budget.
+#[test]
+fn automatic_resolution_follows_the_triangle_sizes() {
+    let mut rng = Rng(77);
+    let build = |tris: &[[Vec3; 3]]| {
+        let mut scene = Scene::from_triangles(tris);
+        scene.lights = vec![point_light(Vec3::new(0.1, 0.2, 0.3))];
+        let all: Vec<[Vec3; 3]> = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
+        let lb = LightBuffer::build(&scene, &all, &LightBufferOptions::auto());
+        (lb.resolution, lb.prim_ids.len(), tris.len())
+    };
+    let small = random_triangles(&mut rng, 4000, 3.0, 0.02);
+    let large = random_triangles(&mut rng, 20, 3.0, 3.0);
+    let (r_small, refs_small, n_small) = build(&small);
+    let (r_large, refs_large, n_large) = build(&large);
+    println!("auto: {n_small} small triangles -> R {r_small} ({refs_small} refs); {n_large} large -> R {r_large} ({refs_large} refs)");
+    assert_eq!(r_small, gridtrace::light_buffer::DEFAULT_RESOLUTION);
+    assert!(r_large < r_small, "large triangles kept R {r_large}");
+    let budget = gridtrace::light_buffer::AUTO_REFERENCES_PER_TRIANGLE;
+    assert!(
+        refs_small as f64 <= budget * n_small as f64 && refs_large as f64 <= budget * n_large as f64 || r_large == 16
+    );
+}

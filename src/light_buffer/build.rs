@@ -21,13 +21,37 @@ pub struct LightBufferOptions {
     pub max_cells: u64,
     /// Most references over all lights; likewise.
     pub max_references: u64,
+    /// The automatic choice (`--light-buffer` alone): halve the resolution, silently, while the
+    /// references exceed this many per triangle and light. Large triangles (a box of walls
+    /// around a light) cover a number of cells that grows with R squared, small ones (dense
+    /// meshes) a number that barely grows, so the budget keeps R high exactly where it pays.
+    pub references_per_triangle: Option<f64>,
 }
+
+/// References per triangle and light that the automatic resolution allows (see README).
+pub const AUTO_REFERENCES_PER_TRIANGLE: f64 = 16.0;
 
 impl Default for LightBufferOptions {
     fn default() -> Self {
-        LightBufferOptions { resolution: super::DEFAULT_RESOLUTION, max_cells: 1 << 24, max_references: 1 << 27 }
+        LightBufferOptions {
+            resolution: super::DEFAULT_RESOLUTION,
+            max_cells: 1 << 24,
+            max_references: 1 << 27,
+            references_per_triangle: None,
+        }
     }
 }
+
+impl LightBufferOptions {
+    /// The automatic choice: the default (highest) resolution, reduced while the references
+    /// exceed [`AUTO_REFERENCES_PER_TRIANGLE`] per triangle and light.
+    pub fn auto() -> LightBufferOptions {
+        LightBufferOptions { references_per_triangle: Some(AUTO_REFERENCES_PER_TRIANGLE), ..Default::default() }
+    }
+}
+
+/// The automatic resolution goes no lower than this.
+const MIN_AUTO_RESOLUTION: u32 = 16;
 
 /// Distance from `p` to the box `b` (0 inside): a lower bound of the distance to anything in it.
 fn box_distance(p: Vec3, b: &Aabb) -> f32 {
@@ -148,6 +172,11 @@ impl LightBuffer {
                 }
             });
             let total: u64 = counts.iter().map(|c| c.load(Ordering::Relaxed) as u64).sum();
+            let budget = options.references_per_triangle.map(|k| k * valid.len() as f64 * frames.len() as f64);
+            if budget.is_some_and(|b| total as f64 > b) && r > MIN_AUTO_RESOLUTION {
+                r /= 2;
+                continue;
+            }
             if total > options.max_references && r > 1 {
                 warnings.push(format!("light buffer resolution {r} needs {total} references: reduced to {}", r / 2));
                 r /= 2;

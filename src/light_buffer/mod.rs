@@ -11,7 +11,7 @@
 mod build;
 mod project;
 
-pub use build::LightBufferOptions;
+pub use build::{LightBufferOptions, AUTO_REFERENCES_PER_TRIANGLE};
 pub use project::{cube_cell, CubeFace};
 
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -21,9 +21,10 @@ use glam::Vec3;
 use crate::geometry::{intersect_triangle, Ray};
 use crate::grid::TraversalCounters;
 
-/// Default resolution R of each face, chosen by measurement (see README): from 128 to 256 the
-/// shadow tests per ray still halve on the shared models, but memory triples.
-pub const DEFAULT_RESOLUTION: u32 = 128;
+/// Default resolution R of each face, chosen by measurement (see README): at 256 the light
+/// buffer at least halves shadow-ray time on the shared models; the automatic choice
+/// ([`LightBufferOptions::auto`]) lowers it for scenes of large triangles.
+pub const DEFAULT_RESOLUTION: u32 = 256;
 
 /// How one light maps a point to a cell.
 #[derive(Clone, Copy, Debug, PartialEq)]

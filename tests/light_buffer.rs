@@ -244,7 +244,6 @@ fn automatic_resolution_follows_the_triangle_sizes() {
     assert_eq!(r_small, gridtrace::light_buffer::DEFAULT_RESOLUTION);
     assert!(r_large < r_small, "large triangles kept R {r_large}");
     let budget = gridtrace::light_buffer::AUTO_REFERENCES_PER_TRIANGLE;
-    assert!(
-        refs_small as f64 <= budget * n_small as f64 && refs_large as f64 <= budget * n_large as f64 || r_large == 16
-    );
+    assert!(refs_small as f64 <= budget * n_small as f64, "{refs_small} references over the budget");
+    assert!(r_large == 16 || refs_large as f64 <= budget * n_large as f64, "{refs_large} references over the budget");
 }

@@ -1,5 +1,5 @@
 //! Times the GPU tracer under different options on one scene (loop-bounding checks on and off,
-//! tile sizes, the per-ray mailbox on and off), each after a warm-up render so shader compilation is not counted; then the same
+//! tile sizes, the per-ray mailbox on and off, pre-gathered or indexed triangles), each after a warm-up render so shader compilation is not counted; then the same
 //! scene without lights, with the kernel specialised on that (`HAS_LIGHTS` off) and with the
 //! generic lighting kernel, to measure that a scene pays nothing for lighting it does not use.
 //!
@@ -42,12 +42,18 @@ fn main() -> Result<(), gridtrace::Error> {
             "loop checks off, 256x128 tiles",
             GpuOptions { tile_width: 256, tile_height: 128, loop_bounding: false, ..base },
         ),
-        ("mailbox off, loop checks off, 128x64 tiles", GpuOptions { mailbox: false, ..base }),
+        ("mailbox on, loop checks off, 128x64 tiles", GpuOptions { mailbox: true, ..base }),
+        ("indexed triangles, loop checks off, 128x64 tiles", GpuOptions { indexed_triangles: true, ..base }),
     ];
     let mut tracers = Vec::new();
     for (name, options) in variants {
         let tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options)?;
-        println!("gpu {name}: upload {:.0} ms", tracer.timings().upload_ms);
+        let (bytes, _) = tracer.heap_layout();
+        println!(
+            "gpu {name}: upload {:.0} ms, scene heap {:.1} MiB",
+            tracer.timings().upload_ms,
+            bytes as f64 / 1048576.0
+        );
         tracers.push((name, tracer, f64::MAX));
     }
     // Interleaved rounds, best of each: the machine's other load hits every variant alike.

@@ -334,3 +334,47 @@ fn the_gpu_mailbox_changes_no_pixel_and_saves_what_the_cpu_saves() {
     }
     assert!(checked >= 3, "only {checked} scenes found");
 }
+
+/// Indexed triangles (index triples into one vertex array) read the same corners as the
+/// pre-gathered layout: the same image bit for bit, in less heap memory.
+#[test]
+fn indexed_triangles_render_the_same_image_in_less_memory() {
+    let Some(ctx) = context() else { return };
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut checked = 0;
+    for path in [root.join("scenes/many-nodes.gltf"), root.join("../shared/models/StanfordBunny/stanford-bunny.gltf")] {
+        if !path.exists() {
+            continue;
+        }
+        let mut scene = scene::load(&path, &LoadOptions::default()).unwrap();
+        let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+        let camera = scene.cameras.first().copied().unwrap_or_else(|| scene.default_camera());
+        if scene.lights.is_empty() {
+            let probe = CpuTracer::new(&scene, &grid);
+            let light = scene.default_light(&camera, |a, b| probe.segment_clear(a, b));
+            scene.lights.push(light);
+        }
+        let settings = RenderSettings {
+            width: 64,
+            height: 48,
+            aovs: AovSet { depth: true, prim: true, visibility: true },
+            ..Default::default()
+        };
+        let frame = camera.frame(64, 48).unwrap();
+        let tracer = |indexed_triangles: bool| {
+            let options = GpuOptions { indexed_triangles, ..GpuOptions::default() };
+            GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options).unwrap()
+        };
+        let (mut gathered, mut indexed) = (tracer(false), tracer(true));
+        let (a, b) =
+            (gathered.render(&frame, &settings, &|_| {}).unwrap(), indexed.render(&frame, &settings, &|_| {}).unwrap());
+        let name = path.file_name().unwrap().to_string_lossy();
+        assert!(a.color == b.color && a.prim == b.prim && a.depth == b.depth && a.visibility == b.visibility, "{name}");
+        assert!(a.prim.as_ref().unwrap().iter().any(|&p| p >= 0.0), "{name}: nothing in view");
+        let (ga, ia) = (gathered.heap_layout().0, indexed.heap_layout().0);
+        println!("{name}: heap {ga} bytes pre-gathered, {ia} indexed");
+        assert!(ia < ga, "{name}: indexed heap {ia} not smaller than {ga}");
+        checked += 1;
+    }
+    assert!(checked >= 1);
+}

@@ -79,8 +79,17 @@ fn scene_prim_id(k: u32) -> u32 {
     return scene_word(grid.prim_ids_base + k);
 }
 
-// Twin of layout::GpuTriangle: 12 words per triangle.
+// The corners of triangle `id`: pre-gathered (layout::GpuTriangle, 12 words per triangle, one
+// read) or, with INDEXED_TRIANGLES, an index triple and three vertex reads (about half the
+// memory; see GpuOptions::indexed_triangles for what each costs).
+override INDEXED_TRIANGLES: bool = false;
+
 fn scene_triangle(id: u32) -> GpuTriangle {
+    if INDEXED_TRIANGLES {
+        let ix = scene_vec4(grid.triangles_base + 4u * id);
+        let p = grid.positions_base;
+        return GpuTriangle(scene_vec4f(p + 4u * ix.x), scene_vec4f(p + 4u * ix.y), scene_vec4f(p + 4u * ix.z));
+    }
     let w = grid.triangles_base + 12u * id;
     return GpuTriangle(scene_vec4f(w), scene_vec4f(w + 4u), scene_vec4f(w + 8u));
 }

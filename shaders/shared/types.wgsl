@@ -46,7 +46,9 @@ struct GridUniform {
     lb_prim_ids_base: u32,
     lb_keys_base: u32,
     lb_frames_base: u32,
-    _pad1: u32,
+    // INDEXED_TRIANGLES: vertex positions (4 words each); triangles_base then holds index
+    // triples (4 words each) instead of pre-gathered corners.
+    positions_base: u32,
     _pad2: u32,
     _pad3: u32,
 }

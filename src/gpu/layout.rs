@@ -47,7 +47,7 @@ pub struct GridUniform {
     pub lb_prim_ids_base: u32,
     pub lb_keys_base: u32,
     pub lb_frames_base: u32,
-    pub _pad1: u32,
+    pub positions_base: u32,
     pub _pad2: u32,
     pub _pad3: u32,
 }
@@ -68,6 +68,7 @@ pub struct HeapBases {
     pub lb_prim_ids: u32,
     pub lb_keys: u32,
     pub lb_frames: u32,
+    pub positions: u32,
 }
 
 impl GridUniform {
@@ -100,7 +101,7 @@ impl GridUniform {
             lb_prim_ids_base: bases.lb_prim_ids,
             lb_keys_base: bases.lb_keys,
             lb_frames_base: bases.lb_frames,
-            _pad1: 0,
+            positions_base: bases.positions,
             _pad2: 0,
             _pad3: 0,
         }
@@ -364,7 +365,7 @@ pub fn reflection() -> Vec<StructLayout> {
             lb_prim_ids_base,
             lb_keys_base,
             lb_frames_base,
-            _pad1,
+            positions_base,
             _pad2,
             _pad3
         }),

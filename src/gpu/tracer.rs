@@ -48,6 +48,11 @@ pub struct GpuOptions {
     /// With a light buffer (`GpuTracer::with_light_buffer`): try each cell's last occluder
     /// first, the lecture's on-demand variant (`--light-buffer-cache`).
     pub light_buffer_cache: bool,
+    /// Triangles as index triples into one vertex array (about half the memory of the
+    /// pre-gathered corners, 16 bytes per triangle plus 16 per vertex instead of 48 per
+    /// triangle) at the cost of a dependent read per test. Off by default (see README for
+    /// what each costs on lavapipe).
+    pub indexed_triangles: bool,
 }
 
 impl Default for GpuOptions {
@@ -61,6 +66,7 @@ impl Default for GpuOptions {
             max_chunk_bytes: None,
             mailbox: false,
             light_buffer_cache: false,
+            indexed_triangles: false,
         }
     }
 }
@@ -129,7 +135,7 @@ impl GpuTracer {
         if options.tile_width == 0 || options.tile_height == 0 {
             return Err(Error::InvalidSetting("GPU tile size has a zero side".into()));
         }
-        let heap = SceneHeap::new(scene, grid, light_buffer)?;
+        let heap = SceneHeap::new(scene, grid, light_buffer, options.indexed_triangles)?;
         let shift = SceneHeap::chunk_shift(&device.limits(), options.max_chunk_bytes);
         let tile_bytes = options.tile_width as u64 * options.tile_height as u64 * size_of::<GpuPixel>() as u64;
         if tile_bytes > device.limits().max_storage_buffer_binding_size {
@@ -187,6 +193,7 @@ impl GpuTracer {
             mailbox: options.mailbox,
             light_buffer: heap.light_buffer_cells.is_some(),
             light_buffer_cache: options.light_buffer_cache,
+            indexed_triangles: heap.indexed_triangles,
             shift,
             chunks,
             loop_bounding: options.loop_bounding,

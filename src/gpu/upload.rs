@@ -24,6 +24,7 @@ pub(crate) struct SceneHeap {
     pub has_normals: bool,
     pub has_lights: bool,
     pub hashed: bool,
+    pub indexed_triangles: bool,
     /// Cells of the light buffer, when one was packed (its on-demand cache has one word each).
     pub light_buffer_cells: Option<usize>,
 }
@@ -44,7 +45,12 @@ fn too_large(bytes: u64) -> Error {
 impl SceneHeap {
     /// Packs everything the kernel reads from `scene` and `grid` (which must index `scene`), and
     /// the light buffer's arrays when one is given (built for `scene`'s lights).
-    pub fn new(scene: &Scene, grid: &Grid, light_buffer: Option<&LightBuffer>) -> Result<SceneHeap> {
+    pub fn new(
+        scene: &Scene,
+        grid: &Grid,
+        light_buffer: Option<&LightBuffer>,
+        indexed_triangles: bool,
+    ) -> Result<SceneHeap> {
         let count = scene.triangle_count();
         if grid.hashed.is_none() && grid.cell_start.len() as u64 != grid.cell_count() + 1 {
             return Err(Error::Gpu("grid cell_start does not match its dimensions".into()));
@@ -59,9 +65,15 @@ impl SceneHeap {
         if let Some(hashed) = &grid.hashed {
             bases.hash_slots = push(&mut words, &hashed.slots)?;
         }
-        let triangles: Vec<GpuTriangle> = (0..count as u32).map(|i| GpuTriangle::new(scene.triangle(i))).collect();
-        bases.triangles = push(&mut words, &triangles)?;
-        drop(triangles);
+        if indexed_triangles {
+            let indices: Vec<[u32; 4]> = scene.triangles.iter().map(|&[a, b, c]| [a, b, c, 0]).collect();
+            bases.triangles = push(&mut words, &indices)?;
+            let positions: Vec<[f32; 4]> = scene.positions.iter().map(|p| [p.x, p.y, p.z, 0.0]).collect();
+            bases.positions = push(&mut words, &positions)?;
+        } else {
+            let triangles: Vec<GpuTriangle> = (0..count as u32).map(|i| GpuTriangle::new(scene.triangle(i))).collect();
+            bases.triangles = push(&mut words, &triangles)?;
+        }
         if has_normals {
             let ns = &scene.normals;
             let normals: Vec<GpuTriangle> =
@@ -94,6 +106,7 @@ impl SceneHeap {
             has_normals,
             has_lights: !scene.lights.is_empty(),
             hashed: grid.hashed.is_some(),
+            indexed_triangles,
             light_buffer_cells: light_buffer.map(|b| b.cell_count()),
         })
     }
@@ -163,7 +176,7 @@ mod tests {
             [Vec3::Z, Vec3::new(1.0, 0.0, 1.0), Vec3::new(0.0, 1.0, 1.0)],
         ]);
         let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
-        let heap = SceneHeap::new(&scene, &grid, None).unwrap();
+        let heap = SceneHeap::new(&scene, &grid, None, false).unwrap();
         let g = heap.grid;
         let bases = [g.cell_start_base, g.prim_ids_base, g.triangles_base, g.triangle_materials_base, g.materials_base];
         assert!(bases.iter().all(|b| b % 4 == 0) && heap.words.len() % 4 == 0);

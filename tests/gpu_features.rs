@@ -216,29 +216,76 @@ fn render_to_texture_matches_the_cpu_in_both_formats() {
     assert!(e.contains("Rgba16Float or Rgba8Unorm"), "{e}");
 }
 
+/// Every scene of `scenes/` and every shared model that is present, with a camera and a light.
+fn every_scene() -> Vec<(String, Scene, Camera)> {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut paths: Vec<_> = std::fs::read_dir(root.join("scenes"))
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "gltf" || e == "glb"))
+        .collect();
+    paths.sort();
+    const MODELS: [&str; 8] = [
+        "Box/Box.gltf",
+        "CornellBox/CornellBox-Original.gltf",
+        "Duck/Duck.geom.gltf",
+        "DamagedHelmet/DamagedHelmet.geom.gltf",
+        "StanfordBunny/stanford-bunny.gltf",
+        "GasStation/GasStation.geom.gltf",
+        "2CylinderEngine/2CylinderEngine.gltf",
+        "Sponza/Sponza.geom.gltf",
+    ];
+    paths.extend(MODELS.iter().map(|m| root.join("../shared/models").join(m)));
+    paths
+        .into_iter()
+        .filter(|p| p.exists())
+        .map(|path| {
+            let mut scene = scene::load(&path, &LoadOptions::default()).unwrap();
+            let camera = scene.cameras.first().copied().unwrap_or_else(|| scene.default_camera());
+            if scene.lights.is_empty() {
+                let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+                let probe = CpuTracer::new(&scene, &grid);
+                let light = scene.default_light(&camera, |a, b| probe.segment_clear(a, b));
+                scene.lights.push(light);
+            }
+            (path.file_name().unwrap().to_string_lossy().into_owned(), scene, camera)
+        })
+        .collect()
+}
+
+/// Hashed cell storage on the GPU: the same image as dense storage bit for bit, on every scene
+/// and shared model, and the CPU's image within the parity thresholds.
 #[test]
-fn hashed_cell_storage_matches_the_cpu() {
+fn hashed_cell_storage_matches_dense_and_the_cpu() {
     let Some(ctx) = context() else { return };
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    for name in ["scenes/many-nodes.gltf", "scenes/teapot-stadium.glb"] {
-        let path = dir.join(name);
-        if !path.exists() {
-            continue;
-        }
-        let scene = scene::load(&path, &LoadOptions::default()).unwrap();
+    let settings = RenderSettings {
+        width: 48,
+        height: 32,
+        aovs: AovSet { depth: true, prim: true, visibility: true },
+        ..Default::default()
+    };
+    let scenes = every_scene();
+    assert!(scenes.len() >= 3, "only {} scenes found", scenes.len());
+    for (name, scene, camera) in &scenes {
+        let dense = Grid::build(scene, &GridOptions::default()).unwrap();
         let options = GridOptions { storage: gridtrace::grid::Storage::Hashed, ..GridOptions::default() };
-        let grid = Grid::build(&scene, &options).unwrap();
-        assert!(grid.hashed.is_some());
-        let settings = RenderSettings {
-            width: 48,
-            height: 32,
-            aovs: AovSet { depth: true, prim: true, visibility: true },
-            ..Default::default()
+        let hashed = Grid::build(scene, &options).unwrap();
+        assert!(hashed.hashed.is_some());
+        let frame = camera.frame(48, 32).unwrap();
+        let gpu_render = |grid: &Grid| {
+            let mut t = GpuTracer::new(&ctx.device, &ctx.queue, scene, grid, GpuOptions::default()).unwrap();
+            t.render(&frame, &settings, &|_| {}).unwrap()
         };
-        let frame = scene.cameras[0].frame(48, 32).unwrap();
-        let cpu = CpuTracer::new(&scene, &grid).render(&frame, &settings, &|_| {});
-        let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
-        let gpu = tracer.render(&frame, &settings, &|_| {}).unwrap();
+        let (gpu_dense, gpu) = (gpu_render(&dense), gpu_render(&hashed));
+        assert!(
+            gpu.color == gpu_dense.color
+                && gpu.prim == gpu_dense.prim
+                && gpu.depth == gpu_dense.depth
+                && gpu.visibility == gpu_dense.visibility,
+            "{name}: hashed and dense GPU images differ"
+        );
+        assert_eq!(gpu.primary.cells, gpu_dense.primary.cells, "{name}: cells walked");
+        let cpu = CpuTracer::new(scene, &hashed).render(&frame, &settings, &|_| {});
         assert_parity(&format!("{name} hashed"), &cpu, &gpu);
         // Cells walked agree (to the rare ray an ulp sends another way); tests do not have to
         // (the CPU's mailbox skips repeated ones).
@@ -275,33 +322,14 @@ fn the_generic_lighting_kernel_renders_an_unlit_scene_identically() {
 }
 
 /// The GPU mailbox (`GpuOptions::mailbox`) skips repeated tests only: on every scene of
-/// `scenes/` and the shared models, the image and AOVs are bit-identical with it on and off,
+/// `scenes/` and every shared model, the image and AOVs are bit-identical with it on and off,
 /// tests saved plus tests run equal the tests without it, and it saves what the CPU's saves.
 #[test]
 fn the_gpu_mailbox_changes_no_pixel_and_saves_what_the_cpu_saves() {
     let Some(ctx) = context() else { return };
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut paths: Vec<_> = std::fs::read_dir(root.join("scenes"))
-        .unwrap()
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e == "gltf" || e == "glb"))
-        .collect();
-    paths.sort();
-    for model in
-        ["Sponza/Sponza.geom.gltf", "StanfordBunny/stanford-bunny.gltf", "DamagedHelmet/DamagedHelmet.geom.gltf"]
-    {
-        paths.push(root.join("../shared/models").join(model));
-    }
     let mut checked = 0;
-    for path in paths.iter().filter(|p| p.exists()) {
-        let mut scene = scene::load(path, &LoadOptions::default()).unwrap();
-        let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
-        let camera = scene.cameras.first().copied().unwrap_or_else(|| scene.default_camera());
-        if scene.lights.is_empty() {
-            let probe = CpuTracer::new(&scene, &grid);
-            let light = scene.default_light(&camera, |a, b| probe.segment_clear(a, b));
-            scene.lights.push(light);
-        }
+    for (name, scene, camera) in &every_scene() {
+        let grid = Grid::build(scene, &GridOptions::default()).unwrap();
         let settings = RenderSettings {
             width: 64,
             height: 48,
@@ -311,19 +339,17 @@ fn the_gpu_mailbox_changes_no_pixel_and_saves_what_the_cpu_saves() {
         let frame = camera.frame(64, 48).unwrap();
         let render = |mailbox: bool| {
             let options = GpuOptions { mailbox, ..GpuOptions::default() };
-            GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options).unwrap().render(&frame, &settings, &|_| {})
+            GpuTracer::new(&ctx.device, &ctx.queue, scene, &grid, options).unwrap().render(&frame, &settings, &|_| {})
         };
         let (on, off) = (render(true).unwrap(), render(false).unwrap());
-        let name = path.file_name().unwrap().to_string_lossy();
-        assert_eq!(
-            (&on.color, &on.prim, &on.depth, &on.visibility),
-            (&off.color, &off.prim, &off.depth, &off.visibility)
-        );
+        let same =
+            (&on.color, &on.prim, &on.depth, &on.visibility) == (&off.color, &off.prim, &off.depth, &off.visibility);
+        assert!(same, "{name}: the GPU mailbox changed the image");
         for (kind, a, b) in [("primary", &on.primary, &off.primary), ("shadow", &on.shadow, &off.shadow)] {
             assert_eq!(off.primary.mailbox_skips + off.shadow.mailbox_skips, 0, "{name}: skips with the mailbox off");
             assert_eq!(a.tests + a.mailbox_skips, b.tests, "{name} {kind}: tests run + skipped != tests without");
         }
-        let cpu = CpuTracer::new(&scene, &grid).with_mailbox(true).render(&frame, &settings, &|_| {});
+        let cpu = CpuTracer::new(scene, &grid).with_mailbox(true).render(&frame, &settings, &|_| {});
         let (c, g) = (cpu.primary.mailbox_skips as f64, on.primary.mailbox_skips as f64);
         println!(
             "{name}: primary tests {} -> {} with the mailbox (CPU skips {c}, GPU {g})",

@@ -211,7 +211,10 @@ fn images_are_identical_with_and_without_the_light_buffer() {
             "Box/Box.gltf",
             "CornellBox/CornellBox-Original.gltf",
             "Duck/Duck.geom.gltf",
+            "DamagedHelmet/DamagedHelmet.geom.gltf",
             "StanfordBunny/stanford-bunny.gltf",
+            "GasStation/GasStation.geom.gltf",
+            "2CylinderEngine/2CylinderEngine.gltf",
             "Sponza/Sponza.geom.gltf",
         ] {
             paths.push(dir.join(f));

@@ -14,7 +14,7 @@ use gridtrace::grid::{Grid, GridOptions, Insertion, Storage, DEFAULT_DENSITY, DE
 use gridtrace::light_buffer::{LightBuffer, LightBufferOptions};
 use gridtrace::render::{AovSet, CpuTracer, RenderSettings};
 use gridtrace::scene::{self, LoadOptions};
-use gridtrace::stats::{LightBufferStats, RenderStats};
+use gridtrace::stats::{self, LightBufferStats, Phases, RenderStats};
 use gridtrace::{metrics, output, Error};
 
 #[derive(Parser)]
@@ -140,9 +140,14 @@ struct RenderArgs {
     /// Light-buffer cache: try each cell's last occluder first (the lecture's on-demand variant).
     #[arg(long, value_enum, default_value_t = Switch::Off)]
     light_buffer_cache: Switch,
-    /// Print one JSON object of build and render statistics on stdout.
+    /// Print build and render statistics on stdout: where the cost went, phase by phase and
+    /// ray kind by ray kind.
     #[arg(long)]
     stats: bool,
+    /// Format of `--stats` (implies it): one JSON object (the default, for tools) or a short
+    /// table (for people).
+    #[arg(long, value_enum)]
+    stats_format: Option<StatsFormat>,
     /// No progress bar.
     #[arg(short, long)]
     quiet: bool,
@@ -172,6 +177,12 @@ fn parse_light_buffer(s: &str) -> Result<LightBufferArg, String> {
         "auto" => Ok(LightBufferArg::Auto),
         _ => s.parse().map(LightBufferArg::Fixed).map_err(|_| format!("'{s}' is not a resolution (a number or auto)")),
     }
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum StatsFormat {
+    Json,
+    Text,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -392,6 +403,7 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         output::check_writable(path)?;
     }
 
+    let show_stats = args.stats || args.stats_format.is_some();
     let load_start = Instant::now();
     let load_options = LoadOptions { ignore_extensions: args.ignore_extension.clone() };
     let mut scene = scene::load(&args.scene, &load_options)?;
@@ -442,7 +454,7 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         },
     };
     let mut grid = Grid::build(&scene, &grid_options)?;
-    if args.stats && grid.info.references_exact.is_none() {
+    if show_stats && grid.info.references_exact.is_none() {
         // Report what exact insertion would store too, so the two methods can be compared.
         grid.info.references_exact = Some(grid.count_references(&scene, Insertion::Exact));
     }
@@ -512,6 +524,7 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         Ok(_) if gain != 1.0 => image.color.iter().map(|c| *c * gain).collect(),
         _ => image.color.clone(),
     };
+    let write_start = Instant::now();
     output::write_rgb(&args.output, image.width, image.height, &color)?;
     for (kind, path) in &args.aov {
         let (values, channel) = match kind {
@@ -523,15 +536,29 @@ fn render(args: RenderArgs) -> Result<(), Error> {
             output::write_gray(path, image.width, image.height, v, channel)?;
         }
     }
-    if args.stats {
+    let write_ms = write_start.elapsed().as_secs_f64() * 1e3;
+    if show_stats {
         let backend = if args.gpu { "gpu" } else { "cpu" };
         let mut stats = RenderStats::new(backend, &grid, &image, settings.spp, scene.lights.len(), load_ms, mailbox);
         stats.light_buffer = light_buffer.as_ref().map(LightBufferStats::new);
+        stats.world_origin = scene.origin.to_array();
+        stats.phases = Phases {
+            load_ms,
+            grid_build_ms: grid.info.build_ms,
+            light_buffer_build_ms: light_buffer.as_ref().map(|b| b.build_ms),
+            upload_ms: gpu_report.as_ref().map(|r| r.upload_ms),
+            render_ms: image.render_ms,
+            readback_ms: gpu_report.as_ref().map(|r| r.readback_ms),
+            write_ms,
+        };
         let mut json = serde_json::to_value(&stats).unwrap_or_default();
         if let Some(report) = &gpu_report {
             report.merge_into(&mut json);
         }
-        println!("{}", serde_json::to_string_pretty(&json).unwrap_or_default());
+        match args.stats_format.unwrap_or(StatsFormat::Json) {
+            StatsFormat::Json => println!("{}", serde_json::to_string_pretty(&json).unwrap_or_default()),
+            StatsFormat::Text => print!("{}", stats::text_report(&json)),
+        }
     }
     Ok(())
 }

@@ -1,4 +1,6 @@
-//! The `--stats` report: one JSON object with the grid's build facts and the render's costs.
+//! The `--stats` report: the lecture's cost model of a render as measured. One JSON object
+//! (for tools) with the grid's build facts, the time of each phase, and per ray kind the rays,
+//! cells visited and triangle tests; or the same figures as a short table (`text_report`).
 
 use serde::Serialize;
 
@@ -129,6 +131,32 @@ pub struct RenderStats {
     pub primary: RayStats,
     /// Shadow-ray costs.
     pub shadow: RayStats,
+    /// Pixels x samples per pixel: the camera rays the cost model starts from.
+    pub pixels: u64,
+    /// Time of each phase, in order.
+    pub phases: Phases,
+    /// World position of the scene's origin (non-zero when the loader recentred a far scene).
+    pub world_origin: [f64; 3],
+}
+
+/// Milliseconds per phase of a render, in the order they run. Tracing and shading are one phase:
+/// each pixel is shaded as soon as its ray is traced (shadow rays are part of shading).
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Phases {
+    /// Reading and flattening the glTF file.
+    pub load_ms: f64,
+    /// Building the grid.
+    pub grid_build_ms: f64,
+    /// Building the light buffer, when used.
+    pub light_buffer_build_ms: Option<f64>,
+    /// GPU only: packing and uploading the scene, compiling the kernel.
+    pub upload_ms: Option<f64>,
+    /// Tracing and shading.
+    pub render_ms: f64,
+    /// GPU only: copying results back.
+    pub readback_ms: Option<f64>,
+    /// Writing the image and AOV files.
+    pub write_ms: f64,
 }
 
 impl RenderStats {
@@ -181,6 +209,77 @@ impl RenderStats {
             light_buffer: None,
             primary: RayStats::of(&out.primary),
             shadow: RayStats::of(&out.shadow),
+            pixels: out.width as u64 * out.height as u64,
+            phases: Phases { load_ms, grid_build_ms: info.build_ms, render_ms: out.render_ms, ..Phases::default() },
+            world_origin: [0.0; 3],
         }
     }
+}
+
+/// The `--stats` figures as a short table for people (`--stats-format text`), read from the
+/// JSON object so that both formats always show the same numbers.
+pub fn text_report(v: &serde_json::Value) -> String {
+    use std::fmt::Write;
+    let num = |path: &[&str]| path.iter().fold(v, |v, k| &v[*k]).as_f64();
+    let ms = |path: &[&str]| num(path).map_or("-".to_owned(), |x| format!("{x:.1} ms"));
+    let text = |k: &str| v[k].as_str().unwrap_or("?").to_owned();
+    let mut out = String::new();
+    let (w, h, spp) = (num(&["width"]).unwrap_or(0.0), num(&["height"]).unwrap_or(0.0), num(&["spp"]).unwrap_or(1.0));
+    let _ = writeln!(
+        out,
+        "{} render, {w}x{h} px x {spp} spp, {} triangles, {} light(s){}",
+        text("backend"),
+        num(&["triangles"]).unwrap_or(0.0),
+        num(&["lights"]).unwrap_or(0.0),
+        v["adapter"].as_str().map_or(String::new(), |a| format!(", adapter {a}")),
+    );
+    let dims: Vec<String> = v["grid_dims"].as_array().map_or(vec![], |d| d.iter().map(|x| x.to_string()).collect());
+    let _ = writeln!(
+        out,
+        "grid {} ({}, {} insertion), {} references, {:.2} MiB; mailbox {}",
+        dims.join("x"),
+        text("grid_storage"),
+        text("insertion"),
+        num(&["references"]).unwrap_or(0.0),
+        num(&["grid_bytes"]).unwrap_or(0.0) / 1048576.0,
+        if v["mailbox"].as_bool() == Some(true) { "on" } else { "off" },
+    );
+    if v["light_buffer"].is_object() {
+        let _ = writeln!(
+            out,
+            "light buffer R {}, {} references, {:.2} MiB",
+            num(&["light_buffer", "resolution"]).unwrap_or(0.0),
+            num(&["light_buffer", "references"]).unwrap_or(0.0),
+            num(&["light_buffer", "bytes"]).unwrap_or(0.0) / 1048576.0,
+        );
+    }
+    let phases = ["load", "grid_build", "light_buffer_build", "upload", "render", "readback", "write"];
+    let list: Vec<String> =
+        phases.iter().map(|p| format!("{} {}", p.replace('_', " "), ms(&["phases", &format!("{p}_ms")]))).collect();
+    let _ = writeln!(out, "phases: {}", list.join(" | "));
+    let _ =
+        writeln!(out, "{:<8} {:>12} {:>10} {:>10} {:>14}", "rays", "count", "cells/ray", "tests/ray", "mailbox skips");
+    for kind in ["primary", "shadow"] {
+        let f = |k: &str| num(&[kind, k]).unwrap_or(0.0);
+        let _ = writeln!(
+            out,
+            "{kind:<8} {:>12} {:>10.2} {:>10.2} {:>14.2}",
+            f("rays"),
+            f("cells_per_ray"),
+            f("tests_per_ray"),
+            f("mailbox_skips_per_ray")
+        );
+    }
+    let rays = num(&["primary", "rays"]).unwrap_or(0.0) + num(&["shadow", "rays"]).unwrap_or(0.0);
+    let tests = rays * num(&["mean_tests_per_ray"]).unwrap_or(0.0);
+    let _ = writeln!(
+        out,
+        "cost: {} camera rays + {} shadow rays = {:.3} M rays, {:.3} M triangle tests, {:.2} Mrays/s",
+        num(&["primary", "rays"]).unwrap_or(0.0),
+        num(&["shadow", "rays"]).unwrap_or(0.0),
+        rays / 1e6,
+        tests / 1e6,
+        num(&["mrays_per_s"]).unwrap_or(0.0),
+    );
+    out
 }

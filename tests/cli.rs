@@ -72,6 +72,35 @@ fn stats_is_valid_json_with_the_documented_fields() {
         assert!(v.get(field).is_some(), "missing {field} in {v}");
     }
     assert_eq!(v["primary_rays"], 40 * 30);
+    assert_eq!(v["pixels"], 40 * 30);
+    for phase in ["load_ms", "grid_build_ms", "render_ms", "write_ms"] {
+        assert!(v["phases"][phase].as_f64().is_some_and(|t| t >= 0.0), "phase {phase} in {v}");
+    }
+    assert!(v["phases"]["upload_ms"].is_null(), "the CPU has no upload phase");
+    assert_eq!(v["phases"]["render_ms"], v["render_ms"]);
+    // The same render as a table for people: the same ray counts, one line per ray kind.
+    let t = gridtrace(&[
+        "render",
+        s(&scene),
+        "-o",
+        s(&out),
+        "--width",
+        "40",
+        "--height",
+        "30",
+        "--stats-format",
+        "text",
+        "-q",
+    ]);
+    assert!(t.status.success(), "{}", String::from_utf8_lossy(&t.stderr));
+    let table = String::from_utf8(t.stdout).unwrap();
+    assert!(serde_json::from_str::<serde_json::Value>(&table).is_err(), "text, not JSON: {table}");
+    let row =
+        |kind: &str| table.lines().find(|l| l.starts_with(kind)).unwrap_or_else(|| panic!("no {kind} row: {table}"));
+    assert_eq!(row("primary").split_whitespace().nth(1), Some("1200"), "{table}");
+    let shadow_rays = v["shadow"]["rays"].to_string();
+    assert_eq!(row("shadow").split_whitespace().nth(1), Some(shadow_rays.as_str()), "{table}");
+    assert!(table.contains("phases: load"), "{table}");
     assert!(v["triangles"].as_u64().unwrap() > 0);
     assert!(v["light_buffer"].is_null());
     let r = gridtrace(&[

@@ -12,7 +12,7 @@ use gridtrace::camera::CameraOverrides;
 use gridtrace::gpu::{GpuContext, GpuOptions, GpuReport, GpuTracer};
 use gridtrace::grid::{Grid, GridOptions, Insertion, Storage, DEFAULT_DENSITY, DEFAULT_MAX_CELLS};
 use gridtrace::light_buffer::{LightBuffer, LightBufferOptions};
-use gridtrace::render::{AovSet, CpuTracer, RenderSettings};
+use gridtrace::render::{AovSet, CpuTracer, ReferenceTracer, RenderSettings, REFERENCE_SPP};
 use gridtrace::scene::{self, LoadOptions};
 use gridtrace::stats::{self, LightBufferStats, Phases, RenderStats};
 use gridtrace::{metrics, output, Error};
@@ -73,6 +73,10 @@ struct RenderArgs {
     /// Render on the GPU through wgpu compute shaders.
     #[arg(long)]
     gpu: bool,
+    /// Render the ground truth: on the CPU, in f64 wherever the image is decided, at 64 samples
+    /// per pixel unless --spp asks for more than one (the mailbox and light buffer do not apply).
+    #[arg(long, conflicts_with = "gpu")]
+    reference: bool,
     /// With --gpu: use the first adapter whose name contains NAME (case-insensitive).
     #[arg(long, value_name = "NAME", requires = "gpu")]
     adapter: Option<String>,
@@ -387,7 +391,8 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     };
     // Validate what can be validated before loading; the final size may depend on the camera.
     let (w, h) = scene::image_size(args.width, args.height, None);
-    let settings = RenderSettings { width: w, height: h, spp: args.spp, seed: args.seed, aovs };
+    let spp = if args.reference && args.spp == 1 { REFERENCE_SPP } else { args.spp };
+    let settings = RenderSettings { width: w, height: h, spp, seed: args.seed, aovs };
     settings.validate()?;
     if args.fov.is_some_and(|f| !(f > 0.0 && f < 180.0)) {
         return Err(Error::InvalidSetting(format!(
@@ -511,6 +516,8 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         let image = tracer.render(&frame, &settings, &|pixels| bar.inc(pixels))?;
         gpu_report = Some(GpuReport::new(&ctx, tracer.timings()));
         image
+    } else if args.reference {
+        ReferenceTracer::new(&scene, &grid).render(&frame, &settings, &|pixels| bar.inc(pixels))
     } else {
         CpuTracer::new(&scene, &grid)
             .with_mailbox(mailbox)
@@ -538,7 +545,14 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     }
     let write_ms = write_start.elapsed().as_secs_f64() * 1e3;
     if show_stats {
-        let backend = if args.gpu { "gpu" } else { "cpu" };
+        let backend = if args.gpu {
+            "gpu"
+        } else if args.reference {
+            "reference"
+        } else {
+            "cpu"
+        };
+        let mailbox = mailbox && !args.reference;
         let mut stats = RenderStats::new(backend, &grid, &image, settings.spp, scene.lights.len(), load_ms, mailbox);
         stats.light_buffer = light_buffer.as_ref().map(LightBufferStats::new);
         stats.world_origin = scene.origin.to_array();

@@ -386,3 +386,36 @@ fn bench_quick_preset_runs_end_to_end_and_writes_json_lines() {
         "invalid sweep",
     );
 }
+
+#[test]
+fn reference_mode_renders_on_the_cpu_at_64_spp_and_refuses_the_gpu() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = some_scene(dir.path());
+    let out = dir.path().join("ref.exr");
+    let r = gridtrace(&[
+        "render",
+        s(&scene),
+        "-o",
+        s(&out),
+        "--reference",
+        "--width",
+        "16",
+        "--height",
+        "12",
+        "--stats",
+        "-q",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert_eq!(v["backend"], "reference");
+    assert_eq!(v["spp"], gridtrace::render::REFERENCE_SPP);
+    assert_eq!(v["primary_rays"], 16 * 12 * gridtrace::render::REFERENCE_SPP as u64);
+    assert!(out.exists());
+    let r =
+        gridtrace(&["render", s(&scene), "-o", s(&out), "--reference", "--spp", "4", "--stats", "-q", "--width", "16"]);
+    let v: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert_eq!(v["spp"], 4, "--spp above 1 is kept");
+    let bad = dir.path().join("bad.png");
+    let r = gridtrace(&["render", s(&scene), "-o", s(&bad), "--reference", "--gpu"]);
+    assert!(!r.status.success() && !bad.exists());
+}

@@ -3,9 +3,11 @@
 
 mod cpu;
 mod lighting;
+mod reference;
 
 pub use cpu::CpuTracer;
 pub use lighting::{incident_light, luminance, Incident};
+pub use reference::{ReferenceTracer, REFERENCE_SPP};
 
 use glam::Vec3;
 

@@ -1,0 +1,266 @@
+//! The reference renderer (`--reference`): the CPU tracer's image, computed in f64 wherever the
+//! result is decided (camera rays, ray/triangle tests, hit points, normals, lighting, shadow
+//! rays), at a high sample count. It is the ground truth the error metrics measure against.
+//!
+//! The grid only proposes candidates: the walk runs on the f32 rounding of the f64 ray and
+//! stops only once the best f64 hit lies clearly inside the cell just visited (a relative
+//! margin of 1e-5), so a hit near a cell face is confirmed in the next cell. Cells the f32 walk
+//! could miss are those the ray enters by less than f32 resolves (4 ulps, `dda_reference`):
+//! far below a pixel's footprint at any sample count this is used with.
+
+use std::time::Instant;
+
+use glam::DVec3;
+use rayon::prelude::*;
+
+use super::{sample_offset, RenderOutput, RenderSettings};
+use crate::camera::CameraFrame;
+use crate::geometry::Ray;
+use crate::grid::{Grid, TraversalCounters};
+use crate::scene::{Light, LightKind, Scene};
+
+/// Samples per pixel `--reference` uses unless `--spp` asks for more than one.
+pub const REFERENCE_SPP: u32 = 64;
+
+/// Relative margin below a cell's exit (f32) that an f64 hit must lie to end the walk there.
+const EXIT_MARGIN: f64 = 1e-5;
+
+/// A scene ready to render in f64.
+pub struct ReferenceTracer<'a> {
+    scene: &'a Scene,
+    grid: &'a Grid,
+    triangles: Vec<[DVec3; 3]>,
+    /// Offset of shadow-ray origins along the normal: 1e-9 of the scene's size (f64 leaves
+    /// ample room below any feature an f32 scene can hold).
+    offset: f64,
+}
+
+/// An f64 hit: distance along the unit ray, barycentrics, triangle id.
+#[derive(Clone, Copy, Debug)]
+struct Hit64 {
+    t: f64,
+    u: f64,
+    v: f64,
+    prim: u32,
+}
+
+/// Moller-Trumbore in f64: `(t, u, v)` for a hit in `(t_min, t_max)`.
+fn intersect(o: DVec3, d: DVec3, tri: &[DVec3; 3], t_min: f64, t_max: f64) -> Option<(f64, f64, f64)> {
+    let (e1, e2) = (tri[1] - tri[0], tri[2] - tri[0]);
+    let p = d.cross(e2);
+    let det = e1.dot(p);
+    if det == 0.0 || !det.is_finite() {
+        return None;
+    }
+    let inv = 1.0 / det;
+    let s = o - tri[0];
+    let u = s.dot(p) * inv;
+    if !(0.0..=1.0).contains(&u) {
+        return None;
+    }
+    let q = s.cross(e1);
+    let v = d.dot(q) * inv;
+    if v < 0.0 || u + v > 1.0 {
+        return None;
+    }
+    let t = e2.dot(q) * inv;
+    (t > t_min && t < t_max).then_some((t, u, v))
+}
+
+/// f64 twin of `lighting::incident_light`: (unit direction to the light, distance, irradiance).
+fn incident(light: &Light, p: DVec3) -> Option<(DVec3, f64, DVec3)> {
+    let radiant = light.color.as_dvec3() * light.intensity as f64;
+    if light.kind == LightKind::Directional {
+        return Some((-light.direction.as_dvec3().normalize(), f64::MAX, radiant));
+    }
+    let d = light.position.as_dvec3() - p;
+    let dist2 = d.length_squared();
+    if dist2 == 0.0 || !dist2.is_finite() {
+        return None;
+    }
+    let dist = dist2.sqrt();
+    let to_light = d / dist;
+    let window = match light.range {
+        Some(r) if r > 0.0 => (1.0 - (dist / r as f64).powi(4)).clamp(0.0, 1.0),
+        _ => 1.0,
+    };
+    let mut e = radiant * (window / dist2);
+    if let LightKind::Spot { inner_cone, outer_cone } = light.kind {
+        let cos_outer = (outer_cone as f64).cos();
+        let scale = 1.0 / ((inner_cone as f64).cos() - cos_outer).max(0.001);
+        let a = (light.direction.as_dvec3().dot(-to_light) * scale - cos_outer * scale).clamp(0.0, 1.0);
+        e *= a * a;
+    }
+    (e != DVec3::ZERO).then_some((to_light, dist, e))
+}
+
+impl<'a> ReferenceTracer<'a> {
+    /// Prepares `scene` (with `grid` built from it) for f64 rendering.
+    pub fn new(scene: &'a Scene, grid: &'a Grid) -> ReferenceTracer<'a> {
+        let triangles = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i).map(|p| p.as_dvec3())).collect();
+        let size = (grid.bounds.max - grid.bounds.min).as_dvec3().max_element().max(f64::MIN_POSITIVE);
+        ReferenceTracer { scene, grid, triangles, offset: 1e-9 * size }
+    }
+
+    /// The closest f64 hit along `o + t d` (`d` unit) in `(t_min, t_max)`.
+    fn closest_hit(&self, o: DVec3, d: DVec3, t_min: f64, t_max: f64, c: &mut TraversalCounters) -> Option<Hit64> {
+        let ray = Ray::new(o.as_vec3(), d.as_vec3());
+        let mut best: Option<Hit64> = None;
+        let mut tests = 0;
+        self.grid.walk::<()>(&ray, 0.0, f32::MAX, c, |cell, cell_exit| {
+            for &id in self.grid.cell(cell) {
+                tests += 1;
+                if let Some((t, u, v)) = intersect(o, d, &self.triangles[id as usize], t_min, t_max) {
+                    // The closest hit; at equal distance the lower id, as on the other paths.
+                    if best.is_none_or(|b| t < b.t || (t == b.t && id < b.prim)) {
+                        best = Some(Hit64 { t, u, v, prim: id });
+                    }
+                }
+            }
+            match best {
+                Some(b) if b.t < cell_exit as f64 * (1.0 - EXIT_MARGIN) => std::ops::ControlFlow::Break(()),
+                _ => std::ops::ControlFlow::Continue(()),
+            }
+        });
+        c.tests += tests;
+        best
+    }
+
+    /// True when any triangle lies on `o + t d` for t in `(0, t_max)`.
+    fn occluded(&self, o: DVec3, d: DVec3, t_max: f64, c: &mut TraversalCounters) -> bool {
+        let ray = Ray::new(o.as_vec3(), d.as_vec3());
+        let mut tests = 0;
+        let blocked = self.grid.walk(&ray, 0.0, f32::MAX, c, |cell, _| {
+            for &id in self.grid.cell(cell) {
+                tests += 1;
+                if intersect(o, d, &self.triangles[id as usize], 0.0, t_max).is_some() {
+                    return std::ops::ControlFlow::Break(());
+                }
+            }
+            std::ops::ControlFlow::Continue(())
+        });
+        c.tests += tests;
+        blocked.is_some()
+    }
+
+    /// Emission plus each light's Lambertian reflection when its f64 shadow ray is clear;
+    /// returns (color, visibility) like the CPU tracer's shading.
+    fn shade(&self, d: DVec3, hit: &Hit64, o: DVec3, shadow: &mut TraversalCounters) -> (DVec3, f64) {
+        let tri = &self.triangles[hit.prim as usize];
+        let w = 1.0 - hit.u - hit.v;
+        let p = o + d * hit.t;
+        let mut ng = (tri[1] - tri[0]).cross(tri[2] - tri[0]).normalize();
+        if ng.dot(d) > 0.0 {
+            ng = -ng;
+        }
+        let n = if self.scene.normals.is_empty() {
+            ng
+        } else {
+            let [a, b, c] = self.scene.triangles[hit.prim as usize];
+            let ns = &self.scene.normals;
+            let n =
+                (ns[a as usize].as_dvec3() * w + ns[b as usize].as_dvec3() * hit.u + ns[c as usize].as_dvec3() * hit.v)
+                    .normalize_or_zero();
+            if n == DVec3::ZERO {
+                ng
+            } else if n.dot(ng) < 0.0 {
+                -n
+            } else {
+                n
+            }
+        };
+        let material = &self.scene.materials[self.scene.triangle_materials[hit.prim as usize] as usize];
+        let mut color = material.emissive.as_dvec3();
+        let (mut reaching, mut possible) = (0.0, 0.0);
+        let origin = p + ng * (self.offset + 1e-12 * p.abs().max_element());
+        for light in &self.scene.lights {
+            let Some((to_light, dist, irradiance)) = incident(light, p) else { continue };
+            let cos = n.dot(to_light);
+            if cos <= 0.0 || ng.dot(to_light) <= 0.0 {
+                continue;
+            }
+            let e = irradiance * cos;
+            let weight = 0.2126 * e.x + 0.7152 * e.y + 0.0722 * e.z;
+            possible += weight;
+            let t_max =
+                if dist == f64::MAX { f64::MAX } else { (light.position.as_dvec3() - origin).length() * (1.0 - 1e-9) };
+            if !self.occluded(origin, to_light, t_max, shadow) {
+                color += material.base_color.as_dvec3() * std::f64::consts::FRAC_1_PI * e;
+                reaching += weight;
+            }
+        }
+        (color, if possible > 0.0 { reaching / possible } else { 0.0 })
+    }
+
+    /// The f64 camera ray through image point `(px, py)`: `CameraFrame::ray` in f64.
+    fn camera_ray(frame: &CameraFrame, px: f64, py: f64) -> (DVec3, DVec3) {
+        let sx = (2.0 * px / frame.width as f64 - 1.0) * frame.scale_x as f64;
+        let sy = (1.0 - 2.0 * py / frame.height as f64) * frame.scale_y as f64;
+        let d = frame.forward.as_dvec3() + frame.right.as_dvec3() * sx + frame.up.as_dvec3() * sy;
+        (frame.eye.as_dvec3(), d.normalize())
+    }
+
+    /// Renders `frame` with `settings.spp` stratified samples per pixel (the pattern the other
+    /// paths use) and the AOVs of the pixel-centre ray. `on_row(pixels)` reports progress.
+    pub fn render(
+        &self,
+        frame: &CameraFrame,
+        settings: &RenderSettings,
+        on_row: &(dyn Fn(u64) + Sync),
+    ) -> RenderOutput {
+        let start = Instant::now();
+        let (w, spp) = (settings.width, settings.spp.max(1));
+        let rows: Vec<_> = (0..settings.height)
+            .into_par_iter()
+            .map(|y| {
+                let (mut primary, mut shadow) = (TraversalCounters::default(), TraversalCounters::default());
+                let mut pixels = Vec::with_capacity(w as usize);
+                for x in 0..w {
+                    let mut trace = |px: f64, py: f64| {
+                        let (o, d) = Self::camera_ray(frame, px, py);
+                        let hit = self.closest_hit(o, d, 0.0, f64::MAX, &mut primary);
+                        let shaded = hit.map(|h| self.shade(d, &h, o, &mut shadow));
+                        (hit, shaded.unwrap_or((DVec3::ZERO, 0.0)))
+                    };
+                    // The centre ray gives the AOVs, and the color too when spp is 1.
+                    let want_centre = spp == 1 || settings.aovs.any();
+                    let (centre, (centre_color, visibility)) =
+                        if want_centre { trace(x as f64 + 0.5, y as f64 + 0.5) } else { (None, (DVec3::ZERO, 0.0)) };
+                    let color = if spp == 1 {
+                        centre_color
+                    } else {
+                        let mut sum = DVec3::ZERO;
+                        for s in 0..spp {
+                            let (dx, dy) = sample_offset(x, y, s, spp, settings.seed);
+                            sum += trace(x as f64 + dx as f64, y as f64 + dy as f64).1 .0;
+                        }
+                        sum / spp as f64
+                    };
+                    pixels.push((color.as_vec3(), centre.map_or(f32::INFINITY, |h| h.t as f32), centre, visibility));
+                }
+                on_row(w as u64);
+                (pixels, primary, shadow)
+            })
+            .collect();
+        let mut out = RenderOutput::blank(settings);
+        for (y, (pixels, primary, shadow)) in rows.into_iter().enumerate() {
+            out.primary.add(&primary);
+            out.shadow.add(&shadow);
+            for (x, (color, depth, hit, visibility)) in pixels.into_iter().enumerate() {
+                let i = y * w as usize + x;
+                out.color[i] = color;
+                if let Some(d) = &mut out.depth {
+                    d[i] = depth;
+                }
+                if let Some(d) = &mut out.prim {
+                    d[i] = hit.map_or(-1.0, |h| h.prim as f32);
+                }
+                if let Some(d) = &mut out.visibility {
+                    d[i] = visibility as f32;
+                }
+            }
+        }
+        out.render_ms = start.elapsed().as_secs_f64() * 1e3;
+        out
+    }
+}

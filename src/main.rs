@@ -12,7 +12,7 @@ use gridtrace::camera::CameraOverrides;
 use gridtrace::gpu::{GpuContext, GpuOptions, GpuReport, GpuTracer};
 use gridtrace::grid::{Grid, GridOptions, Insertion, Storage, DEFAULT_DENSITY, DEFAULT_MAX_CELLS};
 use gridtrace::light_buffer::{LightBuffer, LightBufferOptions};
-use gridtrace::render::{AovSet, CpuTracer, ReferenceTracer, RenderSettings, REFERENCE_SPP};
+use gridtrace::render::{adaptive, AovSet, CpuTracer, ReferenceTracer, RenderSettings, REFERENCE_SPP};
 use gridtrace::scene::{self, LoadOptions};
 use gridtrace::stats::{self, LightBufferStats, Phases, RenderStats};
 use gridtrace::{metrics, output, Error};
@@ -107,6 +107,11 @@ struct RenderArgs {
     /// Samples per pixel (1 traces the pixel centre; more are stratified and jittered).
     #[arg(long, default_value_t = 1, allow_negative_numbers = true)]
     spp: u32,
+    /// Adaptive supersampling: a quarter of --spp samples (at least 2) in every pixel, then
+    /// --spp more where a neighbouring pixel differs by more than THRESHOLD in some channel
+    /// (colors clamped to [0, 1]).
+    #[arg(long, value_name = "THRESHOLD", conflicts_with = "reference", allow_negative_numbers = true)]
+    adaptive: Option<f32>,
     /// Seed of the sample jitter.
     #[arg(long, default_value_t = 0x5eed)]
     seed: u64,
@@ -394,6 +399,9 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     let spp = if args.reference && args.spp == 1 { REFERENCE_SPP } else { args.spp };
     let settings = RenderSettings { width: w, height: h, spp, seed: args.seed, aovs };
     settings.validate()?;
+    if let Some(threshold) = args.adaptive {
+        adaptive::validate(spp, threshold)?;
+    }
     if args.fov.is_some_and(|f| !(f > 0.0 && f < 180.0)) {
         return Err(Error::InvalidSetting(format!(
             "--fov {} must be between 0 and 180 degrees",
@@ -503,6 +511,7 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         bar
     };
     let mut gpu_report = None;
+    let mut adaptive_report = None;
     let image = if args.gpu {
         // Exactly what an embedding application does: its own device, then a tracer on it.
         let ctx = GpuContext::new(args.adapter.as_deref())?;
@@ -513,16 +522,30 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         let options = GpuOptions { mailbox, light_buffer_cache: cache, ..GpuOptions::default() };
         let mut tracer =
             GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, &scene, &grid, light_buffer.as_ref(), options)?;
-        let image = tracer.render(&frame, &settings, &|pixels| bar.inc(pixels))?;
+        let image = match args.adaptive {
+            Some(threshold) => {
+                let (image, report) = adaptive::render(&mut tracer, &frame, &settings, threshold)?;
+                adaptive_report = Some(report);
+                image
+            }
+            None => tracer.render(&frame, &settings, &|pixels| bar.inc(pixels))?,
+        };
         gpu_report = Some(GpuReport::new(&ctx, tracer.timings()));
         image
     } else if args.reference {
         ReferenceTracer::new(&scene, &grid).render(&frame, &settings, &|pixels| bar.inc(pixels))
     } else {
-        CpuTracer::new(&scene, &grid)
+        let tracer = CpuTracer::new(&scene, &grid)
             .with_mailbox(mailbox)
-            .with_light_buffer(light_buffer.as_ref(), args.light_buffer_cache == Switch::On)
-            .render(&frame, &settings, &|pixels| bar.inc(pixels))
+            .with_light_buffer(light_buffer.as_ref(), args.light_buffer_cache == Switch::On);
+        match args.adaptive {
+            Some(threshold) => {
+                let (image, report) = adaptive::render(&mut &tracer, &frame, &settings, threshold)?;
+                adaptive_report = Some(report);
+                image
+            }
+            None => tracer.render(&frame, &settings, &|pixels| bar.inc(pixels)),
+        }
     };
     bar.finish_and_clear();
 
@@ -556,6 +579,7 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         let mut stats = RenderStats::new(backend, &grid, &image, settings.spp, scene.lights.len(), load_ms, mailbox);
         stats.light_buffer = light_buffer.as_ref().map(LightBufferStats::new);
         stats.world_origin = scene.origin.to_array();
+        stats.adaptive = adaptive_report;
         stats.phases = Phases {
             load_ms,
             grid_build_ms: grid.info.build_ms,

@@ -137,6 +137,8 @@ pub struct RenderStats {
     pub phases: Phases,
     /// World position of the scene's origin (non-zero when the loader recentred a far scene).
     pub world_origin: [f64; 3],
+    /// What adaptive supersampling did, when it ran.
+    pub adaptive: Option<crate::render::adaptive::AdaptiveReport>,
 }
 
 /// Milliseconds per phase of a render, in the order they run. Tracing and shading are one phase:
@@ -212,6 +214,7 @@ impl RenderStats {
             pixels: out.width as u64 * out.height as u64,
             phases: Phases { load_ms, grid_build_ms: info.build_ms, render_ms: out.render_ms, ..Phases::default() },
             world_origin: [0.0; 3],
+            adaptive: None,
         }
     }
 }

@@ -6,6 +6,9 @@
 const NEVER: f32 = 3.40282347e38;
 // render::cpu::SHADOW_REACH: the fraction of the distance to a point light a shadow ray covers.
 const SHADOW_REACH: f32 = 0.9999847412109375;
+// GpuPixel.truncated bit the host sets on pixels a refinement pass must leave alone
+// (layout::SKIP_PIXEL).
+const SKIP_PIXEL: u32 = 0x80000000u;
 // Primitive id of a miss.
 const NO_PRIM: u32 = 0xffffffffu;
 // Key of a free hash slot (grid::EMPTY_KEY).

@@ -16,6 +16,10 @@ fn vec4(v: Vec3, w: f32) -> [f32; 4] {
     [v.x, v.y, v.z, w]
 }
 
+/// `GpuPixel::truncated` bit that marks a pixel a refinement pass leaves alone (WGSL
+/// `SKIP_PIXEL`); the driver's truncation flags use the low bits.
+pub const SKIP_PIXEL: u32 = 0x8000_0000;
+
 /// WGSL twin: `GridUniform`. Grid box, resolution, walk cap, light count and where every array
 /// lies in the scene heap (and the hash table's shape for hashed cells).
 #[repr(C)]

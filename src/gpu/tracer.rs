@@ -6,7 +6,7 @@
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use super::layout::{CameraUniform, GpuPixel, TileUniform, CENTRE_SAMPLE};
+use super::layout::{CameraUniform, GpuPixel, TileUniform, CENTRE_SAMPLE, SKIP_PIXEL};
 use super::pipeline::{make_pipeline, workgroups, Specialisation};
 use super::shaders;
 use super::tiles::{bind_all, merge_tile};
@@ -176,7 +176,8 @@ impl GpuTracer {
         let pixels = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("tile pixels"),
             size: tile_bytes,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            // COPY_DST: adaptive refinement uploads the pixels it accumulates onto.
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
         let staging = device.create_buffer(&wgpu::BufferDescriptor {
@@ -227,7 +228,7 @@ impl GpuTracer {
         // that cost in upload_ms instead of the first render. The zeroed camera gives a
         // non-finite ray, which ends at once.
         let mut warm_up = Duration::ZERO;
-        tracer.trace_tile(&tracer.pipeline, [0, 0, 1, 1], &[CENTRE_SAMPLE], &mut warm_up)?;
+        tracer.trace_tile(&tracer.pipeline, [0, 0, 1, 1], &[CENTRE_SAMPLE], None, &mut warm_up)?;
         tracer.timings.upload_ms = start.elapsed().as_secs_f64() * 1e3;
         Ok(tracer)
     }
@@ -288,11 +289,11 @@ impl GpuTracer {
             for x0 in (0..w).step_by(tw as usize) {
                 let (width, height) = (tw.min(w - x0), th.min(h - y0));
                 let rect = [x0, y0, width, height];
-                let mut pixels = self.trace_tile(&self.pipeline, rect, &samples, &mut readback)?;
+                let mut pixels = self.trace_tile(&self.pipeline, rect, &samples, None, &mut readback)?;
                 if pixels.iter().any(|p| p.truncated != 0) {
                     // Cut short by the driver's loop cap: again with a quarter of the iterations.
                     let wide = self.wide_pipeline();
-                    pixels = self.trace_tile(&wide, rect, &samples, &mut readback)?;
+                    pixels = self.trace_tile(&wide, rect, &samples, None, &mut readback)?;
                     self.timings.retraced_tiles += 1;
                 }
                 truncated += pixels.iter().filter(|p| p.truncated != 0).count() as u64;
@@ -312,6 +313,67 @@ impl GpuTracer {
         Ok(out)
     }
 
+    /// Renders only the pixels where `mask` is true (row-major), `settings.spp` samples each,
+    /// color only; the others stay black: [`CpuTracer::render_masked`] on the GPU, the
+    /// refinement pass of adaptive supersampling. Tiles without a masked pixel are not
+    /// dispatched; within a tile, unmasked pixels are marked `SKIP_PIXEL` and left alone.
+    ///
+    /// [`CpuTracer::render_masked`]: crate::render::CpuTracer::render_masked
+    pub fn render_masked(
+        &mut self,
+        frame: &CameraFrame,
+        settings: &RenderSettings,
+        mask: &[bool],
+        on_tile: &dyn Fn(u64),
+    ) -> Result<RenderOutput> {
+        let settings = RenderSettings { aovs: crate::render::AovSet::default(), ..*settings };
+        settings.validate()?;
+        let (w, h) = (settings.width, settings.height);
+        if mask.len() != w as usize * h as usize || settings.spp < 2 {
+            return Err(Error::InvalidSetting("a refinement mask needs one entry per pixel and spp >= 2".into()));
+        }
+        let start = Instant::now();
+        self.set_camera(frame, &settings);
+        let mut out = RenderOutput::blank(&settings);
+        let (tw, th) = (self.options.tile_width, self.options.tile_height);
+        let samples: Vec<u32> = (0..settings.spp).collect();
+        let mut readback = Duration::ZERO;
+        let mut truncated = 0u64;
+        for y0 in (0..h).step_by(th as usize) {
+            for x0 in (0..w).step_by(tw as usize) {
+                let (width, height) = (tw.min(w - x0), th.min(h - y0));
+                let marked: Vec<bool> =
+                    (0..width * height).map(|i| mask[((y0 + i / width) * w + x0 + i % width) as usize]).collect();
+                if !marked.contains(&true) {
+                    continue;
+                }
+                let initial: Vec<GpuPixel> = marked
+                    .iter()
+                    .map(|&m| GpuPixel { truncated: if m { 0 } else { SKIP_PIXEL }, ..bytemuck::Zeroable::zeroed() })
+                    .collect();
+                let rect = [x0, y0, width, height];
+                let cut = |p: &GpuPixel| p.truncated & !SKIP_PIXEL != 0;
+                let mut pixels = self.trace_tile(&self.pipeline, rect, &samples, Some(&initial), &mut readback)?;
+                if pixels.iter().any(cut) {
+                    let wide = self.wide_pipeline();
+                    pixels = self.trace_tile(&wide, rect, &samples, Some(&initial), &mut readback)?;
+                    self.timings.retraced_tiles += 1;
+                }
+                truncated += pixels.iter().filter(|p| cut(p)).count() as u64;
+                merge_tile(&mut out, [x0, y0, width], &pixels, settings.spp);
+                on_tile(marked.iter().filter(|&&m| m).count() as u64);
+            }
+        }
+        if truncated > 0 {
+            return Err(Error::Gpu(format!(
+                "{truncated} pixel(s) needed more loop iterations than the driver runs in one invocation"
+            )));
+        }
+        self.timings.readback_ms += readback.as_secs_f64() * 1e3;
+        out.render_ms = start.elapsed().as_secs_f64() * 1e3;
+        Ok(out)
+    }
+
     /// Dispatches one tile, one submit per sample (the tile uniform is rewritten in between),
     /// then waits for it (bounded by the timeout) and returns its pixels.
     fn trace_tile(
@@ -319,12 +381,18 @@ impl GpuTracer {
         pipeline: &wgpu::ComputePipeline,
         rect: [u32; 4],
         samples: &[u32],
+        initial: Option<&[GpuPixel]>,
         readback: &mut Duration,
     ) -> Result<Vec<GpuPixel>> {
         let [x0, y0, width, height] = rect;
         let bytes = width as u64 * height as u64 * size_of::<GpuPixel>() as u64;
+        if let Some(pixels) = initial {
+            // Accumulate onto the given pixels (SKIP_PIXEL marks the ones to leave alone).
+            self.queue.write_buffer(&self.pixels, 0, bytemuck::cast_slice(pixels));
+        }
         for (i, &sample) in samples.iter().enumerate() {
-            let tile = TileUniform { x0, y0, width, height, sample, first: (i == 0) as u32, _pad0: 0, _pad1: 0 };
+            let first = (i == 0 && initial.is_none()) as u32;
+            let tile = TileUniform { x0, y0, width, height, sample, first, _pad0: 0, _pad1: 0 };
             self.queue.write_buffer(&self.tile, 0, bytemuck::bytes_of(&tile));
             let mut encoder =
                 self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("sample") });
@@ -371,5 +439,15 @@ impl GpuTracer {
         };
         self.staging.unmap();
         Ok(mapped)
+    }
+}
+
+impl crate::render::adaptive::SampleRenderer for GpuTracer {
+    fn render_all(&mut self, frame: &CameraFrame, settings: &RenderSettings) -> Result<RenderOutput> {
+        self.render(frame, settings, &|_| {})
+    }
+
+    fn render_masked(&mut self, frame: &CameraFrame, settings: &RenderSettings, mask: &[bool]) -> Result<RenderOutput> {
+        GpuTracer::render_masked(self, frame, settings, mask, &|_| {})
     }
 }

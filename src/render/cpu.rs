@@ -7,7 +7,7 @@ use std::time::Instant;
 use glam::Vec3;
 use rayon::prelude::*;
 
-use super::{incident_light, luminance, sample_offset, RenderOutput, RenderSettings};
+use super::{incident_light, luminance, sample_offset, AovSet, RenderOutput, RenderSettings};
 use crate::camera::CameraFrame;
 use crate::geometry::{offset_ray_origin, Ray};
 use crate::grid::{Grid, Hit, Mailbox, TraversalCounters};
@@ -104,6 +104,30 @@ impl<'a> CpuTracer<'a> {
         settings: &RenderSettings,
         on_tile: &(dyn Fn(u64) + Sync),
     ) -> RenderOutput {
+        self.render_where(frame, settings, None, on_tile)
+    }
+
+    /// Renders only the pixels where `mask` is true (row-major), `settings.spp` samples each,
+    /// color only (no centre ray, no AOVs); the others stay black. The refinement pass of
+    /// adaptive supersampling (`render::adaptive`).
+    pub fn render_masked(
+        &self,
+        frame: &CameraFrame,
+        settings: &RenderSettings,
+        mask: &[bool],
+        on_tile: &(dyn Fn(u64) + Sync),
+    ) -> RenderOutput {
+        let settings = RenderSettings { aovs: AovSet::default(), ..*settings };
+        self.render_where(frame, &settings, Some(mask), on_tile)
+    }
+
+    fn render_where(
+        &self,
+        frame: &CameraFrame,
+        settings: &RenderSettings,
+        mask: Option<&[bool]>,
+        on_tile: &(dyn Fn(u64) + Sync),
+    ) -> RenderOutput {
         let start = Instant::now();
         let (w, h) = (settings.width, settings.height);
         let tiles_x = w.div_ceil(TILE);
@@ -112,7 +136,7 @@ impl<'a> CpuTracer<'a> {
         let results: Vec<TileResult> = tiles
             .par_iter()
             .map(|&(tx, ty)| {
-                let r = self.render_tile(frame, settings, tx * TILE, ty * TILE);
+                let r = self.render_tile(frame, settings, tx * TILE, ty * TILE, mask);
                 on_tile(r.color.len() as u64);
                 r
             })
@@ -140,14 +164,25 @@ impl<'a> CpuTracer<'a> {
         out
     }
 
-    fn render_tile(&self, frame: &CameraFrame, settings: &RenderSettings, x0: u32, y0: u32) -> TileResult {
+    fn render_tile(
+        &self,
+        frame: &CameraFrame,
+        settings: &RenderSettings,
+        x0: u32,
+        y0: u32,
+        mask: Option<&[bool]>,
+    ) -> TileResult {
         let mut r = TileResult::default();
         let spp = settings.spp;
         for y in y0..(y0 + TILE).min(settings.height) {
             for x in x0..(x0 + TILE).min(settings.width) {
+                if mask.is_some_and(|m| !m[(y * settings.width + x) as usize]) {
+                    continue;
+                }
                 r.pixels.push((x, y));
-                // The centre ray gives the AOVs, and the color too when spp is 1.
-                let centre = (spp == 1 || settings.aovs.any()).then(|| {
+                // The centre ray gives the AOVs, and the color too when spp is 1 (not when
+                // refining masked pixels, which only add samples).
+                let centre = (mask.is_none() && (spp == 1 || settings.aovs.any())).then(|| {
                     let ray = frame.ray(x as f32 + 0.5, y as f32 + 0.5);
                     let hit = self.closest_hit(&ray, &mut r.primary);
                     (hit, self.shade(&ray, hit.as_ref(), &mut r.shadow))

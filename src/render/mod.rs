@@ -1,6 +1,7 @@
 //! Rendering settings and results shared by every backend, the sampling pattern and the
 //! direct-lighting model. `cpu` is the reference backend.
 
+pub mod adaptive;
 mod cpu;
 mod lighting;
 mod reference;

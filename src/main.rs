@@ -27,7 +27,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Render a glTF 2.0 scene (.gltf or .glb) to an image.
-    Render(RenderArgs),
+    Render(Box<RenderArgs>),
     /// Compare an image against a reference: RMSE and PSNR (linear), mean FLIP.
     Compare(CompareArgs),
     /// Run a benchmark sweep (benches/sweep-quick.json, benches/sweep-full.json).
@@ -112,6 +112,10 @@ struct RenderArgs {
     /// (colors clamped to [0, 1]).
     #[arg(long, value_name = "THRESHOLD", conflicts_with = "reference", allow_negative_numbers = true)]
     adaptive: Option<f32>,
+    /// Emissive triangles act as area lights, sampled with N shadow rays per shaded point
+    /// (chosen by power, uniform on each triangle); 0 (the default): they only glow. CPU only.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    light_samples: u32,
     /// Seed of the sample jitter.
     #[arg(long, default_value_t = 0x5eed)]
     seed: u64,
@@ -294,7 +298,7 @@ fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
-        Command::Render(args) => render(args),
+        Command::Render(args) => render(*args),
         Command::Compare(args) => compare(args),
         Command::Bench(args) => bench(args),
     };
@@ -401,6 +405,11 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     settings.validate()?;
     if let Some(threshold) = args.adaptive {
         adaptive::validate(spp, threshold)?;
+    }
+    if args.light_samples > 0 && (args.gpu || args.reference) {
+        return Err(Error::NotYet(
+            "--light-samples (area lights) runs on the CPU tracer only so far: use it with --cpu".into(),
+        ));
     }
     if args.fov.is_some_and(|f| !(f > 0.0 && f < 180.0)) {
         return Err(Error::InvalidSetting(format!(
@@ -512,6 +521,7 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     };
     let mut gpu_report = None;
     let mut adaptive_report = None;
+    let mut area_light_triangles = 0;
     let image = if args.gpu {
         // Exactly what an embedding application does: its own device, then a tracer on it.
         let ctx = GpuContext::new(args.adapter.as_deref())?;
@@ -537,7 +547,9 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     } else {
         let tracer = CpuTracer::new(&scene, &grid)
             .with_mailbox(mailbox)
-            .with_light_buffer(light_buffer.as_ref(), args.light_buffer_cache == Switch::On);
+            .with_light_buffer(light_buffer.as_ref(), args.light_buffer_cache == Switch::On)
+            .with_area_lights(args.light_samples);
+        area_light_triangles = tracer.area_light_triangles();
         match args.adaptive {
             Some(threshold) => {
                 let (image, report) = adaptive::render(&mut &tracer, &frame, &settings, threshold)?;
@@ -580,6 +592,8 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         stats.light_buffer = light_buffer.as_ref().map(LightBufferStats::new);
         stats.world_origin = scene.origin.to_array();
         stats.adaptive = adaptive_report;
+        stats.light_samples = args.light_samples;
+        stats.area_light_triangles = area_light_triangles;
         stats.phases = Phases {
             load_ms,
             grid_build_ms: grid.info.build_ms,

@@ -139,6 +139,10 @@ pub struct RenderStats {
     pub world_origin: [f64; 3],
     /// What adaptive supersampling did, when it ran.
     pub adaptive: Option<crate::render::adaptive::AdaptiveReport>,
+    /// Shadow rays per shaded point towards the area light (`--light-samples`).
+    pub light_samples: u32,
+    /// Emissive triangles sampled as the area light (0 when none or `--light-samples 0`).
+    pub area_light_triangles: usize,
 }
 
 /// Milliseconds per phase of a render, in the order they run. Tracing and shading are one phase:
@@ -215,6 +219,8 @@ impl RenderStats {
             phases: Phases { load_ms, grid_build_ms: info.build_ms, render_ms: out.render_ms, ..Phases::default() },
             world_origin: [0.0; 3],
             adaptive: None,
+            light_samples: 0,
+            area_light_triangles: 0,
         }
     }
 }

@@ -52,3 +52,62 @@ fn adaptive_sampling_beats_uniform_sampling_per_sample_and_the_gpu_agrees() {
     assert!((refined.0 - refined.1).abs() <= 0.01 * refined.0, "refined pixels CPU {} GPU {}", refined.0, refined.1);
     assert_parity("adaptive cornell-box", &image, &gpu_image);
 }
+
+/// Irradiance under the centre of a square emitter against the exact form factor, and a scene
+/// without emissive triangles traces exactly what it traced without area lights.
+#[test]
+fn area_lights_converge_to_the_exact_irradiance_and_cost_nothing_without_emitters() {
+    use glam::Vec3;
+    use gridtrace::camera::Camera;
+    use gridtrace::scene::{Material, Scene};
+    let (side, height, radiance) = (1.0f32, 1.0f32, 2.0f32);
+    let h = side / 2.0;
+    let floor = 50.0;
+    let mut scene = Scene::from_triangles(&[
+        [Vec3::new(-floor, -floor, 0.0), Vec3::new(floor, -floor, 0.0), Vec3::new(floor, floor, 0.0)],
+        [Vec3::new(-floor, -floor, 0.0), Vec3::new(floor, floor, 0.0), Vec3::new(-floor, floor, 0.0)],
+        [Vec3::new(-h, -h, height), Vec3::new(h, h, height), Vec3::new(h, -h, height)],
+        [Vec3::new(-h, -h, height), Vec3::new(-h, h, height), Vec3::new(h, h, height)],
+    ]);
+    scene.materials = vec![
+        Material { base_color: Vec3::ONE, emissive: Vec3::ZERO },
+        Material { base_color: Vec3::ZERO, emissive: Vec3::splat(radiance) },
+    ];
+    scene.triangle_materials = vec![0, 0, 1, 1];
+    let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+    // Looking at the floor point under the emitter's centre from the side.
+    let camera = Camera { eye: Vec3::new(3.0, 0.2, 0.4), target: Vec3::ZERO, up: Vec3::Z, yfov: 0.3 };
+    let settings = RenderSettings { width: 9, height: 9, ..Default::default() };
+    let frame = camera.frame(9, 9).unwrap();
+    let tracer = CpuTracer::new(&scene, &grid).with_area_lights(4096);
+    assert_eq!(tracer.area_light_triangles(), 2);
+    let out = tracer.render(&frame, &settings, &|_| {});
+    // Form factor of a rectangle (corner above the point) x 4 quadrants; E = pi L F.
+    let corner = |x: f64, y: f64| {
+        let (a, b) = ((1.0 + x * x).sqrt(), (1.0 + y * y).sqrt());
+        (x / a * (y / a).atan() + y / b * (x / b).atan()) / (2.0 * std::f64::consts::PI)
+    };
+    let q = (h / height) as f64;
+    let e = std::f64::consts::PI * radiance as f64 * 4.0 * corner(q, q);
+    // Lambertian albedo 1: outgoing radiance E / pi.
+    let want = e / std::f64::consts::PI;
+    let got = out.color[4 * 9 + 4].x as f64;
+    println!("area light: centre pixel {got:.5}, exact {want:.5} ({:+.2}%)", 100.0 * (got / want - 1.0));
+    assert!((got / want - 1.0).abs() < 0.02, "area light estimate {got} against exact {want}");
+
+    // No emissive triangle: nothing is built, the same rays are traced.
+    scene.triangle_materials = vec![0, 0, 0, 0];
+    scene.lights = vec![gridtrace::scene::Light {
+        kind: gridtrace::scene::LightKind::Point,
+        position: Vec3::new(0.0, 0.0, 3.0),
+        direction: -Vec3::Z,
+        color: Vec3::ONE,
+        intensity: 10.0,
+        range: None,
+    }];
+    let plain = CpuTracer::new(&scene, &grid).render(&frame, &settings, &|_| {});
+    let sampled = CpuTracer::new(&scene, &grid).with_area_lights(16);
+    assert_eq!(sampled.area_light_triangles(), 0);
+    let sampled = sampled.render(&frame, &settings, &|_| {});
+    assert_eq!((plain.shadow.rays, plain.color), (sampled.shadow.rays, sampled.color));
+}

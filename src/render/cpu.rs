@@ -7,6 +7,7 @@ use std::time::Instant;
 use glam::Vec3;
 use rayon::prelude::*;
 
+use super::area_lights::{stream_key, uniform, AreaLights};
 use super::{incident_light, luminance, sample_offset, AovSet, RenderOutput, RenderSettings};
 use crate::camera::CameraFrame;
 use crate::geometry::{offset_ray_origin, Ray};
@@ -34,13 +35,29 @@ pub struct CpuTracer<'a> {
     triangles: Vec<[Vec3; 3]>,
     mailbox: bool,
     light_buffer: Option<(&'a LightBuffer, bool)>,
+    /// Emissive triangles as an area light, and the shadow rays per shaded point.
+    area_lights: Option<(AreaLights, u32)>,
 }
 
 impl<'a> CpuTracer<'a> {
     /// Prepares `scene` (already indexed by `grid`) for tracing.
     pub fn new(scene: &'a Scene, grid: &'a Grid) -> Self {
         let triangles = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
-        CpuTracer { scene, grid, triangles, mailbox: true, light_buffer: None }
+        CpuTracer { scene, grid, triangles, mailbox: true, light_buffer: None, area_lights: None }
+    }
+
+    /// Lights every shaded point also by the scene's emissive triangles, with `samples` shadow
+    /// rays per point (0: emissive triangles only glow, the default). A scene without emissive
+    /// triangles is unchanged.
+    pub fn with_area_lights(mut self, samples: u32) -> Self {
+        self.area_lights = (samples > 0).then(|| AreaLights::from_scene(self.scene)).flatten().map(|a| (a, samples));
+        self
+    }
+
+    /// Emissive triangles sampled as area lights, when [`with_area_lights`](Self::with_area_lights)
+    /// found any.
+    pub fn area_light_triangles(&self) -> usize {
+        self.area_lights.as_ref().map_or(0, |a| a.0.triangles.len())
     }
 
     /// Turns the per-ray mailbox on or off (on by default). The image is the same either way;
@@ -185,7 +202,8 @@ impl<'a> CpuTracer<'a> {
                 let centre = (mask.is_none() && (spp == 1 || settings.aovs.any())).then(|| {
                     let ray = frame.ray(x as f32 + 0.5, y as f32 + 0.5);
                     let hit = self.closest_hit(&ray, &mut r.primary);
-                    (hit, self.shade(&ray, hit.as_ref(), &mut r.shadow))
+                    let key = stream_key(x, y, u32::MAX, settings.seed);
+                    (hit, self.shade(&ray, hit.as_ref(), key, &mut r.shadow))
                 });
                 let color = if spp == 1 {
                     centre.map(|c| c.1.color).unwrap_or_default()
@@ -195,7 +213,8 @@ impl<'a> CpuTracer<'a> {
                         let (dx, dy) = sample_offset(x, y, s, spp, settings.seed);
                         let ray = frame.ray(x as f32 + dx, y as f32 + dy);
                         let hit = self.closest_hit(&ray, &mut r.primary);
-                        sum += self.shade(&ray, hit.as_ref(), &mut r.shadow).color;
+                        let key = stream_key(x, y, s, settings.seed);
+                        sum += self.shade(&ray, hit.as_ref(), key, &mut r.shadow).color;
                     }
                     sum / spp as f32
                 };
@@ -211,8 +230,9 @@ impl<'a> CpuTracer<'a> {
     }
 
     /// Direct lighting at a hit: emission plus, per light, Lambertian reflection of the light's
-    /// irradiance, if an any-hit shadow ray reaches the light.
-    fn shade(&self, ray: &Ray, hit: Option<&Hit>, shadow: &mut TraversalCounters) -> Shaded {
+    /// irradiance, if an any-hit shadow ray reaches the light; then the area light's samples
+    /// (random numbers from the camera sample's stream `key`).
+    fn shade(&self, ray: &Ray, hit: Option<&Hit>, key: u32, shadow: &mut TraversalCounters) -> Shaded {
         let Some(hit) = hit else {
             return Shaded::default();
         };
@@ -249,6 +269,37 @@ impl<'a> CpuTracer<'a> {
             if !blocked {
                 color += material.base_color * (1.0 / PI) * e;
                 reaching += weight;
+            }
+        }
+        if let Some((area, samples)) = &self.area_lights {
+            for k in 0..*samples {
+                let u = [uniform(key, k, 0), uniform(key, k, 1), uniform(key, k, 2)];
+                let sample = area.sample(&self.triangles, u);
+                if sample.triangle == hit.prim {
+                    continue;
+                }
+                let d = sample.point - p;
+                let dist2 = d.length_squared();
+                if dist2 <= 0.0 || dist2.is_nan() {
+                    continue;
+                }
+                let to_light = d / dist2.sqrt();
+                let (cos, cos_light) = (n.dot(to_light), sample.normal.dot(to_light).abs());
+                if cos <= 0.0 || ng.dot(to_light) <= 0.0 || cos_light <= 0.0 {
+                    continue;
+                }
+                // Irradiance of this sample: L cos_light / d^2 / pdf, averaged over the samples.
+                let emitted =
+                    self.scene.materials[self.scene.triangle_materials[sample.triangle as usize] as usize].emissive;
+                let e = emitted * (cos * cos_light / (dist2 * sample.pdf_area * *samples as f32));
+                let weight = luminance(e);
+                possible += weight;
+                let shadow_ray = Ray::new(origin, to_light);
+                let t_max = (sample.point - origin).length() * SHADOW_REACH;
+                if !self.any_hit(&shadow_ray, 0.0, t_max, shadow) {
+                    color += material.base_color * (1.0 / PI) * e;
+                    reaching += weight;
+                }
             }
         }
         let visibility = if possible > 0.0 { reaching / possible } else { 0.0 };

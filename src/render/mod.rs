@@ -2,6 +2,7 @@
 //! direct-lighting model. `cpu` is the reference backend.
 
 pub mod adaptive;
+pub mod area_lights;
 mod cpu;
 mod lighting;
 mod reference;

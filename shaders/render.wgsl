@@ -23,7 +23,7 @@ fn render_main(@builtin(global_invocation_id) gid: vec3<u32>) {
             if tile.sample == CENTRE {
                 let ray = camera_ray(f32(x) + 0.5, f32(y) + 0.5);
                 let hit = grid_closest_hit(ray, 0.0, NEVER, &primary);
-                let shaded = shading_shade(ray, hit, &shadow);
+                let shaded = shading_shade(ray, hit, area_stream_key(x, y, CENTRE), &shadow);
                 if hit.found {
                     px.depth = hit.t;
                     px.prim = hit.prim;
@@ -36,7 +36,7 @@ fn render_main(@builtin(global_invocation_id) gid: vec3<u32>) {
                 let o = camera_sample_offset(x, y, tile.sample);
                 let ray = camera_ray(f32(x) + o.x, f32(y) + o.y);
                 let hit = grid_closest_hit(ray, 0.0, NEVER, &primary);
-                let shaded = shading_shade(ray, hit, &shadow);
+                let shaded = shading_shade(ray, hit, area_stream_key(x, y, tile.sample), &shadow);
                 px.color = vec4<f32>(px.color.xyz + shaded.xyz, px.color.w);
             }
             px.primary_rays += primary.rays;

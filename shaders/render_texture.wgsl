@@ -12,7 +12,7 @@ fn render_texture_main(@builtin(global_invocation_id) gid: vec3<u32>) {
         var shadow = Counters(0u, 0u, 0u, 0u, 0u, 0u);
         let ray = camera_ray(f32(x) + 0.5, f32(y) + 0.5);
         let hit = grid_closest_hit(ray, 0.0, NEVER, &primary);
-        let shaded = shading_shade(ray, hit, &shadow);
+        let shaded = shading_shade(ray, hit, area_stream_key(x, y, CENTRE), &shadow);
         let trusted = (primary.truncated | shadow.truncated) == 0u;
         textureStore(out_texture, vec2<i32>(i32(x), i32(y)), vec4<f32>(texture_encode(shaded.xyz), select(0.0, 1.0, trusted)));
     }

@@ -113,7 +113,7 @@ struct RenderArgs {
     #[arg(long, value_name = "THRESHOLD", conflicts_with = "reference", allow_negative_numbers = true)]
     adaptive: Option<f32>,
     /// Emissive triangles act as area lights, sampled with N shadow rays per shaded point
-    /// (chosen by power, uniform on each triangle); 0 (the default): they only glow. CPU only.
+    /// (chosen by power, uniform on each triangle); 0 (the default): they only glow.
     #[arg(long, value_name = "N", default_value_t = 0)]
     light_samples: u32,
     /// Seed of the sample jitter.
@@ -406,10 +406,8 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     if let Some(threshold) = args.adaptive {
         adaptive::validate(spp, threshold)?;
     }
-    if args.light_samples > 0 && (args.gpu || args.reference) {
-        return Err(Error::NotYet(
-            "--light-samples (area lights) runs on the CPU tracer only so far: use it with --cpu".into(),
-        ));
+    if args.light_samples > 0 && args.reference {
+        return Err(Error::NotYet("--light-samples (area lights) is not in the --reference renderer yet".into()));
     }
     if args.fov.is_some_and(|f| !(f > 0.0 && f < 180.0)) {
         return Err(Error::InvalidSetting(format!(
@@ -529,7 +527,12 @@ fn render(args: RenderArgs) -> Result<(), Error> {
             eprintln!("gpu adapter: {}", ctx.describe());
         }
         let cache = args.light_buffer_cache == Switch::On;
-        let options = GpuOptions { mailbox, light_buffer_cache: cache, ..GpuOptions::default() };
+        let options = GpuOptions {
+            mailbox,
+            light_buffer_cache: cache,
+            light_samples: args.light_samples,
+            ..GpuOptions::default()
+        };
         let mut tracer =
             GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, &scene, &grid, light_buffer.as_ref(), options)?;
         let image = match args.adaptive {
@@ -541,6 +544,7 @@ fn render(args: RenderArgs) -> Result<(), Error> {
             None => tracer.render(&frame, &settings, &|pixels| bar.inc(pixels))?,
         };
         gpu_report = Some(GpuReport::new(&ctx, tracer.timings()));
+        area_light_triangles = tracer.area_light_triangles();
         image
     } else if args.reference {
         ReferenceTracer::new(&scene, &grid).render(&frame, &settings, &|pixels| bar.inc(pixels))

@@ -111,3 +111,52 @@ fn area_lights_converge_to_the_exact_irradiance_and_cost_nothing_without_emitter
     let sampled = sampled.render(&frame, &settings, &|_| {});
     assert_eq!((plain.shadow.rays, plain.color), (sampled.shadow.rays, sampled.color));
 }
+
+/// The GPU samples the area light exactly as the CPU does (same hashes, same choices).
+#[test]
+fn gpu_area_lights_match_the_cpu() {
+    let Some(ctx) = context() else { return };
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut checked = 0;
+    for path in
+        [root.join("scenes/cornell-box.gltf"), root.join("../shared/models/CornellBox/CornellBox-Original.gltf")]
+    {
+        if !path.exists() {
+            continue;
+        }
+        let mut scene = scene::load(&path, &LoadOptions::default()).unwrap();
+        let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+        let camera = scene.cameras.first().copied().unwrap_or_else(|| scene.default_camera());
+        if scene.lights.is_empty() {
+            let probe = CpuTracer::new(&scene, &grid);
+            let light = scene.default_light(&camera, |a, b| probe.segment_clear(a, b));
+            scene.lights.push(light);
+        }
+        let settings = RenderSettings {
+            width: 64,
+            height: 64,
+            spp: 2,
+            aovs: gridtrace::render::AovSet { prim: true, visibility: true, ..Default::default() },
+            ..Default::default()
+        };
+        let frame = camera.frame(64, 64).unwrap();
+        let cpu_tracer = CpuTracer::new(&scene, &grid).with_area_lights(4);
+        let name = path.file_name().unwrap().to_string_lossy();
+        if cpu_tracer.area_light_triangles() == 0 {
+            println!("{name}: no emissive triangles");
+            continue;
+        }
+        let cpu = cpu_tracer.render(&frame, &settings, &|_| {});
+        let options = GpuOptions { light_samples: 4, ..GpuOptions::default() };
+        let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options).unwrap();
+        assert_eq!(tracer.area_light_triangles(), cpu_tracer.area_light_triangles());
+        let gpu = tracer.render(&frame, &settings, &|_| {}).unwrap();
+        assert_parity(&format!("{name} with area lights"), &cpu, &gpu);
+        let rays = (cpu.shadow.rays as f64, gpu.shadow.rays as f64);
+        assert!((rays.0 - rays.1).abs() <= 1e-3 * rays.0, "{name}: shadow rays {rays:?}");
+        let plain = CpuTracer::new(&scene, &grid).render(&frame, &settings, &|_| {});
+        assert!(cpu.shadow.rays > plain.shadow.rays, "{name}: the area light cast no shadow ray");
+        checked += 1;
+    }
+    assert!(checked >= 1, "no scene with emissive triangles");
+}

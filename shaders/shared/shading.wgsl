@@ -61,7 +61,7 @@ fn shading_normal(hit: GridHit, w: f32, ng: vec3<f32>) -> vec3<f32> {
 // CpuTracer::shade: emission plus Lambertian reflection of each light an any-hit shadow ray
 // reaches. Returns rgb color and the visibility AOV in w. One exit only (see shading_incident);
 // the light loop checks afterwards whether the driver cut it short (see grid.wgsl).
-fn shading_shade(ray: Ray, hit: GridHit, c: ptr<function, Counters>) -> vec4<f32> {
+fn shading_shade(ray: Ray, hit: GridHit, key: u32, c: ptr<function, Counters>) -> vec4<f32> {
     var color = vec3<f32>(0.0);
     var reaching = 0.0;
     var possible = 0.0;
@@ -106,6 +106,33 @@ fn shading_shade(ray: Ray, hit: GridHit, c: ptr<function, Counters>) -> vec4<f32
             }
         }
         (*c).truncated |= u32(i < light_count);
+        // The area light's samples (CpuTracer::shade), compiled away without HAS_AREA_LIGHTS.
+        let samples = select(0u, grid.light_samples, HAS_AREA_LIGHTS);
+        var k = 0u;
+        for (; k < samples; k++) {
+            let sample = area_sample(area_uniform(key, k, 0u), area_uniform(key, k, 1u), area_uniform(key, k, 2u), c);
+            let d = sample.point - p;
+            let dist2 = vec_dot(d, d);
+            if sample.triangle != hit.prim && dist2 > 0.0 {
+                let to_light = d / sqrt(dist2);
+                let cos = vec_dot(n, to_light);
+                let cos_light = abs(vec_dot(sample.normal, to_light));
+                if cos > 0.0 && vec_dot(ng, to_light) > 0.0 && cos_light > 0.0 {
+                    let emitted = scene_material_of(sample.triangle).emissive.xyz;
+                    let e = emitted * (cos * cos_light / (dist2 * sample.pdf_area * f32(samples)));
+                    let weight = shading_luminance(e);
+                    possible += weight;
+                    let shadow_ray = intersect_make_ray(origin, to_light);
+                    let to_point = sample.point - origin;
+                    let t_max = sqrt(vec_dot(to_point, to_point)) * SHADOW_REACH;
+                    if !grid_any_hit(shadow_ray, 0.0, t_max, c) {
+                        color += material.base_color.xyz * INV_PI * e;
+                        reaching += weight;
+                    }
+                }
+            }
+        }
+        (*c).truncated |= u32(k < samples);
     }
     var visibility = 0.0;
     if possible > 0.0 {

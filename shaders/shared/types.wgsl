@@ -29,7 +29,8 @@ struct GridUniform {
     // nx + ny + nz + 3: more cells than any straight line can cross.
     max_steps: u32,
     light_count: u32,
-    _pad0: u32,
+    // Shadow rays per shaded point towards the area light (HAS_AREA_LIGHTS).
+    light_samples: u32,
     // Where each array starts in the scene heap, in u32 words (multiples of 4).
     cell_start_base: u32,
     prim_ids_base: u32,
@@ -52,6 +53,11 @@ struct GridUniform {
     // INDEXED_TRIANGLES: vertex positions (4 words each); triangles_base then holds index
     // triples (4 words each) instead of pre-gathered corners.
     positions_base: u32,
+    // The area light (area_lights::AreaLights): emissive triangle ids, running power, areas.
+    area_count: u32,
+    area_ids_base: u32,
+    area_power_base: u32,
+    area_areas_base: u32,
     _pad2: u32,
     _pad3: u32,
 }
@@ -190,6 +196,8 @@ override HEAP_SHIFT: u32 = 25u;
 override HEAP_CHUNKS: u32 = 1u;
 // Cells in a hash table of the non-empty ones (grid::HashedCells) instead of cell_start.
 override HASHED: bool = false;
+// A scene with emissive triangles lit as an area light (--light-samples > 0).
+override HAS_AREA_LIGHTS: bool = false;
 
 @group(0) @binding(0) var<uniform> grid: GridUniform;
 // The scene heap: every array (cell_start, prim_ids, triangles, normals, materials, lights)

@@ -35,7 +35,7 @@ pub struct GridUniform {
     pub nz: u32,
     pub max_steps: u32,
     pub light_count: u32,
-    pub _pad0: u32,
+    pub light_samples: u32,
     pub cell_start_base: u32,
     pub prim_ids_base: u32,
     pub triangles_base: u32,
@@ -52,6 +52,10 @@ pub struct GridUniform {
     pub lb_keys_base: u32,
     pub lb_frames_base: u32,
     pub positions_base: u32,
+    pub area_count: u32,
+    pub area_ids_base: u32,
+    pub area_power_base: u32,
+    pub area_areas_base: u32,
     pub _pad2: u32,
     pub _pad3: u32,
 }
@@ -73,11 +77,14 @@ pub struct HeapBases {
     pub lb_keys: u32,
     pub lb_frames: u32,
     pub positions: u32,
+    pub area_ids: u32,
+    pub area_power: u32,
+    pub area_areas: u32,
 }
 
 impl GridUniform {
     /// From a built grid, the number of lights the scene has and where the arrays lie in the heap.
-    pub fn new(grid: &Grid, light_count: u32, bases: HeapBases, lb_resolution: u32) -> GridUniform {
+    pub fn new(grid: &Grid, light_count: u32, bases: HeapBases, lb_resolution: u32, area: (u32, u32)) -> GridUniform {
         let [nx, ny, nz] = grid.dims;
         GridUniform {
             bounds_min: vec4(grid.bounds.min, 0.0),
@@ -89,7 +96,7 @@ impl GridUniform {
             nz,
             max_steps: nx + ny + nz + 3,
             light_count,
-            _pad0: 0,
+            light_samples: area.1,
             cell_start_base: bases.cell_start,
             prim_ids_base: bases.prim_ids,
             triangles_base: bases.triangles,
@@ -106,6 +113,10 @@ impl GridUniform {
             lb_keys_base: bases.lb_keys,
             lb_frames_base: bases.lb_frames,
             positions_base: bases.positions,
+            area_count: area.0,
+            area_ids_base: bases.area_ids,
+            area_power_base: bases.area_power,
+            area_areas_base: bases.area_areas,
             _pad2: 0,
             _pad3: 0,
         }
@@ -353,7 +364,7 @@ pub fn reflection() -> Vec<StructLayout> {
             nz,
             max_steps,
             light_count,
-            _pad0,
+            light_samples,
             cell_start_base,
             prim_ids_base,
             triangles_base,
@@ -370,6 +381,10 @@ pub fn reflection() -> Vec<StructLayout> {
             lb_keys_base,
             lb_frames_base,
             positions_base,
+            area_count,
+            area_ids_base,
+            area_power_base,
+            area_areas_base,
             _pad2,
             _pad3
         }),

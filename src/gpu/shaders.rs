@@ -25,6 +25,7 @@ pub const RENDER_FILES: &[ShaderFile] = &[
     shader_file!("shared/camera.wgsl"),
     shader_file!("shared/grid.wgsl"),
     shader_file!("shared/light_buffer.wgsl"),
+    shader_file!("shared/area_lights.wgsl"),
     shader_file!("shared/shading.wgsl"),
     shader_file!("render.wgsl"),
 ];
@@ -37,6 +38,7 @@ pub const TEXTURE_FILES: &[ShaderFile] = &[
     shader_file!("shared/camera.wgsl"),
     shader_file!("shared/grid.wgsl"),
     shader_file!("shared/light_buffer.wgsl"),
+    shader_file!("shared/area_lights.wgsl"),
     shader_file!("shared/shading.wgsl"),
     shader_file!("texture_rgba16float.wgsl"),
     shader_file!("render_texture.wgsl"),
@@ -50,6 +52,7 @@ pub const TEXTURE_RGBA8_FILES: &[ShaderFile] = &[
     shader_file!("shared/camera.wgsl"),
     shader_file!("shared/grid.wgsl"),
     shader_file!("shared/light_buffer.wgsl"),
+    shader_file!("shared/area_lights.wgsl"),
     shader_file!("shared/shading.wgsl"),
     shader_file!("texture_rgba8unorm.wgsl"),
     shader_file!("render_texture.wgsl"),

@@ -15,6 +15,7 @@ use crate::camera::CameraFrame;
 use crate::error::{Error, Result};
 use crate::grid::Grid;
 use crate::light_buffer::LightBuffer;
+use crate::render::area_lights::AreaLights;
 use crate::render::{RenderOutput, RenderSettings};
 use crate::scene::Scene;
 
@@ -53,6 +54,10 @@ pub struct GpuOptions {
     /// triangle) at the cost of a dependent read per test. Off by default (see README for
     /// what each costs on lavapipe).
     pub indexed_triangles: bool,
+    /// Emissive triangles as an area light with this many shadow rays per shaded point, as
+    /// `CpuTracer::with_area_lights` (0: they only glow, the default; `HAS_AREA_LIGHTS`
+    /// compiles the sampling away then, and for scenes without emissive triangles).
+    pub light_samples: u32,
 }
 
 impl Default for GpuOptions {
@@ -67,6 +72,7 @@ impl Default for GpuOptions {
             mailbox: false,
             light_buffer_cache: false,
             indexed_triangles: false,
+            light_samples: 0,
         }
     }
 }
@@ -103,6 +109,8 @@ pub struct GpuTracer {
     pub(super) spec: Specialisation,
     pub(super) scene_layout: wgpu::BindGroupLayout,
     pub(super) frame_layout: wgpu::BindGroupLayout,
+    /// Emissive triangles sampled as the area light (0 without `light_samples` or emitters).
+    area_light_triangles: usize,
     /// The embedding kernels (per output format) and their texture layouts, made on first use.
     pub(super) texture_kernels: Vec<(wgpu::TextureFormat, wgpu::BindGroupLayout, wgpu::ComputePipeline)>,
 }
@@ -135,7 +143,9 @@ impl GpuTracer {
         if options.tile_width == 0 || options.tile_height == 0 {
             return Err(Error::InvalidSetting("GPU tile size has a zero side".into()));
         }
-        let heap = SceneHeap::new(scene, grid, light_buffer, options.indexed_triangles)?;
+        let area_lights = (options.light_samples > 0).then(|| AreaLights::from_scene(scene)).flatten();
+        let area = area_lights.as_ref().map(|a| (a, options.light_samples));
+        let heap = SceneHeap::new(scene, grid, light_buffer, options.indexed_triangles, area)?;
         let shift = SceneHeap::chunk_shift(&device.limits(), options.max_chunk_bytes);
         let tile_bytes = options.tile_width as u64 * options.tile_height as u64 * size_of::<GpuPixel>() as u64;
         if tile_bytes > device.limits().max_storage_buffer_binding_size {
@@ -195,6 +205,7 @@ impl GpuTracer {
             light_buffer: heap.light_buffer_cells.is_some(),
             light_buffer_cache: options.light_buffer_cache,
             indexed_triangles: heap.indexed_triangles,
+            has_area_lights: heap.has_area_lights,
             shift,
             chunks,
             loop_bounding: options.loop_bounding,
@@ -223,6 +234,7 @@ impl GpuTracer {
             scene_layout,
             frame_layout,
             texture_kernels: Vec::new(),
+            area_light_triangles: area_lights.as_ref().map_or(0, |a| a.triangles.len()),
         };
         // Drivers compile lazily, lavapipe at the first dispatch: one 1x1 dispatch here puts
         // that cost in upload_ms instead of the first render. The zeroed camera gives a
@@ -243,6 +255,11 @@ impl GpuTracer {
         let p = make_pipeline(&self.device, &layouts, &spec, shaders::render_source(), shaders::RENDER_ENTRY);
         self.wide_pipeline = Some(p.clone());
         p
+    }
+
+    /// Emissive triangles sampled as the area light (`GpuOptions::light_samples`).
+    pub fn area_light_triangles(&self) -> usize {
+        self.area_light_triangles
     }
 
     /// Bytes of scene data uploaded and how many storage bindings they were split over.

@@ -12,6 +12,7 @@ use super::layout::{GpuLight, GpuLightFrame, GpuMaterial, GpuTriangle, GridUnifo
 use crate::error::{Error, Result};
 use crate::grid::Grid;
 use crate::light_buffer::LightBuffer;
+use crate::render::area_lights::AreaLights;
 use crate::scene::Scene;
 
 /// Chunk bindings of the heap (`heap0` .. `heap3` in types.wgsl).
@@ -25,6 +26,7 @@ pub(crate) struct SceneHeap {
     pub has_lights: bool,
     pub hashed: bool,
     pub indexed_triangles: bool,
+    pub has_area_lights: bool,
     /// Cells of the light buffer, when one was packed (its on-demand cache has one word each).
     pub light_buffer_cells: Option<usize>,
 }
@@ -50,6 +52,7 @@ impl SceneHeap {
         grid: &Grid,
         light_buffer: Option<&LightBuffer>,
         indexed_triangles: bool,
+        area_lights: Option<(&AreaLights, u32)>,
     ) -> Result<SceneHeap> {
         let count = scene.triangle_count();
         if grid.hashed.is_none() && grid.cell_start.len() as u64 != grid.cell_count() + 1 {
@@ -95,18 +98,30 @@ impl SceneHeap {
             let frames: Vec<GpuLightFrame> = lb.frames.iter().map(|(f, base)| GpuLightFrame::new(f, *base)).collect();
             bases.lb_frames = push(&mut words, &frames)?;
         }
+        if let Some((area, _)) = area_lights {
+            bases.area_ids = push(&mut words, &area.triangles)?;
+            bases.area_power = push(&mut words, &area.cumulative_power)?;
+            bases.area_areas = push(&mut words, &area.areas)?;
+        }
         // Never empty, and whole vec4s.
         words.resize((words.len() + 1).next_multiple_of(4), 0);
         if words.len() as u64 >= 1 << 32 {
             return Err(too_large(words.len() as u64 * 4));
         }
         Ok(SceneHeap {
-            grid: GridUniform::new(grid, scene.lights.len() as u32, bases, light_buffer.map_or(0, |b| b.resolution)),
+            grid: GridUniform::new(
+                grid,
+                scene.lights.len() as u32,
+                bases,
+                light_buffer.map_or(0, |b| b.resolution),
+                area_lights.map_or((0, 0), |(a, samples)| (a.triangles.len() as u32, samples)),
+            ),
             words,
             has_normals,
             has_lights: !scene.lights.is_empty(),
             hashed: grid.hashed.is_some(),
             indexed_triangles,
+            has_area_lights: area_lights.is_some(),
             light_buffer_cells: light_buffer.map(|b| b.cell_count()),
         })
     }
@@ -176,7 +191,7 @@ mod tests {
             [Vec3::Z, Vec3::new(1.0, 0.0, 1.0), Vec3::new(0.0, 1.0, 1.0)],
         ]);
         let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
-        let heap = SceneHeap::new(&scene, &grid, None, false).unwrap();
+        let heap = SceneHeap::new(&scene, &grid, None, false, None).unwrap();
         let g = heap.grid;
         let bases = [g.cell_start_base, g.prim_ids_base, g.triangles_base, g.triangle_materials_base, g.materials_base];
         assert!(bases.iter().all(|b| b % 4 == 0) && heap.words.len() % 4 == 0);

@@ -406,9 +406,6 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     if let Some(threshold) = args.adaptive {
         adaptive::validate(spp, threshold)?;
     }
-    if args.light_samples > 0 && args.reference {
-        return Err(Error::NotYet("--light-samples (area lights) is not in the --reference renderer yet".into()));
-    }
     if args.fov.is_some_and(|f| !(f > 0.0 && f < 180.0)) {
         return Err(Error::InvalidSetting(format!(
             "--fov {} must be between 0 and 180 degrees",
@@ -547,7 +544,8 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         area_light_triangles = tracer.area_light_triangles();
         image
     } else if args.reference {
-        ReferenceTracer::new(&scene, &grid).render(&frame, &settings, &|pixels| bar.inc(pixels))
+        let tracer = ReferenceTracer::new(&scene, &grid).with_area_lights(args.light_samples);
+        tracer.render(&frame, &settings, &|pixels| bar.inc(pixels))
     } else {
         let tracer = CpuTracer::new(&scene, &grid)
             .with_mailbox(mailbox)

@@ -281,11 +281,6 @@ fn bad_input_is_refused_with_one_clear_line() {
 
     assert_refused(&["render", s(&scene), "-o", o, "--width", "0"], &out, "zero");
     assert_refused(&["render", s(&scene), "-o", o, "--adaptive", "0.05"], &out, "--spp 4 or more");
-    assert_refused(
-        &["render", s(&scene), "-o", o, "--light-samples", "4", "--reference"],
-        &out,
-        "--reference renderer",
-    );
     assert_refused(&["render", s(&scene), "-o", o, "--adaptive", "-1", "--spp", "8"], &out, "threshold");
     assert_refused(&["render", s(&scene), "-o", o, "--width", "1000000", "--height", "1000000"], &out, "too large");
     assert_refused(&["render", s(&scene), "-o", o, "--width", "-3"], &out, "--width");

@@ -94,6 +94,10 @@ fn area_lights_converge_to_the_exact_irradiance_and_cost_nothing_without_emitter
     let got = out.color[4 * 9 + 4].x as f64;
     println!("area light: centre pixel {got:.5}, exact {want:.5} ({:+.2}%)", 100.0 * (got / want - 1.0));
     assert!((got / want - 1.0).abs() < 0.02, "area light estimate {got} against exact {want}");
+    let reference = ReferenceTracer::new(&scene, &grid).with_area_lights(4096).render(&frame, &settings, &|_| {});
+    let got = reference.color[4 * 9 + 4].x as f64;
+    println!("area light, f64 reference: {got:.5} ({:+.2}%)", 100.0 * (got / want - 1.0));
+    assert!((got / want - 1.0).abs() < 0.02, "reference area light estimate {got} against exact {want}");
 
     // No emissive triangle: nothing is built, the same rays are traced.
     scene.triangle_materials = vec![0, 0, 0, 0];

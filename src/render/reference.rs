@@ -13,6 +13,7 @@ use std::time::Instant;
 use glam::DVec3;
 use rayon::prelude::*;
 
+use super::area_lights::{stream_key, uniform, AreaLights};
 use super::{sample_offset, RenderOutput, RenderSettings};
 use crate::camera::CameraFrame;
 use crate::geometry::Ray;
@@ -33,6 +34,8 @@ pub struct ReferenceTracer<'a> {
     /// Offset of shadow-ray origins along the normal: 1e-9 of the scene's size (f64 leaves
     /// ample room below any feature an f32 scene can hold).
     offset: f64,
+    /// Emissive triangles as an area light, and the shadow rays per shaded point.
+    area_lights: Option<(AreaLights, u32)>,
 }
 
 /// An f64 hit: distance along the unit ray, barycentrics, triangle id.
@@ -99,7 +102,14 @@ impl<'a> ReferenceTracer<'a> {
     pub fn new(scene: &'a Scene, grid: &'a Grid) -> ReferenceTracer<'a> {
         let triangles = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i).map(|p| p.as_dvec3())).collect();
         let size = (grid.bounds.max - grid.bounds.min).as_dvec3().max_element().max(f64::MIN_POSITIVE);
-        ReferenceTracer { scene, grid, triangles, offset: 1e-9 * size }
+        ReferenceTracer { scene, grid, triangles, offset: 1e-9 * size, area_lights: None }
+    }
+
+    /// Samples the scene's emissive triangles as an area light, `samples` shadow rays per
+    /// shaded point (choices as the other paths make them, points and weights in f64).
+    pub fn with_area_lights(mut self, samples: u32) -> Self {
+        self.area_lights = (samples > 0).then(|| AreaLights::from_scene(self.scene)).flatten().map(|a| (a, samples));
+        self
     }
 
     /// The closest f64 hit along `o + t d` (`d` unit) in `(t_min, t_max)`.
@@ -145,7 +155,7 @@ impl<'a> ReferenceTracer<'a> {
 
     /// Emission plus each light's Lambertian reflection when its f64 shadow ray is clear;
     /// returns (color, visibility) like the CPU tracer's shading.
-    fn shade(&self, d: DVec3, hit: &Hit64, o: DVec3, shadow: &mut TraversalCounters) -> (DVec3, f64) {
+    fn shade(&self, d: DVec3, hit: &Hit64, o: DVec3, key: u32, shadow: &mut TraversalCounters) -> (DVec3, f64) {
         let tri = &self.triangles[hit.prim as usize];
         let w = 1.0 - hit.u - hit.v;
         let p = o + d * hit.t;
@@ -182,11 +192,59 @@ impl<'a> ReferenceTracer<'a> {
             let e = irradiance * cos;
             let weight = 0.2126 * e.x + 0.7152 * e.y + 0.0722 * e.z;
             possible += weight;
-            let t_max =
-                if dist == f64::MAX { f64::MAX } else { (light.position.as_dvec3() - origin).length() * (1.0 - 1e-9) };
-            if !self.occluded(origin, to_light, t_max, shadow) {
+            // The shadow ray runs from the offset origin to the light itself (not parallel to the
+            // shading direction, which would reach a light's surface early at grazing angles).
+            let (shadow_dir, t_max) = if dist == f64::MAX {
+                (to_light, f64::MAX)
+            } else {
+                let to = light.position.as_dvec3() - origin;
+                (to.normalize(), to.length() * (1.0 - 1e-9))
+            };
+            if !self.occluded(origin, shadow_dir, t_max, shadow) {
                 color += material.base_color.as_dvec3() * std::f64::consts::FRAC_1_PI * e;
                 reaching += weight;
+            }
+        }
+        if let Some((area, samples)) = &self.area_lights {
+            let total = *area.cumulative_power.last().unwrap_or(&1.0) as f64;
+            for k in 0..*samples {
+                let u = [uniform(key, k, 0), uniform(key, k, 1), uniform(key, k, 2)];
+                // The triangle as the other paths choose it; its probability as the f32 running
+                // power gives it (what the choice really uses), the point in f64.
+                let i =
+                    area.cumulative_power.partition_point(|&c| c <= u[0] * total as f32).min(area.triangles.len() - 1);
+                let previous = if i == 0 { 0.0 } else { area.cumulative_power[i - 1] as f64 };
+                let probability = (area.cumulative_power[i] as f64 - previous) / total;
+                let id = area.triangles[i];
+                if id == hit.prim {
+                    continue;
+                }
+                let t = &self.triangles[id as usize];
+                let cross = (t[1] - t[0]).cross(t[2] - t[0]);
+                let su = (u[1] as f64).sqrt();
+                let (b0, b1) = (1.0 - su, u[2] as f64 * su);
+                let q = t[0] * b0 + t[1] * b1 + t[2] * (1.0 - b0 - b1);
+                let to = q - p;
+                let dist2 = to.length_squared();
+                if dist2 <= 0.0 {
+                    continue;
+                }
+                let to_light = to / dist2.sqrt();
+                let (cos, cos_light) = (n.dot(to_light), cross.normalize().dot(to_light).abs());
+                if cos <= 0.0 || ng.dot(to_light) <= 0.0 || cos_light <= 0.0 {
+                    continue;
+                }
+                let pdf_area = probability / (0.5 * cross.length());
+                let emitted =
+                    self.scene.materials[self.scene.triangle_materials[id as usize] as usize].emissive.as_dvec3();
+                let e = emitted * (cos * cos_light / (dist2 * pdf_area * *samples as f64));
+                let weight = 0.2126 * e.x + 0.7152 * e.y + 0.0722 * e.z;
+                possible += weight;
+                let to_q = q - origin;
+                if !self.occluded(origin, to_q.normalize(), to_q.length() * (1.0 - 1e-9), shadow) {
+                    color += material.base_color.as_dvec3() * std::f64::consts::FRAC_1_PI * e;
+                    reaching += weight;
+                }
             }
         }
         (color, if possible > 0.0 { reaching / possible } else { 0.0 })
@@ -216,23 +274,27 @@ impl<'a> ReferenceTracer<'a> {
                 let (mut primary, mut shadow) = (TraversalCounters::default(), TraversalCounters::default());
                 let mut pixels = Vec::with_capacity(w as usize);
                 for x in 0..w {
-                    let mut trace = |px: f64, py: f64| {
+                    let mut trace = |px: f64, py: f64, s: u32| {
                         let (o, d) = Self::camera_ray(frame, px, py);
                         let hit = self.closest_hit(o, d, 0.0, f64::MAX, &mut primary);
-                        let shaded = hit.map(|h| self.shade(d, &h, o, &mut shadow));
+                        let key = stream_key(x, y, s, settings.seed);
+                        let shaded = hit.map(|h| self.shade(d, &h, o, key, &mut shadow));
                         (hit, shaded.unwrap_or((DVec3::ZERO, 0.0)))
                     };
                     // The centre ray gives the AOVs, and the color too when spp is 1.
                     let want_centre = spp == 1 || settings.aovs.any();
-                    let (centre, (centre_color, visibility)) =
-                        if want_centre { trace(x as f64 + 0.5, y as f64 + 0.5) } else { (None, (DVec3::ZERO, 0.0)) };
+                    let (centre, (centre_color, visibility)) = if want_centre {
+                        trace(x as f64 + 0.5, y as f64 + 0.5, u32::MAX)
+                    } else {
+                        (None, (DVec3::ZERO, 0.0))
+                    };
                     let color = if spp == 1 {
                         centre_color
                     } else {
                         let mut sum = DVec3::ZERO;
                         for s in 0..spp {
                             let (dx, dy) = sample_offset(x, y, s, spp, settings.seed);
-                            sum += trace(x as f64 + dx as f64, y as f64 + dy as f64).1 .0;
+                            sum += trace(x as f64 + dx as f64, y as f64 + dy as f64, s).1 .0;
                         }
                         sum / spp as f64
                     };

@@ -2,6 +2,7 @@
 //! cameras. Tracers only ever see this type, never `gltf` types (the loader converts).
 
 mod gltf_load;
+pub mod procedural;
 
 pub use gltf_load::{load, LoadOptions};
 

@@ -2,11 +2,17 @@
 //! (`benches/sweep-quick.json`, `benches/sweep-full.json`), each configuration with a warm-up
 //! and several timed repetitions, and reports the median and spread of the render time, the
 //! shadow-ray time alone (the render minus the same render without lights), rays per second
-//! by kind, cells and tests per ray, and memory. Benchmarks are not tests: nothing asserts a time.
+//! by kind, cells and tests per ray, memory, and the image's error (RMSE, PSNR, FLIP) against a
+//! reference render of the scene. Optional scaling series measure render time against triangle
+//! count (generated height fields) and against pixel count. Benchmarks are not tests: nothing
+//! asserts a time.
+//!
+//! Data flows one way: a [`Sweep`] is run into [`BenchResult`]s, which [`crate::plot`] draws.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 use crate::camera::Camera;
@@ -14,8 +20,18 @@ use crate::error::{Error, Result};
 use crate::gpu::{GpuContext, GpuOptions, GpuTracer};
 use crate::grid::{Grid, GridOptions, Storage, DEFAULT_DENSITY};
 use crate::light_buffer::{LightBuffer, LightBufferOptions};
-use crate::render::{CpuTracer, RenderOutput, RenderSettings};
-use crate::scene::{self, LoadOptions, Scene};
+use crate::metrics;
+use crate::render::{CpuTracer, RenderOutput, RenderSettings, MAX_SPP};
+use crate::scene::{self, procedural, LoadOptions, Scene};
+
+/// What the reference images are, in words (also in every JSON line that has error metrics):
+/// there is no f64 reference renderer yet, so "reference" means the same f32 CPU tracer at a
+/// high sample count, and the error it measures is the configuration's sampling (anti-aliasing)
+/// error plus any difference between backends, not the f32 tracer's own error.
+pub const REFERENCE_KIND: &str = "f32 CPU render (baseline settings) at reference_spp samples per pixel";
+
+/// Default samples per pixel of the reference images.
+pub const DEFAULT_REFERENCE_SPP: u32 = 64;
 
 /// One point of a sweep: which scene, which backend, which settings.
 #[derive(Clone, Debug, Deserialize, Serialize)]
@@ -43,6 +59,21 @@ pub struct BenchConfig {
     pub spp: u32,
 }
 
+impl BenchConfig {
+    /// The default settings on the CPU.
+    pub fn baseline() -> BenchConfig {
+        BenchConfig {
+            name: "baseline".into(),
+            backend: default_backend(),
+            grid_density: DEFAULT_DENSITY,
+            grid_storage: default_storage(),
+            mailbox: true,
+            light_buffer: 0,
+            spp: 1,
+        }
+    }
+}
+
 fn default_backend() -> String {
     "cpu".into()
 }
@@ -58,14 +89,20 @@ fn default_true() -> bool {
 fn default_spp() -> u32 {
     1
 }
+fn default_reference_spp() -> u32 {
+    DEFAULT_REFERENCE_SPP
+}
+fn default_scaling_configs() -> Vec<BenchConfig> {
+    vec![BenchConfig::baseline()]
+}
 
 /// A sweep file: scenes (paths relative to the file, or `../shared/models/...` style), image
-/// size, repetitions and the configurations to run on every scene.
+/// size, repetitions, the configurations to run on every scene, and optional scaling series.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Sweep {
-    /// Scene files, each a path or `{"path": ..., "width": W, "height": H}` to render that
-    /// scene at its own size; missing files are skipped with a note (shared models may be absent).
+    /// Scene files, each a path or `{"path": ..., "width": W, "height": H, "reference_spp": S,
+    /// "max_spp": M}`; missing files are skipped with a note (shared models may be absent).
     pub scenes: Vec<SceneEntry>,
     /// Image width.
     pub width: u32,
@@ -73,41 +110,129 @@ pub struct Sweep {
     pub height: u32,
     /// Timed repetitions per configuration (after one warm-up).
     pub repetitions: usize,
+    /// Samples per pixel of each scene's reference image (see [`REFERENCE_KIND`]).
+    #[serde(default = "default_reference_spp")]
+    pub reference_spp: u32,
     /// Configurations.
+    pub configs: Vec<BenchConfig>,
+    /// Render time against triangle count over generated height fields.
+    #[serde(default)]
+    pub scaling_triangles: Option<TriangleScaling>,
+    /// Render time against pixel count on one scene.
+    #[serde(default)]
+    pub scaling_pixels: Option<PixelScaling>,
+}
+
+/// A series of generated height fields ([`procedural::height_field`]) of growing triangle
+/// count, all rendered with the same camera, light and image size.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TriangleScaling {
+    /// Triangle counts (each rounded to a square tessellation: `2 n^2`).
+    pub triangles: Vec<usize>,
+    /// Image width (default: the sweep's).
+    #[serde(default)]
+    pub width: Option<u32>,
+    /// Image height (default: the sweep's).
+    #[serde(default)]
+    pub height: Option<u32>,
+    /// Configurations to run at every count (default: the CPU baseline).
+    #[serde(default = "default_scaling_configs")]
     pub configs: Vec<BenchConfig>,
 }
 
-/// A scene of a sweep, optionally with its own image size.
+/// One scene rendered at several image sizes.
 #[derive(Clone, Debug, Deserialize)]
-#[serde(untagged)]
-pub enum SceneEntry {
-    /// Just the file, at the sweep's size.
-    Path(PathBuf),
-    /// The file at its own size (slow scenes, like the teapot in a stadium, render smaller).
-    Sized {
-        /// The file.
-        path: PathBuf,
-        /// Image width.
-        width: u32,
-        /// Image height.
-        height: u32,
-    },
+#[serde(deny_unknown_fields)]
+pub struct PixelScaling {
+    /// The scene file (relative to the sweep file).
+    pub scene: PathBuf,
+    /// Image sizes, `[width, height]`.
+    pub sizes: Vec<[u32; 2]>,
+    /// Configurations to run at every size (default: the CPU baseline).
+    #[serde(default = "default_scaling_configs")]
+    pub configs: Vec<BenchConfig>,
+}
+
+/// A scene of a sweep, optionally with its own image size, reference sample count and a cap on
+/// the sample counts it is run at (slow scenes, like the teapot in a stadium, render less).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(try_from = "serde_json::Value")]
+pub struct SceneEntry {
+    /// The file.
+    pub path: PathBuf,
+    /// Image width, instead of the sweep's.
+    pub width: Option<u32>,
+    /// Image height, instead of the sweep's.
+    pub height: Option<u32>,
+    /// Samples per pixel of this scene's reference, instead of the sweep's.
+    pub reference_spp: Option<u32>,
+    /// Configurations with more samples per pixel are skipped on this scene (with a note).
+    pub max_spp: Option<u32>,
+}
+
+/// The object form of a [`SceneEntry`], parsed strictly (an unknown field is an error).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SceneObject {
+    path: PathBuf,
+    width: Option<u32>,
+    height: Option<u32>,
+    reference_spp: Option<u32>,
+    max_spp: Option<u32>,
+}
+
+impl TryFrom<serde_json::Value> for SceneEntry {
+    type Error = String;
+
+    fn try_from(v: serde_json::Value) -> std::result::Result<Self, String> {
+        match v {
+            serde_json::Value::String(p) => Ok(SceneEntry::new(PathBuf::from(p))),
+            v @ serde_json::Value::Object(_) => {
+                let o: SceneObject = serde_json::from_value(v).map_err(|e| format!("scene entry: {e}"))?;
+                if o.width.is_some() != o.height.is_some() {
+                    return Err(format!("scene {}: give both width and height, or neither", o.path.display()));
+                }
+                Ok(SceneEntry {
+                    path: o.path,
+                    width: o.width,
+                    height: o.height,
+                    reference_spp: o.reference_spp,
+                    max_spp: o.max_spp,
+                })
+            }
+            other => Err(format!("a scene entry is a path or an object with a \"path\", not {other}")),
+        }
+    }
 }
 
 impl SceneEntry {
+    /// A scene at the sweep's settings.
+    pub fn new(path: PathBuf) -> SceneEntry {
+        SceneEntry { path, width: None, height: None, reference_spp: None, max_spp: None }
+    }
+
     /// The scene file.
     pub fn path(&self) -> &Path {
-        match self {
-            SceneEntry::Path(p) | SceneEntry::Sized { path: p, .. } => p,
-        }
+        &self.path
     }
 
     /// This scene's image size in `sweep`.
     pub fn size(&self, sweep: &Sweep) -> (u32, u32) {
-        match self {
-            SceneEntry::Path(_) => (sweep.width, sweep.height),
-            SceneEntry::Sized { width, height, .. } => (*width, *height),
+        match (self.width, self.height) {
+            (Some(w), Some(h)) => (w, h),
+            _ => (sweep.width, sweep.height),
         }
+    }
+
+    /// This scene's reference sample count in `sweep`.
+    pub fn reference_spp(&self, sweep: &Sweep) -> u32 {
+        self.reference_spp.unwrap_or(sweep.reference_spp)
+    }
+
+    /// False when `config` asks for more samples than this scene allows.
+    pub fn allows(&self, config: &BenchConfig) -> bool {
+        self.max_spp.is_none_or(|m| config.spp <= m)
     }
 }
 
@@ -120,12 +245,18 @@ impl Sweep {
             .map_err(|e| Error::InvalidSetting(format!("invalid sweep {}: {e}", path.display())))?;
         let base = path.parent().unwrap_or(Path::new("."));
         for entry in &mut sweep.scenes {
-            match entry {
-                SceneEntry::Path(p) | SceneEntry::Sized { path: p, .. } => *p = base.join(&*p),
-            }
+            entry.path = base.join(&entry.path);
         }
+        if let Some(p) = &mut sweep.scaling_pixels {
+            p.scene = base.join(&p.scene);
+        }
+        let invalid = |m: String| Err(Error::InvalidSetting(format!("invalid sweep {}: {m}", path.display())));
         if sweep.repetitions == 0 || sweep.configs.is_empty() {
-            return Err(Error::InvalidSetting(format!("sweep {} needs repetitions and configs", path.display())));
+            return invalid("it needs repetitions and configs".into());
+        }
+        let spps = std::iter::once(sweep.reference_spp).chain(sweep.scenes.iter().filter_map(|s| s.reference_spp));
+        if let Some(bad) = spps.into_iter().find(|s| *s == 0 || *s > MAX_SPP) {
+            return invalid(format!("reference_spp {bad} must be between 1 and {MAX_SPP}"));
         }
         Ok(sweep)
     }
@@ -134,7 +265,10 @@ impl Sweep {
 /// What one configuration measured.
 #[derive(Clone, Debug, Serialize)]
 pub struct BenchResult {
-    /// Scene file name.
+    /// Which part of the run this row belongs to: `sweep` (scenes x configs),
+    /// `scaling-triangles` or `scaling-pixels`.
+    pub series: String,
+    /// Scene file name (or `height-field` for the generated scenes).
     pub scene: String,
     /// Triangles in the scene.
     pub triangles: usize,
@@ -160,6 +294,8 @@ pub struct BenchResult {
     pub primary_only_ms_median: f64,
     /// Render minus primary-only: the time shadow rays (and their shading) cost.
     pub shadow_ms: f64,
+    /// All rays (primary and shadow) per second (millions), over the median render time.
+    pub mrays_per_s: f64,
     /// Primary rays per second (millions), from the primary-only render.
     pub primary_mrays_per_s: f64,
     /// Shadow rays per second (millions), from `shadow_ms`.
@@ -176,6 +312,17 @@ pub struct BenchResult {
     pub grid_bytes: u64,
     /// Bytes of the light buffer.
     pub light_buffer_bytes: u64,
+    /// What the error metrics were measured against ([`REFERENCE_KIND`]); `None` for rows
+    /// without a reference (the scaling series).
+    pub reference: Option<String>,
+    /// Samples per pixel of the reference image.
+    pub reference_spp: Option<u32>,
+    /// RMSE against the reference, linear color.
+    pub rmse: Option<f64>,
+    /// PSNR against the reference in dB (peak 1.0, linear); `None` also when the images are equal.
+    pub psnr: Option<f64>,
+    /// Mean FLIP error against the reference (8-bit sRGB images).
+    pub flip: Option<f64>,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -195,29 +342,85 @@ pub fn prepare_view(scene: &mut Scene, grid: &Grid) -> Camera {
     camera
 }
 
-/// Runs one configuration on one scene.
+/// A scene loaded once for all configurations: lights in place, its camera and image size.
+pub struct PreparedScene {
+    /// Name for tables and plots (the file name).
+    pub name: String,
+    /// The scene, with a default light when the file has none.
+    pub scene: Scene,
+    /// The view every configuration renders.
+    pub camera: Camera,
+    /// Image width.
+    pub width: u32,
+    /// Image height.
+    pub height: u32,
+}
+
+impl PreparedScene {
+    /// Prepares `scene` (adds the default light it needs) for rendering at `width` x `height`.
+    pub fn new(name: String, mut scene: Scene, width: u32, height: u32) -> Result<PreparedScene> {
+        let grid = Grid::build(&scene, &GridOptions::default())?;
+        let camera = prepare_view(&mut scene, &grid);
+        Ok(PreparedScene { name, scene, camera, width, height })
+    }
+
+    /// Loads a scene file.
+    pub fn load(path: &Path, width: u32, height: u32) -> Result<PreparedScene> {
+        let scene = scene::load(path, &LoadOptions::default())?;
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        PreparedScene::new(name, scene, width, height)
+    }
+
+    /// The same scene at another image size.
+    pub fn resized(&self, width: u32, height: u32) -> PreparedScene {
+        PreparedScene { name: self.name.clone(), scene: self.scene.clone(), camera: self.camera, width, height }
+    }
+}
+
+/// A scene's reference image: see [`REFERENCE_KIND`].
+#[derive(Clone, Debug)]
+pub struct Reference {
+    /// Samples per pixel.
+    pub spp: u32,
+    /// Linear RGB, row-major.
+    pub color: Vec<Vec3>,
+    /// How long it took to render.
+    pub render_ms: f64,
+}
+
+/// Renders `prepared`'s reference image: the CPU tracer with default settings at `spp`.
+pub fn render_reference(prepared: &PreparedScene, spp: u32) -> Result<Reference> {
+    let grid = Grid::build(&prepared.scene, &GridOptions::default())?;
+    let settings = RenderSettings { width: prepared.width, height: prepared.height, spp, ..Default::default() };
+    settings.validate()?;
+    let frame = prepared.camera.frame(settings.width, settings.height)?;
+    let out = CpuTracer::new(&prepared.scene, &grid).render(&frame, &settings, &|_| {});
+    Ok(Reference { spp, color: out.color, render_ms: out.render_ms })
+}
+
+/// Runs one configuration on one prepared scene: a warm-up and `repetitions` timed renders,
+/// lit and without lights; with a reference, the lit image's error against it.
 pub fn run_config(
-    entry: &SceneEntry,
-    sweep: &Sweep,
+    prepared: &PreparedScene,
+    repetitions: usize,
     config: &BenchConfig,
     gpu: Option<&GpuContext>,
+    reference: Option<&Reference>,
 ) -> Result<BenchResult> {
-    let path = entry.path();
-    let (width, height) = entry.size(sweep);
-    let mut scene = scene::load(path, &LoadOptions::default())?;
+    let scene = &prepared.scene;
+    let (width, height) = (prepared.width, prepared.height);
     let storage = match config.grid_storage.as_str() {
         "dense" => Storage::Dense,
         "hashed" => Storage::Hashed,
         other => return Err(Error::InvalidSetting(format!("unknown grid_storage {other}"))),
     };
-    let grid = Grid::build(&scene, &GridOptions { density: config.grid_density, storage, ..Default::default() })?;
-    let camera = prepare_view(&mut scene, &grid);
+    let grid = Grid::build(scene, &GridOptions { density: config.grid_density, storage, ..Default::default() })?;
     let settings = RenderSettings { width, height, spp: config.spp, ..Default::default() };
     settings.validate()?;
-    let frame = camera.frame(settings.width, settings.height)?;
+    let frame = prepared.camera.frame(settings.width, settings.height)?;
     let light_buffer = (config.light_buffer > 0).then(|| {
         let tris: Vec<_> = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
-        LightBuffer::build(&scene, &tris, &LightBufferOptions { resolution: config.light_buffer, ..Default::default() })
+        LightBuffer::build(scene, &tris, &LightBufferOptions { resolution: config.light_buffer, ..Default::default() })
     });
     let mut dark = scene.clone();
     dark.lights.clear();
@@ -225,7 +428,7 @@ pub fn run_config(
     let timed = |render: &mut dyn FnMut() -> Result<RenderOutput>| -> Result<(Vec<f64>, RenderOutput)> {
         let mut out = render()?;
         let mut times = Vec::new();
-        for _ in 0..sweep.repetitions {
+        for _ in 0..repetitions {
             let start = Instant::now();
             out = render()?;
             times.push(start.elapsed().as_secs_f64() * 1e3);
@@ -234,7 +437,7 @@ pub fn run_config(
     };
     let (lit, dark_times, adapter) = match (config.backend.as_str(), gpu) {
         ("cpu", _) => {
-            let tracer = CpuTracer::new(&scene, &grid)
+            let tracer = CpuTracer::new(scene, &grid)
                 .with_mailbox(config.mailbox)
                 .with_light_buffer(light_buffer.as_ref(), false);
             let dark_tracer = CpuTracer::new(&dark, &grid).with_mailbox(config.mailbox);
@@ -246,7 +449,7 @@ pub fn run_config(
             if light_buffer.is_some() || !config.mailbox {
                 return Err(Error::NotYet("light buffer and mailbox switches are CPU-only so far".into()));
             }
-            let mut t = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default())?;
+            let mut t = GpuTracer::new(&ctx.device, &ctx.queue, scene, &grid, GpuOptions::default())?;
             let mut td = GpuTracer::new(&ctx.device, &ctx.queue, &dark, &grid, GpuOptions::default())?;
             let lit = timed(&mut || t.render(&frame, &settings, &|_| {}))?;
             let dark_times = timed(&mut || td.render(&frame, &settings, &|_| {}))?;
@@ -256,13 +459,15 @@ pub fn run_config(
         (other, _) => return Err(Error::InvalidSetting(format!("unknown backend {other}"))),
     };
     let ((times, out), (dark_times, dark_out)) = (lit, dark_times);
+    let errors = reference.map(|r| metrics::compare(width, height, &r.color, &out.color)).transpose()?;
     let render_ms_median = median(times.clone());
     let primary_only_ms_median = median(dark_times);
     let shadow_ms = (render_ms_median - primary_only_ms_median).max(0.0);
     let per = |x: u64, n: u64| if n == 0 { 0.0 } else { x as f64 / n as f64 };
     let rate = |rays: u64, ms: f64| if ms > 0.0 { rays as f64 / (ms * 1e3) } else { 0.0 };
     Ok(BenchResult {
-        scene: path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+        series: "sweep".into(),
+        scene: prepared.name.clone(),
         triangles: scene.triangle_count(),
         config: config.clone(),
         adapter,
@@ -275,6 +480,7 @@ pub fn run_config(
         render_ms_max: times.iter().copied().fold(0.0, f64::max),
         primary_only_ms_median,
         shadow_ms,
+        mrays_per_s: rate(out.primary.rays + out.shadow.rays, render_ms_median),
         primary_mrays_per_s: rate(dark_out.primary.rays, primary_only_ms_median),
         shadow_mrays_per_s: rate(out.shadow.rays, shadow_ms),
         primary_cells_per_ray: per(out.primary.cells, out.primary.rays),
@@ -283,20 +489,41 @@ pub fn run_config(
         shadow_tests_per_ray: per(out.shadow.tests, out.shadow.rays),
         grid_bytes: grid.memory_bytes(),
         light_buffer_bytes: light_buffer.as_ref().map_or(0, |b| b.memory_bytes()),
+        reference: reference.map(|_| REFERENCE_KIND.to_owned()),
+        reference_spp: reference.map(|r| r.spp),
+        rmse: errors.map(|e| e.rmse),
+        psnr: errors.map(|e| e.psnr_db).filter(|p| p.is_finite()),
+        flip: errors.map(|e| e.flip),
     })
+}
+
+/// The scenes of the triangle-count series: one generated height field per count, at `width` x `height`.
+pub fn triangle_series<'a>(
+    scaling: &'a TriangleScaling,
+    sweep: &Sweep,
+) -> impl Iterator<Item = Result<PreparedScene>> + 'a {
+    let (w, h) = (scaling.width.unwrap_or(sweep.width), scaling.height.unwrap_or(sweep.height));
+    scaling.triangles.iter().map(move |&n| PreparedScene::new("height-field".into(), procedural::height_field(n), w, h))
 }
 
 /// One markdown table row for a result.
 pub fn table_row(r: &BenchResult) -> String {
+    let opt = |v: Option<f64>, digits: usize| v.map_or("-".to_owned(), |v| format!("{v:.digits$}"));
+    let psnr = match (r.psnr, r.rmse) {
+        (None, Some(_)) => "inf".to_owned(),
+        (p, _) => opt(p, 2),
+    };
     format!(
-        "| {} | {} | {} | {:.1} ({:.1}-{:.1}) | {:.1} | {:.2} | {:.2} | {:.1} / {:.1} | {:.1} / {:.1} | {:.2} |",
+        "| {} | {} | {} | {} | {:.1} ({:.1}-{:.1}) | {:.1} | {:.2} | {:.2} | {:.2} | {:.1} / {:.1} | {:.1} / {:.1} | {:.2} | {} | {} | {} |",
         r.scene,
         r.config.name,
         r.config.backend,
+        r.config.spp,
         r.render_ms_median,
         r.render_ms_min,
         r.render_ms_max,
         r.shadow_ms,
+        r.mrays_per_s,
         r.primary_mrays_per_s,
         r.shadow_mrays_per_s,
         r.primary_cells_per_ray,
@@ -304,8 +531,92 @@ pub fn table_row(r: &BenchResult) -> String {
         r.shadow_cells_per_ray,
         r.shadow_tests_per_ray,
         (r.grid_bytes + r.light_buffer_bytes) as f64 / (1 << 20) as f64,
+        opt(r.rmse, 5),
+        psnr,
+        opt(r.flip, 4),
     )
 }
 
 /// The header matching [`table_row`].
-pub const TABLE_HEADER: &str = "| scene | config | backend | render ms median (min-max) | shadow ms | primary Mrays/s | shadow Mrays/s | primary cells / tests per ray | shadow cells / tests per ray | memory MiB |\n| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |";
+pub const TABLE_HEADER: &str = "| scene | config | backend | spp | render ms median (min-max) | shadow ms | Mrays/s | primary Mrays/s | shadow Mrays/s | primary cells / tests per ray | shadow cells / tests per ray | memory MiB | RMSE | PSNR dB | FLIP |\n| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |";
+
+/// One markdown row of a scaling series.
+pub fn scaling_row(r: &BenchResult) -> String {
+    format!(
+        "| {} | {} | {} | {} | {} | {} | {:.1} ({:.1}-{:.1}) | {:.1} | {:.2} |",
+        r.series,
+        r.scene,
+        r.config.name,
+        r.config.backend,
+        r.triangles,
+        r.width as u64 * r.height as u64,
+        r.render_ms_median,
+        r.render_ms_min,
+        r.render_ms_max,
+        r.build_ms,
+        r.mrays_per_s,
+    )
+}
+
+/// The header matching [`scaling_row`].
+pub const SCALING_HEADER: &str = "| series | scene | config | backend | triangles | pixels | render ms median (min-max) | build ms | Mrays/s |\n| --- | --- | --- | --- | ---: | ---: | ---: | ---: | ---: |";
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sweep(text: &str) -> Result<Sweep> {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s.json");
+        std::fs::write(&path, text).unwrap();
+        Sweep::load(&path)
+    }
+
+    #[test]
+    fn sweep_files_parse_strictly() {
+        let ok = sweep(
+            r#"{"scenes": ["a.gltf", {"path": "b.glb", "width": 8, "height": 4, "max_spp": 2}],
+               "width": 16, "height": 12, "repetitions": 1, "configs": [{"name": "x", "spp": 4}],
+               "scaling_triangles": {"triangles": [100, 400]}}"#,
+        )
+        .unwrap();
+        assert_eq!(ok.reference_spp, DEFAULT_REFERENCE_SPP);
+        assert_eq!(ok.scenes[0].size(&ok), (16, 12));
+        assert_eq!(ok.scenes[1].size(&ok), (8, 4));
+        assert!(ok.scenes[1].path.ends_with("b.glb") && ok.scenes[1].path.is_absolute());
+        assert!(ok.scenes[0].allows(&ok.configs[0]) && !ok.scenes[1].allows(&ok.configs[0]));
+        assert_eq!(ok.scaling_triangles.unwrap().configs[0].backend, "cpu");
+        let base = r#""width": 16, "height": 12, "repetitions": 1, "configs": [{"name": "x"}]"#;
+        let err = |t: &str| sweep(t).unwrap_err().to_string();
+        assert!(err(&format!(r#"{{"scenes": [], {base}, "colour": 1}}"#)).contains("unknown field `colour`"));
+        assert!(
+            err(&format!(r#"{{"scenes": [{{"path": "a", "widht": 3}}], {base}}}"#)).contains("unknown field `widht`")
+        );
+        assert!(
+            err(&format!(r#"{{"scenes": [{{"path": "a", "width": 3}}], {base}}}"#)).contains("both width and height")
+        );
+        assert!(err(&format!(r#"{{"scenes": [3], {base}}}"#)).contains("scene entry"));
+        assert!(err(&format!(r#"{{"scenes": [], {base}, "reference_spp": 0}}"#)).contains("reference_spp 0"));
+        assert!(err(&format!(r#"{{"scenes": [], {base}, "scaling_pixels": {{"scene": "a", "size": []}}}}"#))
+            .contains("unknown field `size`"));
+    }
+
+    #[test]
+    fn error_metrics_fall_with_samples_and_vanish_against_oneself() {
+        let prepared = PreparedScene::new("hf".into(), procedural::height_field(800), 48, 32).unwrap();
+        let reference = render_reference(&prepared, 16).unwrap();
+        let run = |spp: u32| {
+            let config = BenchConfig { spp, ..BenchConfig::baseline() };
+            run_config(&prepared, 1, &config, None, Some(&reference)).unwrap()
+        };
+        let (one, four, same) = (run(1), run(4), run(16));
+        assert!(one.rmse.unwrap() > four.rmse.unwrap() && four.rmse.unwrap() > 0.0, "{one:?} {four:?}");
+        assert!(one.flip.unwrap() > four.flip.unwrap());
+        assert!(four.psnr.unwrap().is_finite() && four.psnr.unwrap() > one.psnr.unwrap());
+        // The configuration that equals the reference has no error (and so no finite PSNR).
+        assert_eq!((same.rmse, same.flip, same.psnr), (Some(0.0), Some(0.0), None));
+        assert!(table_row(&same).contains("| inf |"));
+        assert_eq!(one.reference_spp, Some(16));
+        assert_eq!(one.series, "sweep");
+    }
+}

@@ -26,6 +26,7 @@ pub mod grid;
 pub mod light_buffer;
 pub mod metrics;
 pub mod output;
+pub mod plot;
 pub mod render;
 pub mod scene;
 pub mod stats;

@@ -41,6 +41,10 @@ struct BenchArgs {
     /// Also write one JSON object per configuration to this file (JSON lines).
     #[arg(long, value_name = "PATH")]
     out: Option<PathBuf>,
+    /// Write the plots (time-vs-error.png, mrays.png, scaling-triangles.png, scaling-pixels.png)
+    /// into this directory (created if missing).
+    #[arg(long, value_name = "DIR")]
+    plots: Option<PathBuf>,
     /// No progress bar.
     #[arg(short, long)]
     quiet: bool,
@@ -263,16 +267,38 @@ fn main() -> ExitCode {
 }
 
 fn bench(args: BenchArgs) -> Result<(), Error> {
-    use gridtrace::bench::{run_config, table_row, Sweep, TABLE_HEADER};
+    use gridtrace::bench::{
+        render_reference, run_config, scaling_row, table_row, triangle_series, BenchConfig, BenchResult, PreparedScene,
+        Sweep, SCALING_HEADER, TABLE_HEADER,
+    };
+    use gridtrace::plot::{self, Scaling};
     let sweep = Sweep::load(&args.sweep)?;
     if let Some(out) = &args.out {
         output::check_writable(out)?;
+    }
+    if let Some(dir) = &args.plots {
+        plot::prepare_dir(dir)?;
     }
     let scenes: Vec<_> = sweep.scenes.iter().filter(|s| s.path().exists()).collect();
     for missing in sweep.scenes.iter().filter(|s| !s.path().exists()) {
         eprintln!("note: {} not found: skipped", missing.path().display());
     }
-    let gpu = if sweep.configs.iter().any(|c| c.backend == "gpu") {
+    let pixels = sweep.scaling_pixels.as_ref().filter(|p| {
+        let found = p.scene.exists();
+        if !found {
+            eprintln!("note: {} not found: the pixel scaling series is skipped", p.scene.display());
+        }
+        found
+    });
+    let triangles = sweep.scaling_triangles.as_ref();
+    let all_configs = || {
+        sweep
+            .configs
+            .iter()
+            .chain(triangles.iter().flat_map(|t| &t.configs))
+            .chain(pixels.iter().flat_map(|p| &p.configs))
+    };
+    let gpu = if all_configs().any(|c| c.backend == "gpu") {
         match GpuContext::new(None) {
             Ok(c) => Some(c),
             Err(e) => {
@@ -283,37 +309,139 @@ fn bench(args: BenchArgs) -> Result<(), Error> {
     } else {
         None
     };
-    let total = (scenes.len() * sweep.configs.len()) as u64;
+    let total = scenes.len() * sweep.configs.len()
+        + triangles.map_or(0, |t| t.triangles.len() * t.configs.len())
+        + pixels.map_or(0, |p| p.sizes.len() * p.configs.len());
     let bar = if args.quiet || !std::io::stderr().is_terminal() {
         indicatif::ProgressBar::hidden()
     } else {
-        indicatif::ProgressBar::new(total)
+        indicatif::ProgressBar::new(total as u64)
     };
-    let mut lines = String::new();
+    let mut results: Vec<BenchResult> = Vec::new();
+    // Runs one configuration, prints its row and keeps it; a configuration that cannot run (a
+    // feature missing on a backend) does not stop the sweep: the note says which and why.
+    let mut run = |prepared: &PreparedScene,
+                   config: &BenchConfig,
+                   reference: Option<&gridtrace::bench::Reference>,
+                   series: &str| {
+        bar.set_message(format!("{} {}", prepared.name, config.name));
+        if config.backend == "gpu" && gpu.is_none() {
+            bar.inc(1);
+            return;
+        }
+        match run_config(prepared, sweep.repetitions, config, gpu.as_ref(), reference) {
+            Ok(mut r) => {
+                r.series = series.to_owned();
+                let row = if series == "sweep" { table_row(&r) } else { scaling_row(&r) };
+                bar.suspend(|| println!("{row}"));
+                results.push(r);
+            }
+            Err(e) => bar.suspend(|| eprintln!("note: {} {} skipped: {e}", prepared.name, config.name)),
+        }
+        bar.inc(1);
+    };
     println!("{TABLE_HEADER}");
-    for scene in scenes {
+    for entry in scenes {
+        let (width, height) = entry.size(&sweep);
+        let prepared = match PreparedScene::load(entry.path(), width, height) {
+            Ok(p) => p,
+            Err(e) => {
+                bar.suspend(|| eprintln!("note: {} skipped: {e}", entry.path().display()));
+                bar.inc(sweep.configs.len() as u64);
+                continue;
+            }
+        };
+        let spp = entry.reference_spp(&sweep);
+        bar.set_message(format!("{} reference, {spp} spp", prepared.name));
+        let reference = match render_reference(&prepared, spp) {
+            Ok(r) => {
+                let secs = r.render_ms / 1e3;
+                bar.suspend(|| eprintln!("note: {} reference: CPU, {spp} spp, {secs:.1} s", prepared.name));
+                Some(r)
+            }
+            Err(e) => {
+                bar.suspend(|| eprintln!("note: {} has no reference image, so no error metrics: {e}", prepared.name));
+                None
+            }
+        };
         for config in &sweep.configs {
-            bar.set_message(format!("{} {}", scene.path().display(), config.name));
-            if config.backend == "gpu" && gpu.is_none() {
+            if !entry.allows(config) {
+                let max = entry.max_spp.unwrap_or(0);
+                bar.suspend(|| {
+                    eprintln!(
+                        "note: {} {} skipped: spp {} is above the scene's max_spp {max}",
+                        prepared.name, config.name, config.spp
+                    )
+                });
                 bar.inc(1);
                 continue;
             }
-            match run_config(scene, &sweep, config, gpu.as_ref()) {
-                Ok(r) => {
-                    bar.suspend(|| println!("{}", table_row(&r)));
-                    lines.push_str(&serde_json::to_string(&r).unwrap_or_default());
-                    lines.push('\n');
-                }
-                // One configuration that cannot run (a feature missing on a backend) does not
-                // stop the sweep; the note says which and why.
-                Err(e) => bar.suspend(|| eprintln!("note: {} {} skipped: {e}", scene.path().display(), config.name)),
+            run(&prepared, config, reference.as_ref(), "sweep");
+        }
+    }
+    if triangles.is_some() || pixels.is_some() {
+        bar.suspend(|| println!("\n{SCALING_HEADER}"));
+    }
+    if let Some(t) = triangles {
+        for prepared in triangle_series(t, &sweep) {
+            let prepared = prepared?;
+            for config in &t.configs {
+                run(&prepared, config, None, Scaling::Triangles.series());
             }
-            bar.inc(1);
+        }
+    }
+    if let Some(p) = pixels {
+        let [w0, h0] = p.sizes.first().copied().unwrap_or([64, 48]);
+        match PreparedScene::load(&p.scene, w0, h0) {
+            Ok(base) => {
+                for &[w, h] in &p.sizes {
+                    for config in &p.configs {
+                        run(&base.resized(w, h), config, None, Scaling::Pixels.series());
+                    }
+                }
+            }
+            Err(e) => bar.suspend(|| eprintln!("note: {} skipped: {e}", p.scene.display())),
         }
     }
     bar.finish_and_clear();
+    for s in [Scaling::Triangles, Scaling::Pixels] {
+        for f in plot::scaling_fits(&results, s) {
+            let x = if s == Scaling::Triangles { "triangles" } else { "pixels" };
+            match f.fit {
+                Some(fit) => println!(
+                    "slope {}: {} time ~ {x}^{:.3} (R^2 {:.3}, {} points)",
+                    s.series(),
+                    f.label,
+                    fit.slope,
+                    fit.r2,
+                    fit.points
+                ),
+                None => println!("slope {}: {}: too few points to fit", s.series(), f.label),
+            }
+        }
+    }
     if let Some(out) = &args.out {
+        let mut lines = String::new();
+        for r in &results {
+            lines.push_str(&serde_json::to_string(r).unwrap_or_default());
+            lines.push('\n');
+        }
         output::write_text(out, &lines)?;
+    }
+    if let Some(dir) = &args.plots {
+        let report = plot::write_plots(dir, &results)?;
+        if report.font.is_none() {
+            eprintln!(
+                "note: no font found ({} or GRIDTRACE_FONT): the plots have no text",
+                plot::FONT_PATHS.first().unwrap_or(&"")
+            );
+        }
+        for s in &report.skipped {
+            eprintln!("note: plot {s}: not written");
+        }
+        for p in &report.written {
+            eprintln!("wrote {}", p.display());
+        }
     }
     Ok(())
 }

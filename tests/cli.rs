@@ -313,25 +313,97 @@ fn compare_reports_error_metrics_and_writes_a_flip_map() {
 fn bench_quick_preset_runs_end_to_end_and_writes_json_lines() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("quick.jsonl");
+    let plots = dir.path().join("plots");
     let sweep = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/sweep-quick.json");
-    let r = gridtrace(&["bench", s(&sweep), "--out", s(&out), "-q"]);
+    let r = gridtrace(&["bench", s(&sweep), "--out", s(&out), "--plots", s(&plots), "-q"]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let text = std::fs::read_to_string(&out).unwrap();
-    let rows: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
-    assert!(rows.len() >= 4, "{} configurations measured", rows.len());
+    let all: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let rows: Vec<&serde_json::Value> = all.iter().filter(|r| r["series"] == "sweep").collect();
+    assert!(rows.len() >= 6, "{} configurations measured", rows.len());
     for row in &rows {
         for field in ["render_ms_median", "shadow_ms", "primary_tests_per_ray", "grid_bytes", "primary_mrays_per_s"] {
             assert!(row[field].is_number(), "{field} missing in {row}");
         }
         assert!(row["render_ms_median"].as_f64().unwrap() > 0.0);
+        // Every configuration's image is measured against the scene's reference (none equals it).
+        let (rmse, psnr, flip) = (row["rmse"].as_f64(), row["psnr"].as_f64(), row["flip"].as_f64());
+        let (rmse, psnr, flip) = (rmse.expect("rmse"), psnr.expect("psnr"), flip.expect("flip"));
+        assert!(rmse.is_finite() && rmse > 0.0 && rmse < 1.0, "{row}");
+        assert!(psnr.is_finite() && psnr > 0.0 && (psnr - 20.0 * (1.0 / rmse).log10()).abs() < 1e-9, "{row}");
+        assert!(flip.is_finite() && flip > 0.0 && flip < 1.0, "{row}");
+        assert_eq!(row["reference_spp"], 64);
+        assert!(row["reference"].as_str().unwrap().contains("f32 CPU"), "{row}");
     }
-    // The table on stdout has one row per configuration.
-    assert_eq!(String::from_utf8_lossy(&r.stdout).lines().filter(|l| l.starts_with("| cornell")).count(), rows.len());
+    // More samples, less error: the error metrics follow the images.
+    let by_name = |name: &str| rows.iter().find(|r| r["config"]["name"] == name).unwrap_or_else(|| panic!("{name}"));
+    let flip = |name: &str| by_name(name)["flip"].as_f64().unwrap();
+    assert!(flip("spp 16") < flip("spp 4") && flip("spp 4") < flip("baseline"));
+    assert_eq!(by_name("mailbox off")["rmse"], by_name("baseline")["rmse"], "the mailbox changes no pixel");
+    let gpu_rows = rows.iter().filter(|r| r["config"]["backend"] == "gpu").count();
+    if std::env::var("CI").as_deref() == Ok("true") {
+        assert!(gpu_rows >= 2, "under CI=true the GPU configurations must run: {}", String::from_utf8_lossy(&r.stderr));
+    }
+    // The scaling series: height fields of growing triangle count, the Cornell box at growing sizes.
+    let series = |name: &str| all.iter().filter(|r| r["series"] == name).collect::<Vec<_>>();
+    let tris: Vec<u64> = series("scaling-triangles").iter().map(|r| r["triangles"].as_u64().unwrap()).collect();
+    assert_eq!(tris, vec![968, 4050, 15842]);
+    let pixels: Vec<u64> =
+        series("scaling-pixels").iter().map(|r| r["width"].as_u64().unwrap() * r["height"].as_u64().unwrap()).collect();
+    assert_eq!(pixels, vec![32 * 24, 64 * 48, 128 * 96]);
+    // The table on stdout has one row per configuration, and the fitted slopes are printed.
+    let stdout = String::from_utf8_lossy(&r.stdout);
+    assert_eq!(stdout.lines().filter(|l| l.starts_with("| cornell")).count(), rows.len());
+    for needle in ["slope scaling-triangles: render, baseline (cpu) time ~ triangles^", "slope scaling-pixels: render"]
+    {
+        assert!(stdout.contains(needle), "{needle} not in {stdout}");
+    }
+    assert_plots(&plots);
+
+    // Without a font the plots are still drawn (without text), and the note says so.
+    let bare = dir.path().join("bare");
+    let r = Command::new(env!("CARGO_BIN_EXE_gridtrace"))
+        .args(["bench", s(&sweep), "--plots", s(&bare), "-q"])
+        .env("GRIDTRACE_FONT", dir.path().join("no-such-font.ttf"))
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("no font found"));
+    assert_plots(&bare);
+
     let bad = dir.path().join("bad.json");
+    let o = dir.path().join("o.jsonl");
     std::fs::write(&bad, "{\"scenes\": []}").unwrap();
+    assert_refused(&["bench", s(&bad), "--out", s(&o)], &o, "invalid sweep");
+    let base = r#""scenes": ["x.gltf"], "width": 8, "height": 8, "repetitions": 1, "configs": [{"name": "a"}]"#;
+    std::fs::write(&bad, format!("{{{base}, \"colour\": 3}}")).unwrap();
+    assert_refused(&["bench", s(&bad), "--out", s(&o)], &o, "unknown field `colour`");
+    std::fs::write(&bad, format!("{{{base}, \"scaling_triangles\": {{\"triangle\": [1]}}}}")).unwrap();
+    assert_refused(&["bench", s(&bad), "--out", s(&o)], &o, "unknown field `triangle`");
+    assert_refused(&["bench", s(&dir.path().join("absent.json")), "--out", s(&o)], &o, "cannot read sweep");
+    // A plot directory that cannot be made (a file is in the way) is refused before any work.
+    std::fs::write(dir.path().join("file"), "").unwrap();
+    let blocked = dir.path().join("file/plots");
     assert_refused(
-        &["bench", s(&bad), "--out", s(&dir.path().join("o.jsonl"))],
-        &dir.path().join("o.jsonl"),
-        "invalid sweep",
+        &["bench", s(&sweep), "--out", s(&o), "--plots", s(&blocked)],
+        &o,
+        "cannot create the plot directory",
     );
+}
+
+/// The four plots exist, are 800x500 PNGs, and are not blank: drawn pixels of several colors.
+fn assert_plots(dir: &Path) {
+    for name in gridtrace::plot::PLOT_FILES {
+        let img = image::open(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}")).to_rgb8();
+        assert_eq!(img.dimensions(), (800, 500), "{name}");
+        let drawn = img.pixels().filter(|p| p.0 != [255, 255, 255]).count();
+        assert!(drawn > 800 * 500 / 50, "{name}: only {drawn} pixels drawn");
+        let colors: std::collections::HashSet<[u8; 3]> = img.pixels().map(|p| p.0).collect();
+        assert!(colors.len() > 8, "{name}: {} colors", colors.len());
+        // Something besides the gray grid: a saturated (colored) data pixel.
+        assert!(
+            img.pixels().any(|p| p.0.iter().max().unwrap() - p.0.iter().min().unwrap() > 100),
+            "{name}: no data drawn"
+        );
+    }
 }

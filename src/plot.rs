@@ -138,7 +138,8 @@ pub struct ScalingFit {
 }
 
 /// The fitted lines of a scaling series: the median render time per configuration, and for the
-/// triangle series also the grid build time (measured once per scene, so noisier).
+/// triangle series also the grid build time of the first configuration (built on the CPU for
+/// every backend; measured once per scene, so noisier).
 pub fn scaling_fits(results: &[BenchResult], scaling: Scaling) -> Vec<ScalingFit> {
     let rows: Vec<&BenchResult> = results.iter().filter(|r| r.series == scaling.series()).collect();
     let mut configs: Vec<(String, String)> = Vec::new();
@@ -153,12 +154,13 @@ pub fn scaling_fits(results: &[BenchResult], scaling: Scaling) -> Vec<ScalingFit
         let fit = fit_power_law(&points);
         fits.push(ScalingFit { label, points, fit });
     };
-    for (name, backend) in &configs {
+    for (k, (name, backend)) in configs.iter().enumerate() {
         let mine: Vec<&&BenchResult> =
             rows.iter().filter(|r| &r.config.name == name && &r.config.backend == backend).collect();
         add(format!("render, {name} ({backend})"), mine.iter().map(|r| (scaling.x(r), r.render_ms_median)).collect());
-        if scaling == Scaling::Triangles {
-            add(format!("grid build, {name} ({backend})"), mine.iter().map(|r| (scaling.x(r), r.build_ms)).collect());
+        // The grid is built on the CPU for every backend: one build line, the first configuration's.
+        if scaling == Scaling::Triangles && k == 0 {
+            add(format!("grid build (CPU), {name}"), mine.iter().map(|r| (scaling.x(r), r.build_ms)).collect());
         }
     }
     fits
@@ -591,6 +593,63 @@ mod tests {
         assert!(fit_power_law(&[(1.0, 1.0)]).is_none());
         assert!(fit_power_law(&[(2.0, 1.0), (2.0, 5.0)]).is_none());
         assert_eq!(fit_power_law(&[(0.0, 1.0), (-1.0, 2.0), (1.0, 2.0), (4.0, 4.0)]).unwrap().points, 2);
+    }
+
+    fn row(series: &str, backend: &str, triangles: usize, width: u32, ms: f64, build_ms: f64) -> BenchResult {
+        BenchResult {
+            series: series.into(),
+            scene: "s".into(),
+            triangles,
+            config: crate::bench::BenchConfig { backend: backend.into(), ..crate::bench::BenchConfig::baseline() },
+            adapter: None,
+            width,
+            height: 10,
+            build_ms,
+            light_buffer_build_ms: None,
+            render_ms_median: ms,
+            render_ms_min: ms,
+            render_ms_max: ms,
+            primary_only_ms_median: ms,
+            shadow_ms: 0.0,
+            mrays_per_s: 1.0,
+            primary_mrays_per_s: 1.0,
+            shadow_mrays_per_s: 0.0,
+            primary_cells_per_ray: 1.0,
+            primary_tests_per_ray: 1.0,
+            shadow_cells_per_ray: 0.0,
+            shadow_tests_per_ray: 0.0,
+            grid_bytes: 0,
+            light_buffer_bytes: 0,
+            reference: None,
+            reference_spp: None,
+            rmse: None,
+            psnr: None,
+            flip: None,
+        }
+    }
+
+    #[test]
+    fn scaling_fits_separate_configurations_and_series() {
+        let mut rows = Vec::new();
+        for n in [1_000usize, 10_000, 100_000] {
+            let x = n as f64;
+            rows.push(row("scaling-triangles", "cpu", n, 10, 2.0 * x.powf(0.25), 1e-3 * x));
+            rows.push(row("scaling-triangles", "gpu", n, 10, 5.0 * x.powf(0.5), 1e-3 * x));
+            rows.push(row("scaling-pixels", "cpu", 12, (n / 100) as u32, 1e-2 * x, 0.1));
+        }
+        rows.push(row("sweep", "cpu", 5, 10, 1e6, 1e6));
+        let fits = scaling_fits(&rows, Scaling::Triangles);
+        let labels: Vec<&str> = fits.iter().map(|f| f.label.as_str()).collect();
+        assert_eq!(labels, ["render, baseline (cpu)", "grid build (CPU), baseline", "render, baseline (gpu)"]);
+        let slopes: Vec<f64> = fits.iter().map(|f| f.fit.unwrap().slope).collect();
+        for (got, want) in slopes.iter().zip([0.25, 1.0, 0.5]) {
+            assert!((got - want).abs() < 1e-9, "{slopes:?}");
+        }
+        // Pixels: x is width x height (10 rows high), so 100x the pixels is 100x the time.
+        let pixels = scaling_fits(&rows, Scaling::Pixels);
+        assert_eq!(pixels.len(), 1);
+        assert_eq!(pixels[0].points[0].0, 100.0);
+        assert!((pixels[0].fit.unwrap().slope - 1.0).abs() < 1e-9);
     }
 
     #[test]

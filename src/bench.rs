@@ -262,8 +262,8 @@ impl Sweep {
     }
 }
 
-/// What one configuration measured.
-#[derive(Clone, Debug, Serialize)]
+/// What one configuration measured (one JSON line of `--out`; read back by `gridtrace plot`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct BenchResult {
     /// Which part of the run this row belongs to: `sweep` (scenes x configs),
     /// `scaling-triangles` or `scaling-pixels`.
@@ -323,6 +323,23 @@ pub struct BenchResult {
     pub psnr: Option<f64>,
     /// Mean FLIP error against the reference (8-bit sRGB images).
     pub flip: Option<f64>,
+}
+
+/// Reads the JSON lines `bench --out` wrote (blank lines are skipped).
+pub fn read_results(path: &Path) -> Result<Vec<BenchResult>> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Error::InvalidSetting(format!("cannot read results {}: {e}", path.display())))?;
+    let mut results = Vec::new();
+    for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let r = serde_json::from_str(line).map_err(|e| {
+            Error::InvalidSetting(format!("{} line {}: not a bench result: {e}", path.display(), i + 1))
+        })?;
+        results.push(r);
+    }
+    if results.is_empty() {
+        return Err(Error::InvalidSetting(format!("{} holds no bench results", path.display())));
+    }
+    Ok(results)
 }
 
 fn median(mut v: Vec<f64>) -> f64 {

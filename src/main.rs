@@ -32,6 +32,17 @@ enum Command {
     Compare(CompareArgs),
     /// Run a benchmark sweep (benches/sweep-quick.json, benches/sweep-full.json).
     Bench(BenchArgs),
+    /// Draw the bench plots (and print the scaling slopes) from saved results (bench --out).
+    Plot(PlotArgs),
+}
+
+#[derive(Args)]
+struct PlotArgs {
+    /// JSON lines written by `gridtrace bench --out`.
+    results: PathBuf,
+    /// Directory for the PNG plots (created if missing).
+    #[arg(long, value_name = "DIR")]
+    plots: PathBuf,
 }
 
 #[derive(Args)]
@@ -256,6 +267,7 @@ fn main() -> ExitCode {
         Command::Render(args) => render(args),
         Command::Compare(args) => compare(args),
         Command::Bench(args) => bench(args),
+        Command::Plot(args) => replot(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -404,8 +416,33 @@ fn bench(args: BenchArgs) -> Result<(), Error> {
         }
     }
     bar.finish_and_clear();
+    print_slopes(&results);
+    if let Some(out) = &args.out {
+        let mut lines = String::new();
+        for r in &results {
+            lines.push_str(&serde_json::to_string(r).unwrap_or_default());
+            lines.push('\n');
+        }
+        output::write_text(out, &lines)?;
+    }
+    if let Some(dir) = &args.plots {
+        write_plots(dir, &results)?;
+    }
+    Ok(())
+}
+
+fn replot(args: PlotArgs) -> Result<(), Error> {
+    let results = gridtrace::bench::read_results(&args.results)?;
+    gridtrace::plot::prepare_dir(&args.plots)?;
+    print_slopes(&results);
+    write_plots(&args.plots, &results)
+}
+
+/// The least-squares slopes of the scaling series, one line each on stdout.
+fn print_slopes(results: &[gridtrace::bench::BenchResult]) {
+    use gridtrace::plot::{self, Scaling};
     for s in [Scaling::Triangles, Scaling::Pixels] {
-        for f in plot::scaling_fits(&results, s) {
+        for f in plot::scaling_fits(results, s) {
             let x = if s == Scaling::Triangles { "triangles" } else { "pixels" };
             match f.fit {
                 Some(fit) => println!(
@@ -420,28 +457,23 @@ fn bench(args: BenchArgs) -> Result<(), Error> {
             }
         }
     }
-    if let Some(out) = &args.out {
-        let mut lines = String::new();
-        for r in &results {
-            lines.push_str(&serde_json::to_string(r).unwrap_or_default());
-            lines.push('\n');
-        }
-        output::write_text(out, &lines)?;
+}
+
+/// Writes the plots and says on stderr what was written, skipped, and whether text was drawn.
+fn write_plots(dir: &std::path::Path, results: &[gridtrace::bench::BenchResult]) -> Result<(), Error> {
+    use gridtrace::plot;
+    let report = plot::write_plots(dir, results)?;
+    if report.font.is_none() {
+        eprintln!(
+            "note: no font found ({} or GRIDTRACE_FONT): the plots have no text",
+            plot::FONT_PATHS.first().unwrap_or(&"")
+        );
     }
-    if let Some(dir) = &args.plots {
-        let report = plot::write_plots(dir, &results)?;
-        if report.font.is_none() {
-            eprintln!(
-                "note: no font found ({} or GRIDTRACE_FONT): the plots have no text",
-                plot::FONT_PATHS.first().unwrap_or(&"")
-            );
-        }
-        for s in &report.skipped {
-            eprintln!("note: plot {s}: not written");
-        }
-        for p in &report.written {
-            eprintln!("wrote {}", p.display());
-        }
+    for s in &report.skipped {
+        eprintln!("note: plot {s}: not written");
+    }
+    for p in &report.written {
+        eprintln!("wrote {}", p.display());
     }
     Ok(())
 }

@@ -256,8 +256,13 @@ fn font() -> Option<PathBuf> {
     .clone()
 }
 
+/// A sweep row with a positive error (an image equal to its reference has none to plot on a log axis).
+fn has_error(r: &BenchResult) -> bool {
+    r.series == "sweep" && r.flip.is_some_and(|f| f > 0.0) && r.render_ms_median > 0.0
+}
+
 fn has_errors(results: &[BenchResult]) -> bool {
-    results.iter().any(|r| r.series == "sweep" && r.flip.is_some())
+    results.iter().any(has_error)
 }
 
 fn has_sweep(results: &[BenchResult]) -> bool {
@@ -373,20 +378,25 @@ fn e(err: impl std::fmt::Display) -> String {
     err.to_string()
 }
 
-/// Render time (x, log) against mean FLIP (y) for every sweep row with a reference; one color
+/// Render time (x, log) against mean FLIP (y, log) for every sweep row with a reference; one color
 /// per scene, circles for the CPU and triangles for the GPU, and each scene's Pareto front (the
 /// settings no other setting beats in both time and error) as a line.
 fn time_vs_error(area: &DrawingArea<BitMapBackend, Shift>, results: &[BenchResult], labels: bool) -> PlotResult {
-    let rows: Vec<&BenchResult> = results.iter().filter(|r| r.series == "sweep" && r.flip.is_some()).collect();
+    let rows: Vec<&BenchResult> = results.iter().filter(|r| has_error(r)).collect();
     let (x0, x1) = log_bounds(rows.iter().map(|r| r.render_ms_median), 1.5);
-    let y1 = rows.iter().filter_map(|r| r.flip).fold(0.0f64, f64::max).max(1e-4) * 1.12;
+    let (y0, y1) = log_bounds(rows.iter().filter_map(|r| r.flip), 1.3);
+    // Headroom above the points for the legend (upper right), so it hides none of them.
+    let y1 = if labels { y1 * (y1 / y0).powf(0.6) } else { y1 };
     let mut chart = chart_builder(area, "Render time against error (mean FLIP vs the scene's reference)", labels)
-        .build_cartesian_2d(log_axis(x0, x1), 0.0..y1)
+        .build_cartesian_2d(log_axis(x0, x1), log_axis(y0, y1))
         .map_err(e)?;
     let mut mesh = chart.configure_mesh();
     let fmt = |v: &f64| short(*v);
     if labels {
-        mesh.x_desc("render time, ms (log scale)").y_desc("mean FLIP against the reference").x_label_formatter(&fmt);
+        mesh.x_desc("render time, ms (log scale)")
+            .y_desc("mean FLIP against the reference (log scale)")
+            .x_label_formatter(&fmt)
+            .y_label_formatter(&fmt);
     }
     mesh.draw().map_err(e)?;
     for (i, scene) in scene_names(rows.iter().copied()).iter().enumerate() {

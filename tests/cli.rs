@@ -360,6 +360,23 @@ fn bench_quick_preset_runs_end_to_end_and_writes_json_lines() {
     }
     assert_plots(&plots);
 
+    // `plot` draws the same plots from the saved JSON lines, with the same fitted slopes.
+    let replot = dir.path().join("replot");
+    let again = gridtrace(&["plot", s(&out), "--plots", s(&replot)]);
+    assert!(again.status.success(), "{}", String::from_utf8_lossy(&again.stderr));
+    let slopes = |text: &str| text.lines().filter(|l| l.starts_with("slope ")).map(str::to_owned).collect::<Vec<_>>();
+    assert_eq!(slopes(&String::from_utf8_lossy(&again.stdout)), slopes(&stdout));
+    assert_eq!(slopes(&stdout).len(), 3);
+    assert_plots(&replot);
+    std::fs::write(dir.path().join("bad.jsonl"), format!("{}\n{{\"scene\": 1}}\n", text.lines().next().unwrap()))
+        .unwrap();
+    let never = dir.path().join("never");
+    assert_refused(
+        &["plot", s(&dir.path().join("bad.jsonl")), "--plots", s(&never)],
+        &never,
+        "line 2: not a bench result",
+    );
+
     // Without a font the plots are still drawn (without text), and the note says so.
     let bare = dir.path().join("bare");
     let r = Command::new(env!("CARGO_BIN_EXE_gridtrace"))

@@ -21,17 +21,17 @@ use crate::gpu::{GpuContext, GpuOptions, GpuTracer};
 use crate::grid::{Grid, GridOptions, Storage, DEFAULT_DENSITY};
 use crate::light_buffer::{LightBuffer, LightBufferOptions};
 use crate::metrics;
-use crate::render::{CpuTracer, RenderOutput, RenderSettings, MAX_SPP};
+use crate::render::{CpuTracer, ReferenceTracer, RenderOutput, RenderSettings, MAX_SPP, REFERENCE_SPP};
 use crate::scene::{self, procedural, LoadOptions, Scene};
 
 /// What the reference images are, in words (also in every JSON line that has error metrics):
-/// there is no f64 reference renderer yet, so "reference" means the same f32 CPU tracer at a
-/// high sample count, and the error it measures is the configuration's sampling (anti-aliasing)
-/// error plus any difference between backends, not the f32 tracer's own error.
-pub const REFERENCE_KIND: &str = "f32 CPU render (baseline settings) at reference_spp samples per pixel";
+/// the f64 reference renderer ([`ReferenceTracer`], `render --reference`) at a high sample
+/// count, so the error measured is a configuration's sampling (anti-aliasing) error plus its
+/// f32 and backend differences.
+pub const REFERENCE_KIND: &str = "f64 CPU reference renderer (render --reference) at reference_spp samples per pixel";
 
-/// Default samples per pixel of the reference images.
-pub const DEFAULT_REFERENCE_SPP: u32 = 64;
+/// Default samples per pixel of the reference images (as `render --reference`).
+pub const DEFAULT_REFERENCE_SPP: u32 = REFERENCE_SPP;
 
 /// One point of a sweep: which scene, which backend, which settings.
 #[derive(Clone, Debug, Deserialize, Serialize)]
@@ -48,10 +48,11 @@ pub struct BenchConfig {
     /// `dense` or `hashed`.
     #[serde(default = "default_storage")]
     pub grid_storage: String,
-    /// Per-ray mailbox (CPU).
-    #[serde(default = "default_true")]
-    pub mailbox: bool,
-    /// Light-buffer resolution, 0 for off (CPU).
+    /// Per-ray mailbox; absent: the backend's default (on for the CPU, off for the GPU, where
+    /// it measured slower on lavapipe).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mailbox: Option<bool>,
+    /// Light-buffer resolution, 0 for off.
     #[serde(default)]
     pub light_buffer: u32,
     /// Samples per pixel.
@@ -67,7 +68,7 @@ impl BenchConfig {
             backend: default_backend(),
             grid_density: DEFAULT_DENSITY,
             grid_storage: default_storage(),
-            mailbox: true,
+            mailbox: None,
             light_buffer: 0,
             spp: 1,
         }
@@ -82,9 +83,6 @@ fn default_density() -> f32 {
 }
 fn default_storage() -> String {
     "dense".into()
-}
-fn default_true() -> bool {
-    true
 }
 fn default_spp() -> u32 {
     1
@@ -405,13 +403,13 @@ pub struct Reference {
     pub render_ms: f64,
 }
 
-/// Renders `prepared`'s reference image: the CPU tracer with default settings at `spp`.
+/// Renders `prepared`'s reference image: the f64 reference renderer at `spp`.
 pub fn render_reference(prepared: &PreparedScene, spp: u32) -> Result<Reference> {
     let grid = Grid::build(&prepared.scene, &GridOptions::default())?;
     let settings = RenderSettings { width: prepared.width, height: prepared.height, spp, ..Default::default() };
     settings.validate()?;
     let frame = prepared.camera.frame(settings.width, settings.height)?;
-    let out = CpuTracer::new(&prepared.scene, &grid).render(&frame, &settings, &|_| {});
+    let out = ReferenceTracer::new(&prepared.scene, &grid).render(&frame, &settings, &|_| {});
     Ok(Reference { spp, color: out.color, render_ms: out.render_ms })
 }
 
@@ -454,20 +452,20 @@ pub fn run_config(
     };
     let (lit, dark_times, adapter) = match (config.backend.as_str(), gpu) {
         ("cpu", _) => {
-            let tracer = CpuTracer::new(scene, &grid)
-                .with_mailbox(config.mailbox)
-                .with_light_buffer(light_buffer.as_ref(), false);
-            let dark_tracer = CpuTracer::new(&dark, &grid).with_mailbox(config.mailbox);
+            let mailbox = config.mailbox.unwrap_or(true);
+            let tracer =
+                CpuTracer::new(scene, &grid).with_mailbox(mailbox).with_light_buffer(light_buffer.as_ref(), false);
+            let dark_tracer = CpuTracer::new(&dark, &grid).with_mailbox(mailbox);
             let lit = timed(&mut || Ok(tracer.render(&frame, &settings, &|_| {})))?;
             let dark_times = timed(&mut || Ok(dark_tracer.render(&frame, &settings, &|_| {})))?;
             (lit, dark_times, None)
         }
         ("gpu", Some(ctx)) => {
-            if light_buffer.is_some() || !config.mailbox {
-                return Err(Error::NotYet("light buffer and mailbox switches are CPU-only so far".into()));
-            }
-            let mut t = GpuTracer::new(&ctx.device, &ctx.queue, scene, &grid, GpuOptions::default())?;
-            let mut td = GpuTracer::new(&ctx.device, &ctx.queue, &dark, &grid, GpuOptions::default())?;
+            let defaults = GpuOptions::default();
+            let options = GpuOptions { mailbox: config.mailbox.unwrap_or(defaults.mailbox), ..defaults };
+            let lb = light_buffer.as_ref();
+            let mut t = GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, scene, &grid, lb, options)?;
+            let mut td = GpuTracer::new(&ctx.device, &ctx.queue, &dark, &grid, options)?;
             let lit = timed(&mut || t.render(&frame, &settings, &|_| {}))?;
             let dark_times = timed(&mut || td.render(&frame, &settings, &|_| {}))?;
             (lit, dark_times, Some(ctx.describe()))
@@ -622,18 +620,26 @@ mod tests {
     fn error_metrics_fall_with_samples_and_vanish_against_oneself() {
         let prepared = PreparedScene::new("hf".into(), procedural::height_field(800), 48, 32).unwrap();
         let reference = render_reference(&prepared, 16).unwrap();
-        let run = |spp: u32| {
+        let run = |spp: u32, reference: &Reference| {
             let config = BenchConfig { spp, ..BenchConfig::baseline() };
-            run_config(&prepared, 1, &config, None, Some(&reference)).unwrap()
+            run_config(&prepared, 1, &config, None, Some(reference)).unwrap()
         };
-        let (one, four, same) = (run(1), run(4), run(16));
+        let (one, four, sixteen) = (run(1, &reference), run(4, &reference), run(16, &reference));
         assert!(one.rmse.unwrap() > four.rmse.unwrap() && four.rmse.unwrap() > 0.0, "{one:?} {four:?}");
         assert!(one.flip.unwrap() > four.flip.unwrap());
         assert!(four.psnr.unwrap().is_finite() && four.psnr.unwrap() > one.psnr.unwrap());
-        // The configuration that equals the reference has no error (and so no finite PSNR).
-        assert_eq!((same.rmse, same.flip, same.psnr), (Some(0.0), Some(0.0), None));
-        assert!(table_row(&same).contains("| inf |"));
+        // The f32 image at the reference's own samples differs from the f64 one by rounding only.
+        assert!(sixteen.rmse.unwrap() < 0.1 * four.rmse.unwrap(), "{sixteen:?}");
         assert_eq!(one.reference_spp, Some(16));
         assert_eq!(one.series, "sweep");
+        assert!(one.reference.as_deref().unwrap().contains("f64"));
+        // Against an equal image: no error, and so no finite PSNR (null in JSON, inf in the table).
+        let grid = Grid::build(&prepared.scene, &GridOptions::default()).unwrap();
+        let settings = RenderSettings { width: 48, height: 32, ..Default::default() };
+        let frame = prepared.camera.frame(48, 32).unwrap();
+        let image = CpuTracer::new(&prepared.scene, &grid).render(&frame, &settings, &|_| {});
+        let same = run(1, &Reference { spp: 1, color: image.color, render_ms: 0.0 });
+        assert_eq!((same.rmse, same.flip, same.psnr), (Some(0.0), Some(0.0), None));
+        assert!(table_row(&same).contains("| inf |"));
     }
 }

@@ -12,9 +12,9 @@ use gridtrace::camera::CameraOverrides;
 use gridtrace::gpu::{GpuContext, GpuOptions, GpuReport, GpuTracer};
 use gridtrace::grid::{Grid, GridOptions, Insertion, Storage, DEFAULT_DENSITY, DEFAULT_MAX_CELLS};
 use gridtrace::light_buffer::{LightBuffer, LightBufferOptions};
-use gridtrace::render::{AovSet, CpuTracer, RenderSettings};
+use gridtrace::render::{adaptive, AovSet, CpuTracer, ReferenceTracer, RenderSettings, REFERENCE_SPP};
 use gridtrace::scene::{self, LoadOptions};
-use gridtrace::stats::{LightBufferStats, RenderStats};
+use gridtrace::stats::{self, LightBufferStats, Phases, RenderStats};
 use gridtrace::{metrics, output, Error};
 
 #[derive(Parser)]
@@ -27,7 +27,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Render a glTF 2.0 scene (.gltf or .glb) to an image.
-    Render(RenderArgs),
+    Render(Box<RenderArgs>),
     /// Compare an image against a reference: RMSE and PSNR (linear), mean FLIP.
     Compare(CompareArgs),
     /// Run a benchmark sweep (benches/sweep-quick.json, benches/sweep-full.json).
@@ -88,6 +88,10 @@ struct RenderArgs {
     /// Render on the GPU through wgpu compute shaders.
     #[arg(long)]
     gpu: bool,
+    /// Render the ground truth: on the CPU, in f64 wherever the image is decided, at 64 samples
+    /// per pixel unless --spp asks for more than one (the mailbox and light buffer do not apply).
+    #[arg(long, conflicts_with = "gpu")]
+    reference: bool,
     /// With --gpu: use the first adapter whose name contains NAME (case-insensitive).
     #[arg(long, value_name = "NAME", requires = "gpu")]
     adapter: Option<String>,
@@ -118,6 +122,15 @@ struct RenderArgs {
     /// Samples per pixel (1 traces the pixel centre; more are stratified and jittered).
     #[arg(long, default_value_t = 1, allow_negative_numbers = true)]
     spp: u32,
+    /// Adaptive supersampling: a quarter of --spp samples (at least 2) in every pixel, then
+    /// --spp more where a neighbouring pixel differs by more than THRESHOLD in some channel
+    /// (colors clamped to [0, 1]).
+    #[arg(long, value_name = "THRESHOLD", conflicts_with = "reference", allow_negative_numbers = true)]
+    adaptive: Option<f32>,
+    /// Emissive triangles act as area lights, sampled with N shadow rays per shaded point
+    /// (chosen by power, uniform on each triangle); 0 (the default): they only glow. CPU only.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    light_samples: u32,
     /// Seed of the sample jitter.
     #[arg(long, default_value_t = 0x5eed)]
     seed: u64,
@@ -140,20 +153,29 @@ struct RenderArgs {
     /// when that halves the memory, i.e. more than about 83% of the cells are empty).
     #[arg(long, value_enum, default_value_t = StorageArg::Dense)]
     grid_storage: StorageArg,
-    /// Per-ray mailbox: test a triangle that spans several cells once per ray.
-    #[arg(long, value_enum, default_value_t = Switch::On)]
-    mailbox: Switch,
+    /// Per-ray mailbox: test a triangle that spans several cells once per ray. auto: on for the
+    /// CPU, off for the GPU (where it measured slower on lavapipe).
+    #[arg(long, value_enum, default_value_t = MailboxArg::Auto)]
+    mailbox: MailboxArg,
     /// Light buffer: a direction cube of R x R cells per face for each point and spot light (a
     /// parallel R x R grid for directional lights) listing the triangles in each direction;
-    /// shadow rays test only their cell's list. 0 turns it off.
-    #[arg(long, value_name = "R", default_value_t = 0)]
-    light_buffer: u32,
+    /// shadow rays test only their cell's list. Off (0) unless given; `--light-buffer` alone
+    /// (or `auto`) picks R by measurement: 256, halved while the lists would hold more than 16
+    /// references per triangle and light (see README).
+    #[arg(long, value_name = "R|auto", default_value = "0", num_args = 0..=1, default_missing_value = "auto",
+          value_parser = parse_light_buffer)]
+    light_buffer: LightBufferArg,
     /// Light-buffer cache: try each cell's last occluder first (the lecture's on-demand variant).
     #[arg(long, value_enum, default_value_t = Switch::Off)]
     light_buffer_cache: Switch,
-    /// Print one JSON object of build and render statistics on stdout.
+    /// Print build and render statistics on stdout: where the cost went, phase by phase and
+    /// ray kind by ray kind.
     #[arg(long)]
     stats: bool,
+    /// Format of `--stats` (implies it): one JSON object (the default, for tools) or a short
+    /// table (for people).
+    #[arg(long, value_enum)]
+    stats_format: Option<StatsFormat>,
     /// No progress bar.
     #[arg(short, long)]
     quiet: bool,
@@ -167,6 +189,33 @@ struct RenderArgs {
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Switch {
+    On,
+    Off,
+}
+
+/// `--light-buffer`: a fixed resolution (0: off) or the automatic choice.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum LightBufferArg {
+    Fixed(u32),
+    Auto,
+}
+
+fn parse_light_buffer(s: &str) -> Result<LightBufferArg, String> {
+    match s {
+        "auto" => Ok(LightBufferArg::Auto),
+        _ => s.parse().map(LightBufferArg::Fixed).map_err(|_| format!("'{s}' is not a resolution (a number or auto)")),
+    }
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum StatsFormat {
+    Json,
+    Text,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum MailboxArg {
+    Auto,
     On,
     Off,
 }
@@ -264,7 +313,7 @@ fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
-        Command::Render(args) => render(args),
+        Command::Render(args) => render(*args),
         Command::Compare(args) => compare(args),
         Command::Bench(args) => bench(args),
         Command::Plot(args) => replot(args),
@@ -511,8 +560,17 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     };
     // Validate what can be validated before loading; the final size may depend on the camera.
     let (w, h) = scene::image_size(args.width, args.height, None);
-    let settings = RenderSettings { width: w, height: h, spp: args.spp, seed: args.seed, aovs };
+    let spp = if args.reference && args.spp == 1 { REFERENCE_SPP } else { args.spp };
+    let settings = RenderSettings { width: w, height: h, spp, seed: args.seed, aovs };
     settings.validate()?;
+    if let Some(threshold) = args.adaptive {
+        adaptive::validate(spp, threshold)?;
+    }
+    if args.light_samples > 0 && (args.gpu || args.reference) {
+        return Err(Error::NotYet(
+            "--light-samples (area lights) runs on the CPU tracer only so far: use it with --cpu".into(),
+        ));
+    }
     if args.fov.is_some_and(|f| !(f > 0.0 && f < 180.0)) {
         return Err(Error::InvalidSetting(format!(
             "--fov {} must be between 0 and 180 degrees",
@@ -527,6 +585,7 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         output::check_writable(path)?;
     }
 
+    let show_stats = args.stats || args.stats_format.is_some();
     let load_start = Instant::now();
     let load_options = LoadOptions { ignore_extensions: args.ignore_extension.clone() };
     let mut scene = scene::load(&args.scene, &load_options)?;
@@ -552,7 +611,14 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     let (width, height) = scene::image_size(args.width, args.height, aspect);
     let settings = RenderSettings { width, height, ..settings };
     settings.validate()?;
-    let overrides = CameraOverrides { eye: args.eye, target: args.target, up: args.up, fov_degrees: args.fov };
+    // --eye and --target are world coordinates; a recentred scene is traced relative to its origin.
+    let local = |p: Vec3| (p.as_dvec3() - scene.origin).as_vec3();
+    let overrides = CameraOverrides {
+        eye: args.eye.map(local),
+        target: args.target.map(local),
+        up: args.up,
+        fov_degrees: args.fov,
+    };
     let camera = overrides.apply(base_camera);
     let frame = camera.frame(settings.width, settings.height)?;
     let grid_options = GridOptions {
@@ -570,7 +636,7 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         },
     };
     let mut grid = Grid::build(&scene, &grid_options)?;
-    if args.stats && grid.info.references_exact.is_none() {
+    if show_stats && grid.info.references_exact.is_none() {
         // Report what exact insertion would store too, so the two methods can be compared.
         grid.info.references_exact = Some(grid.count_references(&scene, Insertion::Exact));
     }
@@ -580,13 +646,23 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         let light = scene.default_light(&camera, |from, to| probe.segment_clear(from, to));
         scene.lights.push(light);
     }
-    let mailbox = args.mailbox == Switch::On && !args.gpu;
-    if args.gpu && args.light_buffer > 0 {
-        return Err(Error::NotYet("--light-buffer is not implemented on the GPU path yet: use it with --cpu".into()));
-    }
-    let light_buffer = (args.light_buffer > 0 && !scene.lights.is_empty()).then(|| {
+    let mailbox = match args.mailbox {
+        MailboxArg::Auto => {
+            if args.gpu {
+                GpuOptions::default().mailbox
+            } else {
+                true
+            }
+        }
+        other => other == MailboxArg::On,
+    };
+    let light_buffer_options = match args.light_buffer {
+        LightBufferArg::Fixed(0) => None,
+        LightBufferArg::Fixed(resolution) => Some(LightBufferOptions { resolution, ..Default::default() }),
+        LightBufferArg::Auto => Some(LightBufferOptions::auto()),
+    };
+    let light_buffer = light_buffer_options.filter(|_| !scene.lights.is_empty()).map(|options| {
         let triangles: Vec<[Vec3; 3]> = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
-        let options = LightBufferOptions { resolution: args.light_buffer, ..Default::default() };
         LightBuffer::build(&scene, &triangles, &options)
     });
     for w in light_buffer.iter().flat_map(|b| &b.warnings) {
@@ -604,21 +680,44 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         bar
     };
     let mut gpu_report = None;
+    let mut adaptive_report = None;
+    let mut area_light_triangles = 0;
     let image = if args.gpu {
         // Exactly what an embedding application does: its own device, then a tracer on it.
         let ctx = GpuContext::new(args.adapter.as_deref())?;
         if args.verbose {
             eprintln!("gpu adapter: {}", ctx.describe());
         }
-        let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default())?;
-        let image = tracer.render(&frame, &settings, &|pixels| bar.inc(pixels))?;
+        let cache = args.light_buffer_cache == Switch::On;
+        let options = GpuOptions { mailbox, light_buffer_cache: cache, ..GpuOptions::default() };
+        let mut tracer =
+            GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, &scene, &grid, light_buffer.as_ref(), options)?;
+        let image = match args.adaptive {
+            Some(threshold) => {
+                let (image, report) = adaptive::render(&mut tracer, &frame, &settings, threshold)?;
+                adaptive_report = Some(report);
+                image
+            }
+            None => tracer.render(&frame, &settings, &|pixels| bar.inc(pixels))?,
+        };
         gpu_report = Some(GpuReport::new(&ctx, tracer.timings()));
         image
+    } else if args.reference {
+        ReferenceTracer::new(&scene, &grid).render(&frame, &settings, &|pixels| bar.inc(pixels))
     } else {
-        CpuTracer::new(&scene, &grid)
+        let tracer = CpuTracer::new(&scene, &grid)
             .with_mailbox(mailbox)
             .with_light_buffer(light_buffer.as_ref(), args.light_buffer_cache == Switch::On)
-            .render(&frame, &settings, &|pixels| bar.inc(pixels))
+            .with_area_lights(args.light_samples);
+        area_light_triangles = tracer.area_light_triangles();
+        match args.adaptive {
+            Some(threshold) => {
+                let (image, report) = adaptive::render(&mut &tracer, &frame, &settings, threshold)?;
+                adaptive_report = Some(report);
+                image
+            }
+            None => tracer.render(&frame, &settings, &|pixels| bar.inc(pixels)),
+        }
     };
     bar.finish_and_clear();
 
@@ -627,6 +726,7 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         Ok(_) if gain != 1.0 => image.color.iter().map(|c| *c * gain).collect(),
         _ => image.color.clone(),
     };
+    let write_start = Instant::now();
     output::write_rgb(&args.output, image.width, image.height, &color)?;
     for (kind, path) in &args.aov {
         let (values, channel) = match kind {
@@ -638,15 +738,39 @@ fn render(args: RenderArgs) -> Result<(), Error> {
             output::write_gray(path, image.width, image.height, v, channel)?;
         }
     }
-    if args.stats {
-        let backend = if args.gpu { "gpu" } else { "cpu" };
+    let write_ms = write_start.elapsed().as_secs_f64() * 1e3;
+    if show_stats {
+        let backend = if args.gpu {
+            "gpu"
+        } else if args.reference {
+            "reference"
+        } else {
+            "cpu"
+        };
+        let mailbox = mailbox && !args.reference;
         let mut stats = RenderStats::new(backend, &grid, &image, settings.spp, scene.lights.len(), load_ms, mailbox);
         stats.light_buffer = light_buffer.as_ref().map(LightBufferStats::new);
+        stats.world_origin = scene.origin.to_array();
+        stats.adaptive = adaptive_report;
+        stats.light_samples = args.light_samples;
+        stats.area_light_triangles = area_light_triangles;
+        stats.phases = Phases {
+            load_ms,
+            grid_build_ms: grid.info.build_ms,
+            light_buffer_build_ms: light_buffer.as_ref().map(|b| b.build_ms),
+            upload_ms: gpu_report.as_ref().map(|r| r.upload_ms),
+            render_ms: image.render_ms,
+            readback_ms: gpu_report.as_ref().map(|r| r.readback_ms),
+            write_ms,
+        };
         let mut json = serde_json::to_value(&stats).unwrap_or_default();
         if let Some(report) = &gpu_report {
             report.merge_into(&mut json);
         }
-        println!("{}", serde_json::to_string_pretty(&json).unwrap_or_default());
+        match args.stats_format.unwrap_or(StatsFormat::Json) {
+            StatsFormat::Json => println!("{}", serde_json::to_string_pretty(&json).unwrap_or_default()),
+            StatsFormat::Text => print!("{}", stats::text_report(&json)),
+        }
     }
     Ok(())
 }

@@ -72,6 +72,35 @@ fn stats_is_valid_json_with_the_documented_fields() {
         assert!(v.get(field).is_some(), "missing {field} in {v}");
     }
     assert_eq!(v["primary_rays"], 40 * 30);
+    assert_eq!(v["pixels"], 40 * 30);
+    for phase in ["load_ms", "grid_build_ms", "render_ms", "write_ms"] {
+        assert!(v["phases"][phase].as_f64().is_some_and(|t| t >= 0.0), "phase {phase} in {v}");
+    }
+    assert!(v["phases"]["upload_ms"].is_null(), "the CPU has no upload phase");
+    assert_eq!(v["phases"]["render_ms"], v["render_ms"]);
+    // The same render as a table for people: the same ray counts, one line per ray kind.
+    let t = gridtrace(&[
+        "render",
+        s(&scene),
+        "-o",
+        s(&out),
+        "--width",
+        "40",
+        "--height",
+        "30",
+        "--stats-format",
+        "text",
+        "-q",
+    ]);
+    assert!(t.status.success(), "{}", String::from_utf8_lossy(&t.stderr));
+    let table = String::from_utf8(t.stdout).unwrap();
+    assert!(serde_json::from_str::<serde_json::Value>(&table).is_err(), "text, not JSON: {table}");
+    let row =
+        |kind: &str| table.lines().find(|l| l.starts_with(kind)).unwrap_or_else(|| panic!("no {kind} row: {table}"));
+    assert_eq!(row("primary").split_whitespace().nth(1), Some("1200"), "{table}");
+    let shadow_rays = v["shadow"]["rays"].to_string();
+    assert_eq!(row("shadow").split_whitespace().nth(1), Some(shadow_rays.as_str()), "{table}");
+    assert!(table.contains("phases: load"), "{table}");
     assert!(v["triangles"].as_u64().unwrap() > 0);
     assert!(v["light_buffer"].is_null());
     let r = gridtrace(&[
@@ -92,6 +121,28 @@ fn stats_is_valid_json_with_the_documented_fields() {
     assert_eq!(lb["light_buffer"]["resolution"], 8);
     assert!(lb["light_buffer"]["references"].as_u64().unwrap() > 0);
     assert_eq!(lb["shadow"]["cells_per_ray"], 1.0, "one light-buffer cell per shadow ray");
+    // `--light-buffer` alone (last, so no value follows) is the measured default resolution.
+    let r = gridtrace(&[
+        "render",
+        s(&scene),
+        "-o",
+        s(&out),
+        "--width",
+        "40",
+        "--height",
+        "30",
+        "--stats",
+        "-q",
+        "--light-buffer",
+    ]);
+    let auto: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    let (res, refs) =
+        (auto["light_buffer"]["resolution"].as_u64().unwrap(), auto["light_buffer"]["references"].as_u64());
+    let budget = gridtrace::light_buffer::AUTO_REFERENCES_PER_TRIANGLE
+        * auto["triangles"].as_f64().unwrap()
+        * auto["lights"].as_f64().unwrap();
+    assert!(res.is_power_of_two() && res <= gridtrace::light_buffer::DEFAULT_RESOLUTION as u64, "{auto}");
+    assert!(res == 16 || refs.unwrap() as f64 <= budget, "auto resolution {res} over budget: {auto}");
     let dims: Vec<u64> = v["grid_dims"].as_array().unwrap().iter().map(|d| d.as_u64().unwrap()).collect();
     assert_eq!(dims.iter().product::<u64>(), v["cells"].as_u64().unwrap());
 }
@@ -229,6 +280,9 @@ fn bad_input_is_refused_with_one_clear_line() {
     assert_refused(&["render", s(&scene), "-o", s(&d.join("out.bmp"))], &d.join("out.bmp"), "unsupported output");
 
     assert_refused(&["render", s(&scene), "-o", o, "--width", "0"], &out, "zero");
+    assert_refused(&["render", s(&scene), "-o", o, "--adaptive", "0.05"], &out, "--spp 4 or more");
+    assert_refused(&["render", s(&scene), "-o", o, "--light-samples", "4", "--reference"], &out, "CPU tracer only");
+    assert_refused(&["render", s(&scene), "-o", o, "--adaptive", "-1", "--spp", "8"], &out, "threshold");
     assert_refused(&["render", s(&scene), "-o", o, "--width", "1000000", "--height", "1000000"], &out, "too large");
     assert_refused(&["render", s(&scene), "-o", o, "--width", "-3"], &out, "--width");
     assert_refused(&["render", s(&scene), "-o", o, "--camera", "7"], &out, "camera 7 does not exist");
@@ -333,7 +387,7 @@ fn bench_quick_preset_runs_end_to_end_and_writes_json_lines() {
         assert!(psnr.is_finite() && psnr > 0.0 && (psnr - 20.0 * (1.0 / rmse).log10()).abs() < 1e-9, "{row}");
         assert!(flip.is_finite() && flip > 0.0 && flip < 1.0, "{row}");
         assert_eq!(row["reference_spp"], 64);
-        assert!(row["reference"].as_str().unwrap().contains("f32 CPU"), "{row}");
+        assert!(row["reference"].as_str().unwrap().contains("f64 CPU reference"), "{row}");
     }
     // More samples, less error: the error metrics follow the images.
     let by_name = |name: &str| rows.iter().find(|r| r["config"]["name"] == name).unwrap_or_else(|| panic!("{name}"));
@@ -423,4 +477,37 @@ fn assert_plots(dir: &Path) {
             "{name}: no data drawn"
         );
     }
+}
+
+#[test]
+fn reference_mode_renders_on_the_cpu_at_64_spp_and_refuses_the_gpu() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = some_scene(dir.path());
+    let out = dir.path().join("ref.exr");
+    let r = gridtrace(&[
+        "render",
+        s(&scene),
+        "-o",
+        s(&out),
+        "--reference",
+        "--width",
+        "16",
+        "--height",
+        "12",
+        "--stats",
+        "-q",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert_eq!(v["backend"], "reference");
+    assert_eq!(v["spp"], gridtrace::render::REFERENCE_SPP);
+    assert_eq!(v["primary_rays"], 16 * 12 * gridtrace::render::REFERENCE_SPP as u64);
+    assert!(out.exists());
+    let r =
+        gridtrace(&["render", s(&scene), "-o", s(&out), "--reference", "--spp", "4", "--stats", "-q", "--width", "16"]);
+    let v: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert_eq!(v["spp"], 4, "--spp above 1 is kept");
+    let bad = dir.path().join("bad.png");
+    let r = gridtrace(&["render", s(&scene), "-o", s(&bad), "--reference", "--gpu"]);
+    assert!(!r.status.success() && !bad.exists());
 }

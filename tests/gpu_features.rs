@@ -103,35 +103,28 @@ fn f16_to_f32(h: u16) -> f32 {
     f32::from_bits(bits)
 }
 
-#[test]
-fn render_to_texture_matches_the_cpu_within_half_precision() {
-    let Some(ctx) = context() else { return };
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
-    if !path.exists() {
-        return;
-    }
-    let (w, h) = (40u32, 30u32);
-    let scene = scene::load(&path, &LoadOptions::default()).unwrap();
-    let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
-    let frame = scene.cameras[0].frame(w, h).unwrap();
-    let cpu = CpuTracer::new(&scene, &grid).render(
-        &frame,
-        &RenderSettings { width: w, height: h, ..Default::default() },
-        &|_| {},
-    );
-    let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+/// Renders `scene` into a new texture of `format` and reads it back: `bytes_per_texel` bytes
+/// per pixel, rows of `row` bytes.
+fn render_into_texture(
+    ctx: &GpuContext,
+    tracer: &mut GpuTracer,
+    frame: &gridtrace::camera::CameraFrame,
+    format: wgpu::TextureFormat,
+    bytes_per_texel: u32,
+) -> (Vec<u8>, usize) {
+    let (w, h) = (frame.width, frame.height);
     let texture = ctx.device.create_texture(&wgpu::TextureDescriptor {
         label: None,
         size: wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
         mip_level_count: 1,
         sample_count: 1,
         dimension: wgpu::TextureDimension::D2,
-        format: wgpu::TextureFormat::Rgba16Float,
+        format,
         usage: wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_SRC,
         view_formats: &[],
     });
-    tracer.render_to_texture(&frame, &texture).unwrap();
-    let row = (w * 8).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+    tracer.render_to_texture(frame, &texture).unwrap();
+    let row = (w * bytes_per_texel).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
     let buffer = ctx.device.create_buffer(&wgpu::BufferDescriptor {
         label: None,
         size: (row * h) as u64,
@@ -149,12 +142,35 @@ fn render_to_texture_matches_the_cpu_within_half_precision() {
     buffer.slice(..).map_async(wgpu::MapMode::Read, |r| r.unwrap());
     let wait = wgpu::PollType::Wait { submission_index: None, timeout: Some(std::time::Duration::from_secs(60)) };
     ctx.device.poll(wait).unwrap();
-    let bytes = buffer.slice(..).get_mapped_range().unwrap();
+    let bytes = buffer.slice(..).get_mapped_range().unwrap().to_vec();
+    (bytes, row as usize)
+}
+
+#[test]
+fn render_to_texture_matches_the_cpu_in_both_formats() {
+    let Some(ctx) = context() else { return };
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    if !path.exists() {
+        return;
+    }
+    let (w, h) = (40u32, 30u32);
+    let scene = scene::load(&path, &LoadOptions::default()).unwrap();
+    let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+    let frame = scene.cameras[0].frame(w, h).unwrap();
+    let cpu = CpuTracer::new(&scene, &grid).render(
+        &frame,
+        &RenderSettings { width: w, height: h, ..Default::default() },
+        &|_| {},
+    );
+    let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+
+    // Rgba16Float: linear radiance within half precision.
+    let (bytes, row) = render_into_texture(&ctx, &mut tracer, &frame, wgpu::TextureFormat::Rgba16Float, 8);
     let mut worst = 0.0f32;
     for y in 0..h as usize {
         for x in 0..w as usize {
             let at = |c: usize| {
-                let o = y * row as usize + x * 8 + 2 * c;
+                let o = y * row + x * 8 + 2 * c;
                 f16_to_f32(u16::from_le_bytes([bytes[o], bytes[o + 1]]))
             };
             assert_eq!(at(3), 1.0, "pixel ({x}, {y}) marked untrusted");
@@ -164,33 +180,112 @@ fn render_to_texture_matches_the_cpu_within_half_precision() {
             }
         }
     }
-    println!("render_to_texture: worst relative difference {worst:.2e}");
+    println!("render_to_texture Rgba16Float: worst relative difference {worst:.2e}");
     assert!(worst < 2e-3, "texture differs from the CPU image by {worst:.2e} relative");
+
+    // Rgba8Unorm: sRGB-encoded like the CPU's PNG bytes.
+    let (bytes, row) = render_into_texture(&ctx, &mut tracer, &frame, wgpu::TextureFormat::Rgba8Unorm, 4);
+    let srgb = gridtrace::output::to_srgb8(&cpu.color);
+    let (mut worst, mut lit) = (0u8, 0);
+    for y in 0..h as usize {
+        for x in 0..w as usize {
+            let o = y * row + x * 4;
+            assert_eq!(bytes[o + 3], 255, "pixel ({x}, {y}) marked untrusted");
+            for c in 0..3 {
+                let want = srgb[3 * (y * w as usize + x) + c];
+                worst = worst.max(bytes[o + c].abs_diff(want));
+                lit += (want > 32) as usize;
+            }
+        }
+    }
+    println!("render_to_texture Rgba8Unorm: worst difference {worst}/255 from the CPU's sRGB bytes");
+    assert!(worst <= 1, "Rgba8Unorm texture differs from the CPU's sRGB bytes by {worst}/255");
+    assert!(lit > 0, "an image with nothing bright proves nothing about the encoding");
+
+    let depth = ctx.device.create_texture(&wgpu::TextureDescriptor {
+        label: None,
+        size: wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: wgpu::TextureFormat::R32Float,
+        usage: wgpu::TextureUsages::STORAGE_BINDING,
+        view_formats: &[],
+    });
+    let e = tracer.render_to_texture(&frame, &depth).unwrap_err().to_string();
+    assert!(e.contains("Rgba16Float or Rgba8Unorm"), "{e}");
 }
 
+/// Every scene of `scenes/` and every shared model that is present, with a camera and a light.
+fn every_scene() -> Vec<(String, Scene, Camera)> {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut paths: Vec<_> = std::fs::read_dir(root.join("scenes"))
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "gltf" || e == "glb"))
+        .collect();
+    paths.sort();
+    const MODELS: [&str; 8] = [
+        "Box/Box.gltf",
+        "CornellBox/CornellBox-Original.gltf",
+        "Duck/Duck.geom.gltf",
+        "DamagedHelmet/DamagedHelmet.geom.gltf",
+        "StanfordBunny/stanford-bunny.gltf",
+        "GasStation/GasStation.geom.gltf",
+        "2CylinderEngine/2CylinderEngine.gltf",
+        "Sponza/Sponza.geom.gltf",
+    ];
+    paths.extend(MODELS.iter().map(|m| root.join("../shared/models").join(m)));
+    paths
+        .into_iter()
+        .filter(|p| p.exists())
+        .map(|path| {
+            let mut scene = scene::load(&path, &LoadOptions::default()).unwrap();
+            let camera = scene.cameras.first().copied().unwrap_or_else(|| scene.default_camera());
+            if scene.lights.is_empty() {
+                let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+                let probe = CpuTracer::new(&scene, &grid);
+                let light = scene.default_light(&camera, |a, b| probe.segment_clear(a, b));
+                scene.lights.push(light);
+            }
+            (path.file_name().unwrap().to_string_lossy().into_owned(), scene, camera)
+        })
+        .collect()
+}
+
+/// Hashed cell storage on the GPU: the same image as dense storage bit for bit, on every scene
+/// and shared model, and the CPU's image within the parity thresholds.
 #[test]
-fn hashed_cell_storage_matches_the_cpu() {
+fn hashed_cell_storage_matches_dense_and_the_cpu() {
     let Some(ctx) = context() else { return };
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    for name in ["scenes/many-nodes.gltf", "scenes/teapot-stadium.glb"] {
-        let path = dir.join(name);
-        if !path.exists() {
-            continue;
-        }
-        let scene = scene::load(&path, &LoadOptions::default()).unwrap();
+    let settings = RenderSettings {
+        width: 48,
+        height: 32,
+        aovs: AovSet { depth: true, prim: true, visibility: true },
+        ..Default::default()
+    };
+    let scenes = every_scene();
+    assert!(scenes.len() >= 3, "only {} scenes found", scenes.len());
+    for (name, scene, camera) in &scenes {
+        let dense = Grid::build(scene, &GridOptions::default()).unwrap();
         let options = GridOptions { storage: gridtrace::grid::Storage::Hashed, ..GridOptions::default() };
-        let grid = Grid::build(&scene, &options).unwrap();
-        assert!(grid.hashed.is_some());
-        let settings = RenderSettings {
-            width: 48,
-            height: 32,
-            aovs: AovSet { depth: true, prim: true, visibility: true },
-            ..Default::default()
+        let hashed = Grid::build(scene, &options).unwrap();
+        assert!(hashed.hashed.is_some());
+        let frame = camera.frame(48, 32).unwrap();
+        let gpu_render = |grid: &Grid| {
+            let mut t = GpuTracer::new(&ctx.device, &ctx.queue, scene, grid, GpuOptions::default()).unwrap();
+            t.render(&frame, &settings, &|_| {}).unwrap()
         };
-        let frame = scene.cameras[0].frame(48, 32).unwrap();
-        let cpu = CpuTracer::new(&scene, &grid).render(&frame, &settings, &|_| {});
-        let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
-        let gpu = tracer.render(&frame, &settings, &|_| {}).unwrap();
+        let (gpu_dense, gpu) = (gpu_render(&dense), gpu_render(&hashed));
+        assert!(
+            gpu.color == gpu_dense.color
+                && gpu.prim == gpu_dense.prim
+                && gpu.depth == gpu_dense.depth
+                && gpu.visibility == gpu_dense.visibility,
+            "{name}: hashed and dense GPU images differ"
+        );
+        assert_eq!(gpu.primary.cells, gpu_dense.primary.cells, "{name}: cells walked");
+        let cpu = CpuTracer::new(scene, &hashed).render(&frame, &settings, &|_| {});
         assert_parity(&format!("{name} hashed"), &cpu, &gpu);
         // Cells walked agree (to the rare ray an ulp sends another way); tests do not have to
         // (the CPU's mailbox skips repeated ones).
@@ -224,4 +319,88 @@ fn the_generic_lighting_kernel_renders_an_unlit_scene_identically() {
     assert_eq!(specialised.prim, generic.prim);
     assert_eq!(specialised.shadow.rays, 0);
     assert!(specialised.prim.as_ref().unwrap().iter().any(|&p| p >= 0.0));
+}
+
+/// The GPU mailbox (`GpuOptions::mailbox`) skips repeated tests only: on every scene of
+/// `scenes/` and every shared model, the image and AOVs are bit-identical with it on and off,
+/// tests saved plus tests run equal the tests without it, and it saves what the CPU's saves.
+#[test]
+fn the_gpu_mailbox_changes_no_pixel_and_saves_what_the_cpu_saves() {
+    let Some(ctx) = context() else { return };
+    let mut checked = 0;
+    for (name, scene, camera) in &every_scene() {
+        let grid = Grid::build(scene, &GridOptions::default()).unwrap();
+        let settings = RenderSettings {
+            width: 64,
+            height: 48,
+            aovs: AovSet { depth: true, prim: true, visibility: true },
+            ..Default::default()
+        };
+        let frame = camera.frame(64, 48).unwrap();
+        let render = |mailbox: bool| {
+            let options = GpuOptions { mailbox, ..GpuOptions::default() };
+            GpuTracer::new(&ctx.device, &ctx.queue, scene, &grid, options).unwrap().render(&frame, &settings, &|_| {})
+        };
+        let (on, off) = (render(true).unwrap(), render(false).unwrap());
+        let same =
+            (&on.color, &on.prim, &on.depth, &on.visibility) == (&off.color, &off.prim, &off.depth, &off.visibility);
+        assert!(same, "{name}: the GPU mailbox changed the image");
+        for (kind, a, b) in [("primary", &on.primary, &off.primary), ("shadow", &on.shadow, &off.shadow)] {
+            assert_eq!(off.primary.mailbox_skips + off.shadow.mailbox_skips, 0, "{name}: skips with the mailbox off");
+            assert_eq!(a.tests + a.mailbox_skips, b.tests, "{name} {kind}: tests run + skipped != tests without");
+        }
+        let cpu = CpuTracer::new(scene, &grid).with_mailbox(true).render(&frame, &settings, &|_| {});
+        let (c, g) = (cpu.primary.mailbox_skips as f64, on.primary.mailbox_skips as f64);
+        println!(
+            "{name}: primary tests {} -> {} with the mailbox (CPU skips {c}, GPU {g})",
+            off.primary.tests, on.primary.tests
+        );
+        assert!((c - g).abs() <= 1e-3 * c.max(1.0), "{name}: CPU mailbox skips {c}, GPU {g}");
+        checked += 1;
+    }
+    assert!(checked >= 3, "only {checked} scenes found");
+}
+
+/// Indexed triangles (index triples into one vertex array) read the same corners as the
+/// pre-gathered layout: the same image bit for bit, in less heap memory.
+#[test]
+fn indexed_triangles_render_the_same_image_in_less_memory() {
+    let Some(ctx) = context() else { return };
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut checked = 0;
+    for path in [root.join("scenes/many-nodes.gltf"), root.join("../shared/models/StanfordBunny/stanford-bunny.gltf")] {
+        if !path.exists() {
+            continue;
+        }
+        let mut scene = scene::load(&path, &LoadOptions::default()).unwrap();
+        let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+        let camera = scene.cameras.first().copied().unwrap_or_else(|| scene.default_camera());
+        if scene.lights.is_empty() {
+            let probe = CpuTracer::new(&scene, &grid);
+            let light = scene.default_light(&camera, |a, b| probe.segment_clear(a, b));
+            scene.lights.push(light);
+        }
+        let settings = RenderSettings {
+            width: 64,
+            height: 48,
+            aovs: AovSet { depth: true, prim: true, visibility: true },
+            ..Default::default()
+        };
+        let frame = camera.frame(64, 48).unwrap();
+        let tracer = |indexed_triangles: bool| {
+            let options = GpuOptions { indexed_triangles, ..GpuOptions::default() };
+            GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options).unwrap()
+        };
+        let (mut gathered, mut indexed) = (tracer(false), tracer(true));
+        let (a, b) =
+            (gathered.render(&frame, &settings, &|_| {}).unwrap(), indexed.render(&frame, &settings, &|_| {}).unwrap());
+        let name = path.file_name().unwrap().to_string_lossy();
+        assert!(a.color == b.color && a.prim == b.prim && a.depth == b.depth && a.visibility == b.visibility, "{name}");
+        assert!(a.prim.as_ref().unwrap().iter().any(|&p| p >= 0.0), "{name}: nothing in view");
+        let (ga, ia) = (gathered.heap_layout().0, indexed.heap_layout().0);
+        println!("{name}: heap {ga} bytes pre-gathered, {ia} indexed");
+        assert!(ia < ga, "{name}: indexed heap {ia} not smaller than {ga}");
+        checked += 1;
+    }
+    assert!(checked >= 1);
 }

@@ -6,6 +6,9 @@
 const NEVER: f32 = 3.40282347e38;
 // render::cpu::SHADOW_REACH: the fraction of the distance to a point light a shadow ray covers.
 const SHADOW_REACH: f32 = 0.9999847412109375;
+// GpuPixel.truncated bit the host sets on pixels a refinement pass must leave alone
+// (layout::SKIP_PIXEL).
+const SKIP_PIXEL: u32 = 0x80000000u;
 // Primitive id of a miss.
 const NO_PRIM: u32 = 0xffffffffu;
 // Key of a free hash slot (grid::EMPTY_KEY).
@@ -40,6 +43,17 @@ struct GridUniform {
     hash_mask: u32,
     // Longest probe sequence of any stored key: bounds every lookup.
     hash_max_probe: u32,
+    // Light buffer (LIGHT_BUFFER): cells per face edge, and where its arrays start.
+    lb_resolution: u32,
+    lb_cell_start_base: u32,
+    lb_prim_ids_base: u32,
+    lb_keys_base: u32,
+    lb_frames_base: u32,
+    // INDEXED_TRIANGLES: vertex positions (4 words each); triangles_base then holds index
+    // triples (4 words each) instead of pre-gathered corners.
+    positions_base: u32,
+    _pad2: u32,
+    _pad3: u32,
 }
 
 // Twin: layout::CameraUniform. CameraFrame plus the sampling parameters of one render.
@@ -95,6 +109,20 @@ struct GpuMaterial {
     emissive: vec4<f32>,
 }
 
+// Twin: layout::GpuLightFrame. One light's light_buffer::LightFrame: kind 0 a direction cube
+// around origin.xyz; kind 1 a parallel grid, origin.xyz the unit vector towards the light, axes
+// e1.xyz and e2.xyz with the grid's minimum coordinates in their w, scale0/1 cells per unit.
+struct GpuLightFrame {
+    origin: vec4<f32>,
+    e1: vec4<f32>,
+    e2: vec4<f32>,
+    kind: u32,
+    // The light's first cell.
+    base: u32,
+    scale0: f32,
+    scale1: f32,
+}
+
 // Twin: layout::GpuLight. Kind 0 point, 1 spot, 2 directional.
 struct GpuLight {
     // xyz position; w range (0: none).
@@ -126,7 +154,11 @@ struct GpuPixel {
     shadow_non_finite: u32,
     // Non-zero when a loop was cut short by the driver: the pixel is not to be trusted.
     truncated: u32,
+    primary_mailbox_skips: u32,
+    shadow_mailbox_skips: u32,
     _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 struct Ray {
@@ -145,6 +177,8 @@ struct Counters {
     non_finite: u32,
     // 1 when a loop was cut short by the driver (see grid.wgsl).
     truncated: u32,
+    // Triangle tests the ray's mailbox skipped (see grid.wgsl).
+    mailbox_skips: u32,
 }
 
 // Overridable at pipeline creation: a scene without lights or normals pays for neither.
@@ -165,6 +199,8 @@ override HASHED: bool = false;
 @group(0) @binding(2) var<storage, read> heap1: array<vec4<u32>>;
 @group(0) @binding(3) var<storage, read> heap2: array<vec4<u32>>;
 @group(0) @binding(4) var<storage, read> heap3: array<vec4<u32>>;
+// The light buffer's on-demand cache (LightBuffer::last_occluder): one word per cell.
+@group(0) @binding(5) var<storage, read_write> lb_last_occluder: array<atomic<u32>>;
 
 @group(1) @binding(0) var<uniform> camera: CameraUniform;
 @group(1) @binding(1) var<uniform> tile: TileUniform;

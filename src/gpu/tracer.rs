@@ -6,7 +6,7 @@
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use super::layout::{CameraUniform, GpuPixel, TileUniform, CENTRE_SAMPLE};
+use super::layout::{CameraUniform, GpuPixel, TileUniform, CENTRE_SAMPLE, SKIP_PIXEL};
 use super::pipeline::{make_pipeline, workgroups, Specialisation};
 use super::shaders;
 use super::tiles::{bind_all, merge_tile};
@@ -14,6 +14,7 @@ use super::upload::{buffer_entry, scene_min_sizes, SceneHeap, HEAP_BINDINGS};
 use crate::camera::CameraFrame;
 use crate::error::{Error, Result};
 use crate::grid::Grid;
+use crate::light_buffer::LightBuffer;
 use crate::render::{RenderOutput, RenderSettings};
 use crate::scene::Scene;
 
@@ -39,6 +40,19 @@ pub struct GpuOptions {
     /// Largest heap chunk in bytes, below the device's binding limit (tests use it to split
     /// small scenes over several bindings); `None`: the device limit.
     pub max_chunk_bytes: Option<u64>,
+    /// The per-ray mailbox (`MAILBOX` override), as `CpuTracer::with_mailbox`: the image is the
+    /// same either way; the counters say how many tests it skipped. Off by default: on lavapipe
+    /// its private-memory table (a gather and scatter per test across the SIMD lanes) made
+    /// Sponza and the bunny about 20% slower, for 7-9% fewer tests (`examples/gpu_timing`).
+    pub mailbox: bool,
+    /// With a light buffer (`GpuTracer::with_light_buffer`): try each cell's last occluder
+    /// first, the lecture's on-demand variant (`--light-buffer-cache`).
+    pub light_buffer_cache: bool,
+    /// Triangles as index triples into one vertex array (about half the memory of the
+    /// pre-gathered corners, 16 bytes per triangle plus 16 per vertex instead of 48 per
+    /// triangle) at the cost of a dependent read per test. Off by default (see README for
+    /// what each costs on lavapipe).
+    pub indexed_triangles: bool,
 }
 
 impl Default for GpuOptions {
@@ -50,6 +64,9 @@ impl Default for GpuOptions {
             loop_bounding: false,
             generic_lighting: false,
             max_chunk_bytes: None,
+            mailbox: false,
+            light_buffer_cache: false,
+            indexed_triangles: false,
         }
     }
 }
@@ -86,8 +103,8 @@ pub struct GpuTracer {
     pub(super) spec: Specialisation,
     pub(super) scene_layout: wgpu::BindGroupLayout,
     pub(super) frame_layout: wgpu::BindGroupLayout,
-    /// The embedding kernel and its texture layout, made on first use.
-    pub(super) texture_kernel: Option<(wgpu::BindGroupLayout, wgpu::ComputePipeline)>,
+    /// The embedding kernels (per output format) and their texture layouts, made on first use.
+    pub(super) texture_kernels: Vec<(wgpu::TextureFormat, wgpu::BindGroupLayout, wgpu::ComputePipeline)>,
 }
 
 impl GpuTracer {
@@ -100,11 +117,25 @@ impl GpuTracer {
         grid: &Grid,
         options: GpuOptions,
     ) -> Result<GpuTracer> {
+        GpuTracer::with_light_buffer(device, queue, scene, grid, None, options)
+    }
+
+    /// [`GpuTracer::new`] with a light buffer (built for `scene`'s lights): shadow rays then
+    /// test only their direction's list, as `CpuTracer::with_light_buffer` does, and
+    /// `options.light_buffer_cache` turns on the per-cell last-occluder cache.
+    pub fn with_light_buffer(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        scene: &Scene,
+        grid: &Grid,
+        light_buffer: Option<&LightBuffer>,
+        options: GpuOptions,
+    ) -> Result<GpuTracer> {
         let start = Instant::now();
         if options.tile_width == 0 || options.tile_height == 0 {
             return Err(Error::InvalidSetting("GPU tile size has a zero side".into()));
         }
-        let heap = SceneHeap::new(scene, grid)?;
+        let heap = SceneHeap::new(scene, grid, light_buffer, options.indexed_triangles)?;
         let shift = SceneHeap::chunk_shift(&device.limits(), options.max_chunk_bytes);
         let tile_bytes = options.tile_width as u64 * options.tile_height as u64 * size_of::<GpuPixel>() as u64;
         if tile_bytes > device.limits().max_storage_buffer_binding_size {
@@ -116,6 +147,9 @@ impl GpuTracer {
         let mut scene_entries = vec![buffer_entry(0, wgpu::BufferBindingType::Uniform, scene_min_sizes()[0])];
         let heap_slots = 1..=HEAP_BINDINGS as u32;
         scene_entries.extend(heap_slots.map(|b| buffer_entry(b, storage, scene_min_sizes()[b as usize])));
+        let cache_slot = HEAP_BINDINGS as u32 + 1;
+        let read_write = wgpu::BufferBindingType::Storage { read_only: false };
+        scene_entries.push(buffer_entry(cache_slot, read_write, scene_min_sizes()[cache_slot as usize]));
         let scene_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("scene"),
             entries: &scene_entries,
@@ -142,7 +176,8 @@ impl GpuTracer {
         let pixels = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("tile pixels"),
             size: tile_bytes,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            // COPY_DST: adaptive refinement uploads the pixels it accumulates onto.
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
         let staging = device.create_buffer(&wgpu::BufferDescriptor {
@@ -156,6 +191,10 @@ impl GpuTracer {
             has_lights: heap.has_lights || options.generic_lighting,
             has_normals: heap.has_normals,
             hashed: heap.hashed,
+            mailbox: options.mailbox,
+            light_buffer: heap.light_buffer_cells.is_some(),
+            light_buffer_cache: options.light_buffer_cache,
+            indexed_triangles: heap.indexed_triangles,
             shift,
             chunks,
             loop_bounding: options.loop_bounding,
@@ -183,13 +222,13 @@ impl GpuTracer {
             spec,
             scene_layout,
             frame_layout,
-            texture_kernel: None,
+            texture_kernels: Vec::new(),
         };
         // Drivers compile lazily, lavapipe at the first dispatch: one 1x1 dispatch here puts
         // that cost in upload_ms instead of the first render. The zeroed camera gives a
         // non-finite ray, which ends at once.
         let mut warm_up = Duration::ZERO;
-        tracer.trace_tile(&tracer.pipeline, [0, 0, 1, 1], &[CENTRE_SAMPLE], &mut warm_up)?;
+        tracer.trace_tile(&tracer.pipeline, [0, 0, 1, 1], &[CENTRE_SAMPLE], None, &mut warm_up)?;
         tracer.timings.upload_ms = start.elapsed().as_secs_f64() * 1e3;
         Ok(tracer)
     }
@@ -250,11 +289,11 @@ impl GpuTracer {
             for x0 in (0..w).step_by(tw as usize) {
                 let (width, height) = (tw.min(w - x0), th.min(h - y0));
                 let rect = [x0, y0, width, height];
-                let mut pixels = self.trace_tile(&self.pipeline, rect, &samples, &mut readback)?;
+                let mut pixels = self.trace_tile(&self.pipeline, rect, &samples, None, &mut readback)?;
                 if pixels.iter().any(|p| p.truncated != 0) {
                     // Cut short by the driver's loop cap: again with a quarter of the iterations.
                     let wide = self.wide_pipeline();
-                    pixels = self.trace_tile(&wide, rect, &samples, &mut readback)?;
+                    pixels = self.trace_tile(&wide, rect, &samples, None, &mut readback)?;
                     self.timings.retraced_tiles += 1;
                 }
                 truncated += pixels.iter().filter(|p| p.truncated != 0).count() as u64;
@@ -274,6 +313,67 @@ impl GpuTracer {
         Ok(out)
     }
 
+    /// Renders only the pixels where `mask` is true (row-major), `settings.spp` samples each,
+    /// color only; the others stay black: [`CpuTracer::render_masked`] on the GPU, the
+    /// refinement pass of adaptive supersampling. Tiles without a masked pixel are not
+    /// dispatched; within a tile, unmasked pixels are marked `SKIP_PIXEL` and left alone.
+    ///
+    /// [`CpuTracer::render_masked`]: crate::render::CpuTracer::render_masked
+    pub fn render_masked(
+        &mut self,
+        frame: &CameraFrame,
+        settings: &RenderSettings,
+        mask: &[bool],
+        on_tile: &dyn Fn(u64),
+    ) -> Result<RenderOutput> {
+        let settings = RenderSettings { aovs: crate::render::AovSet::default(), ..*settings };
+        settings.validate()?;
+        let (w, h) = (settings.width, settings.height);
+        if mask.len() != w as usize * h as usize || settings.spp < 2 {
+            return Err(Error::InvalidSetting("a refinement mask needs one entry per pixel and spp >= 2".into()));
+        }
+        let start = Instant::now();
+        self.set_camera(frame, &settings);
+        let mut out = RenderOutput::blank(&settings);
+        let (tw, th) = (self.options.tile_width, self.options.tile_height);
+        let samples: Vec<u32> = (0..settings.spp).collect();
+        let mut readback = Duration::ZERO;
+        let mut truncated = 0u64;
+        for y0 in (0..h).step_by(th as usize) {
+            for x0 in (0..w).step_by(tw as usize) {
+                let (width, height) = (tw.min(w - x0), th.min(h - y0));
+                let marked: Vec<bool> =
+                    (0..width * height).map(|i| mask[((y0 + i / width) * w + x0 + i % width) as usize]).collect();
+                if !marked.contains(&true) {
+                    continue;
+                }
+                let initial: Vec<GpuPixel> = marked
+                    .iter()
+                    .map(|&m| GpuPixel { truncated: if m { 0 } else { SKIP_PIXEL }, ..bytemuck::Zeroable::zeroed() })
+                    .collect();
+                let rect = [x0, y0, width, height];
+                let cut = |p: &GpuPixel| p.truncated & !SKIP_PIXEL != 0;
+                let mut pixels = self.trace_tile(&self.pipeline, rect, &samples, Some(&initial), &mut readback)?;
+                if pixels.iter().any(cut) {
+                    let wide = self.wide_pipeline();
+                    pixels = self.trace_tile(&wide, rect, &samples, Some(&initial), &mut readback)?;
+                    self.timings.retraced_tiles += 1;
+                }
+                truncated += pixels.iter().filter(|p| cut(p)).count() as u64;
+                merge_tile(&mut out, [x0, y0, width], &pixels, settings.spp);
+                on_tile(marked.iter().filter(|&&m| m).count() as u64);
+            }
+        }
+        if truncated > 0 {
+            return Err(Error::Gpu(format!(
+                "{truncated} pixel(s) needed more loop iterations than the driver runs in one invocation"
+            )));
+        }
+        self.timings.readback_ms += readback.as_secs_f64() * 1e3;
+        out.render_ms = start.elapsed().as_secs_f64() * 1e3;
+        Ok(out)
+    }
+
     /// Dispatches one tile, one submit per sample (the tile uniform is rewritten in between),
     /// then waits for it (bounded by the timeout) and returns its pixels.
     fn trace_tile(
@@ -281,12 +381,18 @@ impl GpuTracer {
         pipeline: &wgpu::ComputePipeline,
         rect: [u32; 4],
         samples: &[u32],
+        initial: Option<&[GpuPixel]>,
         readback: &mut Duration,
     ) -> Result<Vec<GpuPixel>> {
         let [x0, y0, width, height] = rect;
         let bytes = width as u64 * height as u64 * size_of::<GpuPixel>() as u64;
+        if let Some(pixels) = initial {
+            // Accumulate onto the given pixels (SKIP_PIXEL marks the ones to leave alone).
+            self.queue.write_buffer(&self.pixels, 0, bytemuck::cast_slice(pixels));
+        }
         for (i, &sample) in samples.iter().enumerate() {
-            let tile = TileUniform { x0, y0, width, height, sample, first: (i == 0) as u32, _pad0: 0, _pad1: 0 };
+            let first = (i == 0 && initial.is_none()) as u32;
+            let tile = TileUniform { x0, y0, width, height, sample, first, _pad0: 0, _pad1: 0 };
             self.queue.write_buffer(&self.tile, 0, bytemuck::bytes_of(&tile));
             let mut encoder =
                 self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("sample") });
@@ -333,5 +439,15 @@ impl GpuTracer {
         };
         self.staging.unmap();
         Ok(mapped)
+    }
+}
+
+impl crate::render::adaptive::SampleRenderer for GpuTracer {
+    fn render_all(&mut self, frame: &CameraFrame, settings: &RenderSettings) -> Result<RenderOutput> {
+        self.render(frame, settings, &|_| {})
+    }
+
+    fn render_masked(&mut self, frame: &CameraFrame, settings: &RenderSettings, mask: &[bool]) -> Result<RenderOutput> {
+        GpuTracer::render_masked(self, frame, settings, mask, &|_| {})
     }
 }

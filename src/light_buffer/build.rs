@@ -7,7 +7,7 @@ use std::time::Instant;
 use glam::Vec3;
 use rayon::prelude::*;
 
-use super::project::{face_footprint, CubeFace};
+use super::project::{face_rows, scan_convex, CubeFace};
 use super::{LightBuffer, LightFrame};
 use crate::geometry::Aabb;
 use crate::scene::{LightKind, Scene};
@@ -21,13 +21,37 @@ pub struct LightBufferOptions {
     pub max_cells: u64,
     /// Most references over all lights; likewise.
     pub max_references: u64,
+    /// The automatic choice (`--light-buffer` alone): halve the resolution, silently, while the
+    /// references exceed this many per triangle and light. Large triangles (a box of walls
+    /// around a light) cover a number of cells that grows with R squared, small ones (dense
+    /// meshes) a number that barely grows, so the budget keeps R high exactly where it pays.
+    pub references_per_triangle: Option<f64>,
 }
+
+/// References per triangle and light that the automatic resolution allows (see README).
+pub const AUTO_REFERENCES_PER_TRIANGLE: f64 = 16.0;
 
 impl Default for LightBufferOptions {
     fn default() -> Self {
-        LightBufferOptions { resolution: super::DEFAULT_RESOLUTION, max_cells: 1 << 24, max_references: 1 << 27 }
+        LightBufferOptions {
+            resolution: super::DEFAULT_RESOLUTION,
+            max_cells: 1 << 24,
+            max_references: 1 << 27,
+            references_per_triangle: None,
+        }
     }
 }
+
+impl LightBufferOptions {
+    /// The automatic choice: the default (highest) resolution, reduced while the references
+    /// exceed [`AUTO_REFERENCES_PER_TRIANGLE`] per triangle and light.
+    pub fn auto() -> LightBufferOptions {
+        LightBufferOptions { references_per_triangle: Some(AUTO_REFERENCES_PER_TRIANGLE), ..Default::default() }
+    }
+}
+
+/// The automatic resolution goes no lower than this.
+const MIN_AUTO_RESOLUTION: u32 = 16;
 
 /// Distance from `p` to the box `b` (0 inside): a lower bound of the distance to anything in it.
 fn box_distance(p: Vec3, b: &Aabb) -> f32 {
@@ -84,33 +108,32 @@ impl LightBuffer {
                 let rel = [tri[0] - position, tri[1] - position, tri[2] - position];
                 let key = box_distance(Vec3::ZERO, &Aabb::of_triangle(&rel));
                 for face in CubeFace::ALL {
-                    if let Some((i0, i1, j0, j1)) = face_footprint(&rel, face, r) {
-                        let face_base = base + face.index() * r * r;
-                        for j in j0..=j1 {
-                            for i in i0..=i1 {
-                                f(face_base + j * r + i, key);
-                            }
+                    let face_base = base + face.index() * r * r;
+                    face_rows(&rel, face, r, |j, i0, i1| {
+                        for i in i0..=i1 {
+                            f(face_base + j * r + i, key);
                         }
-                    }
+                    });
                 }
             }
             LightFrame::Parallel { to_light, e1, e2, min, scale } => {
-                let cell = |x: f32, k: usize| ((x - min[k]) * scale[k]).floor().clamp(0.0, (r - 1) as f32) as u32;
-                let (mut lo, mut hi) = ([f32::MAX; 2], [f32::MIN; 2]);
-                for p in tri {
-                    for (k, e) in [e1, e2].into_iter().enumerate() {
-                        lo[k] = lo[k].min(p.dot(e));
-                        hi[k] = hi[k].max(p.dot(e));
-                    }
-                }
-                // Margin against rounding, relative to a cell and to the coordinates.
-                let margin = |k: usize| 1e-4 / scale[k] + 1e-6 * lo[k].abs().max(hi[k].abs());
+                // The triangle's projection across the light, in cell units, scan-converted.
+                let at = |p: Vec3| ((p.dot(e1) - min[0]) * scale[0], (p.dot(e2) - min[1]) * scale[1]);
+                let projected = tri.map(at);
+                // Margin against rounding: a ten-thousandth of a cell, and relative to the
+                // coordinates (as cells) so that large scenes far from the origin are covered too.
+                let extent = tri
+                    .iter()
+                    .map(|p| p.dot(e1).abs() * scale[0])
+                    .fold(0.0, f32::max)
+                    .max(tri.iter().map(|p| p.dot(e2).abs() * scale[1]).fold(0.0, f32::max));
+                let margin = 1e-4 + 1e-6 * extent;
                 let key = -tri.iter().map(|p| p.dot(to_light)).fold(f32::MIN, f32::max);
-                for j in cell(lo[1] - margin(1), 1)..=cell(hi[1] + margin(1), 1) {
-                    for i in cell(lo[0] - margin(0), 0)..=cell(hi[0] + margin(0), 0) {
+                scan_convex(&projected, r, margin, |j, i0, i1| {
+                    for i in i0..=i1 {
                         f(base + j * r + i, key);
                     }
-                }
+                });
             }
         }
     }
@@ -149,6 +172,11 @@ impl LightBuffer {
                 }
             });
             let total: u64 = counts.iter().map(|c| c.load(Ordering::Relaxed) as u64).sum();
+            let budget = options.references_per_triangle.map(|k| k * valid.len() as f64 * frames.len() as f64);
+            if budget.is_some_and(|b| total as f64 > b) && r > MIN_AUTO_RESOLUTION {
+                r /= 2;
+                continue;
+            }
             if total > options.max_references && r > 1 {
                 warnings.push(format!("light buffer resolution {r} needs {total} references: reduced to {}", r / 2));
                 r /= 2;

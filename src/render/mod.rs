@@ -1,11 +1,15 @@
 //! Rendering settings and results shared by every backend, the sampling pattern and the
 //! direct-lighting model. `cpu` is the reference backend.
 
+pub mod adaptive;
+pub mod area_lights;
 mod cpu;
 mod lighting;
+mod reference;
 
 pub use cpu::CpuTracer;
 pub use lighting::{incident_light, luminance, Incident};
+pub use reference::{ReferenceTracer, REFERENCE_SPP};
 
 use glam::Vec3;
 

@@ -68,6 +68,7 @@ pub fn height_field(triangles: usize) -> Scene {
         cameras: vec![camera],
         camera_aspect_ratios: vec![None],
         warnings: Vec::new(),
+        origin: glam::DVec3::ZERO,
     }
 }
 

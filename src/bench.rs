@@ -21,7 +21,7 @@ use crate::gpu::{GpuContext, GpuOptions, GpuTracer};
 use crate::grid::{Grid, GridOptions, Storage, DEFAULT_DENSITY};
 use crate::light_buffer::{LightBuffer, LightBufferOptions};
 use crate::metrics;
-use crate::render::{CpuTracer, ReferenceTracer, RenderOutput, RenderSettings, MAX_SPP, REFERENCE_SPP};
+use crate::render::{adaptive, CpuTracer, ReferenceTracer, RenderOutput, RenderSettings, MAX_SPP, REFERENCE_SPP};
 use crate::scene::{self, procedural, LoadOptions, Scene};
 
 /// What the reference images are, in words (also in every JSON line that has error metrics):
@@ -55,10 +55,20 @@ pub struct BenchConfig {
     /// Light-buffer resolution, 0 for off.
     #[serde(default)]
     pub light_buffer: u32,
-    /// Samples per pixel.
+    /// Samples per pixel (with `adaptive`, the most a pixel gets).
     #[serde(default = "default_spp")]
     pub spp: u32,
+    /// Adaptive supersampling threshold (`render --adaptive`); absent: uniform sampling.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adaptive: Option<f32>,
+    /// Shadow rays per shaded point towards the emissive triangles (`render --light-samples`);
+    /// such rows are measured against a reference that samples the area light too.
+    #[serde(default)]
+    pub light_samples: u32,
 }
+
+/// Area-light samples per shaded point of the references of `light_samples` rows.
+pub const REFERENCE_LIGHT_SAMPLES: u32 = 64;
 
 impl BenchConfig {
     /// The default settings on the CPU.
@@ -71,6 +81,8 @@ impl BenchConfig {
             mailbox: None,
             light_buffer: 0,
             spp: 1,
+            adaptive: None,
+            light_samples: 0,
         }
     }
 }
@@ -292,6 +304,10 @@ pub struct BenchResult {
     pub primary_only_ms_median: f64,
     /// Render minus primary-only: the time shadow rays (and their shading) cost.
     pub shadow_ms: f64,
+    /// Camera rays of one render (one per sample, plus the centre ray when traced).
+    pub primary_rays: u64,
+    /// Shadow rays of one render.
+    pub shadow_rays: u64,
     /// All rays (primary and shadow) per second (millions), over the median render time.
     pub mrays_per_s: f64,
     /// Primary rays per second (millions), from the primary-only render.
@@ -403,13 +419,15 @@ pub struct Reference {
     pub render_ms: f64,
 }
 
-/// Renders `prepared`'s reference image: the f64 reference renderer at `spp`.
-pub fn render_reference(prepared: &PreparedScene, spp: u32) -> Result<Reference> {
+/// Renders `prepared`'s reference image: the f64 reference renderer at `spp`, sampling the
+/// area light `light_samples` times per shaded point (0: emissive triangles only glow).
+pub fn render_reference(prepared: &PreparedScene, spp: u32, light_samples: u32) -> Result<Reference> {
     let grid = Grid::build(&prepared.scene, &GridOptions::default())?;
     let settings = RenderSettings { width: prepared.width, height: prepared.height, spp, ..Default::default() };
     settings.validate()?;
     let frame = prepared.camera.frame(settings.width, settings.height)?;
-    let out = ReferenceTracer::new(&prepared.scene, &grid).render(&frame, &settings, &|_| {});
+    let tracer = ReferenceTracer::new(&prepared.scene, &grid).with_area_lights(light_samples);
+    let out = tracer.render(&frame, &settings, &|_| {});
     Ok(Reference { spp, color: out.color, render_ms: out.render_ms })
 }
 
@@ -453,21 +471,37 @@ pub fn run_config(
     let (lit, dark_times, adapter) = match (config.backend.as_str(), gpu) {
         ("cpu", _) => {
             let mailbox = config.mailbox.unwrap_or(true);
-            let tracer =
-                CpuTracer::new(scene, &grid).with_mailbox(mailbox).with_light_buffer(light_buffer.as_ref(), false);
+            let tracer = CpuTracer::new(scene, &grid)
+                .with_mailbox(mailbox)
+                .with_light_buffer(light_buffer.as_ref(), false)
+                .with_area_lights(config.light_samples);
             let dark_tracer = CpuTracer::new(&dark, &grid).with_mailbox(mailbox);
-            let lit = timed(&mut || Ok(tracer.render(&frame, &settings, &|_| {})))?;
-            let dark_times = timed(&mut || Ok(dark_tracer.render(&frame, &settings, &|_| {})))?;
+            let lit = timed(&mut || match config.adaptive {
+                Some(threshold) => adaptive::render(&mut &tracer, &frame, &settings, threshold).map(|r| r.0),
+                None => Ok(tracer.render(&frame, &settings, &|_| {})),
+            })?;
+            let dark_times = timed(&mut || match config.adaptive {
+                Some(threshold) => adaptive::render(&mut &dark_tracer, &frame, &settings, threshold).map(|r| r.0),
+                None => Ok(dark_tracer.render(&frame, &settings, &|_| {})),
+            })?;
             (lit, dark_times, None)
         }
         ("gpu", Some(ctx)) => {
             let defaults = GpuOptions::default();
-            let options = GpuOptions { mailbox: config.mailbox.unwrap_or(defaults.mailbox), ..defaults };
+            let mailbox = config.mailbox.unwrap_or(defaults.mailbox);
+            let options = GpuOptions { mailbox, light_samples: config.light_samples, ..defaults };
             let lb = light_buffer.as_ref();
             let mut t = GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, scene, &grid, lb, options)?;
-            let mut td = GpuTracer::new(&ctx.device, &ctx.queue, &dark, &grid, options)?;
-            let lit = timed(&mut || t.render(&frame, &settings, &|_| {}))?;
-            let dark_times = timed(&mut || td.render(&frame, &settings, &|_| {}))?;
+            let mut td =
+                GpuTracer::new(&ctx.device, &ctx.queue, &dark, &grid, GpuOptions { light_samples: 0, ..options })?;
+            let lit = timed(&mut || match config.adaptive {
+                Some(threshold) => adaptive::render(&mut t, &frame, &settings, threshold).map(|r| r.0),
+                None => t.render(&frame, &settings, &|_| {}),
+            })?;
+            let dark_times = timed(&mut || match config.adaptive {
+                Some(threshold) => adaptive::render(&mut td, &frame, &settings, threshold).map(|r| r.0),
+                None => td.render(&frame, &settings, &|_| {}),
+            })?;
             (lit, dark_times, Some(ctx.describe()))
         }
         ("gpu", None) => return Err(Error::NotYet("no GPU adapter for a gpu configuration".into())),
@@ -496,6 +530,8 @@ pub fn run_config(
         primary_only_ms_median,
         shadow_ms,
         mrays_per_s: rate(out.primary.rays + out.shadow.rays, render_ms_median),
+        primary_rays: out.primary.rays,
+        shadow_rays: out.shadow.rays,
         primary_mrays_per_s: rate(dark_out.primary.rays, primary_only_ms_median),
         shadow_mrays_per_s: rate(out.shadow.rays, shadow_ms),
         primary_cells_per_ray: per(out.primary.cells, out.primary.rays),
@@ -619,7 +655,7 @@ mod tests {
     #[test]
     fn error_metrics_fall_with_samples_and_vanish_against_oneself() {
         let prepared = PreparedScene::new("hf".into(), procedural::height_field(800), 48, 32).unwrap();
-        let reference = render_reference(&prepared, 16).unwrap();
+        let reference = render_reference(&prepared, 16, 0).unwrap();
         let run = |spp: u32, reference: &Reference| {
             let config = BenchConfig { spp, ..BenchConfig::baseline() };
             run_config(&prepared, 1, &config, None, Some(reference)).unwrap()

@@ -330,7 +330,7 @@ fn main() -> ExitCode {
 fn bench(args: BenchArgs) -> Result<(), Error> {
     use gridtrace::bench::{
         render_reference, run_config, scaling_row, table_row, triangle_series, BenchConfig, BenchResult, PreparedScene,
-        Sweep, SCALING_HEADER, TABLE_HEADER,
+        Sweep, REFERENCE_LIGHT_SAMPLES, SCALING_HEADER, TABLE_HEADER,
     };
     use gridtrace::plot::{self, Scaling};
     let sweep = Sweep::load(&args.sweep)?;
@@ -414,7 +414,13 @@ fn bench(args: BenchArgs) -> Result<(), Error> {
         };
         let spp = entry.reference_spp(&sweep);
         bar.set_message(format!("{} reference, {spp} spp", prepared.name));
-        let reference = match render_reference(&prepared, spp) {
+        // Rows with area lights are measured against a reference that samples them too.
+        let area_reference = if sweep.configs.iter().any(|c| c.light_samples > 0) {
+            render_reference(&prepared, spp, REFERENCE_LIGHT_SAMPLES).ok()
+        } else {
+            None
+        };
+        let reference = match render_reference(&prepared, spp, 0) {
             Ok(r) => {
                 let secs = r.render_ms / 1e3;
                 bar.suspend(|| eprintln!("note: {} reference: CPU, {spp} spp, {secs:.1} s", prepared.name));
@@ -437,7 +443,8 @@ fn bench(args: BenchArgs) -> Result<(), Error> {
                 bar.inc(1);
                 continue;
             }
-            run(&prepared, config, reference.as_ref(), "sweep");
+            let reference = if config.light_samples > 0 { area_reference.as_ref() } else { reference.as_ref() };
+            run(&prepared, config, reference, "sweep");
         }
     }
     if triangles.is_some() || pixels.is_some() {

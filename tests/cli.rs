@@ -393,6 +393,14 @@ fn bench_quick_preset_runs_end_to_end_and_writes_json_lines() {
     let flip = |name: &str| by_name(name)["flip"].as_f64().unwrap();
     assert!(flip("spp 16") < flip("spp 4") && flip("spp 4") < flip("baseline"));
     assert_eq!(by_name("mailbox off")["rmse"], by_name("baseline")["rmse"], "the mailbox changes no pixel");
+    // Adaptive sampling spends fewer samples than uniform 16 for an error close to it.
+    let adaptive = by_name("adaptive 0.03, up to 4 + 16");
+    assert!(adaptive["primary_rays"].as_u64().unwrap() < by_name("spp 16")["primary_rays"].as_u64().unwrap());
+    assert!(flip("adaptive 0.03, up to 4 + 16") < flip("spp 4"), "{adaptive}");
+    // Rows with area lights get a reference with area lights, and cast more shadow rays.
+    let lit = by_name("light samples 4");
+    assert!(lit["flip"].as_f64().unwrap() < 0.2, "{lit}");
+    assert!(lit["shadow_rays"].as_u64().unwrap() > by_name("baseline")["shadow_rays"].as_u64().unwrap(), "{lit}");
     let gpu_rows = rows.iter().filter(|r| r["config"]["backend"] == "gpu").count();
     if std::env::var("CI").as_deref() == Ok("true") {
         assert!(gpu_rows >= 2, "under CI=true the GPU configurations must run: {}", String::from_utf8_lossy(&r.stderr));

@@ -304,9 +304,12 @@ pub struct BenchResult {
     pub primary_only_ms_median: f64,
     /// Render minus primary-only: the time shadow rays (and their shading) cost.
     pub shadow_ms: f64,
-    /// Camera rays of one render (one per sample, plus the centre ray when traced).
+    /// Camera rays of one render (one per sample, plus the centre ray when traced); absent
+    /// (0) in result files written before it was recorded.
+    #[serde(default)]
     pub primary_rays: u64,
-    /// Shadow rays of one render.
+    /// Shadow rays of one render (likewise).
+    #[serde(default)]
     pub shadow_rays: u64,
     /// All rays (primary and shadow) per second (millions), over the median render time.
     pub mrays_per_s: f64,

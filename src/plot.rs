@@ -621,6 +621,8 @@ mod tests {
             render_ms_max: ms,
             primary_only_ms_median: ms,
             shadow_ms: 0.0,
+            primary_rays: 1,
+            shadow_rays: 0,
             mrays_per_s: 1.0,
             primary_mrays_per_s: 1.0,
             shadow_mrays_per_s: 0.0,

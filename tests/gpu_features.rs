@@ -218,36 +218,10 @@ fn render_to_texture_matches_the_cpu_in_both_formats() {
 
 /// Every scene of `scenes/` and every shared model that is present, with a camera and a light.
 fn every_scene() -> Vec<(String, Scene, Camera)> {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut paths: Vec<_> = std::fs::read_dir(root.join("scenes"))
-        .unwrap()
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e == "gltf" || e == "glb"))
-        .collect();
-    paths.sort();
-    const MODELS: [&str; 8] = [
-        "Box/Box.gltf",
-        "CornellBox/CornellBox-Original.gltf",
-        "Duck/Duck.geom.gltf",
-        "DamagedHelmet/DamagedHelmet.geom.gltf",
-        "StanfordBunny/stanford-bunny.gltf",
-        "GasStation/GasStation.geom.gltf",
-        "2CylinderEngine/2CylinderEngine.gltf",
-        "Sponza/Sponza.geom.gltf",
-    ];
-    paths.extend(MODELS.iter().map(|m| root.join("../shared/models").join(m)));
-    paths
+    gpu_common::scene_paths()
         .into_iter()
-        .filter(|p| p.exists())
         .map(|path| {
-            let mut scene = scene::load(&path, &LoadOptions::default()).unwrap();
-            let camera = scene.cameras.first().copied().unwrap_or_else(|| scene.default_camera());
-            if scene.lights.is_empty() {
-                let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
-                let probe = CpuTracer::new(&scene, &grid);
-                let light = scene.default_light(&camera, |a, b| probe.segment_clear(a, b));
-                scene.lights.push(light);
-            }
+            let (scene, camera) = gpu_common::prepare(&path);
             (path.file_name().unwrap().to_string_lossy().into_owned(), scene, camera)
         })
         .collect()

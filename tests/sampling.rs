@@ -128,14 +128,8 @@ fn gpu_area_lights_match_the_cpu() {
         if !path.exists() {
             continue;
         }
-        let mut scene = scene::load(&path, &LoadOptions::default()).unwrap();
+        let (scene, camera) = gpu_common::prepare(&path);
         let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
-        let camera = scene.cameras.first().copied().unwrap_or_else(|| scene.default_camera());
-        if scene.lights.is_empty() {
-            let probe = CpuTracer::new(&scene, &grid);
-            let light = scene.default_light(&camera, |a, b| probe.segment_clear(a, b));
-            scene.lights.push(light);
-        }
         let settings = RenderSettings {
             width: 64,
             height: 64,

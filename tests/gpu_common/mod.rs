@@ -106,3 +106,45 @@ pub fn assert_parity(name: &str, cpu: &RenderOutput, gpu: &RenderOutput) -> Pari
     assert_eq!(cpu.primary.rays, gpu.primary.rays, "{name}: primary ray counts differ");
     p
 }
+
+/// The shared models the GPU tests render when `../shared/models` is present.
+#[allow(dead_code)]
+pub const MODELS: &[&str] = &[
+    "Box/Box.gltf",
+    "CornellBox/CornellBox-Original.gltf",
+    "Duck/Duck.geom.gltf",
+    "DamagedHelmet/DamagedHelmet.geom.gltf",
+    "StanfordBunny/stanford-bunny.gltf",
+    "GasStation/GasStation.geom.gltf",
+    "2CylinderEngine/2CylinderEngine.gltf",
+    "Sponza/Sponza.geom.gltf",
+];
+
+/// Every scene file in `scenes/` (sorted), then every shared model that is present.
+#[allow(dead_code)]
+pub fn scene_paths() -> Vec<std::path::PathBuf> {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut paths: Vec<std::path::PathBuf> = std::fs::read_dir(root.join("scenes"))
+        .map(|d| d.filter_map(|e| e.ok().map(|e| e.path())).collect())
+        .unwrap_or_default();
+    paths.retain(|p| p.extension().is_some_and(|e| e == "gltf" || e == "glb"));
+    paths.sort();
+    paths.extend(MODELS.iter().map(|m| root.join("../shared/models").join(m)).filter(|p| p.exists()));
+    paths
+}
+
+/// A scene as the command line prepares it: its first camera (or the default) and a default
+/// light when it has none.
+#[allow(dead_code)]
+pub fn prepare(path: &std::path::Path) -> (gridtrace::scene::Scene, gridtrace::camera::Camera) {
+    use gridtrace::grid::{Grid, GridOptions};
+    let mut scene = gridtrace::scene::load(path, &gridtrace::scene::LoadOptions::default()).unwrap();
+    let camera = scene.cameras.first().copied().unwrap_or_else(|| scene.default_camera());
+    if scene.lights.is_empty() {
+        let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+        let probe = gridtrace::render::CpuTracer::new(&scene, &grid);
+        let light = scene.default_light(&camera, |a, b| probe.segment_clear(a, b));
+        scene.lights.push(light);
+    }
+    (scene, camera)
+}

@@ -18,8 +18,8 @@ fn render_main(@builtin(global_invocation_id) gid: vec3<u32>) {
         }
         // Pixels the host marked (adaptive refinement of other pixels) are left as they are.
         if (px.truncated & SKIP_PIXEL) == 0u {
-            var primary = Counters(0u, 0u, 0u, 0u, 0u, 0u);
-            var shadow = Counters(0u, 0u, 0u, 0u, 0u, 0u);
+            var primary = Counters(0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u);
+            var shadow = Counters(0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u);
             if tile.sample == CENTRE {
                 let ray = camera_ray(f32(x) + 0.5, f32(y) + 0.5);
                 let hit = grid_closest_hit(ray, 0.0, NEVER, &primary);
@@ -49,6 +49,8 @@ fn render_main(@builtin(global_invocation_id) gid: vec3<u32>) {
             px.shadow_non_finite += shadow.non_finite;
             px.primary_mailbox_skips += primary.mailbox_skips;
             px.shadow_mailbox_skips += shadow.mailbox_skips;
+            px.light_buffer_empty += shadow.light_buffer_empty;
+            px.light_buffer_cache_hits += shadow.light_buffer_cache_hits;
             px.truncated |= primary.truncated | shadow.truncated;
             pixels[index] = px;
         }

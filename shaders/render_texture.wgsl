@@ -8,8 +8,8 @@ fn render_texture_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if gid.x < tile.width && gid.y < tile.height {
         let x = tile.x0 + gid.x;
         let y = tile.y0 + gid.y;
-        var primary = Counters(0u, 0u, 0u, 0u, 0u, 0u);
-        var shadow = Counters(0u, 0u, 0u, 0u, 0u, 0u);
+        var primary = Counters(0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u);
+        var shadow = Counters(0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u);
         let ray = camera_ray(f32(x) + 0.5, f32(y) + 0.5);
         let hit = grid_closest_hit(ray, 0.0, NEVER, &primary);
         let shaded = shading_shade(ray, hit, area_stream_key(x, y, CENTRE), &shadow);

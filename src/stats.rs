@@ -20,6 +20,10 @@ pub struct RayStats {
     pub non_finite: u64,
     /// Mean triangle tests per ray the mailbox saved (0 with `--mailbox off`).
     pub mailbox_skips_per_ray: f64,
+    /// Rays the light buffer answered from an empty cell, with no test (shadow rays only).
+    pub light_buffer_empty: u64,
+    /// Rays the light buffer's on-demand cache answered (shadow rays only).
+    pub light_buffer_cache_hits: u64,
 }
 
 impl RayStats {
@@ -31,6 +35,8 @@ impl RayStats {
             tests_per_ray: per(c.tests),
             non_finite: c.non_finite,
             mailbox_skips_per_ray: per(c.mailbox_skips),
+            light_buffer_empty: c.light_buffer_empty,
+            light_buffer_cache_hits: c.light_buffer_cache_hits,
         }
     }
 }
@@ -256,10 +262,12 @@ pub fn text_report(v: &serde_json::Value) -> String {
     if v["light_buffer"].is_object() {
         let _ = writeln!(
             out,
-            "light buffer R {}, {} references, {:.2} MiB",
+            "light buffer R {}, {} references, {:.2} MiB; shadow rays answered by an empty cell {}, by the cache {}",
             num(&["light_buffer", "resolution"]).unwrap_or(0.0),
             num(&["light_buffer", "references"]).unwrap_or(0.0),
             num(&["light_buffer", "bytes"]).unwrap_or(0.0) / 1048576.0,
+            num(&["shadow", "light_buffer_empty"]).unwrap_or(0.0),
+            num(&["shadow", "light_buffer_cache_hits"]).unwrap_or(0.0),
         );
     }
     let phases = ["load", "grid_build", "light_buffer_build", "upload", "render", "readback", "write"];

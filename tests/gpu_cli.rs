@@ -148,8 +148,11 @@ fn gpu_light_buffer_from_the_command_line_matches_the_cpu() {
     for b in ["--cpu", "--gpu"] {
         let png = dir.path().join(format!("{b}.png"));
         let args = ["render", &scene(), "-o", png.to_str().unwrap(), b, "--light-buffer", "16", "--width", "64"];
-        let cached = gridtrace(&[&args[..], &["--height", "48", "-q", "--light-buffer-cache", "on"]].concat());
+        let cached =
+            gridtrace(&[&args[..], &["--height", "48", "-q", "--light-buffer-cache", "on", "--stats"]].concat());
         assert!(cached.status.success(), "{b} with the cache: {}", String::from_utf8_lossy(&cached.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&cached.stdout).expect("stats JSON");
+        assert!(v["shadow"]["light_buffer_cache_hits"].as_u64().unwrap() > 0, "{b}: the cache never answered: {v}");
         // Without the cache the counts are deterministic, so CPU and GPU can be compared.
         let r = gridtrace(&[&args[..], &["--height", "48", "-q", "--stats"]].concat());
         assert!(r.status.success(), "{b}: {}", String::from_utf8_lossy(&r.stderr));
@@ -158,6 +161,7 @@ fn gpu_light_buffer_from_the_command_line_matches_the_cpu() {
     }
     for s in &stats {
         assert_eq!(s["shadow"]["cells_per_ray"], 1.0, "one light-buffer cell per shadow ray: {s}");
+        assert_eq!(s["shadow"]["light_buffer_cache_hits"], 0, "no cache, no cache hits: {s}");
         assert_eq!(s["light_buffer"]["resolution"], 16);
     }
     assert_eq!(stats[0]["shadow"]["tests_per_ray"], stats[1]["shadow"]["tests_per_ray"]);

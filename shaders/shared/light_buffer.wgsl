@@ -87,6 +87,7 @@ fn lb_occluded(light: u32, ray: Ray, t_max: f32, c: ptr<function, Counters>) -> 
     let start = scene_word(grid.lb_cell_start_base + look.cell);
     let end = scene_word(grid.lb_cell_start_base + look.cell + 1u);
     var blocked = false;
+    (*c).light_buffer_empty += u32(start == end);
     if start < end {
         var cached = NO_PRIM;
         if LIGHT_BUFFER_CACHE {
@@ -95,6 +96,7 @@ fn lb_occluded(light: u32, ray: Ray, t_max: f32, c: ptr<function, Counters>) -> 
         if cached != NO_PRIM {
             (*c).tests += 1u;
             blocked = intersect_triangle(ray, scene_triangle(cached), 0.0, t_max).hit;
+            (*c).light_buffer_cache_hits += u32(blocked);
         }
         var beyond = false;
         var k = start;

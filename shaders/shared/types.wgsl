@@ -162,9 +162,10 @@ struct GpuPixel {
     truncated: u32,
     primary_mailbox_skips: u32,
     shadow_mailbox_skips: u32,
+    // Shadow rays the light buffer answered from an empty cell, and by its cache.
+    light_buffer_empty: u32,
+    light_buffer_cache_hits: u32,
     _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
 }
 
 struct Ray {
@@ -185,6 +186,9 @@ struct Counters {
     truncated: u32,
     // Triangle tests the ray's mailbox skipped (see grid.wgsl).
     mailbox_skips: u32,
+    // Light-buffer answers from an empty cell, and from the on-demand cache (light_buffer.wgsl).
+    light_buffer_empty: u32,
+    light_buffer_cache_hits: u32,
 }
 
 // Overridable at pipeline creation: a scene without lights or normals pays for neither.

@@ -338,9 +338,9 @@ pub struct GpuPixel {
     pub truncated: u32,
     pub primary_mailbox_skips: u32,
     pub shadow_mailbox_skips: u32,
+    pub light_buffer_empty: u32,
+    pub light_buffer_cache_hits: u32,
     pub _pad0: u32,
-    pub _pad1: u32,
-    pub _pad2: u32,
 }
 
 /// One shared struct as Rust lays it out: (WGSL name, size, [(member, offset)]).
@@ -426,9 +426,9 @@ pub fn reflection() -> Vec<StructLayout> {
             truncated,
             primary_mailbox_skips,
             shadow_mailbox_skips,
-            _pad0,
-            _pad1,
-            _pad2
+            light_buffer_empty,
+            light_buffer_cache_hits,
+            _pad0
         }),
     ]
 }

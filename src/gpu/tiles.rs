@@ -33,6 +33,7 @@ pub(crate) fn merge_tile(out: &mut RenderOutput, tile: [u32; 3], pixels: &[GpuPi
                 tests: tests as u64,
                 non_finite: non_finite as u64,
                 mailbox_skips: skips as u64,
+                ..TraversalCounters::default()
             })
         };
         let primary = [p.primary_rays, p.primary_cells, p.primary_tests, p.primary_non_finite, p.primary_mailbox_skips];
@@ -41,6 +42,8 @@ pub(crate) fn merge_tile(out: &mut RenderOutput, tile: [u32; 3], pixels: &[GpuPi
             &mut out.shadow,
             [p.shadow_rays, p.shadow_cells, p.shadow_tests, p.shadow_non_finite, p.shadow_mailbox_skips],
         );
+        out.shadow.light_buffer_empty += p.light_buffer_empty as u64;
+        out.shadow.light_buffer_cache_hits += p.light_buffer_cache_hits as u64;
     }
 }
 

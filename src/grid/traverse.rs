@@ -35,6 +35,10 @@ pub struct TraversalCounters {
     pub non_finite: u64,
     /// Triangle tests skipped because the ray's mailbox had already tested that triangle.
     pub mailbox_skips: u64,
+    /// Shadow rays the light buffer answered from an empty cell: lit with no test at all.
+    pub light_buffer_empty: u64,
+    /// Shadow rays the light buffer's on-demand cache answered (its last occluder blocked them).
+    pub light_buffer_cache_hits: u64,
 }
 
 impl TraversalCounters {
@@ -45,6 +49,8 @@ impl TraversalCounters {
         self.tests += o.tests;
         self.non_finite += o.non_finite;
         self.mailbox_skips += o.mailbox_skips;
+        self.light_buffer_empty += o.light_buffer_empty;
+        self.light_buffer_cache_hits += o.light_buffer_cache_hits;
     }
 }
 

@@ -117,12 +117,14 @@ impl LightBuffer {
         let (cell, bound) = self.lookup(light, ray.origin);
         let (start, end) = (self.cell_start[cell] as usize, self.cell_start[cell + 1] as usize);
         if start == end {
+            counters.light_buffer_empty += 1;
             return false;
         }
         let cached = if cache { self.last_occluder[cell].load(Ordering::Relaxed) } else { u32::MAX };
         if cached != u32::MAX {
             counters.tests += 1;
             if intersect_triangle(ray, &triangles[cached as usize], 0.0, t_max).is_some() {
+                counters.light_buffer_cache_hits += 1;
                 return true;
             }
         }

@@ -627,6 +627,22 @@ mod tests {
     }
 
     #[test]
+    fn every_committed_preset_loads() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("benches");
+        let mut presets: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|e| e == "json"))
+            .collect();
+        presets.sort();
+        assert!(presets.len() >= 6, "{presets:?}");
+        for path in presets {
+            let sweep = Sweep::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            assert!(!sweep.configs.is_empty(), "{}", path.display());
+        }
+    }
+
+    #[test]
     fn sweep_files_parse_strictly() {
         let ok = sweep(
             r#"{"scenes": ["a.gltf", {"path": "b.glb", "width": 8, "height": 4, "max_spp": 2}],

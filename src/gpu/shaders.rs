@@ -17,8 +17,8 @@ macro_rules! shader_file {
     };
 }
 
-/// The files of the render kernel, in dependency order.
-pub const RENDER_FILES: &[ShaderFile] = &[
+/// The files every kernel starts with, in dependency order.
+pub const SHARED_FILES: &[ShaderFile] = &[
     shader_file!("shared/types.wgsl"),
     shader_file!("shared/scene.wgsl"),
     shader_file!("shared/intersect.wgsl"),
@@ -27,36 +27,23 @@ pub const RENDER_FILES: &[ShaderFile] = &[
     shader_file!("shared/light_buffer.wgsl"),
     shader_file!("shared/area_lights.wgsl"),
     shader_file!("shared/shading.wgsl"),
-    shader_file!("render.wgsl"),
 ];
 
-/// The files of the embedding kernel for an Rgba16Float texture (linear radiance).
-pub const TEXTURE_FILES: &[ShaderFile] = &[
-    shader_file!("shared/types.wgsl"),
-    shader_file!("shared/scene.wgsl"),
-    shader_file!("shared/intersect.wgsl"),
-    shader_file!("shared/camera.wgsl"),
-    shader_file!("shared/grid.wgsl"),
-    shader_file!("shared/light_buffer.wgsl"),
-    shader_file!("shared/area_lights.wgsl"),
-    shader_file!("shared/shading.wgsl"),
-    shader_file!("texture_rgba16float.wgsl"),
-    shader_file!("render_texture.wgsl"),
-];
+/// The render kernel's own file, after the shared ones.
+pub const RENDER_KERNEL: &[ShaderFile] = &[shader_file!("render.wgsl")];
 
-/// The files of the embedding kernel for an Rgba8Unorm texture (sRGB-encoded).
-pub const TEXTURE_RGBA8_FILES: &[ShaderFile] = &[
-    shader_file!("shared/types.wgsl"),
-    shader_file!("shared/scene.wgsl"),
-    shader_file!("shared/intersect.wgsl"),
-    shader_file!("shared/camera.wgsl"),
-    shader_file!("shared/grid.wgsl"),
-    shader_file!("shared/light_buffer.wgsl"),
-    shader_file!("shared/area_lights.wgsl"),
-    shader_file!("shared/shading.wgsl"),
-    shader_file!("texture_rgba8unorm.wgsl"),
-    shader_file!("render_texture.wgsl"),
-];
+/// The embedding kernel for an Rgba16Float texture (linear radiance), after the shared files.
+pub const TEXTURE_KERNEL: &[ShaderFile] =
+    &[shader_file!("texture_rgba16float.wgsl"), shader_file!("render_texture.wgsl")];
+
+/// The embedding kernel for an Rgba8Unorm texture (sRGB-encoded), after the shared files.
+pub const TEXTURE_RGBA8_KERNEL: &[ShaderFile] =
+    &[shader_file!("texture_rgba8unorm.wgsl"), shader_file!("render_texture.wgsl")];
+
+/// All the files of one kernel: the shared ones, then its own.
+pub fn kernel_files(kernel: &[ShaderFile]) -> Vec<ShaderFile> {
+    [SHARED_FILES, kernel].concat()
+}
 
 /// Entry point of the embedding kernel.
 pub const TEXTURE_ENTRY: &str = "render_texture_main";
@@ -70,23 +57,23 @@ pub const WORKGROUP: (u32, u32) = (8, 8);
 /// Every joined module the crate compiles, by name, for validation tests.
 pub fn modules() -> Vec<(&'static str, String)> {
     vec![
-        ("render", join(RENDER_FILES)),
-        ("render_texture", join(TEXTURE_FILES)),
-        ("render_texture_rgba8", join(TEXTURE_RGBA8_FILES)),
+        ("render", join(&kernel_files(RENDER_KERNEL))),
+        ("render_texture", join(&kernel_files(TEXTURE_KERNEL))),
+        ("render_texture_rgba8", join(&kernel_files(TEXTURE_RGBA8_KERNEL))),
     ]
 }
 
 /// The render kernel's full source.
 pub fn render_source() -> String {
-    join(RENDER_FILES)
+    join(&kernel_files(RENDER_KERNEL))
 }
 
 /// The embedding kernel's full source for an output texture of `format` (Rgba16Float or
 /// Rgba8Unorm), or None for any other format.
 pub fn texture_source(format: wgpu::TextureFormat) -> Option<String> {
     match format {
-        wgpu::TextureFormat::Rgba16Float => Some(join(TEXTURE_FILES)),
-        wgpu::TextureFormat::Rgba8Unorm => Some(join(TEXTURE_RGBA8_FILES)),
+        wgpu::TextureFormat::Rgba16Float => Some(join(&kernel_files(TEXTURE_KERNEL))),
+        wgpu::TextureFormat::Rgba8Unorm => Some(join(&kernel_files(TEXTURE_RGBA8_KERNEL))),
         _ => None,
     }
 }
@@ -126,11 +113,12 @@ mod tests {
 
     #[test]
     fn locate_maps_joined_lines_back_to_files() {
-        let joined = join(RENDER_FILES);
+        let files = kernel_files(RENDER_KERNEL);
+        let joined = join(&files);
         let lines: Vec<&str> = joined.lines().collect();
-        for f in RENDER_FILES {
+        for f in &files {
             let header = lines.iter().position(|l| *l == format!("// ---- {} ----", f.path)).unwrap() + 1;
-            assert_eq!(locate(RENDER_FILES, header + 1), Some((f.path, 1)));
+            assert_eq!(locate(&files, header + 1), Some((f.path, 1)));
             assert_eq!(lines[header], f.source.lines().next().unwrap());
         }
     }

@@ -287,47 +287,13 @@ impl GpuTracer {
         on_tile: &dyn Fn(u64),
     ) -> Result<RenderOutput> {
         settings.validate()?;
-        let start = Instant::now();
-        self.set_camera(frame, settings);
-        let (w, h) = (settings.width, settings.height);
-        let aovs = settings.aovs;
-        let mut out = RenderOutput::blank(settings);
-        let (tw, th) = (self.options.tile_width, self.options.tile_height);
         // The centre ray first (AOVs, or the color at spp 1), then the samples in order.
-        let want_centre = settings.spp == 1 || aovs.any();
+        let want_centre = settings.spp == 1 || settings.aovs.any();
         let mut samples: Vec<u32> = if want_centre { vec![CENTRE_SAMPLE] } else { Vec::new() };
         if settings.spp > 1 {
             samples.extend(0..settings.spp);
         }
-        let mut readback = Duration::ZERO;
-        let mut truncated = 0u64;
-        self.timings.retraced_tiles = 0;
-        for y0 in (0..h).step_by(th as usize) {
-            for x0 in (0..w).step_by(tw as usize) {
-                let (width, height) = (tw.min(w - x0), th.min(h - y0));
-                let rect = [x0, y0, width, height];
-                let mut pixels = self.trace_tile(&self.pipeline, rect, &samples, None, &mut readback)?;
-                if pixels.iter().any(|p| p.truncated != 0) {
-                    // Cut short by the driver's loop cap: again with a quarter of the iterations.
-                    let wide = self.wide_pipeline();
-                    pixels = self.trace_tile(&wide, rect, &samples, None, &mut readback)?;
-                    self.timings.retraced_tiles += 1;
-                }
-                truncated += pixels.iter().filter(|p| p.truncated != 0).count() as u64;
-                merge_tile(&mut out, [x0, y0, width], &pixels, settings.spp);
-                on_tile(pixels.len() as u64);
-            }
-        }
-        if truncated > 0 {
-            return Err(Error::Gpu(format!(
-                "{truncated} pixel(s) needed more loop iterations than the driver runs in one invocation \
-                 (llvmpipe stops at 65535), so the image would be wrong; use a finer grid (--grid-density) \
-                 or --cpu"
-            )));
-        }
-        self.timings.readback_ms = readback.as_secs_f64() * 1e3;
-        out.render_ms = start.elapsed().as_secs_f64() * 1e3;
-        Ok(out)
+        self.render_tiles(frame, settings, &samples, None, on_tile)
     }
 
     /// Renders only the pixels where `mask` is true (row-major), `settings.spp` samples each,
@@ -345,48 +311,75 @@ impl GpuTracer {
     ) -> Result<RenderOutput> {
         let settings = RenderSettings { aovs: crate::render::AovSet::default(), ..*settings };
         settings.validate()?;
-        let (w, h) = (settings.width, settings.height);
-        if mask.len() != w as usize * h as usize || settings.spp < 2 {
+        if mask.len() != settings.width as usize * settings.height as usize || settings.spp < 2 {
             return Err(Error::InvalidSetting("a refinement mask needs one entry per pixel and spp >= 2".into()));
         }
-        let start = Instant::now();
-        self.set_camera(frame, &settings);
-        let mut out = RenderOutput::blank(&settings);
-        let (tw, th) = (self.options.tile_width, self.options.tile_height);
         let samples: Vec<u32> = (0..settings.spp).collect();
+        self.render_tiles(frame, &settings, &samples, Some(mask), on_tile)
+    }
+
+    /// The tile loop of both renders: `samples` per pixel, on every pixel or (with `mask`) on
+    /// the masked ones only; tiles the driver's loop cap cut short are traced again 4-wide.
+    fn render_tiles(
+        &mut self,
+        frame: &CameraFrame,
+        settings: &RenderSettings,
+        samples: &[u32],
+        mask: Option<&[bool]>,
+        on_tile: &dyn Fn(u64),
+    ) -> Result<RenderOutput> {
+        let start = Instant::now();
+        self.set_camera(frame, settings);
+        let (w, h) = (settings.width, settings.height);
+        let mut out = RenderOutput::blank(settings);
+        let (tw, th) = (self.options.tile_width, self.options.tile_height);
         let mut readback = Duration::ZERO;
         let mut truncated = 0u64;
+        self.timings.retraced_tiles = 0;
+        // Truncation flags; SKIP_PIXEL is the host's own mark, not the driver's.
+        let cut = |p: &GpuPixel| p.truncated & !SKIP_PIXEL != 0;
         for y0 in (0..h).step_by(th as usize) {
             for x0 in (0..w).step_by(tw as usize) {
                 let (width, height) = (tw.min(w - x0), th.min(h - y0));
-                let marked: Vec<bool> =
-                    (0..width * height).map(|i| mask[((y0 + i / width) * w + x0 + i % width) as usize]).collect();
-                if !marked.contains(&true) {
+                let rect = [x0, y0, width, height];
+                // With a mask: the tile's starting pixels, SKIP_PIXEL on those to leave alone.
+                let initial: Option<Vec<GpuPixel>> = mask.map(|m| {
+                    (0..width * height)
+                        .map(|i| {
+                            let marked = m[((y0 + i / width) * w + x0 + i % width) as usize];
+                            let truncated = if marked { 0 } else { SKIP_PIXEL };
+                            GpuPixel { truncated, ..bytemuck::Zeroable::zeroed() }
+                        })
+                        .collect()
+                });
+                let traced = match &initial {
+                    Some(pixels) => pixels.iter().filter(|p| p.truncated == 0).count() as u64,
+                    None => (width * height) as u64,
+                };
+                if traced == 0 {
                     continue;
                 }
-                let initial: Vec<GpuPixel> = marked
-                    .iter()
-                    .map(|&m| GpuPixel { truncated: if m { 0 } else { SKIP_PIXEL }, ..bytemuck::Zeroable::zeroed() })
-                    .collect();
-                let rect = [x0, y0, width, height];
-                let cut = |p: &GpuPixel| p.truncated & !SKIP_PIXEL != 0;
-                let mut pixels = self.trace_tile(&self.pipeline, rect, &samples, Some(&initial), &mut readback)?;
+                let init = initial.as_deref();
+                let mut pixels = self.trace_tile(&self.pipeline, rect, samples, init, &mut readback)?;
                 if pixels.iter().any(cut) {
+                    // Cut short by the driver's loop cap: again with a quarter of the iterations.
                     let wide = self.wide_pipeline();
-                    pixels = self.trace_tile(&wide, rect, &samples, Some(&initial), &mut readback)?;
+                    pixels = self.trace_tile(&wide, rect, samples, init, &mut readback)?;
                     self.timings.retraced_tiles += 1;
                 }
                 truncated += pixels.iter().filter(|p| cut(p)).count() as u64;
                 merge_tile(&mut out, [x0, y0, width], &pixels, settings.spp);
-                on_tile(marked.iter().filter(|&&m| m).count() as u64);
+                on_tile(traced);
             }
         }
         if truncated > 0 {
             return Err(Error::Gpu(format!(
-                "{truncated} pixel(s) needed more loop iterations than the driver runs in one invocation"
+                "{truncated} pixel(s) needed more loop iterations than the driver runs in one invocation \
+                 (llvmpipe stops at 65535), so the image would be wrong; use a finer grid (--grid-density) \
+                 or --cpu"
             )));
         }
-        self.timings.readback_ms += readback.as_secs_f64() * 1e3;
+        self.timings.readback_ms = readback.as_secs_f64() * 1e3;
         out.render_ms = start.elapsed().as_secs_f64() * 1e3;
         Ok(out)
     }

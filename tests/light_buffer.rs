@@ -5,8 +5,9 @@
 //! on the GPU.
 
 mod common;
+mod gpu_common;
 
-use common::{gpu_context, models_dir, scene_files, Rng};
+use common::{gpu_context, Rng};
 use glam::Vec3;
 use gridtrace::geometry::Ray;
 use gridtrace::gpu::{GpuContext, GpuOptions, GpuTracer};
@@ -205,21 +206,7 @@ fn visibility_images_agree(name: &str, mut scene: Scene, gpu: Option<&GpuContext
 
 #[test]
 fn images_are_identical_with_and_without_the_light_buffer() {
-    let mut paths = scene_files();
-    if let Some(dir) = models_dir() {
-        for f in [
-            "Box/Box.gltf",
-            "CornellBox/CornellBox-Original.gltf",
-            "Duck/Duck.geom.gltf",
-            "DamagedHelmet/DamagedHelmet.geom.gltf",
-            "StanfordBunny/stanford-bunny.gltf",
-            "GasStation/GasStation.geom.gltf",
-            "2CylinderEngine/2CylinderEngine.gltf",
-            "Sponza/Sponza.geom.gltf",
-        ] {
-            paths.push(dir.join(f));
-        }
-    }
+    let paths = gpu_common::scene_paths();
     let gpu = gpu_context();
     for path in paths {
         let scene = scene::load(&path, &LoadOptions::default()).unwrap();

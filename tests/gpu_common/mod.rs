@@ -7,6 +7,7 @@ use gridtrace::render::RenderOutput;
 
 /// A device on the first adapter, or None with the reason printed. GPU tests never skip
 /// silently, and on CI (`CI=true`) a missing adapter fails them instead.
+#[allow(dead_code)]
 pub fn context() -> Option<GpuContext> {
     match GpuContext::new(None) {
         Ok(c) => {

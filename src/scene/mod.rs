@@ -168,7 +168,9 @@ impl Scene {
 
     /// A white point light near `camera`'s eye, lifted along its up vector as far as
     /// `unblocked(eye, position)` allows (the light must see the eye, or the view is all shadow),
-    /// bright enough that a white surface facing it at the scene's centre reflects radiance 1.
+    /// bright enough that a white surface facing it at the scene's centre reflects radiance 1/4:
+    /// surfaces nearer the light (the light sits by the eye) then stay below white. With
+    /// radiance 1 there, Sponza's foreground and the untextured helmet rendered as solid white.
     pub fn default_light(&self, camera: &Camera, unblocked: impl Fn(Vec3, Vec3) -> bool) -> Light {
         let b = self.bounds();
         let up = camera.up.normalize_or_zero() * b.extent().length();
@@ -183,7 +185,7 @@ impl Scene {
             position,
             direction: -Vec3::Z,
             color: Vec3::ONE,
-            intensity: std::f32::consts::PI * d2,
+            intensity: 0.25 * std::f32::consts::PI * d2,
             range: None,
         }
     }

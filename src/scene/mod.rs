@@ -170,7 +170,7 @@ impl Scene {
     /// `unblocked(eye, position)` allows (the light must see the eye, or the view is all shadow),
     /// bright enough that a white surface facing it at the scene's centre reflects radiance 1/4:
     /// surfaces nearer the light (the light sits by the eye) then stay below white. With
-    /// radiance 1 there, Sponza's foreground and the untextured helmet rendered as solid white.
+    /// radiance 1 there, Sponza's foreground rendered as solid white.
     pub fn default_light(&self, camera: &Camera, unblocked: impl Fn(Vec3, Vec3) -> bool) -> Light {
         let b = self.bounds();
         let up = camera.up.normalize_or_zero() * b.extent().length();

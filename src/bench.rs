@@ -21,7 +21,9 @@ use crate::gpu::{GpuContext, GpuOptions, GpuTracer};
 use crate::grid::{Grid, GridOptions, Storage, DEFAULT_DENSITY};
 use crate::light_buffer::{LightBuffer, LightBufferOptions};
 use crate::metrics;
-use crate::render::{adaptive, CpuTracer, ReferenceTracer, RenderOutput, RenderSettings, MAX_SPP, REFERENCE_SPP};
+use crate::render::{
+    adaptive, CpuTracer, ReferenceTracer, RenderOutput, RenderSettings, TraceShadeSplit, MAX_SPP, REFERENCE_SPP,
+};
 use crate::scene::{self, procedural, LoadOptions, Scene};
 
 /// What the reference images are, in words (also in every JSON line that has error metrics):
@@ -304,6 +306,14 @@ pub struct BenchResult {
     pub primary_only_ms_median: f64,
     /// Render minus primary-only: the time shadow rays (and their shading) cost.
     pub shadow_ms: f64,
+    /// Median over the repetitions of the render's trace phase (primary rays), as `--stats`
+    /// reports it (`phases.trace_ms`); `None` where the backend does not measure it (a GPU
+    /// without timestamp queries) and in result files written before it was recorded.
+    #[serde(default)]
+    pub trace_ms_median: Option<f64>,
+    /// Median of the shade phase (shadow rays, area-light samples, shading arithmetic), likewise.
+    #[serde(default)]
+    pub shade_ms_median: Option<f64>,
     /// Camera rays of one render (one per sample, plus the centre ray when traced); absent
     /// (0) in result files written before it was recorded.
     #[serde(default)]
@@ -460,16 +470,19 @@ pub fn run_config(
     });
     let mut dark = scene.clone();
     dark.lights.clear();
-    // Times `render` once for warm-up and `repetitions` times; returns the times and last output.
-    let timed = |render: &mut dyn FnMut() -> Result<RenderOutput>| -> Result<(Vec<f64>, RenderOutput)> {
+    // Times `render` once for warm-up and `repetitions` times; returns the times, each timed
+    // render's trace/shade split, and the last output.
+    type Timed = (Vec<f64>, Vec<Option<TraceShadeSplit>>, RenderOutput);
+    let timed = |render: &mut dyn FnMut() -> Result<RenderOutput>| -> Result<Timed> {
         let mut out = render()?;
-        let mut times = Vec::new();
+        let (mut times, mut splits) = (Vec::new(), Vec::new());
         for _ in 0..repetitions {
             let start = Instant::now();
             out = render()?;
             times.push(start.elapsed().as_secs_f64() * 1e3);
+            splits.push(out.split);
         }
-        Ok((times, out))
+        Ok((times, splits, out))
     };
     let (lit, dark_times, adapter) = match (config.backend.as_str(), gpu) {
         ("cpu", _) => {
@@ -510,7 +523,12 @@ pub fn run_config(
         ("gpu", None) => return Err(Error::NotYet("no GPU adapter for a gpu configuration".into())),
         (other, _) => return Err(Error::InvalidSetting(format!("unknown backend {other}"))),
     };
-    let ((times, out), (dark_times, dark_out)) = (lit, dark_times);
+    let ((times, splits, out), (dark_times, _, dark_out)) = (lit, dark_times);
+    // Medians of the split's phases when every repetition measured them.
+    let split_median = |phase: fn(&TraceShadeSplit) -> f64| -> Option<f64> {
+        let v: Option<Vec<f64>> = splits.iter().map(|s| s.as_ref().map(phase)).collect();
+        v.filter(|v| !v.is_empty()).map(median)
+    };
     let errors = reference.map(|r| metrics::compare(width, height, &r.color, &out.color)).transpose()?;
     let render_ms_median = median(times.clone());
     let primary_only_ms_median = median(dark_times);
@@ -532,6 +550,8 @@ pub fn run_config(
         render_ms_max: times.iter().copied().fold(0.0, f64::max),
         primary_only_ms_median,
         shadow_ms,
+        trace_ms_median: split_median(|s| s.trace_ms),
+        shade_ms_median: split_median(|s| s.shade_ms),
         mrays_per_s: rate(out.primary.rays + out.shadow.rays, render_ms_median),
         primary_rays: out.primary.rays,
         shadow_rays: out.shadow.rays,

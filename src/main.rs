@@ -768,10 +768,11 @@ fn render(args: RenderArgs) -> Result<(), Error> {
             grid_build_ms: grid.info.build_ms,
             light_buffer_build_ms: light_buffer.as_ref().map(|b| b.build_ms),
             upload_ms: gpu_report.as_ref().map(|r| r.upload_ms),
-            render_ms: image.render_ms,
             readback_ms: gpu_report.as_ref().map(|r| r.readback_ms),
             write_ms,
+            ..Phases::default()
         };
+        stats.phases.set_render(&image);
         let mut json = serde_json::to_value(&stats).unwrap_or_default();
         if let Some(report) = &gpu_report {
             report.merge_into(&mut json);

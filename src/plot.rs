@@ -621,6 +621,8 @@ mod tests {
             render_ms_max: ms,
             primary_only_ms_median: ms,
             shadow_ms: 0.0,
+            trace_ms_median: None,
+            shade_ms_median: None,
             primary_rays: 1,
             shadow_rays: 0,
             mrays_per_s: 1.0,
@@ -638,6 +640,19 @@ mod tests {
             psnr: None,
             flip: None,
         }
+    }
+
+    #[test]
+    fn results_written_before_the_trace_shade_split_still_read() {
+        let mut v = serde_json::to_value(row("sweep", "cpu", 10, 10, 1.0, 1.0)).unwrap();
+        let map = v.as_object_mut().unwrap();
+        assert!(map.remove("trace_ms_median").is_some() && map.remove("shade_ms_median").is_some());
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("old.jsonl");
+        std::fs::write(&path, format!("{v}\n")).unwrap();
+        let rows = crate::bench::read_results(&path).unwrap();
+        assert_eq!((rows[0].trace_ms_median, rows[0].shade_ms_median), (None, None));
+        assert_eq!(rows[0].render_ms_median, 1.0);
     }
 
     #[test]

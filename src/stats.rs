@@ -151,8 +151,10 @@ pub struct RenderStats {
     pub area_light_triangles: usize,
 }
 
-/// Milliseconds per phase of a render, in the order they run. Tracing and shading are one phase:
-/// each pixel is shaded as soon as its ray is traced (shadow rays are part of shading).
+/// Milliseconds per phase of a render, in the order they run. The render itself is split into
+/// **trace** (primary rays: camera rays and their closest hit through the grid) and **shade**
+/// (everything after the hit: shadow rays through the grid or the light buffer, area-light
+/// samples, the shading arithmetic); see [`TraceShadeSplit`](crate::render::TraceShadeSplit).
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct Phases {
     /// Reading and flattening the glTF file.
@@ -163,12 +165,35 @@ pub struct Phases {
     pub light_buffer_build_ms: Option<f64>,
     /// GPU only: packing and uploading the scene, compiling the kernel.
     pub upload_ms: Option<f64>,
-    /// Tracing and shading.
+    /// Wall time of the whole render (tracing and shading).
     pub render_ms: f64,
+    /// Tracing primary rays. CPU: `render_ms` split in proportion to the thread time of the
+    /// trace loops (so `trace_ms + shade_ms == render_ms`); GPU: the trace kernels' GPU time
+    /// from timestamp queries. `None` when not measured (the f64 reference; a GPU adapter
+    /// without timestamp queries).
+    pub trace_ms: Option<f64>,
+    /// Shading the hits, measured as `trace_ms` is.
+    pub shade_ms: Option<f64>,
+    /// CPU only: thread-milliseconds in the trace loops, summed over all threads.
+    pub trace_thread_ms: Option<f64>,
+    /// CPU only: thread-milliseconds in the shade loops, summed over all threads.
+    pub shade_thread_ms: Option<f64>,
     /// GPU only: copying results back.
     pub readback_ms: Option<f64>,
     /// Writing the image and AOV files.
     pub write_ms: f64,
+}
+
+impl Phases {
+    /// Sets the render's time and its trace/shade split (left `None` when unmeasured).
+    pub fn set_render(&mut self, out: &RenderOutput) {
+        self.render_ms = out.render_ms;
+        let split = out.split.as_ref();
+        self.trace_ms = split.map(|s| s.trace_ms);
+        self.shade_ms = split.map(|s| s.shade_ms);
+        self.trace_thread_ms = split.and_then(|s| s.trace_thread_ms);
+        self.shade_thread_ms = split.and_then(|s| s.shade_thread_ms);
+    }
 }
 
 impl RenderStats {
@@ -222,7 +247,11 @@ impl RenderStats {
             primary: RayStats::of(&out.primary),
             shadow: RayStats::of(&out.shadow),
             pixels: out.width as u64 * out.height as u64,
-            phases: Phases { load_ms, grid_build_ms: info.build_ms, render_ms: out.render_ms, ..Phases::default() },
+            phases: {
+                let mut phases = Phases { load_ms, grid_build_ms: info.build_ms, ..Phases::default() };
+                phases.set_render(out);
+                phases
+            },
             world_origin: [0.0; 3],
             adaptive: None,
             light_samples: 0,
@@ -270,10 +299,30 @@ pub fn text_report(v: &serde_json::Value) -> String {
             num(&["shadow", "light_buffer_cache_hits"]).unwrap_or(0.0),
         );
     }
-    let phases = ["load", "grid_build", "light_buffer_build", "upload", "render", "readback", "write"];
-    let list: Vec<String> =
-        phases.iter().map(|p| format!("{} {}", p.replace('_', " "), ms(&["phases", &format!("{p}_ms")]))).collect();
+    let phase = |p: &str| format!("{} {}", p.replace('_', " "), ms(&["phases", &format!("{p}_ms")]));
+    let mut list: Vec<String> = ["load", "grid_build", "light_buffer_build", "upload"].map(phase).to_vec();
+    list.push(format!("{} = {} + {}", phase("render"), phase("trace"), phase("shade")));
+    list.extend(["readback", "write"].map(phase));
     let _ = writeln!(out, "phases: {}", list.join(" | "));
+    match (num(&["phases", "trace_thread_ms"]), num(&["phases", "shade_thread_ms"]), num(&["phases", "trace_ms"])) {
+        (Some(t), Some(s), _) => {
+            let _ = writeln!(
+                out,
+                "trace/shade thread time: {t:.1} ms + {s:.1} ms summed over threads (render split in this proportion)"
+            );
+        }
+        (_, _, Some(_)) => {
+            let _ = writeln!(out, "trace/shade: GPU time of the trace and shade kernels (timestamp queries)");
+        }
+        _ => {
+            let why = if v["backend"].as_str() == Some("gpu") {
+                "the adapter has no timestamp queries"
+            } else {
+                "this renderer does not time them apart"
+            };
+            let _ = writeln!(out, "trace/shade: not measured ({why})");
+        }
+    }
     let _ =
         writeln!(out, "{:<8} {:>12} {:>10} {:>10} {:>14}", "rays", "count", "cells/ray", "tests/ray", "mailbox skips");
     for kind in ["primary", "shadow"] {

@@ -78,6 +78,14 @@ fn stats_is_valid_json_with_the_documented_fields() {
     }
     assert!(v["phases"]["upload_ms"].is_null(), "the CPU has no upload phase");
     assert_eq!(v["phases"]["render_ms"], v["render_ms"]);
+    // The render's wall time split into trace and shade, in the proportion of their thread times.
+    let phase = |k: &str| v["phases"][k].as_f64().unwrap_or_else(|| panic!("phases.{k} in {v}"));
+    let (trace, shade, render) = (phase("trace_ms"), phase("shade_ms"), phase("render_ms"));
+    assert!(trace > 0.0 && shade > 0.0, "trace {trace} and shade {shade} ms");
+    assert!((trace + shade - render).abs() <= 1e-9 * render.max(1.0), "trace {trace} + shade {shade} != {render}");
+    let (trace_thread, shade_thread) = (phase("trace_thread_ms"), phase("shade_thread_ms"));
+    assert!(trace_thread > 0.0 && shade_thread > 0.0, "{v}");
+    assert!((trace / render - trace_thread / (trace_thread + shade_thread)).abs() < 1e-9, "{v}");
     // The same render as a table for people: the same ray counts, one line per ray kind.
     let t = gridtrace(&[
         "render",
@@ -101,6 +109,12 @@ fn stats_is_valid_json_with_the_documented_fields() {
     let shadow_rays = v["shadow"]["rays"].to_string();
     assert_eq!(row("shadow").split_whitespace().nth(1), Some(shadow_rays.as_str()), "{table}");
     assert!(table.contains("phases: load"), "{table}");
+    let phases = table.lines().find(|l| l.starts_with("phases:")).unwrap();
+    assert!(
+        phases.contains(" = trace ") && phases.contains(" ms + shade ") && phases.contains("| readback"),
+        "{table}"
+    );
+    assert!(table.contains("trace/shade thread time: "), "{table}");
     assert!(v["triangles"].as_u64().unwrap() > 0);
     assert!(v["light_buffer"].is_null());
     let r = gridtrace(&[
@@ -379,6 +393,12 @@ fn bench_quick_preset_runs_end_to_end_and_writes_json_lines() {
             assert!(row[field].is_number(), "{field} missing in {row}");
         }
         assert!(row["render_ms_median"].as_f64().unwrap() > 0.0);
+        // CPU rows: the medians of the render's trace and shade phases (shade includes the
+        // shadow rays, so it is positive even where shadow_ms rounds to 0).
+        if row["config"]["backend"] == "cpu" {
+            let (trace, shade) = (row["trace_ms_median"].as_f64(), row["shade_ms_median"].as_f64());
+            assert!(trace.is_some_and(|t| t > 0.0) && shade.is_some_and(|t| t > 0.0), "{row}");
+        }
         // Every configuration's image is measured against the scene's reference (none equals it).
         let (rmse, psnr, flip) = (row["rmse"].as_f64(), row["psnr"].as_f64(), row["flip"].as_f64());
         let (rmse, psnr, flip) = (rmse.expect("rmse"), psnr.expect("psnr"), flip.expect("flip"));
@@ -509,6 +529,11 @@ fn reference_mode_renders_on_the_cpu_at_64_spp_and_refuses_the_gpu() {
     assert_eq!(v["backend"], "reference");
     assert_eq!(v["spp"], gridtrace::render::REFERENCE_SPP);
     assert_eq!(v["primary_rays"], 16 * 12 * gridtrace::render::REFERENCE_SPP as u64);
+    // The reference does not time trace and shade apart: null, never made-up numbers.
+    for k in ["trace_ms", "shade_ms", "trace_thread_ms", "shade_thread_ms"] {
+        assert!(v["phases"][k].is_null(), "phases.{k} of the reference: {v}");
+    }
+    assert!(v["phases"]["render_ms"].as_f64().is_some_and(|t| t > 0.0));
     assert!(out.exists());
     let r =
         gridtrace(&["render", s(&scene), "-o", s(&out), "--reference", "--spp", "4", "--stats", "-q", "--width", "16"]);

@@ -115,6 +115,7 @@ pub fn render(
         out.primary.add(&more.primary);
         out.shadow.add(&more.shadow);
         out.render_ms += more.render_ms;
+        out.split = super::TraceShadeSplit::add(out.split, more.split);
     }
     let pixels = settings.width as u64 * settings.height as u64;
     let report = AdaptiveReport {

@@ -1,14 +1,16 @@
 //! The CPU reference tracer: primary rays through the grid, one any-hit shadow ray per light
-//! per hit, parallel over image tiles with rayon.
+//! per hit, parallel over image tiles with rayon. Each tile traces all its primary rays of a
+//! sample into a buffer of hits, then shades the buffer, so the two phases are timed apart
+//! (`RenderOutput::split`).
 
 use std::f32::consts::PI;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use glam::Vec3;
 use rayon::prelude::*;
 
 use super::area_lights::{stream_key, uniform, AreaLights};
-use super::{incident_light, luminance, sample_offset, AovSet, RenderOutput, RenderSettings};
+use super::{incident_light, luminance, sample_offset, AovSet, RenderOutput, RenderSettings, TraceShadeSplit};
 use crate::camera::CameraFrame;
 use crate::geometry::{offset_ray_origin, Ray};
 use crate::grid::{Grid, Hit, Mailbox, TraversalCounters};
@@ -160,9 +162,12 @@ impl<'a> CpuTracer<'a> {
             .collect();
 
         let mut out = RenderOutput::blank(settings);
+        let (mut trace, mut shade) = (Duration::ZERO, Duration::ZERO);
         for r in results {
             out.primary.add(&r.primary);
             out.shadow.add(&r.shadow);
+            trace += r.trace;
+            shade += r.shade;
             for (i, &(x, y)) in r.pixels.iter().enumerate() {
                 let p = y as usize * w as usize + x as usize;
                 out.color[p] = r.color[i];
@@ -178,9 +183,15 @@ impl<'a> CpuTracer<'a> {
             }
         }
         out.render_ms = start.elapsed().as_secs_f64() * 1e3;
+        let ms = |d: Duration| d.as_secs_f64() * 1e3;
+        out.split = Some(TraceShadeSplit::from_thread_times(out.render_ms, ms(trace), ms(shade)));
         out
     }
 
+    /// One tile: for the centre ray and then for each sample in order, first a trace loop
+    /// (every primary ray of the tile into `hits`), then a shade loop over `hits`, each loop
+    /// timed as a whole. Per pixel the arithmetic and its order are the pixel-at-a-time
+    /// loop's: the samples' colors are summed in sample order and divided by spp.
     fn render_tile(
         &self,
         frame: &CameraFrame,
@@ -193,40 +204,71 @@ impl<'a> CpuTracer<'a> {
         let spp = settings.spp;
         for y in y0..(y0 + TILE).min(settings.height) {
             for x in x0..(x0 + TILE).min(settings.width) {
-                if mask.is_some_and(|m| !m[(y * settings.width + x) as usize]) {
-                    continue;
-                }
-                r.pixels.push((x, y));
-                // The centre ray gives the AOVs, and the color too when spp is 1 (not when
-                // refining masked pixels, which only add samples).
-                let centre = (mask.is_none() && (spp == 1 || settings.aovs.any())).then(|| {
-                    let ray = frame.ray(x as f32 + 0.5, y as f32 + 0.5);
-                    let hit = self.closest_hit(&ray, &mut r.primary);
-                    let key = stream_key(x, y, u32::MAX, settings.seed);
-                    (hit, self.shade(&ray, hit.as_ref(), key, &mut r.shadow))
-                });
-                let color = if spp == 1 {
-                    centre.map(|c| c.1.color).unwrap_or_default()
-                } else {
-                    let mut sum = Vec3::ZERO;
-                    for s in 0..spp {
-                        let (dx, dy) = sample_offset(x, y, s, spp, settings.seed);
-                        let ray = frame.ray(x as f32 + dx, y as f32 + dy);
-                        let hit = self.closest_hit(&ray, &mut r.primary);
-                        let key = stream_key(x, y, s, settings.seed);
-                        sum += self.shade(&ray, hit.as_ref(), key, &mut r.shadow).color;
-                    }
-                    sum / spp as f32
-                };
-                r.color.push(color);
-                if let Some((hit, shaded)) = centre {
-                    r.depth.push(hit.map_or(f32::INFINITY, |h| h.t));
-                    r.prim.push(hit.map_or(-1.0, |h| h.prim as f32));
-                    r.visibility.push(shaded.visibility);
+                if !mask.is_some_and(|m| !m[(y * settings.width + x) as usize]) {
+                    r.pixels.push((x, y));
                 }
             }
         }
+        let n = r.pixels.len();
+        let mut hits: Vec<(Ray, Option<Hit>)> = Vec::with_capacity(n);
+        // The centre ray gives the AOVs, and the color too when spp is 1 (not when refining
+        // masked pixels, which only add samples).
+        if mask.is_none() && (spp == 1 || settings.aovs.any()) {
+            let centre = |x: u32, y: u32| frame.ray(x as f32 + 0.5, y as f32 + 0.5);
+            r.trace += self.trace_pass(&r.pixels, centre, &mut hits, &mut r.primary);
+            let started = Instant::now();
+            for (&(x, y), (ray, hit)) in r.pixels.iter().zip(&hits) {
+                let key = stream_key(x, y, u32::MAX, settings.seed);
+                let shaded = self.shade(ray, hit.as_ref(), key, &mut r.shadow);
+                if spp == 1 {
+                    r.color.push(shaded.color);
+                }
+                r.depth.push(hit.map_or(f32::INFINITY, |h| h.t));
+                r.prim.push(hit.map_or(-1.0, |h| h.prim as f32));
+                r.visibility.push(shaded.visibility);
+            }
+            r.shade += started.elapsed();
+        }
+        if spp > 1 {
+            let mut sums = vec![Vec3::ZERO; n];
+            for s in 0..spp {
+                let ray_of = |x: u32, y: u32| {
+                    let (dx, dy) = sample_offset(x, y, s, spp, settings.seed);
+                    frame.ray(x as f32 + dx, y as f32 + dy)
+                };
+                r.trace += self.trace_pass(&r.pixels, ray_of, &mut hits, &mut r.primary);
+                let started = Instant::now();
+                for ((&(x, y), (ray, hit)), sum) in r.pixels.iter().zip(&hits).zip(&mut sums) {
+                    let key = stream_key(x, y, s, settings.seed);
+                    *sum += self.shade(ray, hit.as_ref(), key, &mut r.shadow).color;
+                }
+                r.shade += started.elapsed();
+            }
+            r.color = sums.into_iter().map(|sum| sum / spp as f32).collect();
+        } else if r.color.is_empty() {
+            // spp 1 without the centre ray (a masked pass): black, as nothing was traced.
+            r.color = vec![Vec3::ZERO; n];
+        }
         r
+    }
+
+    /// The trace loop of one tile and sample: the primary ray `ray_of(x, y)` of every pixel
+    /// and its closest hit into `hits`. Returns the loop's time.
+    fn trace_pass(
+        &self,
+        pixels: &[(u32, u32)],
+        ray_of: impl Fn(u32, u32) -> Ray,
+        hits: &mut Vec<(Ray, Option<Hit>)>,
+        primary: &mut TraversalCounters,
+    ) -> Duration {
+        let started = Instant::now();
+        hits.clear();
+        for &(x, y) in pixels {
+            let ray = ray_of(x, y);
+            let hit = self.closest_hit(&ray, primary);
+            hits.push((ray, hit));
+        }
+        started.elapsed()
     }
 
     /// Direct lighting at a hit: emission plus, per light, Lambertian reflection of the light's
@@ -333,4 +375,8 @@ struct TileResult {
     visibility: Vec<f32>,
     primary: TraversalCounters,
     shadow: TraversalCounters,
+    /// Thread time of the tile's trace loops.
+    trace: Duration,
+    /// Thread time of the tile's shade loops.
+    shade: Duration,
 }

@@ -101,6 +101,61 @@ pub struct RenderOutput {
     pub shadow: TraversalCounters,
     /// Wall time of the render in milliseconds.
     pub render_ms: f64,
+    /// How `render_ms` divides between tracing primary rays and shading their hits; `None`
+    /// where the backend does not measure it (the f64 reference, a GPU without timestamp
+    /// queries).
+    pub split: Option<TraceShadeSplit>,
+}
+
+/// A render's time divided into its two phases: **trace** (primary rays: camera rays and their
+/// closest hit through the grid) and **shade** (everything after the hit: shadow rays through
+/// the grid or the light buffer, area-light samples and the shading arithmetic).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct TraceShadeSplit {
+    /// Milliseconds of tracing. CPU: the render's wall time in proportion to the thread time
+    /// spent tracing, so that `trace_ms + shade_ms == render_ms`; GPU: the trace kernels'
+    /// timestamps summed.
+    pub trace_ms: f64,
+    /// Milliseconds of shading, likewise.
+    pub shade_ms: f64,
+    /// CPU only: thread-milliseconds spent tracing, summed over the tiles (and so over the
+    /// threads that ran them).
+    pub trace_thread_ms: Option<f64>,
+    /// CPU only: thread-milliseconds spent shading, summed over the tiles.
+    pub shade_thread_ms: Option<f64>,
+}
+
+impl TraceShadeSplit {
+    /// Splits a wall time `render_ms` in proportion to the thread times spent tracing and
+    /// shading (both 0 when no thread time was measured at all, e.g. no pixel to trace).
+    pub fn from_thread_times(render_ms: f64, trace_thread_ms: f64, shade_thread_ms: f64) -> TraceShadeSplit {
+        let total = trace_thread_ms + shade_thread_ms;
+        let (trace_ms, shade_ms) = if total > 0.0 {
+            let trace = render_ms * (trace_thread_ms / total);
+            (trace, render_ms - trace)
+        } else {
+            (0.0, 0.0)
+        };
+        TraceShadeSplit {
+            trace_ms,
+            shade_ms,
+            trace_thread_ms: Some(trace_thread_ms),
+            shade_thread_ms: Some(shade_thread_ms),
+        }
+    }
+
+    /// Two renders' splits added (the two passes of adaptive supersampling); `None` when either
+    /// is unmeasured.
+    pub fn add(a: Option<TraceShadeSplit>, b: Option<TraceShadeSplit>) -> Option<TraceShadeSplit> {
+        let (a, b) = (a?, b?);
+        let sum = |x: Option<f64>, y: Option<f64>| Some(x? + y?);
+        Some(TraceShadeSplit {
+            trace_ms: a.trace_ms + b.trace_ms,
+            shade_ms: a.shade_ms + b.shade_ms,
+            trace_thread_ms: sum(a.trace_thread_ms, b.trace_thread_ms),
+            shade_thread_ms: sum(a.shade_thread_ms, b.shade_thread_ms),
+        })
+    }
 }
 
 impl RenderOutput {
@@ -119,6 +174,7 @@ impl RenderOutput {
             primary: TraversalCounters::default(),
             shadow: TraversalCounters::default(),
             render_ms: 0.0,
+            split: None,
         }
     }
 }
@@ -174,5 +230,19 @@ mod tests {
         assert!(RenderSettings { width: 0, ..ok }.validate().is_err());
         assert!(RenderSettings { width: 100_000, height: 100_000, ..ok }.validate().is_err());
         assert!(RenderSettings { spp: 0, ..ok }.validate().is_err());
+    }
+
+    #[test]
+    fn thread_times_split_the_wall_time_in_proportion() {
+        let s = TraceShadeSplit::from_thread_times(30.0, 10.0, 50.0);
+        assert_eq!((s.trace_ms, s.shade_ms), (5.0, 25.0));
+        assert_eq!((s.trace_thread_ms, s.shade_thread_ms), (Some(10.0), Some(50.0)));
+        let none = TraceShadeSplit::from_thread_times(3.0, 0.0, 0.0);
+        assert_eq!((none.trace_ms, none.shade_ms), (0.0, 0.0));
+        let both = TraceShadeSplit::add(Some(s), Some(s)).unwrap();
+        assert_eq!((both.trace_ms, both.trace_thread_ms), (10.0, Some(20.0)));
+        assert_eq!(TraceShadeSplit::add(Some(s), None), None);
+        let gpu = TraceShadeSplit { trace_ms: 1.0, shade_ms: 2.0, ..Default::default() };
+        assert_eq!(TraceShadeSplit::add(Some(gpu), Some(gpu)).unwrap().trace_thread_ms, None);
     }
 }

@@ -168,6 +168,28 @@ struct GpuPixel {
     _pad0: u32,
 }
 
+// Twin: layout::GpuHit. What render_trace hands render_shade for one pixel of the current
+// tile and sample: the primary ray's direction (the ray is rebuilt from it and the camera's
+// eye, exactly as camera_ray made it), its closest hit (GridHit) and the primary counters.
+struct GpuHit {
+    // xyz: the unit direction; w unused.
+    dir: vec4<f32>,
+    t: f32,
+    prim: u32,
+    u: f32,
+    v: f32,
+    // 1 when the ray hit a triangle.
+    found: u32,
+    rays: u32,
+    cells: u32,
+    tests: u32,
+    non_finite: u32,
+    mailbox_skips: u32,
+    // Non-zero when the driver cut the trace short.
+    truncated: u32,
+    _pad0: u32,
+}
+
 struct Ray {
     origin: vec3<f32>,
     dir: vec3<f32>,
@@ -217,3 +239,5 @@ override HAS_AREA_LIGHTS: bool = false;
 @group(1) @binding(0) var<uniform> camera: CameraUniform;
 @group(1) @binding(1) var<uniform> tile: TileUniform;
 @group(1) @binding(2) var<storage, read_write> pixels: array<GpuPixel>;
+// One hit record per pixel of the tile, from render_trace to render_shade.
+@group(1) @binding(3) var<storage, read_write> hits: array<GpuHit>;

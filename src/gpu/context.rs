@@ -56,10 +56,13 @@ impl GpuContext {
         };
         let info = adapter.get_info();
         let limits = Self::wanted_limits(&adapter.limits());
+        // Timestamp queries time the trace and shade kernels apart; requested only where the
+        // adapter has them (without them the tracer still runs and reports no split).
+        let features = adapter.features() & wgpu::Features::TIMESTAMP_QUERY;
         let (device, queue) = adapter
             .request_device(&wgpu::DeviceDescriptor {
                 label: Some("gridtrace"),
-                required_features: wgpu::Features::empty(),
+                required_features: features,
                 required_limits: limits,
                 experimental_features: wgpu::ExperimentalFeatures::disabled(),
                 memory_hints: wgpu::MemoryHints::Performance,

@@ -175,7 +175,7 @@ impl CameraUniform {
 /// Sample number of the centre ray in [`TileUniform::sample`].
 pub const CENTRE_SAMPLE: u32 = u32::MAX;
 
-/// WGSL twin: `TileUniform`. The pixel rectangle of one dispatch and the sample it traces
+/// WGSL twin: `TileUniform`. The pixel rectangle of one dispatch (trace or shade) and the sample it traces
 /// ([`CENTRE_SAMPLE`] or `s` of `sample_offset`); `first` is 1 on a tile's first dispatch.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]
@@ -343,6 +343,28 @@ pub struct GpuPixel {
     pub _pad0: u32,
 }
 
+/// WGSL twin: `GpuHit`. One pixel's primary ray as the trace kernel hands it to the shade
+/// kernel: the unit direction (xyz), the closest hit (`t`, `prim`, barycentrics `u`, `v`,
+/// `found` 1 on a hit) and the ray's counters. Device-only (never read back).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+#[allow(missing_docs)]
+pub struct GpuHit {
+    pub dir: [f32; 4],
+    pub t: f32,
+    pub prim: u32,
+    pub u: f32,
+    pub v: f32,
+    pub found: u32,
+    pub rays: u32,
+    pub cells: u32,
+    pub tests: u32,
+    pub non_finite: u32,
+    pub mailbox_skips: u32,
+    pub truncated: u32,
+    pub _pad0: u32,
+}
+
 /// One shared struct as Rust lays it out: (WGSL name, size, [(member, offset)]).
 pub type StructLayout = (&'static str, usize, Vec<(&'static str, usize)>);
 
@@ -428,6 +450,21 @@ pub fn reflection() -> Vec<StructLayout> {
             shadow_mailbox_skips,
             light_buffer_empty,
             light_buffer_cache_hits,
+            _pad0
+        }),
+        describe!(GpuHit {
+            dir,
+            t,
+            prim,
+            u,
+            v,
+            found,
+            rays,
+            cells,
+            tests,
+            non_finite,
+            mailbox_skips,
+            truncated,
             _pad0
         }),
     ]

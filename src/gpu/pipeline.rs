@@ -30,7 +30,21 @@ pub(crate) fn make_pipeline(
     source: String,
     entry: &str,
 ) -> wgpu::ComputePipeline {
-    let desc = wgpu::ShaderModuleDescriptor { label: Some(entry), source: wgpu::ShaderSource::Wgsl(source.into()) };
+    let [pipeline] = make_pipelines(device, layouts, spec, source, [entry]);
+    pipeline
+}
+
+/// Compiles several entry points of one `source` (parsed once) against `layouts` with the
+/// scene's constants.
+pub(crate) fn make_pipelines<const N: usize>(
+    device: &wgpu::Device,
+    layouts: &[&wgpu::BindGroupLayout],
+    spec: &Specialisation,
+    source: String,
+    entries: [&str; N],
+) -> [wgpu::ComputePipeline; N] {
+    let label = entries.join("+");
+    let desc = wgpu::ShaderModuleDescriptor { label: Some(&label), source: wgpu::ShaderSource::Wgsl(source.into()) };
     let checks =
         wgpu::ShaderRuntimeChecks { force_loop_bounding: spec.loop_bounding, ..wgpu::ShaderRuntimeChecks::checked() };
     // SAFETY: only loop bounding may be turned off, and every loop in the kernels terminates on
@@ -40,7 +54,7 @@ pub(crate) fn make_pipeline(
     let module = unsafe { device.create_shader_module_trusted(desc, checks) };
     let layout_refs: Vec<Option<&wgpu::BindGroupLayout>> = layouts.iter().map(|l| Some(*l)).collect();
     let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-        label: Some(entry),
+        label: Some(&label),
         bind_group_layouts: &layout_refs,
         immediate_size: 0,
     });
@@ -58,16 +72,18 @@ pub(crate) fn make_pipeline(
         ("HEAP_CHUNKS", spec.chunks as f64),
         ("TRI_UNROLL", spec.unroll as f64),
     ];
-    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some(entry),
-        layout: Some(&layout),
-        module: &module,
-        entry_point: Some(entry),
-        compilation_options: wgpu::PipelineCompilationOptions {
-            constants: &constants,
-            zero_initialize_workgroup_memory: false,
-        },
-        cache: None,
+    entries.map(|entry| {
+        device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(entry),
+            layout: Some(&layout),
+            module: &module,
+            entry_point: Some(entry),
+            compilation_options: wgpu::PipelineCompilationOptions {
+                constants: &constants,
+                zero_initialize_workgroup_memory: false,
+            },
+            cache: None,
+        })
     })
 }
 

@@ -19,6 +19,8 @@ pub struct GpuReport {
     pub readback_ms: f64,
     /// Tiles traced again with four triangle tests per loop iteration (llvmpipe's loop cap).
     pub retraced_tiles: u32,
+    /// Whether the device has timestamp queries, which `phases.trace_ms` and `shade_ms` need.
+    pub timestamp_queries: bool,
 }
 
 impl GpuReport {
@@ -32,6 +34,7 @@ impl GpuReport {
             upload_ms: timings.upload_ms,
             readback_ms: timings.readback_ms,
             retraced_tiles: timings.retraced_tiles,
+            timestamp_queries: timings.timestamps,
         }
     }
 

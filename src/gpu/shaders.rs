@@ -29,7 +29,7 @@ pub const SHARED_FILES: &[ShaderFile] = &[
     shader_file!("shared/shading.wgsl"),
 ];
 
-/// The render kernel's own file, after the shared ones.
+/// The render kernels' own file (trace and shade), after the shared ones.
 pub const RENDER_KERNEL: &[ShaderFile] = &[shader_file!("render.wgsl")];
 
 /// The embedding kernel for an Rgba16Float texture (linear radiance), after the shared files.
@@ -48,8 +48,11 @@ pub fn kernel_files(kernel: &[ShaderFile]) -> Vec<ShaderFile> {
 /// Entry point of the embedding kernel.
 pub const TEXTURE_ENTRY: &str = "render_texture_main";
 
-/// Entry point of the render kernel.
-pub const RENDER_ENTRY: &str = "render_main";
+/// Entry point of the render module's trace kernel (primary rays into the hit buffer).
+pub const TRACE_ENTRY: &str = "render_trace";
+
+/// Entry point of the render module's shade kernel (shades the hit buffer into the pixels).
+pub const SHADE_ENTRY: &str = "render_shade";
 
 /// Pixels one workgroup covers (x, y); must match `@workgroup_size` in the kernels.
 pub const WORKGROUP: (u32, u32) = (8, 8);

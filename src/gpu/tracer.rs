@@ -1,13 +1,15 @@
 //! The GPU tracer: the scene and grid uploaded once to a caller's device, images rendered tile
-//! by tile (one dispatch and one submit per tile and sample, so no single submission runs long
-//! enough to trip a driver watchdog or to hang lavapipe, and every wait has a timeout) and read
-//! back into the CPU path's [`RenderOutput`].
+//! by tile (one submit per tile and sample, so no single submission runs long enough to trip a
+//! driver watchdog or to hang lavapipe, and every wait has a timeout) and read back into the
+//! CPU path's [`RenderOutput`]. Each submit holds two compute passes: the trace kernel (primary
+//! rays into a per-tile hit buffer) and the shade kernel (the hits shaded into the pixels),
+//! timed with timestamp queries when the device has `TIMESTAMP_QUERY`.
 
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use super::layout::{CameraUniform, GpuPixel, TileUniform, CENTRE_SAMPLE, SKIP_PIXEL};
-use super::pipeline::{make_pipeline, workgroups, Specialisation};
+use super::layout::{CameraUniform, GpuHit, GpuPixel, TileUniform, CENTRE_SAMPLE, SKIP_PIXEL};
+use super::pipeline::{make_pipelines, workgroups, Specialisation};
 use super::shaders;
 use super::tiles::{bind_all, merge_tile};
 use super::upload::{buffer_entry, scene_min_sizes, SceneHeap, HEAP_BINDINGS};
@@ -16,13 +18,13 @@ use crate::error::{Error, Result};
 use crate::grid::Grid;
 use crate::light_buffer::LightBuffer;
 use crate::render::area_lights::AreaLights;
-use crate::render::{RenderOutput, RenderSettings};
+use crate::render::{RenderOutput, RenderSettings, TraceShadeSplit};
 use crate::scene::Scene;
 
 /// How the GPU tracer compiles and schedules its work.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GpuOptions {
-    /// Tile width in pixels (one dispatch each).
+    /// Tile width in pixels (one trace and one shade dispatch per tile and sample).
     pub tile_width: u32,
     /// Tile height in pixels.
     pub tile_height: u32,
@@ -88,15 +90,50 @@ pub struct GpuTimings {
     /// Tiles of the last render traced a second time, four triangles per loop iteration,
     /// because the driver's loop cap cut the first try short.
     pub retraced_tiles: u32,
+    /// Whether the device has `TIMESTAMP_QUERY`, so that renders time their trace and shade
+    /// kernels (`RenderOutput::split`); without it the split is `None`.
+    pub timestamps: bool,
+}
+
+/// The trace and shade kernels of one specialisation.
+#[derive(Clone)]
+struct Kernels {
+    trace: wgpu::ComputePipeline,
+    shade: wgpu::ComputePipeline,
+}
+
+/// Samples whose two passes' timestamps (four queries each) the query set holds before they
+/// are read back; a tile with more samples reads them back in chunks.
+const TIMED_SAMPLES: u32 = 256;
+
+/// Timestamp queries at the beginning and end of each trace and shade pass.
+struct Timer {
+    queries: wgpu::QuerySet,
+    resolve: wgpu::Buffer,
+    staging: wgpu::Buffer,
+    /// Nanoseconds per timestamp tick (`Queue::get_timestamp_period`).
+    period_ns: f64,
+}
+
+/// What a render's tiles cost, summed over its tiles.
+#[derive(Default)]
+struct TileCosts {
+    readback: Duration,
+    trace_ns: f64,
+    shade_ns: f64,
 }
 
 /// A scene ready to trace on a GPU.
 pub struct GpuTracer {
     pub(super) device: wgpu::Device,
     pub(super) queue: wgpu::Queue,
-    pipeline: wgpu::ComputePipeline,
-    /// The TRI_UNROLL = 4 variant, compiled the first time a tile is cut short (see grid.wgsl).
-    wide_pipeline: Option<wgpu::ComputePipeline>,
+    kernels: Kernels,
+    /// The TRI_UNROLL = 4 variants, compiled the first time a tile is cut short (see grid.wgsl).
+    wide_kernels: Option<Kernels>,
+    /// The tile's hit records, from the trace kernel to the shade kernel (device only).
+    _hits: wgpu::Buffer,
+    /// Timestamp queries, when the device has `TIMESTAMP_QUERY`.
+    timer: Option<Timer>,
     pub(super) scene_group: wgpu::BindGroup,
     pub(super) frame_group: wgpu::BindGroup,
     pub(super) camera: wgpu::Buffer,
@@ -170,6 +207,7 @@ impl GpuTracer {
                 buffer_entry(0, wgpu::BufferBindingType::Uniform, size_of::<CameraUniform>() as u64),
                 buffer_entry(1, wgpu::BufferBindingType::Uniform, size_of::<TileUniform>() as u64),
                 buffer_entry(2, wgpu::BufferBindingType::Storage { read_only: false }, size_of::<GpuPixel>() as u64),
+                buffer_entry(3, wgpu::BufferBindingType::Storage { read_only: false }, size_of::<GpuHit>() as u64),
             ],
         });
         let scene_group = bind_all(device, "scene", &scene_layout, &buffers);
@@ -196,7 +234,36 @@ impl GpuTracer {
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let frame_group = bind_all(device, "frame", &frame_layout, &[camera.clone(), tile.clone(), pixels.clone()]);
+        let hits = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("tile hits"),
+            size: options.tile_width as u64 * options.tile_height as u64 * size_of::<GpuHit>() as u64,
+            usage: wgpu::BufferUsages::STORAGE,
+            mapped_at_creation: false,
+        });
+        let frame_buffers = [camera.clone(), tile.clone(), pixels.clone(), hits.clone()];
+        let frame_group = bind_all(device, "frame", &frame_layout, &frame_buffers);
+        // An embedding application's device may lack timestamp queries: then nothing is timed.
+        let timer = device.features().contains(wgpu::Features::TIMESTAMP_QUERY).then(|| {
+            let bytes = TIMED_SAMPLES as u64 * 4 * size_of::<u64>() as u64;
+            let buffer = |label, usage| {
+                device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some(label),
+                    size: bytes,
+                    usage,
+                    mapped_at_creation: false,
+                })
+            };
+            Timer {
+                queries: device.create_query_set(&wgpu::QuerySetDescriptor {
+                    label: Some("trace and shade timestamps"),
+                    ty: wgpu::QueryType::Timestamp,
+                    count: TIMED_SAMPLES * 4,
+                }),
+                resolve: buffer("timestamp resolve", wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC),
+                staging: buffer("timestamp readback", wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST),
+                period_ns: queue.get_timestamp_period() as f64,
+            }
+        });
         let spec = Specialisation {
             has_lights: heap.has_lights || options.generic_lighting,
             has_normals: heap.has_normals,
@@ -212,15 +279,20 @@ impl GpuTracer {
             unroll: 1,
         };
         let source = shaders::render_source();
-        let pipeline = make_pipeline(device, &[&scene_layout, &frame_layout], &spec, source, shaders::RENDER_ENTRY);
+        let layouts = [&scene_layout, &frame_layout];
+        let [trace, shade] =
+            make_pipelines(device, &layouts, &spec, source, [shaders::TRACE_ENTRY, shaders::SHADE_ENTRY]);
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("cannot set up the GPU tracer: {e}")));
         }
         let mut tracer = GpuTracer {
             device: device.clone(),
             queue: queue.clone(),
-            pipeline,
-            wide_pipeline: None,
+            kernels: Kernels { trace, shade },
+            wide_kernels: None,
+            _hits: hits,
+            timings: GpuTimings { timestamps: timer.is_some(), ..GpuTimings::default() },
+            timer,
             scene_group,
             frame_group,
             camera,
@@ -228,7 +300,6 @@ impl GpuTracer {
             pixels,
             staging,
             options,
-            timings: GpuTimings::default(),
             heap: (heap.words.len() as u64 * 4, chunks),
             spec,
             scene_layout,
@@ -239,22 +310,24 @@ impl GpuTracer {
         // Drivers compile lazily, lavapipe at the first dispatch: one 1x1 dispatch here puts
         // that cost in upload_ms instead of the first render. The zeroed camera gives a
         // non-finite ray, which ends at once.
-        let mut warm_up = Duration::ZERO;
-        tracer.trace_tile(&tracer.pipeline, [0, 0, 1, 1], &[CENTRE_SAMPLE], None, &mut warm_up)?;
+        let mut warm_up = TileCosts::default();
+        tracer.trace_tile(&tracer.kernels, [0, 0, 1, 1], &[CENTRE_SAMPLE], None, &mut warm_up)?;
         tracer.timings.upload_ms = start.elapsed().as_secs_f64() * 1e3;
         Ok(tracer)
     }
 
-    /// The four-tests-per-iteration kernel, compiled on first use.
-    fn wide_pipeline(&mut self) -> wgpu::ComputePipeline {
-        if let Some(p) = &self.wide_pipeline {
-            return p.clone();
+    /// The four-tests-per-iteration kernels, compiled on first use.
+    fn wide_kernels(&mut self) -> Kernels {
+        if let Some(k) = &self.wide_kernels {
+            return k.clone();
         }
         let spec = Specialisation { unroll: 4, ..self.spec };
         let layouts = [&self.scene_layout, &self.frame_layout];
-        let p = make_pipeline(&self.device, &layouts, &spec, shaders::render_source(), shaders::RENDER_ENTRY);
-        self.wide_pipeline = Some(p.clone());
-        p
+        let entries = [shaders::TRACE_ENTRY, shaders::SHADE_ENTRY];
+        let [trace, shade] = make_pipelines(&self.device, &layouts, &spec, shaders::render_source(), entries);
+        let k = Kernels { trace, shade };
+        self.wide_kernels = Some(k.clone());
+        k
     }
 
     /// Emissive triangles sampled as the area light (`GpuOptions::light_samples`).
@@ -333,7 +406,7 @@ impl GpuTracer {
         let (w, h) = (settings.width, settings.height);
         let mut out = RenderOutput::blank(settings);
         let (tw, th) = (self.options.tile_width, self.options.tile_height);
-        let mut readback = Duration::ZERO;
+        let mut costs = TileCosts::default();
         let mut truncated = 0u64;
         self.timings.retraced_tiles = 0;
         // Truncation flags; SKIP_PIXEL is the host's own mark, not the driver's.
@@ -360,11 +433,11 @@ impl GpuTracer {
                     continue;
                 }
                 let init = initial.as_deref();
-                let mut pixels = self.trace_tile(&self.pipeline, rect, samples, init, &mut readback)?;
+                let mut pixels = self.trace_tile(&self.kernels, rect, samples, init, &mut costs)?;
                 if pixels.iter().any(cut) {
                     // Cut short by the driver's loop cap: again with a quarter of the iterations.
-                    let wide = self.wide_pipeline();
-                    pixels = self.trace_tile(&wide, rect, samples, init, &mut readback)?;
+                    let wide = self.wide_kernels();
+                    pixels = self.trace_tile(&wide, rect, samples, init, &mut costs)?;
                     self.timings.retraced_tiles += 1;
                 }
                 truncated += pixels.iter().filter(|p| cut(p)).count() as u64;
@@ -379,20 +452,27 @@ impl GpuTracer {
                  or --cpu"
             )));
         }
-        self.timings.readback_ms = readback.as_secs_f64() * 1e3;
+        self.timings.readback_ms = costs.readback.as_secs_f64() * 1e3;
         out.render_ms = start.elapsed().as_secs_f64() * 1e3;
+        // The kernels' GPU time (retraced tiles included): what the trace and shade passes took.
+        out.split = self.timer.as_ref().map(|_| TraceShadeSplit {
+            trace_ms: costs.trace_ns / 1e6,
+            shade_ms: costs.shade_ns / 1e6,
+            ..TraceShadeSplit::default()
+        });
         Ok(out)
     }
 
-    /// Dispatches one tile, one submit per sample (the tile uniform is rewritten in between),
-    /// then waits for it (bounded by the timeout) and returns its pixels.
+    /// Dispatches one tile, one submit per sample (the tile uniform is rewritten in between)
+    /// holding a trace pass and a shade pass, then waits for it (bounded by the timeout) and
+    /// returns its pixels; adds the passes' timestamps and the readback time to `costs`.
     fn trace_tile(
         &self,
-        pipeline: &wgpu::ComputePipeline,
+        kernels: &Kernels,
         rect: [u32; 4],
         samples: &[u32],
         initial: Option<&[GpuPixel]>,
-        readback: &mut Duration,
+        costs: &mut TileCosts,
     ) -> Result<Vec<GpuPixel>> {
         let [x0, y0, width, height] = rect;
         let bytes = width as u64 * height as u64 * size_of::<GpuPixel>() as u64;
@@ -400,32 +480,90 @@ impl GpuTracer {
             // Accumulate onto the given pixels (SKIP_PIXEL marks the ones to leave alone).
             self.queue.write_buffer(&self.pixels, 0, bytemuck::cast_slice(pixels));
         }
+        // Samples whose timestamps wait in the query set (read back with the pixels).
+        let mut pending = 0u32;
         for (i, &sample) in samples.iter().enumerate() {
             let first = (i == 0 && initial.is_none()) as u32;
             let tile = TileUniform { x0, y0, width, height, sample, first, _pad0: 0, _pad1: 0 };
             self.queue.write_buffer(&self.tile, 0, bytemuck::bytes_of(&tile));
             let mut encoder =
                 self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("sample") });
-            {
-                let mut pass = encoder
-                    .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("trace"), timestamp_writes: None });
-                pass.set_pipeline(pipeline);
+            let slot = pending;
+            // The trace pass, then the shade pass; their timestamps at 4 slot + 0..2 and + 2..4.
+            let passes = [("trace", &kernels.trace, 4 * slot), ("shade", &kernels.shade, 4 * slot + 2)];
+            for (label, kernel, query) in passes {
+                let timestamp_writes = self.timer.as_ref().map(|t| wgpu::ComputePassTimestampWrites {
+                    query_set: &t.queries,
+                    beginning_of_pass_write_index: Some(query),
+                    end_of_pass_write_index: Some(query + 1),
+                });
+                let mut pass =
+                    encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes });
+                pass.set_pipeline(kernel);
                 pass.set_bind_group(0, &self.scene_group, &[]);
                 pass.set_bind_group(1, &self.frame_group, &[]);
                 let (gx, gy) = workgroups(width, height);
                 pass.dispatch_workgroups(gx, gy, 1);
             }
-            self.queue.submit([encoder.finish()]);
+            let last = i + 1 == samples.len();
+            if let Some(timer) = &self.timer {
+                pending += 1;
+                if pending == TIMED_SAMPLES || last {
+                    encoder.resolve_query_set(&timer.queries, 0..4 * pending, &timer.resolve, 0);
+                    encoder.copy_buffer_to_buffer(&timer.resolve, 0, &timer.staging, 0, Self::timestamp_bytes(pending));
+                }
+            }
+            let index = self.queue.submit([encoder.finish()]);
+            if let (Some(timer), true) = (&self.timer, pending == TIMED_SAMPLES && !last) {
+                // The query set is full: read its timestamps before the next sample reuses it.
+                let slice = timer.staging.slice(..Self::timestamp_bytes(pending));
+                self.wait_mapped(&[slice], index, rect)?;
+                Self::add_timestamps(timer, pending, costs)?;
+                pending = 0;
+            }
         }
         let mut encoder =
             self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
         encoder.copy_buffer_to_buffer(&self.pixels, 0, &self.staging, 0, bytes);
         let index = self.queue.submit([encoder.finish()]);
         let slice = self.staging.slice(..bytes);
+        let timed = self.timer.as_ref().filter(|_| pending > 0);
+        let mut slices = vec![slice];
+        slices.extend(timed.map(|t| t.staging.slice(..Self::timestamp_bytes(pending))));
+        self.wait_mapped(&slices, index, rect)?;
+        let copy_start = Instant::now();
+        let view = slice.get_mapped_range().map_err(|e| Error::Gpu(format!("cannot read the tile back: {e}")))?;
+        let pixels = bytemuck::pod_collect_to_vec::<u8, GpuPixel>(&view);
+        drop(view);
+        costs.readback += copy_start.elapsed();
+        self.staging.unmap();
+        if let Some(timer) = timed {
+            Self::add_timestamps(timer, pending, costs)?;
+        }
+        Ok(pixels)
+    }
+
+    /// Bytes of the timestamps of `samples` samples (four u64 queries each).
+    fn timestamp_bytes(samples: u32) -> u64 {
+        samples as u64 * 4 * size_of::<u64>() as u64
+    }
+
+    /// Maps `slices` for reading once submission `index` is done; every wait is bounded by the
+    /// timeout (`rect`: the tile, for the error message).
+    fn wait_mapped(
+        &self,
+        slices: &[wgpu::BufferSlice<'_>],
+        index: wgpu::SubmissionIndex,
+        rect: [u32; 4],
+    ) -> Result<()> {
+        let [_, _, width, height] = rect;
         let (sender, receiver) = mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = sender.send(r);
-        });
+        for slice in slices {
+            let sender = sender.clone();
+            slice.map_async(wgpu::MapMode::Read, move |r| {
+                let _ = sender.send(r);
+            });
+        }
         let wait = wgpu::PollType::Wait { submission_index: Some(index), timeout: Some(self.options.timeout) };
         self.device.poll(wait).map_err(|e| match e {
             wgpu::PollError::Timeout => Error::Gpu(format!(
@@ -434,21 +572,29 @@ impl GpuTracer {
             )),
             other => Error::Gpu(format!("waiting for the GPU failed: {other}")),
         })?;
-        let mapped = match receiver.recv_timeout(self.options.timeout) {
-            Ok(Ok(())) => {
-                let copy_start = Instant::now();
-                let view =
-                    slice.get_mapped_range().map_err(|e| Error::Gpu(format!("cannot read the tile back: {e}")))?;
-                let pixels = bytemuck::pod_collect_to_vec::<u8, GpuPixel>(&view);
-                drop(view);
-                *readback += copy_start.elapsed();
-                pixels
+        for _ in slices {
+            match receiver.recv_timeout(self.options.timeout) {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => return Err(Error::Gpu(format!("cannot map the tile for reading: {e}"))),
+                Err(_) => return Err(Error::Gpu("the tile readback never completed".into())),
             }
-            Ok(Err(e)) => return Err(Error::Gpu(format!("cannot map the tile for reading: {e}"))),
-            Err(_) => return Err(Error::Gpu("the tile readback never completed".into())),
-        };
-        self.staging.unmap();
-        Ok(mapped)
+        }
+        Ok(())
+    }
+
+    /// Adds the mapped timestamps of `samples` samples to `costs` and unmaps them: per sample,
+    /// the trace pass's end minus its beginning, and the shade pass's.
+    fn add_timestamps(timer: &Timer, samples: u32, costs: &mut TileCosts) -> Result<()> {
+        let slice = timer.staging.slice(..Self::timestamp_bytes(samples));
+        let view = slice.get_mapped_range().map_err(|e| Error::Gpu(format!("cannot read the timestamps: {e}")))?;
+        let ticks = bytemuck::pod_collect_to_vec::<u8, u64>(&view);
+        drop(view);
+        timer.staging.unmap();
+        for q in ticks.chunks_exact(4) {
+            costs.trace_ns += q[1].saturating_sub(q[0]) as f64 * timer.period_ns;
+            costs.shade_ns += q[3].saturating_sub(q[2]) as f64 * timer.period_ns;
+        }
+        Ok(())
     }
 }
 

@@ -1,0 +1,148 @@
+//! The GPU's trace/shade split: with timestamp queries (lavapipe has them) both kernels are
+//! timed and their GPU time fits in the render's wall time; on a device without them (an
+//! embedding application's) everything renders the same and the split is `None`.
+
+mod gpu_common;
+
+use glam::Vec3;
+use gpu_common::{assert_parity, context};
+use gridtrace::camera::Camera;
+use gridtrace::gpu::{GpuContext, GpuOptions, GpuTracer};
+use gridtrace::grid::{Grid, GridOptions};
+use gridtrace::render::{adaptive, AovSet, CpuTracer, RenderOutput, RenderSettings};
+use gridtrace::scene::{self, LoadOptions, Scene};
+
+fn cornell() -> Option<(Scene, Camera)> {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    let scene = scene::load(&path, &LoadOptions::default()).ok()?;
+    let camera = scene.cameras.first().copied().unwrap_or_else(|| scene.default_camera());
+    Some((scene, camera))
+}
+
+/// With timestamps: trace and shade measured, positive, and within the render's wall time.
+fn assert_timed(what: &str, out: &RenderOutput) {
+    let s = out.split.unwrap_or_else(|| panic!("{what}: the device has timestamp queries but no split"));
+    assert!(s.trace_ms > 0.0 && s.shade_ms > 0.0, "{what}: {s:?}");
+    assert!(s.trace_ms + s.shade_ms <= out.render_ms, "{what}: {s:?} > render {} ms", out.render_ms);
+    assert!(s.trace_thread_ms.is_none() && s.shade_thread_ms.is_none(), "{what}: GPU time, no thread time");
+    println!("{what}: render {:.2} ms = trace {:.2} + shade {:.2} + rest", out.render_ms, s.trace_ms, s.shade_ms);
+}
+
+fn timestamps(ctx: &GpuContext) -> bool {
+    let has = ctx.device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
+    assert_eq!(has, ctx.adapter.features().contains(wgpu::Features::TIMESTAMP_QUERY), "requested when available");
+    has
+}
+
+#[test]
+fn trace_and_shade_kernels_are_timed_when_the_adapter_has_timestamps() {
+    let Some(ctx) = context() else { return };
+    let Some((scene, camera)) = cornell() else { return };
+    let has = timestamps(&ctx);
+    eprintln!("TIMESTAMP_QUERY: {has}");
+    let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+    let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+    assert_eq!(tracer.timings().timestamps, has);
+    let cpu = CpuTracer::new(&scene, &grid);
+    let all = AovSet { depth: true, prim: true, visibility: true };
+    for (spp, aovs) in [(1, AovSet::default()), (2, all)] {
+        let settings = RenderSettings { width: 160, height: 96, spp, aovs, ..Default::default() };
+        let frame = camera.frame(settings.width, settings.height).unwrap();
+        let gpu = tracer.render(&frame, &settings, &|_| {}).unwrap();
+        assert_parity(&format!("split kernels, spp {spp}"), &cpu.render(&frame, &settings, &|_| {}), &gpu);
+        if has {
+            assert_timed(&format!("spp {spp}"), &gpu);
+        } else {
+            assert!(gpu.split.is_none());
+        }
+    }
+    // Adaptive supersampling adds both passes' kernel times.
+    let settings = RenderSettings { width: 96, height: 64, spp: 8, ..Default::default() };
+    let frame = camera.frame(settings.width, settings.height).unwrap();
+    let (out, report) = adaptive::render(&mut tracer, &frame, &settings, 0.03).unwrap();
+    assert!(report.refined_pixels > 0);
+    if has {
+        assert_timed("adaptive", &out);
+    }
+}
+
+#[test]
+fn more_samples_than_the_query_set_holds_are_timed_in_chunks() {
+    let Some(ctx) = context() else { return };
+    let Some((scene, camera)) = cornell() else { return };
+    let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+    let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+    // 600 samples per tile: the timestamps are read back in three chunks of at most 256.
+    let settings = RenderSettings { width: 8, height: 6, spp: 600, ..Default::default() };
+    let frame = camera.frame(settings.width, settings.height).unwrap();
+    let gpu = tracer.render(&frame, &settings, &|_| {}).unwrap();
+    let cpu = CpuTracer::new(&scene, &grid).render(&frame, &settings, &|_| {});
+    assert_parity("600 spp", &cpu, &gpu);
+    if timestamps(&ctx) {
+        assert_timed("600 spp", &gpu);
+    }
+}
+
+#[test]
+fn a_scene_without_lights_is_timed_too() {
+    let Some(ctx) = context() else { return };
+    let tris = [
+        [Vec3::new(-1.0, -1.0, 0.0), Vec3::new(1.0, -1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)],
+        [Vec3::new(-2.0, -2.0, -1.0), Vec3::new(2.0, -2.0, -1.0), Vec3::new(0.0, 2.0, -1.0)],
+    ];
+    let mut scene = Scene::from_triangles(&tris);
+    scene.materials[0].emissive = Vec3::new(0.25, 0.5, 0.75);
+    let camera = Camera { eye: Vec3::new(0.0, 0.0, 4.0), target: Vec3::ZERO, up: Vec3::Y, yfov: 1.0 };
+    let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+    let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+    let settings = RenderSettings { width: 64, height: 48, ..Default::default() };
+    let frame = camera.frame(settings.width, settings.height).unwrap();
+    let gpu = tracer.render(&frame, &settings, &|_| {}).unwrap();
+    assert_eq!(gpu.shadow.rays, 0, "no light, no shadow ray: shading is only the arithmetic");
+    assert!(gpu.color.contains(&Vec3::new(0.25, 0.5, 0.75)));
+    if timestamps(&ctx) {
+        assert_timed("no lights", &gpu);
+    }
+}
+
+#[test]
+fn a_device_without_timestamp_queries_renders_the_same_untimed() {
+    let Some(ctx) = context() else { return };
+    let Some((scene, camera)) = cornell() else { return };
+    // What an embedding application may hand the tracer: a device with no optional feature.
+    let (device, queue) = pollster::block_on(ctx.adapter.request_device(&wgpu::DeviceDescriptor {
+        label: Some("no timestamps"),
+        required_features: wgpu::Features::empty(),
+        required_limits: GpuContext::wanted_limits(&ctx.adapter.limits()),
+        experimental_features: wgpu::ExperimentalFeatures::disabled(),
+        memory_hints: wgpu::MemoryHints::Performance,
+        trace: wgpu::Trace::Off,
+    }))
+    .unwrap();
+    assert!(!device.features().contains(wgpu::Features::TIMESTAMP_QUERY));
+    let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+    let mut plain = GpuTracer::new(&device, &queue, &scene, &grid, GpuOptions::default()).unwrap();
+    let mut timed = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+    assert!(!plain.timings().timestamps);
+    let settings = RenderSettings { width: 96, height: 64, spp: 2, ..Default::default() };
+    let frame = camera.frame(settings.width, settings.height).unwrap();
+    let a = plain.render(&frame, &settings, &|_| {}).unwrap();
+    let b = timed.render(&frame, &settings, &|_| {}).unwrap();
+    assert!(a.split.is_none(), "no timestamp queries: trace and shade unmeasured, not made up");
+    assert_eq!(a.color, b.color, "timing changes no pixel");
+    assert_eq!((a.primary, a.shadow), (b.primary, b.shadow));
+    // The embedding path works on it too.
+    let texture = device.create_texture(&wgpu::TextureDescriptor {
+        label: None,
+        size: wgpu::Extent3d { width: 96, height: 64, depth_or_array_layers: 1 },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: wgpu::TextureFormat::Rgba16Float,
+        usage: wgpu::TextureUsages::STORAGE_BINDING,
+        view_formats: &[],
+    });
+    plain.render_to_texture(&camera.frame(96, 64).unwrap(), &texture).unwrap();
+    let wait = wgpu::PollType::Wait { submission_index: None, timeout: Some(std::time::Duration::from_secs(60)) };
+    device.poll(wait).unwrap();
+}

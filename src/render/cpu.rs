@@ -204,7 +204,7 @@ impl<'a> CpuTracer<'a> {
         let spp = settings.spp;
         for y in y0..(y0 + TILE).min(settings.height) {
             for x in x0..(x0 + TILE).min(settings.width) {
-                if !mask.is_some_and(|m| !m[(y * settings.width + x) as usize]) {
+                if mask.is_none_or(|m| m[(y * settings.width + x) as usize]) {
                     r.pixels.push((x, y));
                 }
             }

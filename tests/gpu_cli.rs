@@ -35,6 +35,36 @@ fn gpu_render_matches_cpu_render_and_reports_the_adapter() {
     assert_eq!(stats["backend"], "gpu");
     assert!(stats["adapter"].as_str().is_some_and(|a| !a.is_empty()));
     assert!(stats["upload_ms"].as_f64().is_some() && stats["readback_ms"].as_f64().is_some());
+    // Trace and shade: the kernels' GPU time when the adapter has timestamp queries, else null.
+    let ctx = gpu_common::context().unwrap();
+    let has = ctx.adapter.features().contains(wgpu::Features::TIMESTAMP_QUERY);
+    assert_eq!(stats["timestamp_queries"].as_bool(), Some(has), "{stats}");
+    let phases = &stats["phases"];
+    if has {
+        let ms = |k: &str| phases[k].as_f64().unwrap_or_else(|| panic!("phases.{k} in {phases}"));
+        let (trace, shade, render) = (ms("trace_ms"), ms("shade_ms"), ms("render_ms"));
+        assert!(trace > 0.0 && shade > 0.0 && trace + shade <= render, "{phases}");
+    } else {
+        assert!(phases["trace_ms"].is_null() && phases["shade_ms"].is_null(), "{phases}");
+    }
+    assert!(phases["trace_thread_ms"].is_null() && phases["shade_thread_ms"].is_null(), "thread time is the CPU's");
+    let text = gridtrace(&[
+        "render",
+        &scene(),
+        "-o",
+        dir.path().join("text.png").to_str().unwrap(),
+        "--gpu",
+        "--width",
+        "32",
+        "-q",
+        "--stats-format",
+        "text",
+    ]);
+    assert!(text.status.success(), "{}", String::from_utf8_lossy(&text.stderr));
+    let table = String::from_utf8(text.stdout).unwrap();
+    let line = table.lines().find(|l| l.starts_with("phases:")).unwrap_or_else(|| panic!("{table}"));
+    assert!(line.contains(" = trace ") && line.contains("| upload ") && line.contains("| readback "), "{table}");
+    assert_eq!(has, !line.contains("trace - + shade -"), "{table}");
     let cpu_stats: serde_json::Value = serde_json::from_slice(&cpu.stdout).unwrap();
     assert_eq!(stats["primary_rays"], cpu_stats["primary_rays"]);
     assert_eq!(stats["shadow_rays"], cpu_stats["shadow_rays"]);

@@ -92,9 +92,13 @@ fn a_multi_million_triangle_scene_over_one_binding_matches_the_cpu() {
     assert_parity("height field", &cpu, &gpu);
 }
 
-/// A 1x1x1 grid over Sponza puts all 262k triangles in one cell: one ray needs about 65k
-/// iterations of the 4-wide triangle loop, over llvmpipe's 65535 per invocation. The tracer must
-/// refuse the image there (never return a wrong one), and match the CPU on drivers without the cap.
+/// A 1x1x1 grid over Sponza puts all 262k triangles in one cell: a primary ray needs about
+/// 65.5k iterations of the 4-wide triangle loop, just below llvmpipe's 65535 per invocation, and
+/// its shadow ray as many again. Since trace and shade are separate kernels (each invocation
+/// with its own budget) llvmpipe finishes it, and the image must match the CPU's. With Sponza's
+/// triangles twice over (524k in the cell) one primary ray alone exceeds the cap even 4-wide:
+/// the tracer must refuse that image on llvmpipe (never return a wrong one), and match the CPU
+/// on drivers without the cap.
 #[test]
 fn work_cut_short_by_the_driver_is_an_error_never_a_wrong_image() {
     let Some(ctx) = context() else { return };
@@ -102,24 +106,32 @@ fn work_cut_short_by_the_driver_is_an_error_never_a_wrong_image() {
     if !path.exists() {
         return;
     }
-    let mut scene = scene::load(&path, &LoadOptions::default()).unwrap();
-    let grid = Grid::build(&scene, &GridOptions { dims: Some([1, 1, 1]), ..GridOptions::default() }).unwrap();
-    let camera = scene.default_camera();
-    let probe = CpuTracer::new(&scene, &grid);
-    let light = scene.default_light(&camera, |a, b| probe.segment_clear(a, b));
-    scene.lights.push(light);
-    let settings = RenderSettings { width: 4, height: 4, aovs: ALL_AOVS, ..Default::default() };
-    let frame = camera.frame(4, 4).unwrap();
-    let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
-    match tracer.render(&frame, &settings, &|_| {}) {
-        Err(e) => {
-            println!("refused as expected: {e}");
-            assert!(e.to_string().contains("loop iterations"), "{e}");
-        }
-        Ok(gpu) => {
-            assert!(!ctx.info.name.contains("llvmpipe"), "llvmpipe cannot have finished this image");
-            let cpu = CpuTracer::new(&scene, &grid).render(&frame, &settings, &|_| {});
-            assert_parity("Sponza in one cell", &cpu, &gpu);
+    let sponza = scene::load(&path, &LoadOptions::default()).unwrap();
+    let corners: Vec<[Vec3; 3]> = (0..sponza.triangle_count() as u32).map(|i| sponza.triangle(i)).collect();
+    let camera = sponza.default_camera();
+    for copies in [1, 2] {
+        let mut scene = if copies == 1 { sponza.clone() } else { Scene::from_triangles(&corners.repeat(copies)) };
+        let grid = Grid::build(&scene, &GridOptions { dims: Some([1, 1, 1]), ..GridOptions::default() }).unwrap();
+        let probe = CpuTracer::new(&scene, &grid);
+        let light = scene.default_light(&camera, |a, b| probe.segment_clear(a, b));
+        scene.lights.push(light);
+        let settings = RenderSettings { width: 4, height: 4, aovs: ALL_AOVS, ..Default::default() };
+        let frame = camera.frame(4, 4).unwrap();
+        let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+        let what = format!("Sponza x{copies} in one cell");
+        match tracer.render(&frame, &settings, &|_| {}) {
+            Err(e) => {
+                println!("{what}: refused as expected: {e}");
+                assert!(copies == 2, "{what}: each kernel's loops fit the cap, yet: {e}");
+                assert!(e.to_string().contains("loop iterations"), "{e}");
+            }
+            Ok(gpu) => {
+                let llvmpipe = ctx.info.name.contains("llvmpipe");
+                assert!(copies == 1 || !llvmpipe, "{what}: llvmpipe cannot have finished this image");
+                println!("{what}: finished, {} tile(s) retraced 4-wide", tracer.timings().retraced_tiles);
+                let cpu = CpuTracer::new(&scene, &grid).render(&frame, &settings, &|_| {});
+                assert_parity(&what, &cpu, &gpu);
+            }
         }
     }
 }

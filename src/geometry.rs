@@ -117,6 +117,11 @@ pub fn safe_recip(x: f32) -> f32 {
     }
 }
 
+/// Relative slack of a computed plane crossing: `(plane - origin) * inv_dir` carries at most a
+/// few ulps of relative error (three roundings, plus lavapipe's reciprocal being a few ulps off),
+/// so two crossings closer than this may be in either order. 2^-19 is 16 ulps.
+pub const CROSSING_SLACK: f32 = 1.0 / 524_288.0;
+
 /// Slab test: the parametric interval `[t_enter, t_exit]` where the ray is inside `b`, clipped to
 /// `[t_min, t_max]`, or `None`. Axes with a zero reciprocal are parallel: inside the slab or a miss.
 #[inline]
@@ -140,7 +145,9 @@ pub fn ray_box(ray: &Ray, b: &Aabb, t_min: f32, t_max: f32) -> Option<(f32, f32)
         t0 = t0.max(near);
         t1 = t1.min(far);
     }
-    (t0 <= t1).then_some((t0, t1))
+    // Ize (2013): the far distance is widened by the slack, so a ray grazing the box (or a
+    // hit on its face) is not lost to rounding.
+    (t0 * (1.0 - CROSSING_SLACK) <= t1).then_some((t0, t1))
 }
 
 /// A ray/triangle hit: distance and barycentrics of corners 1 and 2.

@@ -1,9 +1,12 @@
 //! The 3D-DDA against an independent reference in f64: for random and adversarial rays on
-//! grids from 1x1x1 to 512^3, every cell the ray really passes through (for longer than f32 can
-//! resolve) is visited, in order, consecutive cells are face neighbours, and the walk never
-//! exceeds nx + ny + nz + 3 cells.
+//! grids from 1x1x1 to 512^3, every cell the exact ray passes through, however short its
+//! segment, is visited, in order; the only other cells visited are the conservative walk's side
+//! cells where f32 cannot order two crossings (few, and none at all for most random rays);
+//! consecutive visits are neighbours; and no walk exceeds its cap.
 
 mod common;
+#[allow(dead_code)]
+mod gpu_common;
 
 use common::Rng;
 use glam::{DVec3, Vec3};
@@ -82,21 +85,30 @@ fn reference_cells(grid: &Grid, ray: &Ray, min_len: f64) -> Vec<(Choices, f64)> 
     cells
 }
 
-fn check(grid: &Grid, ray: &Ray, what: &str) {
-    let visited = grid.visited_cells(ray, 0.0, f32::MAX);
-    let cap = grid.dims.iter().map(|&d| d as usize).sum::<usize>() + 3;
+/// Visited cells beyond the reference's, summed over the rays checked.
+#[derive(Default)]
+struct Extra {
+    rays: usize,
+    visited: usize,
+    extra: usize,
+    rays_with_extra: usize,
+}
+
+/// Checks one walk (`visited`, in order) against the f64 reference and returns how many cells
+/// it visited beyond the reference.
+fn check_visits(grid: &Grid, ray: &Ray, visited: &[[u32; 3]], what: &str) -> usize {
+    let cap = 4 * (grid.dims.iter().map(|&d| d as usize).sum::<usize>() + 3) + 8;
     assert!(visited.len() <= cap, "{what}: {} cells > cap {cap}", visited.len());
     for w in visited.windows(2) {
-        let steps: u32 = (0..3).map(|a| w[0][a].abs_diff(w[1][a])).sum();
-        assert_eq!(steps, 1, "{what}: consecutive cells {:?} -> {:?} are not face neighbours", w[0], w[1]);
+        let far = (0..3).any(|a| w[0][a].abs_diff(w[1][a]) > 1);
+        assert!(!far, "{what}: consecutive cells {:?} -> {:?} are not neighbours", w[0], w[1]);
     }
-    // Segments shorter than a few f32 ulps of the magnitudes involved (origin, box, distance)
-    // cannot be resolved by any f32 walk: they pass within rounding of a cell edge or corner.
+    // Only segments below f64's own resolution of the magnitudes involved are left out.
     let magnitude = ray.origin.abs().max_element()
         + grid.bounds.min.abs().max(grid.bounds.max.abs()).max_element()
         + (grid.bounds.center() - ray.origin).length()
         + grid.bounds.extent().length();
-    let min_len = 1e-4 * grid.cell_size.min_element() as f64 + 4.0 * f32::EPSILON as f64 * magnitude as f64;
+    let min_len = 1e-12 * magnitude as f64;
     let reference = reference_cells(grid, ray, min_len);
     let mut at = 0;
     for (cell, len) in &reference {
@@ -104,12 +116,21 @@ fn check(grid: &Grid, ray: &Ray, what: &str) {
         match visited[at..].iter().position(fits) {
             Some(i) => at += i + 1,
             None => panic!(
-                "{what}: {ray:?} skipped cell {cell:?} crossed over length {len:e}; visited {} cells, reference {}",
-                visited.len(),
-                reference.len()
+                "{what}: {ray:?} skipped cell {cell:?} crossed over length {len:e}; visited {visited:?}, reference {:?}",
+                reference
             ),
         }
     }
+    visited.len() - reference.len().min(visited.len())
+}
+
+fn check(grid: &Grid, ray: &Ray, what: &str, extra: &mut Extra) {
+    let visited = grid.visited_cells(ray, 0.0, f32::MAX);
+    let e = check_visits(grid, ray, &visited, what);
+    extra.rays += 1;
+    extra.visited += visited.len();
+    extra.extra += e;
+    extra.rays_with_extra += (e > 0) as usize;
 }
 
 fn adversarial_rays(grid: &Grid, rng: &mut Rng, n: usize) -> Vec<Ray> {
@@ -151,13 +172,39 @@ fn adversarial_rays(grid: &Grid, rng: &mut Rng, n: usize) -> Vec<Ray> {
 fn dda_visits_every_cell_the_ray_crosses() {
     let mut rng = Rng(0xDDA);
     let bounds = Aabb { min: Vec3::new(-1.5, 0.25, -3.0), max: Vec3::new(2.0, 1.75, 4.0) };
+    let mut extra = Extra::default();
     for dims in [[1, 1, 1], [2, 3, 5], [17, 1, 9], [64, 64, 64], [200, 3, 150], [512, 512, 512]] {
         let grid = empty_grid(bounds, dims);
         let n = if dims[0] >= 512 { 300 } else { 1500 };
         for (i, ray) in adversarial_rays(&grid, &mut rng, n).iter().enumerate() {
-            check(&grid, ray, &format!("grid {dims:?} ray {i}"));
+            check(&grid, ray, &format!("grid {dims:?} ray {i}"), &mut extra);
         }
     }
+    println!(
+        "adversarial rays: {} rays, {} cells visited, {} beyond the exact sequence ({} rays)",
+        extra.rays, extra.visited, extra.extra, extra.rays_with_extra
+    );
+}
+
+#[test]
+fn random_rays_visit_no_cell_beyond_the_exact_sequence() {
+    // The conservative walk's side cells appear only at near-ties of two crossings, which
+    // random rays (almost) never meet: the price of robustness is nil for them.
+    let mut rng = Rng(0x5EED);
+    let bounds = Aabb { min: Vec3::new(-1.5, 0.25, -3.0), max: Vec3::new(2.0, 1.75, 4.0) };
+    let grid = empty_grid(bounds, [97, 41, 203]);
+    let mut extra = Extra::default();
+    for i in 0..3000 {
+        let origin = bounds.center() + rng.unit() * bounds.extent().length() * rng.range(0.0, 1.5);
+        let ray = Ray::new(origin, rng.unit());
+        check(&grid, &ray, &format!("random ray {i}"), &mut extra);
+    }
+    println!(
+        "random rays: {} rays, {} cells visited, {} beyond the exact sequence ({} rays)",
+        extra.rays, extra.visited, extra.extra, extra.rays_with_extra
+    );
+    assert!(extra.visited > 20_000, "the rays cross the grid: {} cells", extra.visited);
+    assert!(extra.extra * 10_000 <= extra.visited, "{} extra cells of {}", extra.extra, extra.visited);
 }
 
 #[test]
@@ -169,14 +216,66 @@ fn rays_far_from_the_origin_do_not_drift() {
     for _ in 0..500 {
         let o = Vec3::new(bounds.min.x - 1.0, rng.range(1e5 + 0.1, 1e5 + 3.9), rng.range(1e5 + 0.1, 1e5 + 3.9));
         let dir = Vec3::new(1.0, rng.range(-0.005, 0.005), rng.range(-0.005, 0.005)).normalize();
-        check(&grid, &Ray::new(o, dir), "far");
+        check(&grid, &Ray::new(o, dir), "far", &mut Extra::default());
     }
+}
+
+#[test]
+fn gpu_walk_visits_every_cell_the_ray_crosses() {
+    // The shader's walk (the functions the render kernels call) against the same f64
+    // reference, on the same grids and rays as the CPU test; and the same cells as the CPU's
+    // walk wherever lavapipe's arithmetic matches the CPU's (all rays, on this machine).
+    let Some(ctx) = gpu_common::context() else { return };
+    let mut rng = Rng(0xDDA);
+    let bounds = Aabb { min: Vec3::new(-1.5, 0.25, -3.0), max: Vec3::new(2.0, 1.75, 4.0) };
+    let (mut rays_checked, mut same_as_cpu, mut extra) = (0usize, 0usize, 0usize);
+    for dims in [[1, 1, 1], [2, 3, 5], [17, 1, 9], [64, 64, 64], [200, 3, 150], [512, 512, 512]] {
+        let grid = empty_grid(bounds, dims);
+        let n = if dims[0] >= 512 { 300 } else { 1500 };
+        let rays = adversarial_rays(&grid, &mut rng, n);
+        let gpu = gridtrace::gpu::walk::gpu_visited_cells(&ctx.device, &ctx.queue, &grid, &rays).unwrap();
+        for (i, (ray, visited)) in rays.iter().zip(&gpu).enumerate() {
+            extra += check_visits(&grid, ray, visited, &format!("GPU grid {dims:?} ray {i}"));
+            same_as_cpu += (*visited == grid.visited_cells(ray, 0.0, f32::MAX)) as usize;
+            rays_checked += 1;
+        }
+    }
+    println!(
+        "GPU walk: {rays_checked} rays, {extra} cells beyond the exact sequence, {same_as_cpu} identical to the CPU's"
+    );
+    assert!(same_as_cpu * 1000 >= rays_checked * 999, "{same_as_cpu} of {rays_checked} GPU walks equal the CPU's");
+}
+
+#[test]
+fn gpu_walk_far_from_the_origin_does_not_drift() {
+    let Some(ctx) = gpu_common::context() else { return };
+    let mut rng = Rng(77);
+    let bounds = Aabb { min: Vec3::splat(1e5), max: Vec3::splat(1e5) + Vec3::new(512.0, 4.0, 4.0) };
+    let grid = empty_grid(bounds, [512, 4, 4]);
+    let rays: Vec<Ray> = (0..500)
+        .map(|_| {
+            let o = Vec3::new(bounds.min.x - 1.0, rng.range(1e5 + 0.1, 1e5 + 3.9), rng.range(1e5 + 0.1, 1e5 + 3.9));
+            Ray::new(o, Vec3::new(1.0, rng.range(-0.005, 0.005), rng.range(-0.005, 0.005)).normalize())
+        })
+        .collect();
+    let gpu = gridtrace::gpu::walk::gpu_visited_cells(&ctx.device, &ctx.queue, &grid, &rays).unwrap();
+    let mut same_as_cpu = 0;
+    for (ray, visited) in rays.iter().zip(&gpu) {
+        check_visits(&grid, ray, visited, "GPU far");
+        same_as_cpu += (*visited == grid.visited_cells(ray, 0.0, f32::MAX)) as usize;
+    }
+    assert!(same_as_cpu >= 499, "{same_as_cpu} of 500 GPU walks equal the CPU's");
 }
 
 #[test]
 fn non_finite_rays_end_at_once_as_misses() {
     let grid = empty_grid(Aabb { min: Vec3::ZERO, max: Vec3::ONE }, [4, 4, 4]);
-    for ray in [Ray::new(Vec3::splat(f32::NAN), Vec3::X), Ray::new(Vec3::ZERO, Vec3::new(f32::NAN, 0.0, 1.0))] {
-        assert!(grid.visited_cells(&ray, 0.0, f32::MAX).is_empty());
+    let rays = [Ray::new(Vec3::splat(f32::NAN), Vec3::X), Ray::new(Vec3::ZERO, Vec3::new(f32::NAN, 0.0, 1.0))];
+    for ray in &rays {
+        assert!(grid.visited_cells(ray, 0.0, f32::MAX).is_empty());
+    }
+    if let Some(ctx) = gpu_common::context() {
+        let gpu = gridtrace::gpu::walk::gpu_visited_cells(&ctx.device, &ctx.queue, &grid, &rays).unwrap();
+        assert!(gpu.iter().all(|v| v.is_empty()), "GPU walks of non-finite rays: {gpu:?}");
     }
 }

@@ -18,7 +18,11 @@ fn every_joined_module_parses_and_validates() {
         if let Err(e) = validator.validate(&module) {
             panic!("{name}: validation error:\n{}", e.emit_to_string_with_path(&source, name));
         }
-        let entry = if name == "render" { shaders::RENDER_ENTRY } else { shaders::TEXTURE_ENTRY };
+        let entry = match name {
+            "render" => shaders::RENDER_ENTRY,
+            "walk_debug" => shaders::WALK_ENTRY,
+            _ => shaders::TEXTURE_ENTRY,
+        };
         assert!(module.entry_points.iter().any(|e| e.name == entry), "{name}: no {entry} entry point");
     }
 }

@@ -282,6 +282,85 @@ fn hits_on_cell_faces_are_never_lost() {
     }
 }
 
+/// `x` moved `n` ulps up or down (positive `x`: its bit pattern is monotonic).
+fn ulps(x: f32, n: u32, up: bool) -> f32 {
+    assert!(x > 0.0);
+    f32::from_bits(if up { x.to_bits() + n } else { x.to_bits() - n })
+}
+
+#[test]
+fn hits_in_cells_crossed_for_a_few_ulps_are_found() {
+    // A small triangle in the corner of a cell, its nearest vertex one ulp from a cell edge
+    // (x = A, y = B), so it is listed in that cell only; rays climb diagonally past the edge and
+    // hit it a few ulps inside the cell, which they cross for a few ulps only. Where f32 orders
+    // the two plane crossings the wrong way round (or equal), a walk that follows the computed
+    // order alone steps past that cell and loses the hit; the conservative walk visits it as a
+    // side cell.
+    let probe = Scene::from_triangles(&[[Vec3::ZERO, Vec3::new(8.0, 0.0, 0.0), Vec3::new(0.0, 8.0, 8.0)]]);
+    let dims = Some([8, 8, 8]);
+    let g0 = Grid::build(&probe, &GridOptions { dims, ..Default::default() }).unwrap();
+    let mut tris = vec![probe.triangle(0)];
+    let mut edges = Vec::new();
+    for i in 1..8 {
+        for j in 1..8 {
+            let (a, b) = (g0.plane(0, i), g0.plane(1, j));
+            let c = g0.plane(2, (i + j) % 7) + 0.5 * g0.cell_size.z;
+            let v0 = Vec3::new(ulps(a, 1, false), ulps(b, 1, true), c);
+            tris.push([v0, v0 - Vec3::new(0.4, 0.0, 0.0), v0 + Vec3::new(0.0, 0.4, 0.0)]);
+            edges.push((tris.len() as u32 - 1, a, b, c, [i - 1, j]));
+        }
+    }
+    let scene = Scene::from_triangles(&tris);
+    let grid = Grid::build(&scene, &GridOptions { dims, ..Default::default() }).unwrap();
+    assert_eq!(grid.bounds, g0.bounds);
+    let all: Vec<[Vec3; 3]> = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
+    let mut rng = Rng(0xC0FE);
+    let (mut hits, mut misordered_hits) = (0, 0);
+    let mut misordered_rays = Vec::new();
+    for _ in 0..40_000 {
+        let (id, a, b, c, cell) = edges[(rng.next_u64() % edges.len() as u64) as usize];
+        let q = Vec3::new(
+            ulps(a, 1 + (rng.next_u64() % 2) as u32, false),
+            ulps(b, 1 + (rng.next_u64() % 2) as u32, true),
+            c,
+        );
+        let dir =
+            Vec3::new(1.0 + rng.range(-1e-3, 1e-3), 1.0 + rng.range(-1e-3, 1e-3), rng.range(0.3, 0.9)).normalize();
+        let ray = Ray::new(q - dir * rng.range(2.0, 5.0), dir);
+        let brute = brute_force_closest_hit(&all, |i| scene.is_degenerate(i), &ray, 0.0, f32::MAX);
+        let g = grid.closest_hit(&all, &ray, 0.0, f32::MAX, &mut TraversalCounters::default());
+        assert_eq!(g.map(|h| (h.t, h.prim)), brute.map(|h| (h.t, h.prim)), "{ray:?}");
+        let mut mailbox = gridtrace::grid::Mailbox::default();
+        let m = grid.closest_hit_filtered(&all, &ray, 0.0, f32::MAX, &mut TraversalCounters::default(), &mut mailbox);
+        assert_eq!(m.map(|h| (h.t, h.prim)), brute.map(|h| (h.t, h.prim)), "{ray:?} with the mailbox");
+        if brute.is_some_and(|h| h.prim == id) {
+            hits += 1;
+            // The walk's own crossing arithmetic: y = B is truly crossed first (the hit lies
+            // above it and left of x = A); f32 saying otherwise is the case a plain DDA loses.
+            let tx = (a - ray.origin.x) * ray.inv_dir.x;
+            let ty = (b - ray.origin.y) * ray.inv_dir.y;
+            if tx <= ty {
+                misordered_hits += 1;
+                misordered_rays.push((ray, cell));
+            }
+        }
+    }
+    println!("corner cells: {hits} hits on the corner triangles, {misordered_hits} with the crossings misordered in f32, all equal to brute force");
+    assert!(
+        hits > 1000 && misordered_hits > 50,
+        "the rays must exercise the case: {hits} hits, {misordered_hits} misordered"
+    );
+    // The GPU's walk visits the corner cell of every misordered ray too.
+    if let Some(ctx) = gpu_context() {
+        let rays: Vec<Ray> = misordered_rays.iter().map(|r| r.0).collect();
+        let visits = gridtrace::gpu::walk::gpu_visited_cells(&ctx.device, &ctx.queue, &grid, &rays).unwrap();
+        for ((ray, [x, y]), v) in misordered_rays.iter().zip(&visits) {
+            assert!(v.iter().any(|c| c[0] == *x && c[1] == *y), "GPU walk of {ray:?} misses cell x {x} y {y}: {v:?}");
+        }
+        println!("corner cells, GPU walk: all {} misordered rays visit the corner cell", rays.len());
+    }
+}
+
 /// A large plane lit at grazing angles, `scale` and `offset` applied to everything.
 fn grazing_scene(scale: f32, offset: Vec3) -> (Scene, Camera) {
     let p = |x: f32, y: f32, z: f32| Vec3::new(x, y, z) * scale + offset;

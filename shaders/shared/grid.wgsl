@@ -1,15 +1,7 @@
-// Amanatides-Woo 3D-DDA over the flat grid: twin of src/grid/traverse.rs. WGSL has no closures,
-// so Grid::walk becomes a state (GridWalk) with start/advance functions, and its two visitors
-// are the loops of grid_closest_hit and grid_any_hit. Every loop here is bounded: the walk by
-// grid.max_steps, the triangle loops by the cell's entry count.
-
-struct GridWalk {
-    cell: vec3<i32>,
-    step: vec3<i32>,
-    next: vec3<f32>,
-    t_exit: f32,
-    alive: bool,
-}
+// The two visitors of the 3D-DDA (walk.wgsl): twin of src/grid/traverse.rs. WGSL has no
+// closures, so Grid::walk is a state (GridWalk) with start/advance functions, and its two
+// visitors are the loops of grid_closest_hit and grid_any_hit. Every loop here is bounded: the
+// walk by grid_max_visits(), the triangle loops by the cell's entry count.
 
 struct GridHit {
     t: f32,
@@ -17,86 +9,6 @@ struct GridHit {
     u: f32,
     v: f32,
     found: bool,
-}
-
-fn grid_plane(axis: u32, k: i32) -> f32 {
-    return grid.bounds_min[axis] + f32(k) * grid.cell_size[axis];
-}
-
-fn grid_dim(axis: u32) -> i32 {
-    return i32(vec3<u32>(grid.nx, grid.ny, grid.nz)[axis]);
-}
-
-// Entry cell and first crossing on one axis. Called per axis rather than in a loop, so that
-// llvmpipe's loop cap cannot cut it short unnoticed (see below).
-fn grid_walk_start_axis(w: ptr<function, GridWalk>, ray: Ray, entry: vec3<f32>, a: u32) {
-    let n = grid_dim(a);
-    let f = floor((entry[a] - grid.bounds_min[a]) * grid.inv_cell_size[a]);
-    // Clamped as a float first: out-of-range float-to-int conversion is not portable.
-    let cell = i32(clamp(f, 0.0, f32(n - 1)));
-    (*w).cell[a] = cell;
-    let inv = ray.inv_dir[a];
-    if inv > 0.0 {
-        (*w).step[a] = 1;
-        (*w).next[a] = (grid_plane(a, cell + 1) - ray.origin[a]) * inv;
-    } else if inv < 0.0 {
-        (*w).step[a] = -1;
-        (*w).next[a] = (grid_plane(a, cell) - ray.origin[a]) * inv;
-    }
-}
-
-// Grid::walk up to the loop: slab test, entry cell by floor + clamp, first crossings.
-fn grid_walk_start(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>) -> GridWalk {
-    var w = GridWalk(vec3<i32>(0), vec3<i32>(0), vec3<f32>(NEVER), 0.0, false);
-    (*c).rays += 1u;
-    if !intersect_ray_is_finite(ray) {
-        (*c).non_finite += 1u;
-        return w;
-    }
-    let span = intersect_ray_box(ray, grid.bounds_min.xyz, grid.bounds_max.xyz, t_min, t_max);
-    if span.x > span.y {
-        return w;
-    }
-    w.t_exit = span.y;
-    w.alive = true;
-    let entry = ray.origin + ray.dir * span.x;
-    grid_walk_start_axis(&w, ray, entry, 0u);
-    grid_walk_start_axis(&w, ray, entry, 1u);
-    grid_walk_start_axis(&w, ray, entry, 2u);
-    return w;
-}
-
-// The axis whose plane the ray crosses first; ties go to x, then y (as on the CPU).
-fn grid_walk_axis(w: GridWalk) -> u32 {
-    if w.next.x <= w.next.y && w.next.x <= w.next.z {
-        return 0u;
-    } else if w.next.y <= w.next.z {
-        return 1u;
-    }
-    return 2u;
-}
-
-fn grid_walk_index(w: GridWalk) -> u32 {
-    return u32(w.cell.x) + grid.nx * (u32(w.cell.y) + grid.ny * u32(w.cell.z));
-}
-
-// Moves to the next cell along `axis`; false when the walk is over (t_exit reached or the ray
-// left the grid). The next crossing is recomputed from the integer cell, never accumulated.
-fn grid_walk_advance(w: ptr<function, GridWalk>, ray: Ray, axis: u32) -> bool {
-    if (*w).next[axis] >= (*w).t_exit {
-        return false;
-    }
-    let cell = (*w).cell[axis] + (*w).step[axis];
-    if cell < 0 || cell >= grid_dim(axis) {
-        return false;
-    }
-    (*w).cell[axis] = cell;
-    var plane = cell;
-    if (*w).step[axis] > 0 {
-        plane = cell + 1;
-    }
-    (*w).next[axis] = (grid_plane(axis, plane) - ray.origin[axis]) * ray.inv_dir[axis];
-    return true;
 }
 
 // llvmpipe (Mesa lavapipe) ends every loop of an invocation once 65535 loop iterations have
@@ -155,17 +67,15 @@ fn grid_test_closest(
     }
 }
 
-// Grid::closest_hit: nearest hit in (t_min, t_max]; a hit counts once the walk has reached its
-// cell (t <= cell exit); equal distances go to the lowest primitive id.
+// Grid::closest_hit: nearest hit in (t_min, t_max]; a hit counts once no cell still to visit
+// can beat it (t <= confirm_below); equal distances go to the lowest primitive id.
 fn grid_closest_hit(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>) -> GridHit {
     var best = GridHit(t_max, NO_PRIM, 0.0, 0.0, false);
     var mailbox = grid_mailbox_new();
     var w = grid_walk_start(ray, t_min, t_max, c);
     var walking = w.alive;
     var i = 0u;
-    for (; walking && i < grid.max_steps; i++) {
-        let axis = grid_walk_axis(w);
-        let cell_exit = min(w.next[axis], w.t_exit);
+    for (; walking && i < grid_max_visits(); i++) {
         (*c).cells += 1u;
         let index = grid_walk_index(w);
         let range = scene_cell_range(index);
@@ -188,9 +98,9 @@ fn grid_closest_hit(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>
             }
         }
         (*c).truncated |= u32(k < last);
-        walking = !(best.found && best.t <= cell_exit) && grid_walk_advance(&w, ray, axis);
+        walking = !(best.found && best.t <= w.confirm_below) && grid_walk_advance(&w, ray);
     }
-    (*c).truncated |= u32(walking && i < grid.max_steps);
+    (*c).truncated |= u32(walking && i < grid_max_visits());
     return best;
 }
 
@@ -218,7 +128,7 @@ fn grid_any_hit(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>) ->
     var w = grid_walk_start(ray, t_min, t_max, c);
     var walking = w.alive;
     var i = 0u;
-    for (; walking && i < grid.max_steps; i++) {
+    for (; walking && i < grid_max_visits(); i++) {
         (*c).cells += 1u;
         let index = grid_walk_index(w);
         let range = scene_cell_range(index);
@@ -241,8 +151,8 @@ fn grid_any_hit(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>) ->
             }
         }
         (*c).truncated |= u32(k < last && !blocked);
-        walking = !blocked && grid_walk_advance(&w, ray, grid_walk_axis(w));
+        walking = !blocked && grid_walk_advance(&w, ray);
     }
-    (*c).truncated |= u32(walking && i < grid.max_steps);
+    (*c).truncated |= u32(walking && i < grid_max_visits());
     return blocked;
 }

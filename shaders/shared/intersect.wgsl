@@ -98,7 +98,8 @@ fn intersect_ray_box(ray: Ray, lo: vec3<f32>, hi: vec3<f32>, t_min: f32, t_max: 
     span = intersect_slab(span, ray.origin.x, ray.inv_dir.x, lo.x, hi.x);
     span = intersect_slab(span, ray.origin.y, ray.inv_dir.y, lo.y, hi.y);
     span = intersect_slab(span, ray.origin.z, ray.inv_dir.z, lo.z, hi.z);
-    if span.x <= span.y {
+    // Ize (2013): the far distance widened by the crossing slack (walk.wgsl), as on the CPU.
+    if span.x * (1.0 - CROSSING_SLACK) <= span.y {
         return span;
     }
     return vec2<f32>(1.0, 0.0);

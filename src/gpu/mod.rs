@@ -23,6 +23,7 @@ mod texture;
 mod tiles;
 mod tracer;
 mod upload;
+pub mod walk;
 
 pub use context::GpuContext;
 pub use report::GpuReport;

@@ -23,6 +23,7 @@ pub const SHARED_FILES: &[ShaderFile] = &[
     shader_file!("shared/scene.wgsl"),
     shader_file!("shared/intersect.wgsl"),
     shader_file!("shared/camera.wgsl"),
+    shader_file!("shared/walk.wgsl"),
     shader_file!("shared/grid.wgsl"),
     shader_file!("shared/light_buffer.wgsl"),
     shader_file!("shared/area_lights.wgsl"),
@@ -39,6 +40,12 @@ pub const TEXTURE_KERNEL: &[ShaderFile] =
 /// The embedding kernel for an Rgba8Unorm texture (sRGB-encoded), after the shared files.
 pub const TEXTURE_RGBA8_KERNEL: &[ShaderFile] =
     &[shader_file!("texture_rgba8unorm.wgsl"), shader_file!("render_texture.wgsl")];
+
+/// The walk-only test kernel's own file (`gpu::walk`), after types, intersect and walk.
+pub const WALK_KERNEL: &[ShaderFile] = &[shader_file!("walk_debug.wgsl")];
+
+/// Entry point of the walk-only test kernel.
+pub const WALK_ENTRY: &str = "walk_debug_main";
 
 /// All the files of one kernel: the shared ones, then its own.
 pub fn kernel_files(kernel: &[ShaderFile]) -> Vec<ShaderFile> {
@@ -60,6 +67,7 @@ pub fn modules() -> Vec<(&'static str, String)> {
         ("render", join(&kernel_files(RENDER_KERNEL))),
         ("render_texture", join(&kernel_files(TEXTURE_KERNEL))),
         ("render_texture_rgba8", join(&kernel_files(TEXTURE_RGBA8_KERNEL))),
+        ("walk_debug", super::walk::walk_source()),
     ]
 }
 
@@ -110,6 +118,21 @@ pub fn locate(files: &[ShaderFile], line: usize) -> Option<(&'static str, usize)
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The value of `const NAME: f32 = VALUE;` in a WGSL source.
+    fn wgsl_f32_const(source: &str, name: &str) -> f32 {
+        let decl = format!("const {name}: f32 = ");
+        let line = source.lines().find(|l| l.starts_with(&decl)).unwrap_or_else(|| panic!("no {decl}"));
+        line[decl.len()..].trim_end_matches(';').parse().unwrap()
+    }
+
+    #[test]
+    fn walk_slack_constants_are_the_cpu_ones() {
+        let walk = SHARED_FILES.iter().find(|f| f.path == "shared/walk.wgsl").unwrap().source;
+        assert_eq!(wgsl_f32_const(walk, "CROSSING_SLACK"), crate::grid::CROSSING_SLACK);
+        assert_eq!(wgsl_f32_const(walk, "CONFIRM_SLACK"), crate::grid::CONFIRM_SLACK);
+        assert_eq!(wgsl_f32_const(walk, "NO_CONFIRM"), f32::MIN);
+    }
 
     #[test]
     fn locate_maps_joined_lines_back_to_files() {

@@ -9,7 +9,9 @@ mod traverse;
 
 pub use build::{resolution, GridOptions, Insertion, Storage};
 pub use hashed::{hash_cell, HashSlot, HashedCells, EMPTY_KEY};
-pub use traverse::{Hit, Mailbox, NoMailbox, TestFilter, TraversalCounters, MAILBOX_SLOTS};
+pub use traverse::{
+    Hit, Mailbox, NoMailbox, TestFilter, TraversalCounters, CONFIRM_SLACK, CROSSING_SLACK, MAILBOX_SLOTS,
+};
 
 use glam::Vec3;
 

@@ -1,0 +1,224 @@
+// The conservative walk of Grid::walk (see its comment, and CROSSING_SLACK): where f32 cannot
+// order two plane crossings, the cells of both orders are visited ("side" cells, right after
+// the main cell); where the entry point may lie just past a plane, the cell behind is visited
+// first. WGSL has no closures, so the walk is a state machine: `visit` is the cell to test now,
+// `pending` the side cells still to visit (bit m set: main cell + sign * sum of step[a] over the
+// axes a in mask m, popped lowest mask first as the CPU loops), `confirm_below` the distance
+// at or below which a hit may end a closest-hit search.
+struct GridWalk {
+    cell: vec3<i32>,
+    step: vec3<i32>,
+    next: vec3<f32>,
+    t_exit: f32,
+    alive: bool,
+    visit: vec3<i32>,
+    pending: u32,
+    behind: bool,
+    confirm_below: f32,
+    steps: u32,
+}
+
+// geometry::CROSSING_SLACK (2^-19) and traverse::CONFIRM_SLACK (2^-17).
+const CROSSING_SLACK: f32 = 1.9073486328125e-6;
+const CONFIRM_SLACK: f32 = 7.62939453125e-6;
+// Nothing is confirmed in a cell visited before the entry cell.
+const NO_CONFIRM: f32 = -3.40282347e+38;
+
+fn grid_plane(axis: u32, k: i32) -> f32 {
+    return grid.bounds_min[axis] + f32(k) * grid.cell_size[axis];
+}
+
+fn grid_dim(axis: u32) -> i32 {
+    return i32(vec3<u32>(grid.nx, grid.ny, grid.nz)[axis]);
+}
+
+fn grid_dims() -> vec3<i32> {
+    return vec3<i32>(vec3<u32>(grid.nx, grid.ny, grid.nz));
+}
+
+// Entry cell and first crossing on one axis (one cell ahead when the entry already crossed the
+// plane ahead, within the slack); true when the plane behind is crossed at or after the entry
+// (within the slack), so the ray may have entered in the cell behind. Called per axis rather than in a loop, so that llvmpipe's loop cap cannot cut it
+// short unnoticed (see grid.wgsl).
+fn grid_walk_start_axis(w: ptr<function, GridWalk>, ray: Ray, entry: vec3<f32>, t_enter: f32, a: u32) -> bool {
+    let n = grid_dim(a);
+    let f = floor((entry[a] - grid.bounds_min[a]) * grid.inv_cell_size[a]);
+    // Clamped as a float first: out-of-range float-to-int conversion is not portable.
+    let cell = i32(clamp(f, 0.0, f32(n - 1)));
+    (*w).cell[a] = cell;
+    let inv = ray.inv_dir[a];
+    var ahead = cell + 1;
+    var back = cell;
+    var step = 1;
+    if inv < 0.0 {
+        step = -1;
+        ahead = cell;
+        back = cell + 1;
+    } else if inv == 0.0 {
+        return false;
+    }
+    (*w).step[a] = step;
+    (*w).next[a] = (grid_plane(a, ahead) - ray.origin[a]) * inv;
+    // The entry point is rounded, so its cell can be one off either way (as on the CPU).
+    let ahead_cell = cell + step;
+    if (*w).next[a] * (1.0 - CROSSING_SLACK) <= t_enter && ahead_cell >= 0 && ahead_cell < n {
+        (*w).cell[a] = ahead_cell;
+        back += step;
+        (*w).next[a] = (grid_plane(a, ahead + step) - ray.origin[a]) * inv;
+    }
+    return (grid_plane(a, back) - ray.origin[a]) * inv >= t_enter * (1.0 - CROSSING_SLACK);
+}
+
+// The cell `base + sign * step` over the axes of `mask` (bits 0..2).
+fn grid_offset_cell(w: GridWalk, mask: u32, sign: i32) -> vec3<i32> {
+    let m = vec3<i32>(vec3<u32>(mask & 1u, (mask >> 1u) & 1u, (mask >> 2u) & 1u));
+    return w.cell + sign * m * w.step;
+}
+
+fn grid_in_range(c: vec3<i32>) -> bool {
+    return all(c >= vec3<i32>(0)) && all(c < grid_dims());
+}
+
+// The masks (bit m for mask m, 1..7) of the non-empty subsets of `axes` whose cell is in range.
+fn grid_pending_masks(w: GridWalk, axes: u32, sign: i32) -> u32 {
+    var pending = 0u;
+    for (var m = 1u; m < 8u; m++) {
+        if (m & ~axes) == 0u && grid_in_range(grid_offset_cell(w, m, sign)) {
+            pending |= 1u << m;
+        }
+    }
+    return pending;
+}
+
+// The axis whose plane the ray crosses first; ties go to x, then y (as on the CPU).
+fn grid_walk_axis(w: GridWalk) -> u32 {
+    if w.next.x <= w.next.y && w.next.x <= w.next.z {
+        return 0u;
+    } else if w.next.y <= w.next.z {
+        return 1u;
+    }
+    return 2u;
+}
+
+// Makes the main cell the one to visit, with its confirmation distance and its side cells.
+fn grid_walk_enter_main(w: ptr<function, GridWalk>) {
+    let axis = grid_walk_axis(*w);
+    let first = (*w).next[axis];
+    (*w).visit = (*w).cell;
+    (*w).behind = false;
+    (*w).confirm_below = min(first, (*w).t_exit) * (1.0 - CONFIRM_SLACK);
+    // Unrolled: every loop iteration counts towards llvmpipe's per-invocation cap (grid.wgsl).
+    let late = (*w).next * (1.0 - CROSSING_SLACK);
+    var ties = 0u;
+    if axis != 0u && (*w).step.x != 0 && late.x <= first {
+        ties |= 1u;
+    }
+    if axis != 1u && (*w).step.y != 0 && late.y <= first {
+        ties |= 2u;
+    }
+    if axis != 2u && (*w).step.z != 0 && late.z <= first {
+        ties |= 4u;
+    }
+    (*w).pending = 0u;
+    if ties != 0u {
+        (*w).pending = grid_pending_masks(*w, ties, 1);
+    }
+}
+
+// Grid::walk up to the loop: slab test, entry cell by floor + clamp, first crossings, and the
+// cells behind the entry point to visit first.
+fn grid_walk_start(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>) -> GridWalk {
+    var w = GridWalk(vec3<i32>(0), vec3<i32>(0), vec3<f32>(NEVER), 0.0, false, vec3<i32>(0), 0u, false, NO_CONFIRM, 0u);
+    (*c).rays += 1u;
+    if !intersect_ray_is_finite(ray) {
+        (*c).non_finite += 1u;
+        return w;
+    }
+    let span = intersect_ray_box(ray, grid.bounds_min.xyz, grid.bounds_max.xyz, t_min, t_max);
+    // The miss test of intersect_ray_box: a grazing span (t0 just above t1) is walked.
+    if span.x * (1.0 - CROSSING_SLACK) > span.y {
+        return w;
+    }
+    w.t_exit = span.y;
+    w.alive = true;
+    let entry = ray.origin + ray.dir * span.x;
+    var behind = 0u;
+    if grid_walk_start_axis(&w, ray, entry, span.x, 0u) {
+        behind |= 1u;
+    }
+    if grid_walk_start_axis(&w, ray, entry, span.x, 1u) {
+        behind |= 2u;
+    }
+    if grid_walk_start_axis(&w, ray, entry, span.x, 2u) {
+        behind |= 4u;
+    }
+    if behind != 0u {
+        w.pending = grid_pending_masks(w, behind, -1);
+    }
+    if w.pending != 0u {
+        w.behind = true;
+        w.confirm_below = NO_CONFIRM;
+        grid_walk_pop(&w);
+    } else {
+        grid_walk_enter_main(&w);
+    }
+    return w;
+}
+
+// Visits the next pending cell: behind the entry, the largest mask first (a superset's mask is
+// larger, so the furthest cell behind comes first); side cells the smallest first. Either way
+// the cells come in the order the ray may pass them, as on the CPU.
+fn grid_walk_pop(w: ptr<function, GridWalk>) {
+    if (*w).behind {
+        let m = firstLeadingBit((*w).pending);
+        (*w).pending &= ~(1u << m);
+        (*w).visit = grid_offset_cell(*w, m, -1);
+    } else {
+        let m = firstTrailingBit((*w).pending);
+        (*w).pending &= (*w).pending - 1u;
+        (*w).visit = grid_offset_cell(*w, m, 1);
+    }
+}
+
+fn grid_walk_index(w: GridWalk) -> u32 {
+    return u32(w.visit.x) + grid.nx * (u32(w.visit.y) + grid.ny * u32(w.visit.z));
+}
+
+// Moves to the next cell to visit: a pending side cell, else the entry cell after the cells
+// behind it, else the next main cell along the first crossing. False when the walk is over
+// (the ray left the grid, t_exit was passed, or the step cap was reached). The next crossing
+// is recomputed from the integer cell, never accumulated.
+fn grid_walk_advance(w: ptr<function, GridWalk>, ray: Ray) -> bool {
+    if (*w).pending != 0u {
+        grid_walk_pop(w);
+        return true;
+    }
+    if (*w).behind {
+        grid_walk_enter_main(w);
+        return true;
+    }
+    let axis = grid_walk_axis(*w);
+    if (*w).next[axis] * (1.0 - CROSSING_SLACK) >= (*w).t_exit {
+        return false;
+    }
+    let cell = (*w).cell[axis] + (*w).step[axis];
+    (*w).steps += 1u;
+    if cell < 0 || cell >= grid_dim(axis) || (*w).steps >= grid.max_steps {
+        return false;
+    }
+    (*w).cell[axis] = cell;
+    var plane = cell;
+    if (*w).step[axis] > 0 {
+        plane = cell + 1;
+    }
+    (*w).next[axis] = (grid_plane(axis, plane) - ray.origin[axis]) * ray.inv_dir[axis];
+    grid_walk_enter_main(w);
+    return true;
+}
+
+// Loop bound of a walk's visits: the main steps plus at most three side cells each, and seven
+// cells behind the entry.
+fn grid_max_visits() -> u32 {
+    return 4u * grid.max_steps + 8u;
+}
+

@@ -18,12 +18,14 @@ fn every_joined_module_parses_and_validates() {
         if let Err(e) = validator.validate(&module) {
             panic!("{name}: validation error:\n{}", e.emit_to_string_with_path(&source, name));
         }
-        let entry = match name {
-            "render" => shaders::RENDER_ENTRY,
-            "walk_debug" => shaders::WALK_ENTRY,
-            _ => shaders::TEXTURE_ENTRY,
+        let entries: &[&str] = match name {
+            "render" => &[shaders::TRACE_ENTRY, shaders::SHADE_ENTRY],
+            "walk_debug" => &[shaders::WALK_ENTRY],
+            _ => &[shaders::TEXTURE_ENTRY],
         };
-        assert!(module.entry_points.iter().any(|e| e.name == entry), "{name}: no {entry} entry point");
+        for entry in entries {
+            assert!(module.entry_points.iter().any(|e| e.name == *entry), "{name}: no {entry} entry point");
+        }
     }
 }
 

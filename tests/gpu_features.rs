@@ -46,13 +46,7 @@ fn jittered_samples_match_the_cpu() {
 #[test]
 fn scene_without_lights_or_normals_shows_only_emission() {
     let Some(ctx) = context() else { return };
-    let tris = [
-        [Vec3::new(-1.0, -1.0, 0.0), Vec3::new(1.0, -1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)],
-        [Vec3::new(-2.0, -2.0, -1.0), Vec3::new(2.0, -2.0, -1.0), Vec3::new(0.0, 2.0, -1.0)],
-    ];
-    let mut scene = Scene::from_triangles(&tris);
-    scene.materials[0].emissive = Vec3::new(0.25, 0.5, 0.75);
-    let camera = Camera { eye: Vec3::new(0.0, 0.0, 4.0), target: Vec3::ZERO, up: Vec3::Y, yfov: 1.0 };
+    let (scene, camera) = gpu_common::emissive_only_scene();
     let settings = RenderSettings {
         width: 40,
         height: 30,

@@ -86,13 +86,7 @@ fn more_samples_than_the_query_set_holds_are_timed_in_chunks() {
 #[test]
 fn a_scene_without_lights_is_timed_too() {
     let Some(ctx) = context() else { return };
-    let tris = [
-        [Vec3::new(-1.0, -1.0, 0.0), Vec3::new(1.0, -1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)],
-        [Vec3::new(-2.0, -2.0, -1.0), Vec3::new(2.0, -2.0, -1.0), Vec3::new(0.0, 2.0, -1.0)],
-    ];
-    let mut scene = Scene::from_triangles(&tris);
-    scene.materials[0].emissive = Vec3::new(0.25, 0.5, 0.75);
-    let camera = Camera { eye: Vec3::new(0.0, 0.0, 4.0), target: Vec3::ZERO, up: Vec3::Y, yfov: 1.0 };
+    let (scene, camera) = gpu_common::emissive_only_scene();
     let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
     let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
     let settings = RenderSettings { width: 64, height: 48, ..Default::default() };

@@ -16,6 +16,8 @@ struct GridWalk {
     behind: bool,
     confirm_below: f32,
     steps: u32,
+    // The axis of the main cell's first crossing, chosen once in grid_walk_enter_main.
+    axis: u32,
 }
 
 // geometry::CROSSING_SLACK (2^-19) and traverse::CONFIRM_SLACK (2^-17).
@@ -103,6 +105,7 @@ fn grid_walk_axis(w: GridWalk) -> u32 {
 // Makes the main cell the one to visit, with its confirmation distance and its side cells.
 fn grid_walk_enter_main(w: ptr<function, GridWalk>) {
     let axis = grid_walk_axis(*w);
+    (*w).axis = axis;
     let first = (*w).next[axis];
     (*w).visit = (*w).cell;
     (*w).behind = false;
@@ -128,7 +131,7 @@ fn grid_walk_enter_main(w: ptr<function, GridWalk>) {
 // Grid::walk up to the loop: slab test, entry cell by floor + clamp, first crossings, and the
 // cells behind the entry point to visit first.
 fn grid_walk_start(ray: Ray, t_min: f32, t_max: f32, c: ptr<function, Counters>) -> GridWalk {
-    var w = GridWalk(vec3<i32>(0), vec3<i32>(0), vec3<f32>(NEVER), 0.0, false, vec3<i32>(0), 0u, false, NO_CONFIRM, 0u);
+    var w = GridWalk(vec3<i32>(0), vec3<i32>(0), vec3<f32>(NEVER), 0.0, false, vec3<i32>(0), 0u, false, NO_CONFIRM, 0u, 0u);
     (*c).rays += 1u;
     if !intersect_ray_is_finite(ray) {
         (*c).non_finite += 1u;
@@ -197,7 +200,7 @@ fn grid_walk_advance(w: ptr<function, GridWalk>, ray: Ray) -> bool {
         grid_walk_enter_main(w);
         return true;
     }
-    let axis = grid_walk_axis(*w);
+    let axis = (*w).axis;
     if (*w).next[axis] * (1.0 - CROSSING_SLACK) >= (*w).t_exit {
         return false;
     }

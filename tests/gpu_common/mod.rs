@@ -149,3 +149,18 @@ pub fn prepare(path: &std::path::Path) -> (gridtrace::scene::Scene, gridtrace::c
     }
     (scene, camera)
 }
+
+/// Two triangles, the front one emissive, a camera looking at them, and no lights or normals:
+/// what a kernel specialised for "no lights" must render.
+#[allow(dead_code)]
+pub fn emissive_only_scene() -> (gridtrace::scene::Scene, gridtrace::camera::Camera) {
+    let tris = [
+        [Vec3::new(-1.0, -1.0, 0.0), Vec3::new(1.0, -1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)],
+        [Vec3::new(-2.0, -2.0, -1.0), Vec3::new(2.0, -2.0, -1.0), Vec3::new(0.0, 2.0, -1.0)],
+    ];
+    let mut scene = gridtrace::scene::Scene::from_triangles(&tris);
+    scene.materials[0].emissive = Vec3::new(0.25, 0.5, 0.75);
+    let camera =
+        gridtrace::camera::Camera { eye: Vec3::new(0.0, 0.0, 4.0), target: Vec3::ZERO, up: Vec3::Y, yfov: 1.0 };
+    (scene, camera)
+}

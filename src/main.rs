@@ -105,7 +105,7 @@ struct RenderArgs {
     #[arg(long, allow_negative_numbers = true)]
     height: Option<u32>,
     /// Use the scene's camera number N (0-based, in node order).
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", allow_negative_numbers = true)]
     camera: Option<usize>,
     /// Camera position, world space.
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_hyphen_values = true)]
@@ -117,7 +117,7 @@ struct RenderArgs {
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_hyphen_values = true)]
     up: Option<Vec3>,
     /// Vertical field of view in degrees.
-    #[arg(long, value_name = "DEG")]
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
     fov: Option<f32>,
     /// Samples per pixel (1 traces the pixel centre; more are stratified and jittered).
     #[arg(long, default_value_t = 1, allow_negative_numbers = true)]
@@ -129,19 +129,19 @@ struct RenderArgs {
     adaptive: Option<f32>,
     /// Emissive triangles act as area lights, sampled with N shadow rays per shaded point
     /// (chosen by power, uniform on each triangle); 0 (the default): they only glow.
-    #[arg(long, value_name = "N", default_value_t = 0)]
+    #[arg(long, value_name = "N", default_value_t = 0, allow_negative_numbers = true)]
     light_samples: u32,
     /// Seed of the sample jitter.
-    #[arg(long, default_value_t = 0x5eed)]
+    #[arg(long, default_value_t = 0x5eed, allow_negative_numbers = true)]
     seed: u64,
     /// Grid density lambda: cells per triangle.
-    #[arg(long, value_name = "LAMBDA", default_value_t = DEFAULT_DENSITY)]
+    #[arg(long, value_name = "LAMBDA", default_value_t = DEFAULT_DENSITY, allow_negative_numbers = true)]
     grid_density: f32,
     /// Explicit grid resolution, overriding --grid-density.
-    #[arg(long, value_name = "NX,NY,NZ", value_parser = parse_dims)]
+    #[arg(long, value_name = "NX,NY,NZ", value_parser = parse_dims, allow_hyphen_values = true)]
     grid: Option<[u32; 3]>,
     /// Most cells the grid may have.
-    #[arg(long, value_name = "N", default_value_t = DEFAULT_MAX_CELLS)]
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_MAX_CELLS, allow_negative_numbers = true)]
     max_cells: u64,
     /// How triangles are put into cells.
     #[arg(long, value_enum, default_value_t = InsertionArg::Bbox)]
@@ -559,6 +559,18 @@ fn compare(args: CompareArgs) -> Result<(), Error> {
     Ok(())
 }
 
+/// The render's progress bar on stderr, counting pixels; hidden (drawing nothing) unless `visible`.
+fn progress_bar(total: u64, visible: bool) -> indicatif::ProgressBar {
+    if !visible {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(total);
+    if let Ok(style) = indicatif::ProgressStyle::with_template("{spinner} rendering [{bar:40}] {percent}% {eta}") {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar
+}
+
 fn render(args: RenderArgs) -> Result<(), Error> {
     let aovs = AovSet {
         depth: args.aov.iter().any(|a| a.0 == AovKind::Depth),
@@ -586,6 +598,7 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         output::Format::from_path(path, &[output::Format::Pfm, output::Format::Exr])?;
         output::check_writable(path)?;
     }
+    output::check_distinct(std::iter::once(&args.output).chain(args.aov.iter().map(|(_, p)| p)))?;
 
     let show_stats = args.stats || args.stats_format.is_some();
     let load_start = Instant::now();
@@ -671,16 +684,11 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         eprintln!("warning: {w}");
     }
 
-    let total = settings.width as u64 * settings.height as u64;
-    let bar = if args.quiet || !std::io::stderr().is_terminal() {
-        indicatif::ProgressBar::hidden()
-    } else {
-        let bar = indicatif::ProgressBar::new(total);
-        if let Ok(style) = indicatif::ProgressStyle::with_template("{spinner} rendering [{bar:40}] {percent}% {eta}") {
-            bar.set_style(style.progress_chars("=> "));
-        }
-        bar
+    let total = match args.adaptive {
+        Some(_) => adaptive::progress_total(settings.width, settings.height),
+        None => settings.width as u64 * settings.height as u64,
     };
+    let bar = progress_bar(total, !args.quiet && std::io::stderr().is_terminal());
     let mut gpu_report = None;
     let mut adaptive_report = None;
     let mut area_light_triangles = 0;
@@ -701,7 +709,8 @@ fn render(args: RenderArgs) -> Result<(), Error> {
             GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, &scene, &grid, light_buffer.as_ref(), options)?;
         let image = match args.adaptive {
             Some(threshold) => {
-                let (image, report) = adaptive::render(&mut tracer, &frame, &settings, threshold)?;
+                let (image, report) =
+                    adaptive::render_with_progress(&mut tracer, &frame, &settings, threshold, &|p| bar.inc(p))?;
                 adaptive_report = Some(report);
                 image
             }
@@ -721,7 +730,8 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         area_light_triangles = tracer.area_light_triangles();
         match args.adaptive {
             Some(threshold) => {
-                let (image, report) = adaptive::render(&mut &tracer, &frame, &settings, threshold)?;
+                let (image, report) =
+                    adaptive::render_with_progress(&mut &tracer, &frame, &settings, threshold, &|p| bar.inc(p))?;
                 adaptive_report = Some(report);
                 image
             }
@@ -736,7 +746,8 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         _ => image.color.clone(),
     };
     let write_start = Instant::now();
-    output::write_rgb(&args.output, image.width, image.height, &color)?;
+    // Every output is written in full before any is renamed into place: a failure leaves none.
+    let mut staged = vec![output::stage_rgb(&args.output, image.width, image.height, &color)?];
     for (kind, path) in &args.aov {
         let (values, channel) = match kind {
             AovKind::Depth => (image.depth.as_ref(), "Z"),
@@ -744,8 +755,11 @@ fn render(args: RenderArgs) -> Result<(), Error> {
             AovKind::Visibility => (image.visibility.as_ref(), "visibility"),
         };
         if let Some(v) = values {
-            output::write_gray(path, image.width, image.height, v, channel)?;
+            staged.push(output::stage_gray(path, image.width, image.height, v, channel)?);
         }
+    }
+    for file in staged {
+        file.commit()?;
     }
     let write_ms = write_start.elapsed().as_secs_f64() * 1e3;
     if show_stats {

@@ -67,7 +67,8 @@ pub fn to_srgb8(pixels: &[Vec3]) -> Vec<u8> {
     pixels.iter().flat_map(|p| p.to_array().map(|c| (linear_to_srgb(c) * 255.0 + 0.5) as u8)).collect()
 }
 
-/// Checks that `path` can be created before any rendering starts: its directory exists.
+/// Checks that `path` can be created before any rendering starts: its directory exists, it is
+/// not a directory, and a file can be created beside it (a probe, removed at once).
 pub fn check_writable(path: &Path) -> Result<()> {
     let dir = parent_dir(path);
     if !dir.is_dir() {
@@ -79,7 +80,37 @@ pub fn check_writable(path: &Path) -> Result<()> {
     if path.is_dir() {
         return Err(Error::Output { path: path.to_owned(), message: "is a directory".into() });
     }
+    let probe = temporary_path(path, "probe");
+    match std::fs::OpenOptions::new().write(true).create_new(true).open(&probe) {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            Ok(())
+        }
+        Err(e) => Err(Error::Output {
+            path: path.to_owned(),
+            message: format!("cannot create files in {}: {e}", dir.display()),
+        }),
+    }
+}
+
+/// Refuses a command that names one file twice (say `-o x.exr --aov depth=x.exr`): one output
+/// would silently replace the other. Paths are compared by their directory's canonical form.
+pub fn check_distinct<'a>(paths: impl IntoIterator<Item = &'a PathBuf>) -> Result<()> {
+    let mut seen = std::collections::HashSet::new();
+    for path in paths {
+        let dir = parent_dir(path);
+        let key = dir.canonicalize().unwrap_or(dir).join(path.file_name().unwrap_or_default());
+        if !seen.insert(key) {
+            return Err(Error::Output { path: path.clone(), message: "is named as more than one output".into() });
+        }
+    }
     Ok(())
+}
+
+/// A hidden name beside `path` for a file on its way there.
+fn temporary_path(path: &Path, kind: &str) -> PathBuf {
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    parent_dir(path).join(format!(".{name}.{}.{kind}", std::process::id()))
 }
 
 fn parent_dir(path: &Path) -> PathBuf {
@@ -89,19 +120,44 @@ fn parent_dir(path: &Path) -> PathBuf {
     }
 }
 
+/// An output written in full under a temporary name beside its destination. [`Staged::commit`]
+/// renames it into place; dropped uncommitted, it is removed. A command with several outputs
+/// stages them all before committing any, so a failure leaves none of them half-done.
+#[must_use = "a staged output is removed unless committed"]
+pub struct Staged {
+    tmp: PathBuf,
+    path: PathBuf,
+    committed: bool,
+}
+
+impl Staged {
+    /// Moves the finished file to its destination.
+    pub fn commit(mut self) -> Result<()> {
+        std::fs::rename(&self.tmp, &self.path)
+            .map_err(|e| Error::Output { path: self.path.clone(), message: e.to_string() })?;
+        self.committed = true;
+        Ok(())
+    }
+}
+
+impl Drop for Staged {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+/// Writes `path`'s content to its temporary file.
+fn stage(path: &Path, write: impl FnOnce(&Path) -> std::result::Result<(), String>) -> Result<Staged> {
+    let staged = Staged { tmp: temporary_path(path, "tmp"), path: path.to_owned(), committed: false };
+    write(&staged.tmp).map_err(|message| Error::Output { path: path.to_owned(), message })?;
+    Ok(staged)
+}
+
 /// Writes through a temporary file in the same directory, renamed into place on success.
 fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> std::result::Result<(), String>) -> Result<()> {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = parent_dir(path).join(format!(".{name}.{}.tmp", std::process::id()));
-    let fail = |message: String| Error::Output { path: path.to_owned(), message };
-    if let Err(e) = write(&tmp) {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(fail(e));
-    }
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        fail(e.to_string())
-    })
+    stage(path, write)?.commit()
 }
 
 fn check_size(path: &Path, width: u32, height: u32, len: usize) -> Result<()> {
@@ -116,9 +172,14 @@ fn check_size(path: &Path, width: u32, height: u32, len: usize) -> Result<()> {
 
 /// Writes a linear RGB image: PNG as 8-bit sRGB, EXR and PFM as linear floats.
 pub fn write_rgb(path: &Path, width: u32, height: u32, pixels: &[Vec3]) -> Result<()> {
+    stage_rgb(path, width, height, pixels)?.commit()
+}
+
+/// [`write_rgb`] up to the rename: the image, complete, under a temporary name.
+pub fn stage_rgb(path: &Path, width: u32, height: u32, pixels: &[Vec3]) -> Result<Staged> {
     check_size(path, width, height, pixels.len())?;
     let format = Format::from_path(path, &[Format::Png, Format::Exr, Format::Pfm])?;
-    write_atomically(path, |tmp| match format {
+    stage(path, |tmp| match format {
         Format::Png => image::save_buffer_with_format(
             tmp,
             &to_srgb8(pixels),
@@ -156,9 +217,14 @@ pub fn write_srgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<(
 
 /// Writes a one-channel float image (an AOV) as PFM or single-channel EXR named `channel`.
 pub fn write_gray(path: &Path, width: u32, height: u32, values: &[f32], channel: &str) -> Result<()> {
+    stage_gray(path, width, height, values, channel)?.commit()
+}
+
+/// [`write_gray`] up to the rename.
+pub fn stage_gray(path: &Path, width: u32, height: u32, values: &[f32], channel: &str) -> Result<Staged> {
     check_size(path, width, height, values.len())?;
     let format = Format::from_path(path, &[Format::Pfm, Format::Exr])?;
-    write_atomically(path, |tmp| match format {
+    stage(path, |tmp| match format {
         Format::Pfm => write_pfm(tmp, width, height, 1, &|i, _| values[i]),
         _ => {
             use exr::prelude::*;
@@ -263,5 +329,39 @@ mod tests {
         assert!(write_rgb(&path, 2, 2, &[Vec3::ZERO; 4]).is_err());
         let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
         assert_eq!(names, vec![std::ffi::OsString::from("x.png")]);
+    }
+
+    #[test]
+    fn staged_outputs_appear_only_when_committed() {
+        let dir = tempfile::tempdir().unwrap();
+        let names = || {
+            let mut n: Vec<String> =
+                std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+            n.sort();
+            n
+        };
+        let (a, b) = (dir.path().join("a.png"), dir.path().join("b.pfm"));
+        let first = stage_rgb(&a, 2, 1, &[Vec3::ONE; 2]).unwrap();
+        // The second output fails (wrong size): the first, staged but not committed, is removed.
+        assert!(stage_gray(&b, 2, 1, &[0.0; 3], "Z").is_err());
+        assert_eq!(names().len(), 1, "only the staged temporary file");
+        drop(first);
+        assert!(names().is_empty(), "{:?}", names());
+        let (first, second) =
+            (stage_rgb(&a, 2, 1, &[Vec3::ONE; 2]).unwrap(), stage_gray(&b, 2, 1, &[0.5; 2], "Z").unwrap());
+        assert!(!a.exists() && !b.exists());
+        first.commit().unwrap();
+        second.commit().unwrap();
+        assert_eq!(names(), ["a.png", "b.pfm"]);
+        assert_eq!(read_pfm(&b).unwrap().3, [0.5, 0.5]);
+    }
+
+    #[test]
+    fn one_path_named_twice_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let a = dir.path().join("a.exr");
+        let same = dir.path().join(".").join("a.exr");
+        assert!(check_distinct([&a, &dir.path().join("b.exr")]).is_ok());
+        assert!(check_distinct([&a, &same]).is_err());
     }
 }

@@ -73,6 +73,14 @@ fn stats_is_valid_json_with_the_documented_fields() {
     }
     assert_eq!(v["primary_rays"], 40 * 30);
     assert_eq!(v["pixels"], 40 * 30);
+    // Both insertion methods' reference counts, whichever one built the grid.
+    let (bbox, exact) = (v["references_bbox"].as_u64().unwrap(), v["references_exact"].as_u64().unwrap());
+    assert_eq!(v["references"].as_u64(), Some(bbox), "bounding-box insertion is the default");
+    assert!(0 < exact && exact <= bbox, "exact insertion lists a subset: {exact} > {bbox}");
+    let r = gridtrace(&["render", s(&scene), "-o", s(&out), "--width", "8", "--insertion", "exact", "--stats", "-q"]);
+    let e: serde_json::Value = serde_json::from_slice(&r.stdout).expect("stdout is one JSON object");
+    assert_eq!((e["references"].as_u64(), e["references_exact"].as_u64()), (Some(exact), Some(exact)));
+    assert_eq!(e["references_bbox"].as_u64(), Some(bbox));
     for phase in ["load_ms", "grid_build_ms", "render_ms", "write_ms"] {
         assert!(v["phases"][phase].as_f64().is_some_and(|t| t >= 0.0), "phase {phase} in {v}");
     }
@@ -311,6 +319,33 @@ fn bad_input_is_refused_with_one_clear_line() {
         &out,
         "unsupported output",
     );
+    // Grids beyond what a dense grid can index, or beyond the machine's memory, are refused
+    // before anything is allocated.
+    let huge = ["--grid", "4096,4096,4096", "--max-cells", "100000000000"];
+    assert_refused(&[&["render", s(&scene), "-o", o][..], &huge[..]].concat(), &out, "can index");
+    let available_gib = std::fs::read_to_string("/proc/meminfo").ok().and_then(|m| {
+        let kib = m.lines().find(|l| l.starts_with("MemAvailable:"))?.split_whitespace().nth(1)?.parse::<f64>().ok()?;
+        Some(kib / (1 << 20) as f64)
+    });
+    // 1600^3 cells take 46 GiB to build.
+    if available_gib.is_some_and(|g| g < 46.0) {
+        let big = ["--grid", "1600,1600,1600", "--max-cells", "100000000000"];
+        assert_refused(&[&["render", s(&scene), "-o", o][..], &big[..]].concat(), &out, "memory available");
+    }
+    // An AOV that cannot be written is found before rendering, and the image is not written.
+    assert_refused(&["render", s(&scene), "-o", o, "--aov", "depth=/proc/gridtrace-aov.pfm"], &out, "cannot create");
+    // One file named as two outputs.
+    let twice = format!("depth={}", s(&d.join("x.exr")));
+    assert_refused(
+        &["render", s(&scene), "-o", s(&d.join("x.exr")), "--aov", &twice],
+        &d.join("x.exr"),
+        "more than one",
+    );
+    // Negative numbers are read as numbers and refused for what they are.
+    assert_refused(&["render", s(&scene), "-o", o, "--fov", "-5"], &out, "--fov");
+    assert_refused(&["render", s(&scene), "-o", o, "--camera", "-1"], &out, "--camera");
+    assert_refused(&["render", s(&scene), "-o", o, "--grid-density", "-1"], &out, "density");
+    assert_refused(&["render", s(&scene), "-o", o, "--grid", "-1,2,2"], &out, "--grid");
 }
 
 #[test]
@@ -542,4 +577,147 @@ fn reference_mode_renders_on_the_cpu_at_64_spp_and_refuses_the_gpu() {
     let bad = dir.path().join("bad.png");
     let r = gridtrace(&["render", s(&scene), "-o", s(&bad), "--reference", "--gpu"]);
     assert!(!r.status.success() && !bad.exists());
+}
+
+/// A 40 x 40 square in the plane z = 0 made of four quadrant squares of two triangles each, in
+/// quadrant order (-x-y, +x-y, -x+y, +x+y): triangle `p` lies in quadrant `p / 2`.
+fn quadrant_plane() -> Vec<[f32; 3]> {
+    let mut tris = Vec::new();
+    for (x0, y0) in [(-20.0, -20.0), (0.0, -20.0), (-20.0, 0.0), (0.0, 0.0)] {
+        let (x1, y1) = (x0 + 20.0, y0 + 20.0);
+        tris.extend([[x0, y0, 0.0], [x1, y0, 0.0], [x1, y1, 0.0], [x0, y0, 0.0], [x1, y1, 0.0], [x0, y1, 0.0]]);
+    }
+    tris
+}
+
+/// Checks a render's depth and prim AOVs of [`quadrant_plane`] against the README's camera
+/// convention evaluated here in f64: every pixel's ray from `eye` through its centre must hit
+/// the plane at that distance, in the quadrant its triangle lies in.
+fn assert_camera(
+    depth: &Path,
+    prim: &Path,
+    (w, h): (u32, u32),
+    eye: [f64; 3],
+    target: [f64; 3],
+    up: [f64; 3],
+    fov: f64,
+) {
+    let sub = |a: [f64; 3], b: [f64; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    let cross =
+        |a: [f64; 3], b: [f64; 3]| [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+    let norm = |a: [f64; 3]| {
+        let l = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+        [a[0] / l, a[1] / l, a[2] / l]
+    };
+    let f = norm(sub(target, eye));
+    let r = norm(cross(f, up));
+    let u = cross(r, f);
+    let (wd, hd) = (w as f64, h as f64);
+    let tan = (fov / 2.0).tan();
+    let (_, _, _, depths) = gridtrace::output::read_pfm(depth).unwrap();
+    let (pw, ph, _, prims) = gridtrace::output::read_pfm(prim).unwrap();
+    assert_eq!((pw, ph), (w, h));
+    let mut checked = 0;
+    for y in 0..h {
+        for x in 0..w {
+            let sx = (2.0 * (x as f64 + 0.5) / wd - 1.0) * tan * wd / hd;
+            let sy = (1.0 - 2.0 * (y as f64 + 0.5) / hd) * tan;
+            let d = norm([0, 1, 2].map(|a| f[a] + sx * r[a] + sy * u[a]));
+            let t = -eye[2] / d[2];
+            let (hx, hy) = (eye[0] + t * d[0], eye[1] + t * d[1]);
+            let i = (y * w + x) as usize;
+            assert!(t > 0.0 && hx.abs() < 20.0 && hy.abs() < 20.0, "pixel ({x}, {y}) should see the plane");
+            let got = depths[i] as f64;
+            assert!((got - t).abs() <= 1e-4 * t, "pixel ({x}, {y}): depth {got}, expected {t}");
+            if hx.abs() > 1e-3 && hy.abs() > 1e-3 {
+                let quadrant = (hx > 0.0) as u32 + 2 * (hy > 0.0) as u32;
+                assert_eq!(prims[i] as u32 / 2, quadrant, "pixel ({x}, {y}) hits ({hx}, {hy})");
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > (w * h) as usize / 2, "too few pixels away from the quadrant edges");
+}
+
+#[test]
+fn camera_options_place_the_camera_as_documented() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("plane.gltf");
+    // Two glTF cameras: 0 at (0, 0, 4) turned 30 degrees about y, 1 at (2, 1, 8) looking down -z.
+    let (sin, cos) = (15f32.to_radians().sin(), 15f32.to_radians().cos());
+    write_gltf(
+        &scene,
+        &quadrant_plane(),
+        None,
+        json!({
+            "scenes": [{"nodes": [0, 1, 2]}],
+            "nodes": [
+                {"mesh": 0},
+                {"camera": 0, "translation": [0.0, 0.0, 4.0], "rotation": [0.0, sin, 0.0, cos]},
+                {"camera": 0, "translation": [2.0, 1.0, 8.0]}
+            ],
+            "cameras": [{"type": "perspective", "perspective": {"yfov": 0.5, "znear": 0.01}}],
+            "extensionsUsed": [], "materials": []
+        }),
+    );
+    let (depth, prim) = (dir.path().join("d.pfm"), dir.path().join("p.pfm"));
+    let run = |extra: &[&str], size: (u32, u32)| {
+        let out = dir.path().join("c.png");
+        let (w, h) = (size.0.to_string(), size.1.to_string());
+        let (d, p) = (format!("depth={}", s(&depth)), format!("prim={}", s(&prim)));
+        let mut args = vec!["render", s(&scene), "-o", s(&out), "-q", "--width", &w, "--height", &h];
+        args.extend(["--aov", &d, "--aov", &p]);
+        args.extend(extra);
+        let r = gridtrace(&args);
+        assert!(r.status.success(), "{extra:?}: {}", String::from_utf8_lossy(&r.stderr));
+    };
+    // Odd sizes put a pixel centre on the optical axis; the aspect ratio is not 1.
+    run(&["--camera", "1"], (33, 21));
+    assert_camera(&depth, &prim, (33, 21), [2.0, 1.0, 8.0], [2.0, 1.0, 0.0], [0.0, 1.0, 0.0], 0.5);
+    let yaw = 30f64.to_radians();
+    run(&[], (20, 30));
+    assert_camera(&depth, &prim, (20, 30), [0.0, 0.0, 4.0], [-yaw.sin(), 0.0, 4.0 - yaw.cos()], [0.0, 1.0, 0.0], 0.5);
+    // Every override at once, with an up vector that is not perpendicular to the view and turns
+    // the image by about 70 degrees.
+    let overrides = ["--eye", "1,-2,9", "--target", "0.5,0.5,0", "--up", "1,0.4,0.3", "--fov", "40"];
+    run(&overrides, (31, 17));
+    assert_camera(&depth, &prim, (31, 17), [1.0, -2.0, 9.0], [0.5, 0.5, 0.0], [1.0, 0.4, 0.3], 40f64.to_radians());
+    // --fov alone keeps the scene camera's position and orientation.
+    run(&["--camera", "1", "--fov", "20"], (25, 25));
+    assert_camera(&depth, &prim, (25, 25), [2.0, 1.0, 8.0], [2.0, 1.0, 0.0], [0.0, 1.0, 0.0], 20f64.to_radians());
+}
+
+/// Runs `args` under a pseudo-terminal (util-linux `script`), returning what the terminal saw,
+/// or `None` where `script` is not installed.
+fn on_terminal(args: &[&str]) -> Option<String> {
+    let command = std::iter::once(env!("CARGO_BIN_EXE_gridtrace"))
+        .chain(args.iter().copied())
+        .map(|a| format!("'{a}'"))
+        .collect::<Vec<_>>()
+        .join(" ");
+    let r = Command::new("script").args(["-qec", &command, "/dev/null"]).output().ok()?;
+    assert!(r.status.success(), "{command}: {}", String::from_utf8_lossy(&r.stderr));
+    Some(String::from_utf8_lossy(&r.stdout).into_owned())
+}
+
+#[test]
+fn progress_bar_shows_on_a_terminal_unless_quiet() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = some_scene(dir.path());
+    let out = dir.path().join("p.png");
+    let base = ["render", s(&scene), "-o", s(&out), "--width", "64", "--height", "48"];
+    let Some(shown) = on_terminal(&base) else {
+        assert!(std::env::var_os("CI").is_none(), "util-linux `script` is needed for this test under CI");
+        println!("`script` not installed: skipping");
+        return;
+    };
+    assert!(shown.contains("rendering [") && shown.contains('%'), "no progress bar on a terminal: {shown:?}");
+    // Adaptive sampling's two passes advance the same bar to the end.
+    let adaptive = on_terminal(&[&base[..], &["--spp", "8", "--adaptive", "0.05"][..]].concat()).unwrap();
+    assert!(adaptive.contains("100%"), "the adaptive render's bar does not reach 100%: {adaptive:?}");
+    let quiet = on_terminal(&[&base[..], &["--quiet"][..]].concat()).unwrap();
+    assert!(!quiet.contains("rendering ["), "--quiet still draws the bar: {quiet:?}");
+    // Not a terminal: no bar either (stderr is a pipe here).
+    let piped = gridtrace(&base);
+    assert!(!String::from_utf8_lossy(&piped.stderr).contains("rendering ["));
 }

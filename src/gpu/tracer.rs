@@ -599,11 +599,22 @@ impl GpuTracer {
 }
 
 impl crate::render::adaptive::SampleRenderer for GpuTracer {
-    fn render_all(&mut self, frame: &CameraFrame, settings: &RenderSettings) -> Result<RenderOutput> {
-        self.render(frame, settings, &|_| {})
+    fn render_all(
+        &mut self,
+        frame: &CameraFrame,
+        settings: &RenderSettings,
+        on_tile: &(dyn Fn(u64) + Sync),
+    ) -> Result<RenderOutput> {
+        self.render(frame, settings, on_tile)
     }
 
-    fn render_masked(&mut self, frame: &CameraFrame, settings: &RenderSettings, mask: &[bool]) -> Result<RenderOutput> {
-        GpuTracer::render_masked(self, frame, settings, mask, &|_| {})
+    fn render_masked(
+        &mut self,
+        frame: &CameraFrame,
+        settings: &RenderSettings,
+        mask: &[bool],
+        on_tile: &(dyn Fn(u64) + Sync),
+    ) -> Result<RenderOutput> {
+        GpuTracer::render_masked(self, frame, settings, mask, on_tile)
     }
 }

@@ -241,6 +241,32 @@ impl Grid {
         Ok(())
     }
 
+    /// Refuses a build that would need more memory than the machine has available now, so a
+    /// huge `--grid` or `--max-cells` ends in an error instead of the allocator aborting (or the
+    /// kernel's OOM killer). Where the available memory is unknown, allocation failures are
+    /// still caught ([`try_filled`]).
+    fn check_memory(&self, bytes: u64, what: &str) -> Result<()> {
+        match available_memory_bytes() {
+            Some(available) if bytes > available => Err(Error::InvalidSetting(format!(
+                "grid {}x{}x{} needs {:.1} GiB for {what}, more than the {:.1} GiB of memory available: lower --grid, \
+                 --grid-density or --max-cells, or use --grid-storage hashed",
+                self.dims[0],
+                self.dims[1],
+                self.dims[2],
+                bytes as f64 / GIB,
+                available as f64 / GIB
+            ))),
+            _ => Ok(()),
+        }
+    }
+
+    fn out_of_memory(&self, e: std::collections::TryReserveError) -> Error {
+        Error::InvalidSetting(format!(
+            "grid {}x{}x{} does not fit in memory ({e}): lower --grid, --grid-density or --max-cells",
+            self.dims[0], self.dims[1], self.dims[2]
+        ))
+    }
+
     fn too_many_references(&self) -> Error {
         Error::InvalidSetting(format!(
             "grid {}x{}x{} would hold more than {MAX_REFERENCES} triangle references: lower --grid-density or --grid",
@@ -289,14 +315,24 @@ impl Grid {
 
     /// Count, prefix sum, scatter, then sort each cell's ids.
     fn fill(&mut self, triangles: &[[Vec3; 3]], valid: &[u32], insertion: Insertion) -> Result<()> {
-        let cells = self.cell_count() as usize;
-        let counts: Vec<AtomicU32> = (0..cells).map(|_| AtomicU32::new(0)).collect();
+        let cell_count = self.cell_count();
+        if cell_count > MAX_DENSE_CELLS {
+            return Err(Error::InvalidSetting(format!(
+                "grid {}x{}x{} has {cell_count} cells, more than the {MAX_DENSE_CELLS} a dense grid can index",
+                self.dims[0], self.dims[1], self.dims[2]
+            )));
+        }
+        // Counts, cursors and `cell_start`: 12 bytes a cell while building.
+        self.check_memory(12 * cell_count, "its cells")?;
+        let cells = cell_count as usize;
+        let counts: Vec<AtomicU32> = try_filled(cells, || AtomicU32::new(0)).map_err(|e| self.out_of_memory(e))?;
         valid.par_iter().for_each(|&i| {
             self.for_each_cell(&triangles[i as usize], insertion, |c| {
                 counts[c].fetch_add(1, Ordering::Relaxed);
             })
         });
-        let mut cell_start = Vec::with_capacity(cells + 1);
+        let mut cell_start = Vec::new();
+        cell_start.try_reserve_exact(cells + 1).map_err(|e| self.out_of_memory(e))?;
         let mut total: u64 = 0;
         cell_start.push(0u32);
         for c in &counts {
@@ -306,8 +342,11 @@ impl Grid {
             }
             cell_start.push(total as u32);
         }
+        // The scattered ids and their sorted copy: 8 bytes a reference.
+        self.check_memory(8 * total, "its triangle references")?;
         let cursor: Vec<AtomicU32> = cell_start[..cells].iter().map(|&s| AtomicU32::new(s)).collect();
-        let slots: Vec<AtomicU32> = (0..total).map(|_| AtomicU32::new(0)).collect();
+        let slots: Vec<AtomicU32> =
+            try_filled(total as usize, || AtomicU32::new(0)).map_err(|e| self.out_of_memory(e))?;
         valid.par_iter().for_each(|&i| {
             self.for_each_cell(&triangles[i as usize], insertion, |c| {
                 let at = cursor[c].fetch_add(1, Ordering::Relaxed);
@@ -320,6 +359,27 @@ impl Grid {
         self.prim_ids = prim_ids;
         Ok(())
     }
+}
+
+const GIB: f64 = (1u64 << 30) as f64;
+
+/// Most cells a dense grid may have: cell indices are `u32` on the GPU.
+pub const MAX_DENSE_CELLS: u64 = u32::MAX as u64;
+
+/// `MemAvailable` from `/proc/meminfo` (Linux), in bytes; `None` elsewhere.
+fn available_memory_bytes() -> Option<u64> {
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
+/// A vector of `len` values made by `make`, or the allocation error instead of an abort.
+fn try_filled<T>(len: usize, make: impl Fn() -> T) -> std::result::Result<Vec<T>, std::collections::TryReserveError> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(len)?;
+    v.extend((0..len).map(|_| make()));
+    Ok(v)
 }
 
 /// Sorts the ids inside every cell, in parallel over blocks of cells.

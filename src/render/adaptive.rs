@@ -11,18 +11,41 @@ use crate::error::{Error, Result};
 /// The two passes a tracer provides for adaptive supersampling.
 pub trait SampleRenderer {
     /// A whole image at `settings` (AOVs from the centre ray, as a plain render).
-    fn render_all(&mut self, frame: &CameraFrame, settings: &RenderSettings) -> Result<RenderOutput>;
+    /// `on_tile(pixels)` is called as each tile finishes.
+    fn render_all(
+        &mut self,
+        frame: &CameraFrame,
+        settings: &RenderSettings,
+        on_tile: &(dyn Fn(u64) + Sync),
+    ) -> Result<RenderOutput>;
     /// `settings.spp` samples in the pixels where `mask` is true, color only, others black.
-    fn render_masked(&mut self, frame: &CameraFrame, settings: &RenderSettings, mask: &[bool]) -> Result<RenderOutput>;
+    fn render_masked(
+        &mut self,
+        frame: &CameraFrame,
+        settings: &RenderSettings,
+        mask: &[bool],
+        on_tile: &(dyn Fn(u64) + Sync),
+    ) -> Result<RenderOutput>;
 }
 
 impl SampleRenderer for &CpuTracer<'_> {
-    fn render_all(&mut self, frame: &CameraFrame, settings: &RenderSettings) -> Result<RenderOutput> {
-        Ok(CpuTracer::render(self, frame, settings, &|_| {}))
+    fn render_all(
+        &mut self,
+        frame: &CameraFrame,
+        settings: &RenderSettings,
+        on_tile: &(dyn Fn(u64) + Sync),
+    ) -> Result<RenderOutput> {
+        Ok(CpuTracer::render(self, frame, settings, on_tile))
     }
 
-    fn render_masked(&mut self, frame: &CameraFrame, settings: &RenderSettings, mask: &[bool]) -> Result<RenderOutput> {
-        Ok(CpuTracer::render_masked(self, frame, settings, mask, &|_| {}))
+    fn render_masked(
+        &mut self,
+        frame: &CameraFrame,
+        settings: &RenderSettings,
+        mask: &[bool],
+        on_tile: &(dyn Fn(u64) + Sync),
+    ) -> Result<RenderOutput> {
+        Ok(CpuTracer::render_masked(self, frame, settings, mask, on_tile))
     }
 }
 
@@ -39,6 +62,11 @@ pub struct AdaptiveReport {
     pub refined_pixels: u64,
     /// Samples taken in all (both passes), against `pixels x (first_spp + refine_spp)` uniform.
     pub samples: u64,
+}
+
+/// The pixels of work [`render_with_progress`] reports in all: both passes cover the image.
+pub fn progress_total(width: u32, height: u32) -> u64 {
+    2 * width as u64 * height as u64
 }
 
 /// Samples of the first pass for a budget of `spp`: a quarter, at least 2.
@@ -98,14 +126,33 @@ pub fn render(
     settings: &RenderSettings,
     threshold: f32,
 ) -> Result<(RenderOutput, AdaptiveReport)> {
+    render_with_progress(tracer, frame, settings, threshold, &|_| {})
+}
+
+/// [`render`] reporting progress: `on_tile(pixels)` adds up to [`progress_total`] pixels, the
+/// first pass's as its tiles finish, then the refinement pass's (the pixels it had nothing to
+/// refine in counted when it ends).
+pub fn render_with_progress(
+    tracer: &mut impl SampleRenderer,
+    frame: &CameraFrame,
+    settings: &RenderSettings,
+    threshold: f32,
+    on_tile: &(dyn Fn(u64) + Sync),
+) -> Result<(RenderOutput, AdaptiveReport)> {
     validate(settings.spp, threshold)?;
+    let pixels = settings.width as u64 * settings.height as u64;
     let first_spp = first_pass_spp(settings.spp);
-    let mut out = tracer.render_all(frame, &RenderSettings { spp: first_spp, ..*settings })?;
+    let mut out = tracer.render_all(frame, &RenderSettings { spp: first_spp, ..*settings }, on_tile)?;
     let mask = refine_mask(&out.color, settings.width, settings.height, threshold);
     let refined = mask.iter().filter(|&&m| m).count() as u64;
     let refine = RenderSettings { seed: refine_seed(settings.seed), ..*settings };
+    let reported = std::sync::atomic::AtomicU64::new(0);
+    let second_pass = |done: u64| {
+        let before = reported.fetch_add(done, std::sync::atomic::Ordering::Relaxed);
+        on_tile(done.min(pixels.saturating_sub(before)));
+    };
     if refined > 0 {
-        let more = tracer.render_masked(frame, &refine, &mask)?;
+        let more = tracer.render_masked(frame, &refine, &mask, &second_pass)?;
         let (a, b) = (first_spp as f32, settings.spp as f32);
         for ((c, m), extra) in out.color.iter_mut().zip(&mask).zip(&more.color) {
             if *m {
@@ -117,7 +164,7 @@ pub fn render(
         out.render_ms += more.render_ms;
         out.split = super::TraceShadeSplit::add(out.split, more.split);
     }
-    let pixels = settings.width as u64 * settings.height as u64;
+    on_tile(pixels.saturating_sub(reported.load(std::sync::atomic::Ordering::Relaxed)));
     let report = AdaptiveReport {
         threshold,
         first_spp,

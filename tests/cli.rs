@@ -287,6 +287,18 @@ fn bad_input_is_refused_with_one_clear_line() {
     write_gltf(&d.join("nan.gltf"), &[[0.0, 0.0, 0.0], [f32::NAN, 1.0, 0.0], [0.0, 1.0, 0.0]], None, json!({}));
     assert_refused(&["render", s(&d.join("nan.gltf")), "-o", o], &out, "non-finite");
 
+    // Finite in the file, beyond f32 once its node scales it: named here, not as a bad camera later.
+    let far = [[0.0, 0.0, 0.0], [1e30, 0.0, 0.0], [0.0, 1.0, 0.0]];
+    let mesh = json!([{"name": "far", "primitives": [{"attributes": {"POSITION": 0}}]}]);
+    write_gltf(
+        &d.join("far.gltf"),
+        &far,
+        None,
+        json!({"meshes": mesh, "nodes": [{"mesh": 0, "scale": [1e30, 1e30, 1e30]}]}),
+    );
+    let needle = "mesh 0 (far) primitive 0: vertex 1 has a non-finite world position";
+    assert_refused(&["render", s(&d.join("far.gltf")), "-o", o], &out, needle);
+
     assert_refused(&["render", s(&d.join("absent.gltf")), "-o", o], &out, "cannot read scene");
 
     let unwritable = d.join("no/such/dir/out.png");

@@ -3,9 +3,9 @@
 
 mod common;
 
-use common::{models_dir, scene_files, write_gltf, MODELS};
-use glam::Vec3;
-use gridtrace::scene::{self, LightKind, LoadOptions};
+use common::{models_dir, scene_files, write_gltf, write_gltf_meshes, Primitive, MODELS};
+use glam::{Quat, Vec3};
+use gridtrace::scene::{self, LightKind, LoadOptions, Material};
 use gridtrace::Error;
 use serde_json::json;
 
@@ -230,4 +230,264 @@ fn emission_through_an_unread_texture_is_left_out() {
     // The geometry-only copy has lost the texture reference: its factor is plain emission.
     let g = scene::load(&dir.join("DamagedHelmet/DamagedHelmet.geom.gltf"), &LoadOptions::default()).unwrap();
     assert!(g.materials.iter().any(|m| m.emissive == Vec3::ONE));
+}
+
+#[test]
+fn vertices_carried_beyond_f32_by_their_node_are_errors_naming_the_mesh() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("huge.gltf");
+    let mesh = json!([{"name": "huge", "primitives": [{"attributes": {"POSITION": 0}}]}]);
+    let far = [[0.0, 0.0, 0.0], [1e30, 0.0, 0.0], [0.0, 1.0, 0.0]];
+    // Finite locally (so the local check passes) and finite as a scene at scale 1...
+    write_gltf(&path, &far, None, json!({"meshes": mesh, "nodes": [{"mesh": 0}]}));
+    assert!(scene::load(&path, &LoadOptions::default()).is_ok());
+    // ...but 1e60 in world space, which f32 rounds to inf.
+    write_gltf(&path, &far, None, json!({"meshes": mesh, "nodes": [{"mesh": 0, "scale": [1e30, 1e30, 1e30]}]}));
+    match scene::load(&path, &LoadOptions::default()) {
+        Err(e @ Error::BadMesh { .. }) => {
+            let e = e.to_string();
+            assert!(e.contains("mesh 0 (huge) primitive 0") && e.contains("vertex 1"), "{e}");
+            assert!(e.contains("non-finite world position"), "{e}");
+        }
+        other => panic!("expected a bad-mesh error, got {:?}", other.map(|s| s.positions)),
+    }
+    // Two translations that are each finite in f32 but add up beyond it (a small mesh there).
+    write_gltf(
+        &path,
+        &TRI,
+        None,
+        json!({"meshes": mesh, "scenes": [{"nodes": [1]}], "nodes": [
+            {"mesh": 0, "translation": [3e38, 0.0, 0.0]},
+            {"translation": [3e38, 0.0, 0.0], "children": [0]}
+        ]}),
+    );
+    let e = scene::load(&path, &LoadOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("mesh 0 (huge)") && e.contains("vertex 0") && e.contains("non-finite world position"), "{e}");
+}
+
+/// A triangle tilted out of every axis plane.
+const TILTED: [[f32; 3]; 3] = [[0.0, 0.0, 0.0], [1.0, 0.0, 1.0], [0.0, 1.0, 1.0]];
+
+#[test]
+fn vertex_normals_go_to_world_space_by_the_inverse_transpose() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("normals.gltf");
+    let e1 = Vec3::from(TILTED[1]) - Vec3::from(TILTED[0]);
+    let e2 = Vec3::from(TILTED[2]) - Vec3::from(TILTED[0]);
+    let face = e1.cross(e2).normalize();
+    // The face normal at vertex 0; off-axis normals elsewhere (a diagonal scale keeps axes).
+    let normals = [face.to_array(), Vec3::new(1.0, 1.0, 0.0).normalize().to_array(), [0.0, 0.6, 0.8]];
+    let lit = Primitive { positions: &TILTED, normals: Some(&normals), ..Default::default() };
+    let flat = Primitive { positions: &TRI, ..Default::default() };
+    // Flat primitives before and after the one with normals: both fill paths of Scene::normals.
+    let mesh: &[Primitive] = &[flat, lit, flat];
+    let rotation = Quat::from_rotation_z(0.5) * Quat::from_rotation_x(0.3);
+    let scale = Vec3::new(1.0, 4.0, 0.5);
+    let q = rotation.to_array();
+    write_gltf_meshes(
+        &path,
+        &[mesh],
+        json!({"scenes": [{"nodes": [0, 1]}], "nodes": [
+            {"mesh": 0, "rotation": q, "scale": scale.to_array()},
+            // The same shape far smaller: in f32 its determinant (1e-42) would lose the inverse.
+            {"mesh": 0, "rotation": q, "scale": (scale * 1e-14).to_array()}
+        ]}),
+    );
+    let s = scene::load(&path, &LoadOptions::default()).unwrap();
+    assert_eq!(s.positions.len(), 18);
+    assert_eq!(s.normals.len(), s.positions.len(), "one normal per vertex once any primitive has normals");
+    for instance in 0..2 {
+        let base = instance * 9;
+        for v in (base..base + 3).chain(base + 6..base + 9) {
+            assert_eq!(s.normals[v], Vec3::ZERO, "vertex {v} has no normal: zero marks it flat");
+        }
+        let world: Vec<Vec3> = s.normals[base + 3..base + 6].to_vec();
+        for (k, n) in world.iter().enumerate() {
+            // M = R S, so M^-T = R S^-1: divide by the scale, then rotate.
+            let want = (rotation * (Vec3::from(normals[k]) / scale)).normalize();
+            assert!((*n - want).length() < 1e-5, "instance {instance} vertex {k}: {n} != {want}");
+            assert!((n.length() - 1.0).abs() < 1e-6, "normalized: {n}");
+            let naive = (rotation * (Vec3::from(normals[k]) * scale)).normalize();
+            assert!((*n - naive).length() > 0.1, "the test tells M from M^-T at vertex {k}");
+        }
+        // The face normal stays perpendicular to the transformed triangle (what M^-T is for).
+        if instance == 0 {
+            let [p0, p1, p2] = [3, 4, 5].map(|i| s.positions[i]);
+            for edge in [p1 - p0, p2 - p0] {
+                assert!(world[0].dot(edge.normalize()).abs() < 1e-5, "{} . {edge}", world[0]);
+            }
+        }
+    }
+    // A scene where no primitive has normals stores none (every triangle is flat).
+    write_gltf(&path, &TRI, None, json!({}));
+    assert!(scene::load(&path, &LoadOptions::default()).unwrap().normals.is_empty());
+}
+
+#[test]
+fn degenerate_normals_and_singular_nodes_give_flat_not_nan() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("zero.gltf");
+    let normals = [[0.0, 0.0, 0.0], [f32::NAN, 0.0, 1.0], [0.0, 0.0, 1.0]];
+    let mesh: &[Primitive] = &[Primitive { positions: &TRI, normals: Some(&normals), ..Default::default() }];
+    // Node 1 has a zero scale on one axis (flattening the mesh): its matrix is singular.
+    write_gltf_meshes(
+        &path,
+        &[mesh],
+        json!({"scenes": [{"nodes": [0, 1]}], "nodes": [
+            {"mesh": 0}, {"mesh": 0, "translation": [0.0, 0.0, 1.0], "scale": [1.0, 1.0, 0.0]}
+        ]}),
+    );
+    let s = scene::load(&path, &LoadOptions::default()).unwrap();
+    assert!(s.normals.iter().all(|n| n.is_finite()), "{:?}", s.normals);
+    assert_eq!(&s.normals[..3], &[Vec3::ZERO, Vec3::ZERO, Vec3::Z]);
+    assert_eq!(&s.normals[3..], &[Vec3::ZERO; 3]);
+}
+
+#[test]
+fn material_factors_are_read_per_primitive_with_the_gltf_default() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("materials.gltf");
+    let prim = |material| Primitive { positions: &TRI, material, ..Default::default() };
+    let mesh: &[Primitive] = &[prim(Some(1)), prim(Some(0)), prim(None), prim(Some(2))];
+    write_gltf_meshes(
+        &path,
+        &[mesh],
+        json!({
+            "extensionsUsed": ["KHR_materials_emissive_strength"],
+            "materials": [
+                {"pbrMetallicRoughness": {"baseColorFactor": [0.2, 0.4, 0.6, 0.5]}},
+                {
+                    "pbrMetallicRoughness": {"baseColorFactor": [0.9, 0.1, 0.3, 1.0], "metallicFactor": 0.0},
+                    "emissiveFactor": [1.0, 0.5, 0.25],
+                    "extensions": {"KHR_materials_emissive_strength": {"emissiveStrength": 4.0}}
+                },
+                {"name": "all defaults"}
+            ]
+        }),
+    );
+    let s = scene::load(&path, &LoadOptions::default()).unwrap();
+    let of = |t: usize| s.materials[s.triangle_materials[t] as usize];
+    assert_eq!(of(0), Material { base_color: Vec3::new(0.9, 0.1, 0.3), emissive: Vec3::new(4.0, 2.0, 1.0) });
+    assert_eq!(of(1), Material { base_color: Vec3::new(0.2, 0.4, 0.6), emissive: Vec3::ZERO });
+    // No material at all, and a material that sets nothing: glTF's defaults, white and dark.
+    for t in [2, 3] {
+        assert_eq!(of(t), Material { base_color: Vec3::ONE, emissive: Vec3::ZERO }, "triangle {t}");
+    }
+    assert_ne!(s.triangle_materials[2], s.triangle_materials[3], "the unset material is still its own");
+}
+
+#[test]
+fn triangles_are_numbered_depth_first_over_nodes_then_primitives() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("order.gltf");
+    // Primitive k: k + 1 triangles side by side, material k (so every range has its own count).
+    let soups: Vec<Vec<[f32; 3]>> = (0..6)
+        .map(|k| {
+            (0..=k).flat_map(|j| [[0.0, j as f32, 0.0], [1.0, j as f32, 0.0], [0.0, j as f32 + 1.0, 0.0]]).collect()
+        })
+        .collect();
+    let prim = |k: usize| Primitive { positions: &soups[k], material: Some(k), ..Default::default() };
+    let (a, b, p, r): (&[Primitive], &[Primitive], &[Primitive], &[Primitive]) =
+        (&[prim(0), prim(1)], &[prim(2), prim(3)], &[prim(4)], &[prim(5)]);
+    let materials: Vec<_> = (0..6).map(|k| json!({"emissiveFactor": [k as f32 / 10.0, 0.0, 0.0]})).collect();
+    // Node indices run against the visit order: the scene lists P then R; P's children are A
+    // then B; P's own mesh comes before its children's.
+    write_gltf_meshes(
+        &path,
+        &[a, b, p, r],
+        json!({
+            "materials": materials,
+            "scenes": [{"nodes": [3, 0]}],
+            "nodes": [
+                {"mesh": 3, "translation": [40.0, 0.0, 0.0]},
+                {"mesh": 1, "translation": [20.0, 0.0, 0.0]},
+                {"mesh": 0, "translation": [10.0, 0.0, 0.0]},
+                {"mesh": 2, "children": [2, 1]}
+            ]
+        }),
+    );
+    let s = scene::load(&path, &LoadOptions::default()).unwrap();
+    // (primitive, node x) in visit order: P's, A's two, B's two, R's.
+    let expected = [(4, 0.0), (0, 10.0), (1, 10.0), (2, 20.0), (3, 20.0), (5, 40.0)];
+    let mut t = 0;
+    for (k, x) in expected {
+        for j in 0..=k {
+            let material = s.materials[s.triangle_materials[t] as usize];
+            assert_eq!(material.emissive.x, k as f32 / 10.0, "triangle {t} belongs to primitive {k}");
+            let centroid = s.triangle(t as u32).iter().sum::<Vec3>() / 3.0 + s.origin.as_vec3();
+            let want = Vec3::new(x + 1.0 / 3.0, j as f32 + 1.0 / 3.0, 0.0);
+            assert!((centroid - want).length() < 1e-5, "triangle {t}: {centroid} != {want}");
+            t += 1;
+        }
+    }
+    assert_eq!(t, s.triangle_count());
+}
+
+#[test]
+fn punctual_lights_keep_their_parameters_and_node_placement() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("lights.gltf");
+    let parent_rotation = Quat::from_rotation_y(std::f32::consts::FRAC_PI_2);
+    let parent_t = Vec3::new(1.0, 2.0, 3.0);
+    let parent_s = Vec3::new(2.0, 3.0, 2.0);
+    let child_rotation = Quat::from_rotation_x(-0.4);
+    write_gltf(
+        &path,
+        &TRI,
+        None,
+        json!({
+            "extensionsUsed": ["KHR_lights_punctual"],
+            "extensions": {"KHR_lights_punctual": {"lights": [
+                {"type": "point", "color": [0.5, 1.0, 0.25], "intensity": 7.0, "range": 12.0},
+                {"type": "point"},
+                {"type": "spot", "intensity": 3.0, "range": 5.0, "spot": {"innerConeAngle": 0.2, "outerConeAngle": 0.6}},
+                {"type": "spot", "spot": {}},
+                {"type": "directional", "color": [1.0, 0.9, 0.8], "intensity": 2.5}
+            ]}},
+            "scenes": [{"nodes": [0, 1]}],
+            "nodes": [
+                {"mesh": 0},
+                {"translation": parent_t.to_array(), "rotation": parent_rotation.to_array(), "scale": parent_s.to_array(),
+                 "children": [2, 3, 4, 5, 6]},
+                {"extensions": {"KHR_lights_punctual": {"light": 0}}, "translation": [0.0, 0.0, 4.0]},
+                {"extensions": {"KHR_lights_punctual": {"light": 1}}},
+                {"extensions": {"KHR_lights_punctual": {"light": 2}}, "rotation": child_rotation.to_array()},
+                {"extensions": {"KHR_lights_punctual": {"light": 3}}, "translation": [0.0, 1.0, 0.0]},
+                {"extensions": {"KHR_lights_punctual": {"light": 4}}, "rotation": child_rotation.to_array()}
+            ]
+        }),
+    );
+    let s = scene::load(&path, &LoadOptions::default()).unwrap();
+    assert_eq!(s.lights.len(), 5);
+    // World placement: parent T R S applied to the child's own transform.
+    let place = |p: Vec3| parent_t + parent_rotation * (parent_s * p);
+    let aim = |local: Quat| (parent_rotation * (parent_s * (local * -Vec3::Z))).normalize();
+    let close = |a: Vec3, b: Vec3| (a - b).length() < 1e-5;
+
+    let point = s.lights[0];
+    assert_eq!(point.kind, LightKind::Point);
+    assert!(close(point.position, place(Vec3::new(0.0, 0.0, 4.0))), "{}", point.position);
+    assert!(close(point.position, Vec3::new(9.0, 2.0, 3.0)), "{}", point.position);
+    assert_eq!((point.color, point.intensity), (Vec3::new(0.5, 1.0, 0.25), 7.0));
+    assert_eq!(point.range, Some(12.0), "range is the light's own, not scaled by the node");
+
+    let default = s.lights[1];
+    assert_eq!((default.color, default.intensity, default.range), (Vec3::ONE, 1.0, None), "glTF defaults");
+    assert!(close(default.position, parent_t));
+
+    let spot = s.lights[2];
+    assert_eq!(spot.kind, LightKind::Spot { inner_cone: 0.2, outer_cone: 0.6 });
+    assert_eq!((spot.intensity, spot.range), (3.0, Some(5.0)));
+    assert!(close(spot.direction, aim(child_rotation)), "{} != {}", spot.direction, aim(child_rotation));
+    assert!((spot.direction.length() - 1.0).abs() < 1e-6, "unit despite the non-uniform scale");
+
+    let default_spot = s.lights[3];
+    assert_eq!(default_spot.kind, LightKind::Spot { inner_cone: 0.0, outer_cone: std::f32::consts::FRAC_PI_4 });
+    assert!(close(default_spot.position, place(Vec3::Y)), "{}", default_spot.position);
+    assert!(close(default_spot.direction, aim(Quat::IDENTITY)), "{}", default_spot.direction);
+
+    let sun = s.lights[4];
+    assert_eq!(sun.kind, LightKind::Directional);
+    assert_eq!((sun.color, sun.intensity, sun.range), (Vec3::new(1.0, 0.9, 0.8), 2.5, None));
+    assert!(close(sun.direction, aim(child_rotation)), "{}", sun.direction);
 }

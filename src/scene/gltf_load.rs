@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use glam::{DMat4, DVec3, Mat3, Vec3};
+use glam::{DMat3, DMat4, DVec3, Vec3};
 use gltf::mesh::Mode;
 
 use super::{Light, LightKind, Material, Scene};
@@ -260,12 +260,23 @@ impl Loader<'_> {
         let corners = triangulate(mode, &indices);
 
         let base = self.positions.len() as u32;
-        self.positions.extend(positions.iter().map(|&p| world.transform_point3(p.as_dvec3())));
-        let normal_matrix = Mat3::from_mat4(world.as_mat4()).inverse().transpose();
+        let world_positions: Vec<DVec3> = positions.iter().map(|&p| world.transform_point3(p.as_dvec3())).collect();
+        // Finite locally is not enough: a node transform can carry a vertex beyond f32, where
+        // it turns into inf when the scene is rounded and fails much later, far from here
+        // ("camera has non-finite values"). Within f32 range the rounded scene is finite:
+        // recentring only brings vertices closer to the origin.
+        let limit = f32::MAX as f64;
+        if let Some(i) = world_positions.iter().position(|p| !p.is_finite() || p.abs().max_element() > limit) {
+            let p = world_positions[i];
+            return Err(bad(format!(
+                "vertex {i} has a non-finite world position: the node transform takes it to ({:e}, {:e}, {:e}), \
+                 beyond f32 range",
+                p.x, p.y, p.z
+            )));
+        }
+        self.positions.extend(world_positions);
         let world_normals: Vec<Vec3> = match &normals {
-            Some(n) if n.len() == positions.len() && normal_matrix.is_finite() => {
-                n.iter().map(|&v| (normal_matrix * v).normalize_or_zero()).collect()
-            }
+            Some(n) if n.len() == positions.len() => world_normals(world, n),
             _ => vec![Vec3::ZERO; positions.len()],
         };
         if normals.is_some() && !self.has_normals {
@@ -345,6 +356,18 @@ impl Loader<'_> {
             light.position = (*position - origin).as_vec3();
         }
     }
+}
+
+/// Normals to world space by the inverse transpose of the node matrix, normalized. In f64 like
+/// the positions: in f32 the determinant of a node scale below about 1e-13 or above 1e13
+/// underflows or overflows and the inverse is lost. A normal that is zero or non-finite (in
+/// the file, or under a singular matrix: a zero scale that hides a node) comes out zero, which
+/// `Scene::normals` defines as shaded flat, never NaN.
+fn world_normals(world: &DMat4, normals: &[Vec3]) -> Vec<Vec3> {
+    let linear = DMat3::from_mat4(*world);
+    let det = linear.determinant();
+    let normal_matrix = if det != 0.0 && det.is_finite() { linear.inverse().transpose() } else { DMat3::ZERO };
+    normals.iter().map(|&v| (normal_matrix * v.as_dvec3()).normalize_or_zero().as_vec3()).collect()
 }
 
 /// Triangle corner indices for the triangle modes; strips and fans are converted.

@@ -165,6 +165,92 @@ pub fn write_gltf(path: &Path, positions: &[[f32; 3]], indices: Option<&[u32]>, 
     std::fs::write(path, serde_json::to_vec_pretty(&doc).unwrap()).unwrap();
 }
 
+/// One triangle primitive for [`write_gltf_meshes`].
+#[derive(Clone, Copy, Default)]
+pub struct Primitive<'a> {
+    pub positions: &'a [[f32; 3]],
+    /// Per-vertex NORMAL, parallel to `positions`.
+    pub normals: Option<&'a [[f32; 3]]>,
+    pub indices: Option<&'a [u32]>,
+    /// Index into the `materials` that `extra` supplies.
+    pub material: Option<usize>,
+}
+
+/// A glTF file whose mesh `m` holds the primitives `meshes[m]`, every accessor in one base64
+/// data URI. By default node `m` instances mesh `m` and the scene lists every node; `extra`
+/// (merged into the top-level object) replaces `nodes` and `scenes` where a test needs a
+/// hierarchy, and adds `materials`, lights and cameras.
+pub fn write_gltf_meshes(path: &Path, meshes: &[&[Primitive]], extra: serde_json::Value) {
+    let mut bin: Vec<u8> = Vec::new();
+    let mut views = Vec::new();
+    let mut accessors = Vec::new();
+    // Appends one accessor over `bytes` and returns its index.
+    let mut push = |bytes: Vec<u8>, accessor: serde_json::Value| {
+        views.push(serde_json::json!({"buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len()}));
+        bin.extend(bytes);
+        let mut accessor = accessor;
+        accessor["bufferView"] = serde_json::json!(views.len() - 1);
+        accessors.push(accessor);
+        accessors.len() - 1
+    };
+    let vec3s = |v: &[[f32; 3]]| -> Vec<u8> { v.iter().flatten().flat_map(|f| f.to_le_bytes()).collect() };
+    let mut json_meshes = Vec::new();
+    for prims in meshes {
+        let mut json_prims = Vec::new();
+        for p in prims.iter() {
+            let mut lo = [f32::MAX; 3];
+            let mut hi = [f32::MIN; 3];
+            for v in p.positions {
+                for a in 0..3 {
+                    lo[a] = lo[a].min(v[a]);
+                    hi[a] = hi[a].max(v[a]);
+                }
+            }
+            let count = p.positions.len();
+            let position = push(
+                vec3s(p.positions),
+                serde_json::json!({"componentType": 5126, "count": count, "type": "VEC3", "min": lo, "max": hi}),
+            );
+            let mut prim = serde_json::json!({"attributes": {"POSITION": position}});
+            if let Some(n) = p.normals {
+                assert_eq!(n.len(), count, "one normal per vertex");
+                let normal = push(vec3s(n), serde_json::json!({"componentType": 5126, "count": count, "type": "VEC3"}));
+                prim["attributes"]["NORMAL"] = serde_json::json!(normal);
+            }
+            if let Some(ix) = p.indices {
+                let bytes = ix.iter().flat_map(|i| i.to_le_bytes()).collect();
+                let index =
+                    push(bytes, serde_json::json!({"componentType": 5125, "count": ix.len(), "type": "SCALAR"}));
+                prim["indices"] = serde_json::json!(index);
+            }
+            if let Some(m) = p.material {
+                prim["material"] = serde_json::json!(m);
+            }
+            json_prims.push(prim);
+        }
+        json_meshes.push(serde_json::json!({"primitives": json_prims}));
+    }
+    let uri =
+        format!("data:application/octet-stream;base64,{}", base64::engine::general_purpose::STANDARD.encode(&bin));
+    let nodes: Vec<serde_json::Value> = (0..meshes.len()).map(|m| serde_json::json!({"mesh": m})).collect();
+    let mut doc = serde_json::json!({
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": (0..meshes.len()).collect::<Vec<_>>()}],
+        "nodes": nodes,
+        "meshes": json_meshes,
+        "buffers": [{"byteLength": bin.len(), "uri": uri}],
+        "bufferViews": views,
+        "accessors": accessors,
+    });
+    if let (Some(d), Some(e)) = (doc.as_object_mut(), extra.as_object()) {
+        for (k, v) in e {
+            d.insert(k.clone(), v.clone());
+        }
+    }
+    std::fs::write(path, serde_json::to_vec_pretty(&doc).unwrap()).unwrap();
+}
+
 /// A GPU device, or `None` (with the reason printed) when there is no adapter; under `CI=true`
 /// a missing adapter fails the test instead of skipping it silently.
 pub fn gpu_context() -> Option<gridtrace::gpu::GpuContext> {

@@ -58,12 +58,17 @@ struct Pixel {
 
 /// Renders `scene` with one centre ray per pixel; every pixel must see the floor (prim 0 or 1).
 fn render(scene: &Scene) -> Vec<Pixel> {
+    render_with_visibility(scene).0
+}
+
+/// [`render`] and the visibility AOV.
+fn render_with_visibility(scene: &Scene) -> (Vec<Pixel>, Vec<f32>) {
     let grid = Grid::build(scene, &GridOptions::default()).unwrap();
     let settings = RenderSettings {
         width: WIDTH,
         height: HEIGHT,
         spp: 1,
-        aovs: AovSet { prim: true, ..Default::default() },
+        aovs: AovSet { prim: true, visibility: true, ..Default::default() },
         ..Default::default()
     };
     let frame = camera().frame(WIDTH, HEIGHT).unwrap();
@@ -80,7 +85,7 @@ fn render(scene: &Scene) -> Vec<Pixel> {
             pixels.push(Pixel { x, y, floor, color: out.color[i].as_dvec3() });
         }
     }
-    pixels
+    (pixels, out.visibility.unwrap())
 }
 
 /// `albedo / pi * E * cos` for irradiance `e` (RGB, on a surface facing the light) arriving
@@ -240,4 +245,46 @@ fn an_occluder_leaves_exactly_the_emission_and_spares_the_rest() {
             assert!(dark > 10 && lit > 10, "{:?}: {dark} shadowed, {lit} lit pixels", light.kind);
         }
     }
+}
+
+/// Rec. 709 luminance, the visibility AOV's weight of each light's contribution.
+fn luminance(c: DVec3) -> f64 {
+    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
+}
+
+#[test]
+fn visibility_is_the_unshadowed_share_and_zero_where_no_light_could_reach() {
+    // Below the floor: it faces away from every pixel, so nothing is possible and nothing seen.
+    let below = point_light(Vec3::new(0.0, 0.0, -2.0), 50.0, None);
+    let (pixels, visibility) = render_with_visibility(&scene(below, Vec3::ZERO, false));
+    for (p, v) in pixels.iter().zip(&visibility) {
+        assert_eq!((p.color, *v), (DVec3::ZERO, 0.0), "pixel {},{}: a light under the floor", p.x, p.y);
+    }
+    // Two lights: one the occluder shadows in part of the image, one above the camera it never does.
+    let (shadowing, open) =
+        (point_light(Vec3::new(4.0, 0.0, 1.0), 20.0, None), point_light(Vec3::new(0.0, 0.0, 6.0), 9.0, None));
+    let mut s = scene(shadowing, Vec3::ZERO, true);
+    s.lights.push(open);
+    let (pixels, visibility) = render_with_visibility(&s);
+    let (mut partial, mut full) = (0, 0);
+    for (p, v) in pixels.iter().zip(&visibility) {
+        let weight = |l: &Light| {
+            let to_light = l.position.as_dvec3() - p.floor;
+            luminance(point_irradiance(l, p.floor) * to_light.normalize().z)
+        };
+        let (a, b) = (weight(&shadowing), weight(&open));
+        let want = match shadowed(p.floor, shadowing.position.as_dvec3() - p.floor, 0.05) {
+            Some(true) => {
+                partial += 1;
+                b / (a + b)
+            }
+            Some(false) => {
+                full += 1;
+                1.0
+            }
+            None => continue,
+        };
+        assert!((*v as f64 - want).abs() <= 1e-5, "pixel {},{}: visibility {v}, expected {want}", p.x, p.y);
+    }
+    assert!(partial > 10 && full > 10, "{partial} half-shadowed, {full} unshadowed pixels");
 }

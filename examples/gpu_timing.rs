@@ -1,5 +1,7 @@
 //! Times the GPU tracer under different options on one scene (loop-bounding checks on and off,
-//! tile sizes, the per-ray mailbox on and off, pre-gathered or indexed triangles), each after a warm-up render so shader compilation is not counted; then the same
+//! tile sizes, the fused kernel against the timed trace/shade pair, the per-ray mailbox on and
+//! off, pre-gathered or indexed triangles), each after a warm-up render so shader compilation
+//! is not counted; then the same
 //! scene without lights, with the kernel specialised on that (`HAS_LIGHTS` off) and with the
 //! generic lighting kernel, to measure that a scene pays nothing for lighting it does not use.
 //!
@@ -42,6 +44,7 @@ fn main() -> Result<(), gridtrace::Error> {
             "loop checks off, 256x128 tiles",
             GpuOptions { tile_width: 256, tile_height: 128, loop_bounding: false, ..base },
         ),
+        ("trace and shade kernels timed apart, 128x64 tiles", GpuOptions { phase_timing: true, ..base }),
         ("mailbox on, loop checks off, 128x64 tiles", GpuOptions { mailbox: true, ..base }),
         ("indexed triangles, loop checks off, 128x64 tiles", GpuOptions { indexed_triangles: true, ..base }),
     ];

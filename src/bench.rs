@@ -505,7 +505,8 @@ pub fn run_config(
         ("gpu", Some(ctx)) => {
             let defaults = GpuOptions::default();
             let mailbox = config.mailbox.unwrap_or(defaults.mailbox);
-            let options = GpuOptions { mailbox, light_samples: config.light_samples, ..defaults };
+            // The bench reports the trace/shade split, so it times the two kernels apart.
+            let options = GpuOptions { mailbox, light_samples: config.light_samples, phase_timing: true, ..defaults };
             let lb = light_buffer.as_ref();
             let mut t = GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, scene, &grid, lb, options)?;
             let mut td =

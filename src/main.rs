@@ -703,6 +703,8 @@ fn render(args: RenderArgs) -> Result<(), Error> {
             mailbox,
             light_buffer_cache: cache,
             light_samples: args.light_samples,
+            // The trace/shade split only where it is reported: two timed kernels cost more.
+            phase_timing: show_stats,
             ..GpuOptions::default()
         };
         let mut tracer =

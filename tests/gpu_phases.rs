@@ -1,6 +1,7 @@
-//! The GPU's trace/shade split: with timestamp queries (lavapipe has them) both kernels are
-//! timed and their GPU time fits in the render's wall time; on a device without them (an
-//! embedding application's) everything renders the same and the split is `None`.
+//! The GPU's trace/shade split: asked for (`GpuOptions::phase_timing`) and with timestamp
+//! queries (lavapipe has them), both kernels are timed and their GPU time fits in the render's
+//! wall time; on a device without them (an embedding application's), or not asked for (the
+//! fused kernel), everything renders the same, to the bit, and the split is `None`.
 
 mod gpu_common;
 
@@ -11,6 +12,11 @@ use gridtrace::gpu::{GpuContext, GpuOptions, GpuTracer};
 use gridtrace::grid::{Grid, GridOptions};
 use gridtrace::render::{adaptive, AovSet, CpuTracer, RenderOutput, RenderSettings};
 use gridtrace::scene::{self, LoadOptions, Scene};
+
+/// The options that ask for the trace/shade split.
+fn timed() -> GpuOptions {
+    GpuOptions { phase_timing: true, ..GpuOptions::default() }
+}
 
 fn cornell() -> Option<(Scene, Camera)> {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
@@ -41,7 +47,7 @@ fn trace_and_shade_kernels_are_timed_when_the_adapter_has_timestamps() {
     let has = timestamps(&ctx);
     eprintln!("TIMESTAMP_QUERY: {has}");
     let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
-    let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+    let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, timed()).unwrap();
     assert_eq!(tracer.timings().timestamps, has);
     let cpu = CpuTracer::new(&scene, &grid);
     let all = AovSet { depth: true, prim: true, visibility: true };
@@ -71,7 +77,7 @@ fn more_samples_than_the_query_set_holds_are_timed_in_chunks() {
     let Some(ctx) = context() else { return };
     let Some((scene, camera)) = cornell() else { return };
     let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
-    let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+    let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, timed()).unwrap();
     // 600 samples per tile: the timestamps are read back in three chunks of at most 256.
     let settings = RenderSettings { width: 8, height: 6, spp: 600, ..Default::default() };
     let frame = camera.frame(settings.width, settings.height).unwrap();
@@ -88,7 +94,7 @@ fn a_scene_without_lights_is_timed_too() {
     let Some(ctx) = context() else { return };
     let (scene, camera) = gpu_common::emissive_only_scene();
     let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
-    let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+    let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, timed()).unwrap();
     let settings = RenderSettings { width: 64, height: 48, ..Default::default() };
     let frame = camera.frame(settings.width, settings.height).unwrap();
     let gpu = tracer.render(&frame, &settings, &|_| {}).unwrap();
@@ -115,13 +121,13 @@ fn a_device_without_timestamp_queries_renders_the_same_untimed() {
     .unwrap();
     assert!(!device.features().contains(wgpu::Features::TIMESTAMP_QUERY));
     let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
-    let mut plain = GpuTracer::new(&device, &queue, &scene, &grid, GpuOptions::default()).unwrap();
-    let mut timed = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+    let mut plain = GpuTracer::new(&device, &queue, &scene, &grid, timed()).unwrap();
+    let mut with_timer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, timed()).unwrap();
     assert!(!plain.timings().timestamps);
     let settings = RenderSettings { width: 96, height: 64, spp: 2, ..Default::default() };
     let frame = camera.frame(settings.width, settings.height).unwrap();
     let a = plain.render(&frame, &settings, &|_| {}).unwrap();
-    let b = timed.render(&frame, &settings, &|_| {}).unwrap();
+    let b = with_timer.render(&frame, &settings, &|_| {}).unwrap();
     assert!(a.split.is_none(), "no timestamp queries: trace and shade unmeasured, not made up");
     assert_eq!(a.color, b.color, "timing changes no pixel");
     assert_eq!((a.primary, a.shadow), (b.primary, b.shadow));
@@ -139,4 +145,34 @@ fn a_device_without_timestamp_queries_renders_the_same_untimed() {
     plain.render_to_texture(&camera.frame(96, 64).unwrap(), &texture).unwrap();
     let wait = wgpu::PollType::Wait { submission_index: None, timeout: Some(std::time::Duration::from_secs(60)) };
     device.poll(wait).unwrap();
+}
+
+#[test]
+fn the_fused_kernel_renders_what_the_timed_pair_renders_untimed() {
+    let Some(ctx) = context() else { return };
+    let Some((scene, camera)) = cornell() else { return };
+    let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+    let mut fused = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+    let mut pair = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, timed()).unwrap();
+    assert!(!fused.timings().timestamps, "nothing is timed unless asked for");
+    let all = AovSet { depth: true, prim: true, visibility: true };
+    for (spp, aovs) in [(1, all), (3, all), (4, AovSet::default())] {
+        let settings = RenderSettings { width: 150, height: 90, spp, aovs, ..Default::default() };
+        let frame = camera.frame(settings.width, settings.height).unwrap();
+        let a = fused.render(&frame, &settings, &|_| {}).unwrap();
+        let b = pair.render(&frame, &settings, &|_| {}).unwrap();
+        assert!(a.split.is_none(), "spp {spp}: the fused kernel has no split to report");
+        assert_eq!(a.color, b.color, "spp {spp}: color");
+        assert_eq!((&a.depth, &a.prim, &a.visibility), (&b.depth, &b.prim, &b.visibility), "spp {spp}: AOVs");
+        assert_eq!((a.primary, a.shadow), (b.primary, b.shadow), "spp {spp}: counters");
+        assert!(a.primary.rays > 0 && a.shadow.rays > 0);
+    }
+    // The refinement pass (SKIP_PIXEL on the pixels left alone) too.
+    let settings = RenderSettings { width: 96, height: 64, spp: 8, ..Default::default() };
+    let frame = camera.frame(settings.width, settings.height).unwrap();
+    let (a, ra) = adaptive::render(&mut fused, &frame, &settings, 0.03).unwrap();
+    let (b, rb) = adaptive::render(&mut pair, &frame, &settings, 0.03).unwrap();
+    assert!(ra.refined_pixels > 0 && ra == rb);
+    assert_eq!(a.color, b.color, "adaptive");
+    assert_eq!((a.primary, a.shadow), (b.primary, b.shadow));
 }

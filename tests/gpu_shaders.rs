@@ -19,7 +19,7 @@ fn every_joined_module_parses_and_validates() {
             panic!("{name}: validation error:\n{}", e.emit_to_string_with_path(&source, name));
         }
         let entries: &[&str] = match name {
-            "render" => &[shaders::TRACE_ENTRY, shaders::SHADE_ENTRY],
+            "render" => &[shaders::TRACE_ENTRY, shaders::SHADE_ENTRY, shaders::FUSED_ENTRY],
             "walk_debug" => &[shaders::WALK_ENTRY],
             _ => &[shaders::TEXTURE_ENTRY],
         };

@@ -61,6 +61,9 @@ pub const TRACE_ENTRY: &str = "render_trace";
 /// Entry point of the render module's shade kernel (shades the hit buffer into the pixels).
 pub const SHADE_ENTRY: &str = "render_shade";
 
+/// Entry point of the render module's fused kernel (trace and shade in one invocation).
+pub const FUSED_ENTRY: &str = "render_fused";
+
 /// Pixels one workgroup covers (x, y); must match `@workgroup_size` in the kernels.
 pub const WORKGROUP: (u32, u32) = (8, 8);
 

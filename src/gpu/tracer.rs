@@ -1,9 +1,10 @@
 //! The GPU tracer: the scene and grid uploaded once to a caller's device, images rendered tile
 //! by tile (one submit per tile and sample, so no single submission runs long enough to trip a
 //! driver watchdog or to hang lavapipe, and every wait has a timeout) and read back into the
-//! CPU path's [`RenderOutput`]. Each submit holds two compute passes: the trace kernel (primary
-//! rays into a per-tile hit buffer) and the shade kernel (the hits shaded into the pixels),
-//! timed with timestamp queries when the device has `TIMESTAMP_QUERY`.
+//! CPU path's [`RenderOutput`]. Each submit holds one compute pass of the fused kernel (trace
+//! and shade in one invocation) or, with [`GpuOptions::phase_timing`], two: the trace kernel
+//! (primary rays into a per-tile hit buffer) and the shade kernel (the hits shaded into the
+//! pixels), timed with timestamp queries when the device has `TIMESTAMP_QUERY`.
 
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
@@ -60,6 +61,12 @@ pub struct GpuOptions {
     /// `CpuTracer::with_area_lights` (0: they only glow, the default; `HAS_AREA_LIGHTS`
     /// compiles the sampling away then, and for scenes without emissive triangles).
     pub light_samples: u32,
+    /// Trace and shade as two kernels in two passes, each timed with timestamp queries where
+    /// the device has them (`RenderOutput::split`: what `--stats` and the bench report). Off
+    /// by default: one fused kernel per tile and sample traces and shades each pixel in one
+    /// invocation, the same pixels and counters without the hit buffer's round trip through
+    /// memory and the second dispatch (see README for what it saves on lavapipe).
+    pub phase_timing: bool,
 }
 
 impl Default for GpuOptions {
@@ -75,6 +82,7 @@ impl Default for GpuOptions {
             light_buffer_cache: false,
             indexed_triangles: false,
             light_samples: 0,
+            phase_timing: false,
         }
     }
 }
@@ -90,16 +98,26 @@ pub struct GpuTimings {
     /// Tiles of the last render traced a second time, four triangles per loop iteration,
     /// because the driver's loop cap cut the first try short.
     pub retraced_tiles: u32,
-    /// Whether the device has `TIMESTAMP_QUERY`, so that renders time their trace and shade
-    /// kernels (`RenderOutput::split`); without it the split is `None`.
+    /// Whether renders time their trace and shade kernels (`RenderOutput::split`): asked for
+    /// with `GpuOptions::phase_timing` and the device has `TIMESTAMP_QUERY`; else the split is
+    /// `None`.
     pub timestamps: bool,
 }
 
-/// The trace and shade kernels of one specialisation.
+/// The trace, shade and fused kernels of one specialisation.
 #[derive(Clone)]
 struct Kernels {
     trace: wgpu::ComputePipeline,
     shade: wgpu::ComputePipeline,
+    fused: wgpu::ComputePipeline,
+}
+
+impl Kernels {
+    fn compile(device: &wgpu::Device, layouts: &[&wgpu::BindGroupLayout], spec: &Specialisation) -> Kernels {
+        let entries = [shaders::TRACE_ENTRY, shaders::SHADE_ENTRY, shaders::FUSED_ENTRY];
+        let [trace, shade, fused] = make_pipelines(device, layouts, spec, shaders::render_source(), entries);
+        Kernels { trace, shade, fused }
+    }
 }
 
 /// Samples whose two passes' timestamps (four queries each) the query set holds before they
@@ -243,7 +261,8 @@ impl GpuTracer {
         let frame_buffers = [camera.clone(), tile.clone(), pixels.clone(), hits.clone()];
         let frame_group = bind_all(device, "frame", &frame_layout, &frame_buffers);
         // An embedding application's device may lack timestamp queries: then nothing is timed.
-        let timer = device.features().contains(wgpu::Features::TIMESTAMP_QUERY).then(|| {
+        let timed = options.phase_timing && device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
+        let timer = timed.then(|| {
             let bytes = TIMED_SAMPLES as u64 * 4 * size_of::<u64>() as u64;
             let buffer = |label, usage| {
                 device.create_buffer(&wgpu::BufferDescriptor {
@@ -278,17 +297,14 @@ impl GpuTracer {
             loop_bounding: options.loop_bounding,
             unroll: 1,
         };
-        let source = shaders::render_source();
-        let layouts = [&scene_layout, &frame_layout];
-        let [trace, shade] =
-            make_pipelines(device, &layouts, &spec, source, [shaders::TRACE_ENTRY, shaders::SHADE_ENTRY]);
+        let kernels = Kernels::compile(device, &[&scene_layout, &frame_layout], &spec);
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("cannot set up the GPU tracer: {e}")));
         }
         let mut tracer = GpuTracer {
             device: device.clone(),
             queue: queue.clone(),
-            kernels: Kernels { trace, shade },
+            kernels,
             wide_kernels: None,
             _hits: hits,
             timings: GpuTimings { timestamps: timer.is_some(), ..GpuTimings::default() },
@@ -322,10 +338,7 @@ impl GpuTracer {
             return k.clone();
         }
         let spec = Specialisation { unroll: 4, ..self.spec };
-        let layouts = [&self.scene_layout, &self.frame_layout];
-        let entries = [shaders::TRACE_ENTRY, shaders::SHADE_ENTRY];
-        let [trace, shade] = make_pipelines(&self.device, &layouts, &spec, shaders::render_source(), entries);
-        let k = Kernels { trace, shade };
+        let k = Kernels::compile(&self.device, &[&self.scene_layout, &self.frame_layout], &spec);
         self.wide_kernels = Some(k.clone());
         k
     }
@@ -489,9 +502,12 @@ impl GpuTracer {
             let mut encoder =
                 self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("sample") });
             let slot = pending;
-            // The trace pass, then the shade pass; their timestamps at 4 slot + 0..2 and + 2..4.
-            let passes = [("trace", &kernels.trace, 4 * slot), ("shade", &kernels.shade, 4 * slot + 2)];
-            for (label, kernel, query) in passes {
+            // Timed: the trace pass, then the shade pass, their timestamps at 4 slot + 0..2 and
+            // + 2..4. Untimed: the fused pass alone.
+            let timed = [("trace", &kernels.trace, 4 * slot), ("shade", &kernels.shade, 4 * slot + 2)];
+            let fused = [("trace and shade", &kernels.fused, 0)];
+            let passes: &[_] = if self.timer.is_some() { &timed } else { &fused };
+            for &(label, kernel, query) in passes {
                 let timestamp_writes = self.timer.as_ref().map(|t| wgpu::ComputePassTimestampWrites {
                     query_set: &t.queries,
                     beginning_of_pass_write_index: Some(query),

@@ -94,8 +94,9 @@ fn a_multi_million_triangle_scene_over_one_binding_matches_the_cpu() {
 
 /// A 1x1x1 grid over Sponza puts all 262k triangles in one cell: a primary ray needs about
 /// 65.5k iterations of the 4-wide triangle loop, just below llvmpipe's 65535 per invocation, and
-/// its shadow ray as many again. Since trace and shade are separate kernels (each invocation
-/// with its own budget) llvmpipe finishes it, and the image must match the CPU's. With Sponza's
+/// its shadow ray as many again. The fused kernel spends both against one invocation's budget
+/// and is cut short; the tile is then traced again 4-wide as the trace/shade pair (each
+/// invocation with its own budget), which llvmpipe finishes, and the image must match the CPU's. With Sponza's
 /// triangles twice over (524k in the cell) one primary ray alone exceeds the cap even 4-wide:
 /// the tracer must refuse that image on llvmpipe (never return a wrong one), and match the CPU
 /// on drivers without the cap.
@@ -128,7 +129,9 @@ fn work_cut_short_by_the_driver_is_an_error_never_a_wrong_image() {
             Ok(gpu) => {
                 let llvmpipe = ctx.info.name.contains("llvmpipe");
                 assert!(copies == 1 || !llvmpipe, "{what}: llvmpipe cannot have finished this image");
-                println!("{what}: finished, {} tile(s) retraced 4-wide", tracer.timings().retraced_tiles);
+                let retraced = tracer.timings().retraced_tiles;
+                println!("{what}: finished, {retraced} tile(s) retraced 4-wide");
+                assert!(retraced > 0 || !llvmpipe, "{what}: llvmpipe cannot have finished it without the retry");
                 let cpu = CpuTracer::new(&scene, &grid).render(&frame, &settings, &|_| {});
                 assert_parity(&what, &cpu, &gpu);
             }

@@ -327,7 +327,8 @@ impl GpuTracer {
         // that cost in upload_ms instead of the first render. The zeroed camera gives a
         // non-finite ray, which ends at once.
         let mut warm_up = TileCosts::default();
-        tracer.trace_tile(&tracer.kernels, [0, 0, 1, 1], &[CENTRE_SAMPLE], None, &mut warm_up)?;
+        let split = tracer.timer.is_some();
+        tracer.trace_tile(&tracer.kernels, split, [0, 0, 1, 1], &[CENTRE_SAMPLE], None, &mut warm_up)?;
         tracer.timings.upload_ms = start.elapsed().as_secs_f64() * 1e3;
         Ok(tracer)
     }
@@ -446,11 +447,13 @@ impl GpuTracer {
                     continue;
                 }
                 let init = initial.as_deref();
-                let mut pixels = self.trace_tile(&self.kernels, rect, samples, init, &mut costs)?;
+                let split = self.timer.is_some();
+                let mut pixels = self.trace_tile(&self.kernels, split, rect, samples, init, &mut costs)?;
                 if pixels.iter().any(cut) {
-                    // Cut short by the driver's loop cap: again with a quarter of the iterations.
+                    // Cut short by the driver's loop cap: again with a quarter of the iterations,
+                    // and as the trace/shade pair, each kernel with a budget of its own.
                     let wide = self.wide_kernels();
-                    pixels = self.trace_tile(&wide, rect, samples, init, &mut costs)?;
+                    pixels = self.trace_tile(&wide, true, rect, samples, init, &mut costs)?;
                     self.timings.retraced_tiles += 1;
                 }
                 truncated += pixels.iter().filter(|p| cut(p)).count() as u64;
@@ -477,11 +480,13 @@ impl GpuTracer {
     }
 
     /// Dispatches one tile, one submit per sample (the tile uniform is rewritten in between)
-    /// holding a trace pass and a shade pass, then waits for it (bounded by the timeout) and
-    /// returns its pixels; adds the passes' timestamps and the readback time to `costs`.
+    /// holding the fused pass or (`split`) a trace pass and a shade pass, then waits for it
+    /// (bounded by the timeout) and returns its pixels; adds the passes' timestamps (when timed)
+    /// and the readback time to `costs`.
     fn trace_tile(
         &self,
         kernels: &Kernels,
+        split: bool,
         rect: [u32; 4],
         samples: &[u32],
         initial: Option<&[GpuPixel]>,
@@ -502,11 +507,11 @@ impl GpuTracer {
             let mut encoder =
                 self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("sample") });
             let slot = pending;
-            // Timed: the trace pass, then the shade pass, their timestamps at 4 slot + 0..2 and
-            // + 2..4. Untimed: the fused pass alone.
-            let timed = [("trace", &kernels.trace, 4 * slot), ("shade", &kernels.shade, 4 * slot + 2)];
+            // Split: the trace pass, then the shade pass, their timestamps (when timed) at
+            // 4 slot + 0..2 and + 2..4. Else the fused pass alone.
+            let pair = [("trace", &kernels.trace, 4 * slot), ("shade", &kernels.shade, 4 * slot + 2)];
             let fused = [("trace and shade", &kernels.fused, 0)];
-            let passes: &[_] = if self.timer.is_some() { &timed } else { &fused };
+            let passes: &[_] = if split { &pair } else { &fused };
             for &(label, kernel, query) in passes {
                 let timestamp_writes = self.timer.as_ref().map(|t| wgpu::ComputePassTimestampWrites {
                     query_set: &t.queries,

@@ -147,7 +147,7 @@ pub fn write_gltf(path: &Path, positions: &[[f32; 3]], indices: Option<&[u32]>, 
             .push(serde_json::json!({"bufferView": 1, "componentType": 5125, "count": ix.len(), "type": "SCALAR"}));
         primitive["indices"] = serde_json::json!(1);
     }
-    let mut doc = serde_json::json!({
+    let doc = serde_json::json!({
         "asset": {"version": "2.0"},
         "scene": 0,
         "scenes": [{"nodes": [0]}],
@@ -157,6 +157,11 @@ pub fn write_gltf(path: &Path, positions: &[[f32; 3]], indices: Option<&[u32]>, 
         "bufferViews": views,
         "accessors": accessors,
     });
+    write_merged(path, doc, &extra);
+}
+
+/// Writes `doc` with the top-level entries of `extra` merged into it (replacing its own).
+fn write_merged(path: &Path, mut doc: serde_json::Value, extra: &serde_json::Value) {
     if let (Some(d), Some(e)) = (doc.as_object_mut(), extra.as_object()) {
         for (k, v) in e {
             d.insert(k.clone(), v.clone());
@@ -233,7 +238,7 @@ pub fn write_gltf_meshes(path: &Path, meshes: &[&[Primitive]], extra: serde_json
     let uri =
         format!("data:application/octet-stream;base64,{}", base64::engine::general_purpose::STANDARD.encode(&bin));
     let nodes: Vec<serde_json::Value> = (0..meshes.len()).map(|m| serde_json::json!({"mesh": m})).collect();
-    let mut doc = serde_json::json!({
+    let doc = serde_json::json!({
         "asset": {"version": "2.0"},
         "scene": 0,
         "scenes": [{"nodes": (0..meshes.len()).collect::<Vec<_>>()}],
@@ -243,12 +248,7 @@ pub fn write_gltf_meshes(path: &Path, meshes: &[&[Primitive]], extra: serde_json
         "bufferViews": views,
         "accessors": accessors,
     });
-    if let (Some(d), Some(e)) = (doc.as_object_mut(), extra.as_object()) {
-        for (k, v) in e {
-            d.insert(k.clone(), v.clone());
-        }
-    }
-    std::fs::write(path, serde_json::to_vec_pretty(&doc).unwrap()).unwrap();
+    write_merged(path, doc, &extra);
 }
 
 /// A GPU device, or `None` (with the reason printed) when there is no adapter; under `CI=true`

@@ -15,7 +15,7 @@ use std::time::Instant;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-use crate::camera::Camera;
+use crate::camera::{Camera, CameraOverrides};
 use crate::error::{Error, Result};
 use crate::gpu::{GpuContext, GpuOptions, GpuTracer};
 use crate::grid::{Grid, GridOptions, Storage, DEFAULT_DENSITY};
@@ -24,7 +24,7 @@ use crate::metrics;
 use crate::render::{
     adaptive, CpuTracer, ReferenceTracer, RenderOutput, RenderSettings, TraceShadeSplit, MAX_SPP, REFERENCE_SPP,
 };
-use crate::scene::{self, procedural, LoadOptions, Scene};
+use crate::scene::{self, procedural, Light, LightKind, LoadOptions, Scene};
 
 /// What the reference images are, in words (also in every JSON line that has error metrics):
 /// the f64 reference renderer ([`ReferenceTracer`], `render --reference`) at a high sample
@@ -133,7 +133,132 @@ pub struct Sweep {
     /// Render time against pixel count on one scene.
     #[serde(default)]
     pub scaling_pixels: Option<PixelScaling>,
+    /// Measure Embree on every scene's rays too (needs the `embree` cargo feature).
+    #[serde(default)]
+    pub embree: Option<EmbreeSweep>,
 }
+
+/// Embree beside gridtrace: each scene's triangles in Embree's BVH, cast with exactly the rays
+/// gridtrace's CPU path traces at one sample per pixel (`crate::embree`, feature `embree`).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EmbreeSweep {
+    /// BVH quality the rays are cast through: `low`, `medium` (Embree's default) or `high`.
+    #[serde(default = "default_embree_quality")]
+    pub quality: String,
+}
+
+fn default_embree_quality() -> String {
+    "high".into()
+}
+
+/// Embree's figures on one scene, measured on gridtrace's rays in the same run
+/// (`crate::embree::measure`); rates in million rays per second.
+#[derive(Clone, Debug, Default, Deserialize, Serialize)]
+pub struct EmbreeRates {
+    /// Build quality of the BVH the rays were cast through.
+    pub quality: String,
+    /// Copy-in plus BVH build at that quality, milliseconds.
+    pub build_ms: f64,
+    /// The same at Embree's default quality (medium), milliseconds.
+    #[serde(default)]
+    pub medium_build_ms: f64,
+    /// Camera rays cast (one per pixel, through its centre).
+    pub primary_rays: u64,
+    /// Shadow rays cast (gridtrace's, from its own hit points).
+    pub shadow_rays: u64,
+    /// `rtcIntersect1` (median over the repetitions).
+    pub primary_1: f64,
+    /// `rtcOccluded1`.
+    pub shadow_1: f64,
+    /// `rtcIntersect8` on 8 neighbouring pixels of a row.
+    pub primary_8: f64,
+    /// `rtcOccluded8` on 8 consecutive shadow rays.
+    pub shadow_8: f64,
+    /// Share of pixels whose closest primitive (or miss) is the same in Embree and gridtrace.
+    pub primary_agreement: f64,
+    /// Share of shadow rays whose occlusion is the same.
+    pub shadow_agreement: f64,
+    /// Share of all rays whose result is the same in Embree's 8-ray packets and its single rays.
+    #[serde(default)]
+    pub packet_agreement: f64,
+}
+
+/// Measures Embree on `prepared`'s rays (see [`EmbreeRates`]).
+#[cfg(feature = "embree")]
+pub fn run_embree(prepared: &PreparedScene, sweep: &EmbreeSweep, repetitions: usize) -> Result<EmbreeRates> {
+    use crate::embree::{measure, EmbreeScene, Quality};
+    let quality = Quality::parse(&sweep.quality)
+        .ok_or_else(|| Error::InvalidSetting(format!("unknown embree quality {}", sweep.quality)))?;
+    let grid = Grid::build(&prepared.scene, &GridOptions::default())?;
+    let tracer = CpuTracer::new(&prepared.scene, &grid);
+    let frame = prepared.camera.frame(prepared.width, prepared.height)?;
+    let mut rates = measure(&prepared.scene, &tracer, &frame, quality, repetitions)?;
+    let builds: Vec<f64> = (0..repetitions.max(1))
+        .map(|_| EmbreeScene::build(&prepared.scene, Quality::Medium, rayon::current_num_threads()).map(|e| e.build_ms))
+        .collect::<Result<_>>()?;
+    rates.medium_build_ms = median(builds);
+    Ok(rates)
+}
+
+/// Without the `embree` feature there is no Embree to measure.
+#[cfg(not(feature = "embree"))]
+pub fn run_embree(_: &PreparedScene, _: &EmbreeSweep, _: usize) -> Result<EmbreeRates> {
+    Err(Error::NotYet("this build has no Embree: build with `--features embree` (needs libembree-dev)".into()))
+}
+
+/// gridtrace's primary and shadow rates as the CPU-speed issue defines them:
+/// `primary_rays / trace_ms` and `shadow_rays / shade_ms` (million rays per second).
+pub fn phase_rates(r: &BenchResult) -> Option<(f64, f64)> {
+    let rate = |rays: u64, ms: f64| if ms > 0.0 { rays as f64 / (ms * 1e3) } else { 0.0 };
+    Some((rate(r.primary_rays, r.trace_ms_median?), rate(r.shadow_rays, r.shade_ms_median?)))
+}
+
+/// One markdown row of Embree's figures on a scene.
+pub fn embree_row(scene: &str, e: &EmbreeRates) -> String {
+    format!(
+        "| {scene} | embree {} | {:.1} | {:.1} | {:.2} / {:.2} | {:.2} / {:.2} | {:.4} / {:.4} |",
+        e.quality,
+        e.build_ms,
+        e.medium_build_ms,
+        e.primary_1,
+        e.shadow_1,
+        e.primary_8,
+        e.shadow_8,
+        100.0 * e.primary_agreement,
+        100.0 * e.shadow_agreement,
+    )
+}
+
+/// The header matching [`embree_row`].
+pub const EMBREE_HEADER: &str = "| scene | BVH | build ms | medium build ms | 1-ray primary / shadow Mrays/s | 8-ray packets primary / shadow Mrays/s | same hits % primary / shadow |\n| --- | --- | ---: | ---: | ---: | ---: | ---: |";
+
+/// One markdown row comparing a gridtrace row with Embree on the same scene and rays.
+pub fn ratio_row(r: &BenchResult, e: &EmbreeRates) -> String {
+    let ratio = |a: f64, b: f64| if b > 0.0 { a / b } else { 0.0 };
+    match phase_rates(r) {
+        Some((p, s)) => format!(
+            "| {} | {} | {} | {:.2} / {:.2} | {:.2}x / {:.2}x | {:.2}x / {:.2}x | {:.1} / {:.1} ms |",
+            r.scene,
+            r.config.name,
+            r.config.backend,
+            p,
+            s,
+            ratio(p, e.primary_1),
+            ratio(s, e.shadow_1),
+            ratio(p, e.primary_8),
+            ratio(s, e.shadow_8),
+            r.build_ms,
+            e.medium_build_ms,
+        ),
+        None => {
+            format!("| {} | {} | {} | no trace/shade split | - | - | - |", r.scene, r.config.name, r.config.backend)
+        }
+    }
+}
+
+/// The header matching [`ratio_row`].
+pub const RATIO_HEADER: &str = "| scene | config | backend | primary / shadow Mrays/s (trace, shade phases) | vs Embree 1-ray | vs Embree 8-ray | build ms, grid / Embree medium |\n| --- | --- | --- | ---: | ---: | ---: | ---: |";
 
 /// A series of generated height fields ([`procedural::height_field`]) of growing triangle
 /// count, all rendered with the same camera, light and image size.
@@ -181,6 +306,26 @@ pub struct SceneEntry {
     pub reference_spp: Option<u32>,
     /// Configurations with more samples per pixel are skipped on this scene (with a note).
     pub max_spp: Option<u32>,
+    /// The view and light to render, instead of the scene's first camera and default light.
+    pub view: ViewOverride,
+}
+
+/// A scene entry's own view: camera placement (`eye`, `target`, `up`, vertical `fov` in
+/// degrees, as `render --eye/--target/--up/--fov`) and one point light at `light` replacing
+/// the scene's lights (its intensity as the default light's). Every field is optional.
+#[derive(Clone, Copy, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ViewOverride {
+    /// Camera position.
+    pub eye: Option<[f32; 3]>,
+    /// Point looked at.
+    pub target: Option<[f32; 3]>,
+    /// Up vector.
+    pub up: Option<[f32; 3]>,
+    /// Vertical field of view, degrees.
+    pub fov: Option<f32>,
+    /// Position of the one point light.
+    pub light: Option<[f32; 3]>,
 }
 
 /// The object form of a [`SceneEntry`], parsed strictly (an unknown field is an error).
@@ -192,6 +337,11 @@ struct SceneObject {
     height: Option<u32>,
     reference_spp: Option<u32>,
     max_spp: Option<u32>,
+    eye: Option<[f32; 3]>,
+    target: Option<[f32; 3]>,
+    up: Option<[f32; 3]>,
+    fov: Option<f32>,
+    light: Option<[f32; 3]>,
 }
 
 impl TryFrom<serde_json::Value> for SceneEntry {
@@ -211,6 +361,7 @@ impl TryFrom<serde_json::Value> for SceneEntry {
                     height: o.height,
                     reference_spp: o.reference_spp,
                     max_spp: o.max_spp,
+                    view: ViewOverride { eye: o.eye, target: o.target, up: o.up, fov: o.fov, light: o.light },
                 })
             }
             other => Err(format!("a scene entry is a path or an object with a \"path\", not {other}")),
@@ -221,7 +372,14 @@ impl TryFrom<serde_json::Value> for SceneEntry {
 impl SceneEntry {
     /// A scene at the sweep's settings.
     pub fn new(path: PathBuf) -> SceneEntry {
-        SceneEntry { path, width: None, height: None, reference_spp: None, max_spp: None }
+        SceneEntry {
+            path,
+            width: None,
+            height: None,
+            reference_spp: None,
+            max_spp: None,
+            view: ViewOverride::default(),
+        }
     }
 
     /// The scene file.
@@ -269,6 +427,9 @@ impl Sweep {
         let spps = std::iter::once(sweep.reference_spp).chain(sweep.scenes.iter().filter_map(|s| s.reference_spp));
         if let Some(bad) = spps.into_iter().find(|s| *s == 0 || *s > MAX_SPP) {
             return invalid(format!("reference_spp {bad} must be between 1 and {MAX_SPP}"));
+        }
+        if let Some(e) = sweep.embree.as_ref().filter(|e| !["low", "medium", "high"].contains(&e.quality.as_str())) {
+            return invalid(format!("embree quality {} must be low, medium or high", e.quality));
         }
         Ok(sweep)
     }
@@ -350,6 +511,9 @@ pub struct BenchResult {
     pub psnr: Option<f64>,
     /// Mean FLIP error against the reference (8-bit sRGB images).
     pub flip: Option<f64>,
+    /// Embree on the same scene and rays, when the sweep asked for it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub embree: Option<EmbreeRates>,
 }
 
 /// Reads the JSON lines `bench --out` wrote (blank lines are skipped).
@@ -413,6 +577,45 @@ impl PreparedScene {
         let scene = scene::load(path, &LoadOptions::default())?;
         let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         PreparedScene::new(name, scene, width, height)
+    }
+
+    /// Loads a sweep's scene entry at `width` x `height`, with the entry's own view and light.
+    pub fn for_entry(entry: &SceneEntry, width: u32, height: u32) -> Result<PreparedScene> {
+        let v = &entry.view;
+        if v.eye.is_none() && v.target.is_none() && v.up.is_none() && v.fov.is_none() && v.light.is_none() {
+            return PreparedScene::load(entry.path(), width, height);
+        }
+        let mut scene = scene::load(entry.path(), &LoadOptions::default())?;
+        let name = entry.path().file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let overrides = CameraOverrides {
+            eye: v.eye.map(Vec3::from),
+            target: v.target.map(Vec3::from),
+            up: v.up.map(Vec3::from),
+            fov_degrees: v.fov,
+        };
+        let camera = overrides.apply(scene.cameras.first().copied().unwrap_or_else(|| scene.default_camera()));
+        camera.frame(width, height)?;
+        if let Some(p) = v.light {
+            let position = Vec3::from(p);
+            if !position.is_finite() {
+                return Err(Error::InvalidSetting(format!("{name}: light position {p:?} is not finite")));
+            }
+            let d2 = (scene.bounds().center() - position).length_squared().max(1e-12);
+            scene.lights = vec![Light {
+                kind: LightKind::Point,
+                position,
+                direction: -Vec3::Z,
+                color: Vec3::ONE,
+                intensity: 0.25 * std::f32::consts::PI * d2,
+                range: None,
+            }];
+        } else if scene.lights.is_empty() {
+            let grid = Grid::build(&scene, &GridOptions::default())?;
+            let probe = CpuTracer::new(&scene, &grid);
+            let light = scene.default_light(&camera, |a, b| probe.segment_clear(a, b));
+            scene.lights.push(light);
+        }
+        Ok(PreparedScene { name, scene, camera, width, height })
     }
 
     /// The same scene at another image size.
@@ -569,6 +772,7 @@ pub fn run_config(
         rmse: errors.map(|e| e.rmse),
         psnr: errors.map(|e| e.psnr_db).filter(|p| p.is_finite()),
         flip: errors.map(|e| e.flip),
+        embree: None,
     })
 }
 
@@ -690,6 +894,20 @@ mod tests {
         assert!(err(&format!(r#"{{"scenes": [], {base}, "reference_spp": 0}}"#)).contains("reference_spp 0"));
         assert!(err(&format!(r#"{{"scenes": [], {base}, "scaling_pixels": {{"scene": "a", "size": []}}}}"#))
             .contains("unknown field `size`"));
+        // A scene's own view and light, and the Embree section.
+        let viewed = sweep(&format!(
+            r#"{{"scenes": [{{"path": "a", "eye": [1, 2, 3], "target": [0, 0, 0], "fov": 30, "light": [0, 5, 0]}}],
+                {base}, "embree": {{}}}}"#
+        ))
+        .unwrap();
+        assert_eq!(viewed.scenes[0].view.eye, Some([1.0, 2.0, 3.0]));
+        assert_eq!(viewed.scenes[0].view.light, Some([0.0, 5.0, 0.0]));
+        assert_eq!((viewed.scenes[0].view.fov, viewed.scenes[0].view.up), (Some(30.0), None));
+        assert_eq!(viewed.embree.unwrap().quality, "high");
+        assert!(err(&format!(r#"{{"scenes": [{{"path": "a", "eye": [1, 2]}}], {base}}}"#)).contains("scene entry"));
+        assert!(err(&format!(r#"{{"scenes": [], {base}, "embree": {{"quality": "ultra"}}}}"#))
+            .contains("embree quality ultra"));
+        assert!(err(&format!(r#"{{"scenes": [], {base}, "embree": {{"packets": 4}}}}"#)).contains("unknown field"));
     }
 
     #[test]

@@ -19,6 +19,8 @@
 pub mod bench;
 pub mod brute;
 pub mod camera;
+#[cfg(feature = "embree")]
+pub mod embree;
 pub mod error;
 pub mod geometry;
 pub mod gpu;

@@ -329,8 +329,9 @@ fn main() -> ExitCode {
 
 fn bench(args: BenchArgs) -> Result<(), Error> {
     use gridtrace::bench::{
-        render_reference, run_config, scaling_row, table_row, triangle_series, BenchConfig, BenchResult, PreparedScene,
-        Sweep, REFERENCE_LIGHT_SAMPLES, SCALING_HEADER, TABLE_HEADER,
+        embree_row, ratio_row, render_reference, run_config, run_embree, scaling_row, table_row, triangle_series,
+        BenchConfig, BenchResult, PreparedScene, Sweep, EMBREE_HEADER, RATIO_HEADER, REFERENCE_LIGHT_SAMPLES,
+        SCALING_HEADER, TABLE_HEADER,
     };
     use gridtrace::plot::{self, Scaling};
     let sweep = Sweep::load(&args.sweep)?;
@@ -402,9 +403,11 @@ fn bench(args: BenchArgs) -> Result<(), Error> {
         bar.inc(1);
     };
     println!("{TABLE_HEADER}");
+    // Embree's figures per scene (name, rates), printed with the ratios after the sweep.
+    let mut embree = Vec::new();
     for entry in scenes {
         let (width, height) = entry.size(&sweep);
-        let prepared = match PreparedScene::load(entry.path(), width, height) {
+        let prepared = match PreparedScene::for_entry(entry, width, height) {
             Ok(p) => p,
             Err(e) => {
                 bar.suspend(|| eprintln!("note: {} skipped: {e}", entry.path().display()));
@@ -446,6 +449,13 @@ fn bench(args: BenchArgs) -> Result<(), Error> {
             let reference = if config.light_samples > 0 { area_reference.as_ref() } else { reference.as_ref() };
             run(&prepared, config, reference, "sweep");
         }
+        if let Some(e) = &sweep.embree {
+            bar.set_message(format!("{} embree", prepared.name));
+            match run_embree(&prepared, e, sweep.repetitions) {
+                Ok(rates) => embree.push((prepared.name.clone(), rates)),
+                Err(err) => bar.suspend(|| eprintln!("note: {} embree skipped: {err}", prepared.name)),
+            }
+        }
     }
     if triangles.is_some() || pixels.is_some() {
         bar.suspend(|| println!("\n{SCALING_HEADER}"));
@@ -470,6 +480,21 @@ fn bench(args: BenchArgs) -> Result<(), Error> {
             }
             Err(e) => bar.suspend(|| eprintln!("note: {} skipped: {e}", p.scene.display())),
         }
+    }
+    if !embree.is_empty() {
+        bar.suspend(|| {
+            println!("\n{EMBREE_HEADER}");
+            for (scene, rates) in &embree {
+                println!("{}", embree_row(scene, rates));
+            }
+            println!("\n{RATIO_HEADER}");
+            for (scene, rates) in &embree {
+                for r in results.iter_mut().filter(|r| r.series == "sweep" && &r.scene == scene) {
+                    println!("{}", ratio_row(r, rates));
+                    r.embree = Some(rates.clone());
+                }
+            }
+        });
     }
     bar.finish_and_clear();
     print_slopes(&results);

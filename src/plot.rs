@@ -639,6 +639,7 @@ mod tests {
             rmse: None,
             psnr: None,
             flip: None,
+            embree: None,
         }
     }
 

@@ -348,6 +348,32 @@ impl<'a> CpuTracer<'a> {
         Shaded { color, visibility }
     }
 
+    /// The shadow rays towards the scene's lights that shading `hit` of `ray` casts, with their
+    /// `t_max`, in light order (the same origin offset, direction, reach and culling as the
+    /// shade loop): what `bench` hands Embree, so both trace exactly the same rays.
+    pub fn point_light_shadow_rays(&self, ray: &Ray, hit: &Hit) -> Vec<(Ray, f32)> {
+        let tri = &self.triangles[hit.prim as usize];
+        let w = 1.0 - hit.u - hit.v;
+        let p = tri[0] * w + tri[1] * hit.u + tri[2] * hit.v;
+        let mut ng = (tri[1] - tri[0]).cross(tri[2] - tri[0]).normalize();
+        if ng.dot(ray.dir) > 0.0 {
+            ng = -ng;
+        }
+        let n = self.shading_normal(hit, w, ng);
+        let origin = offset_ray_origin(p, ng);
+        let mut rays = Vec::new();
+        for light in &self.scene.lights {
+            let Some(inc) = incident_light(light, p) else { continue };
+            if n.dot(inc.to_light) <= 0.0 || ng.dot(inc.to_light) <= 0.0 {
+                continue;
+            }
+            let t_max =
+                if inc.distance == f32::MAX { f32::MAX } else { (light.position - origin).length() * SHADOW_REACH };
+            rays.push((Ray::new(origin, inc.to_light), t_max));
+        }
+        rays
+    }
+
     /// Interpolated vertex normal facing the same side as `ng`, or `ng` for flat triangles.
     fn shading_normal(&self, hit: &Hit, w: f32, ng: Vec3) -> Vec3 {
         if self.scene.normals.is_empty() {

@@ -5,7 +5,7 @@
 mod gpu_common;
 
 use glam::Vec3;
-use gpu_common::{assert_parity, context};
+use gpu_common::{assert_parity, context, llvmpipe_has_loop_cap};
 use gridtrace::camera::Camera;
 use gridtrace::gpu::{GpuOptions, GpuTracer};
 use gridtrace::grid::{Grid, GridOptions};
@@ -93,13 +93,14 @@ fn a_multi_million_triangle_scene_over_one_binding_matches_the_cpu() {
 }
 
 /// A 1x1x1 grid over Sponza puts all 262k triangles in one cell: a primary ray needs about
-/// 65.5k iterations of the 4-wide triangle loop, just below llvmpipe's 65535 per invocation, and
-/// its shadow ray as many again. The fused kernel spends both against one invocation's budget
-/// and is cut short; the tile is then traced again 4-wide as the trace/shade pair (each
-/// invocation with its own budget), which llvmpipe finishes, and the image must match the CPU's. With Sponza's
-/// triangles twice over (524k in the cell) one primary ray alone exceeds the cap even 4-wide:
-/// the tracer must refuse that image on llvmpipe (never return a wrong one), and match the CPU
-/// on drivers without the cap.
+/// 65.5k iterations of the 4-wide triangle loop, just below the 65535 per invocation at which
+/// Mesa 22.3's llvmpipe stops all loops, and its shadow ray as many again. There the fused
+/// kernel spends both against one invocation's budget and is cut short; the tile is then traced
+/// again 4-wide as the trace/shade pair (each invocation with its own budget), which finishes,
+/// and the image must match the CPU's. With Sponza's triangles twice over (524k in the cell)
+/// one primary ray alone exceeds that cap even 4-wide: the tracer must refuse the image there
+/// (never return a wrong one). On drivers without the cap (Mesa 25's llvmpipe, real GPUs) both
+/// must render without any retrace and match the CPU.
 #[test]
 fn work_cut_short_by_the_driver_is_an_error_never_a_wrong_image() {
     let Some(ctx) = context() else { return };
@@ -124,14 +125,19 @@ fn work_cut_short_by_the_driver_is_an_error_never_a_wrong_image() {
             Err(e) => {
                 println!("{what}: refused as expected: {e}");
                 assert!(copies == 2, "{what}: each kernel's loops fit the cap, yet: {e}");
+                assert!(llvmpipe_has_loop_cap(&ctx.info), "{what}: refused on a driver without the cap: {e}");
                 assert!(e.to_string().contains("loop iterations"), "{e}");
             }
             Ok(gpu) => {
-                let llvmpipe = ctx.info.name.contains("llvmpipe");
-                assert!(copies == 1 || !llvmpipe, "{what}: llvmpipe cannot have finished this image");
+                let capped = llvmpipe_has_loop_cap(&ctx.info);
+                assert!(copies == 1 || !capped, "{what}: a capped llvmpipe cannot have finished this image");
                 let retraced = tracer.timings().retraced_tiles;
-                println!("{what}: finished, {retraced} tile(s) retraced 4-wide");
-                assert!(retraced > 0 || !llvmpipe, "{what}: llvmpipe cannot have finished it without the retry");
+                println!("{what}: finished on {}, {retraced} tile(s) retraced 4-wide", ctx.describe());
+                if capped {
+                    assert!(retraced > 0, "{what}: a capped llvmpipe cannot have finished it without the retry");
+                } else {
+                    assert_eq!(retraced, 0, "{what}: a driver without the cap needs no retrace");
+                }
                 let cpu = CpuTracer::new(&scene, &grid).render(&frame, &settings, &|_| {});
                 assert_parity(&what, &cpu, &gpu);
             }

@@ -26,6 +26,19 @@ pub fn context() -> Option<GpuContext> {
 /// arithmetic, but lavapipe's division, sqrt and reciprocal code paths depend on the host CPU,
 /// so a few ulps may differ and flip a rare edge or shadow test: parity is measured, not assumed.
 #[allow(dead_code)]
+/// Whether the adapter is an llvmpipe that ends an invocation's loops after 65535 iterations in
+/// all: measured on Mesa 22.3 (it does) and Mesa 25.0 (it does not; Sponza in one cell finishes
+/// in the fused kernel there); Mesa versions before 25 are taken to behave as 22.3 did.
+pub fn llvmpipe_has_loop_cap(info: &wgpu::AdapterInfo) -> bool {
+    let mesa_major = info
+        .driver_info
+        .split_whitespace()
+        .skip_while(|w| *w != "Mesa")
+        .nth(1)
+        .and_then(|v| v.split('.').next()?.parse::<u32>().ok());
+    info.name.contains("llvmpipe") && mesa_major.is_none_or(|m| m < 25)
+}
+
 pub struct Parity {
     pub pixels: usize,
     pub hits: usize,

@@ -22,7 +22,8 @@ use crate::grid::{Grid, GridOptions, Storage, DEFAULT_DENSITY};
 use crate::light_buffer::{LightBuffer, LightBufferOptions};
 use crate::metrics;
 use crate::render::{
-    adaptive, CpuTracer, ReferenceTracer, RenderOutput, RenderSettings, TraceShadeSplit, MAX_SPP, REFERENCE_SPP,
+    adaptive, CpuTracer, ReferenceTracer, RenderOutput, RenderSettings, TraceShadeSplit, MAX_LIGHT_SAMPLES, MAX_SPP,
+    REFERENCE_SPP,
 };
 use crate::scene::{self, procedural, Light, LightKind, LoadOptions, Scene};
 
@@ -67,6 +68,35 @@ pub struct BenchConfig {
     /// such rows are measured against a reference that samples the area light too.
     #[serde(default)]
     pub light_samples: u32,
+}
+
+/// Largest generated height field of a triangle-scaling series.
+pub const MAX_SCALING_TRIANGLES: usize = 1 << 26;
+
+impl BenchConfig {
+    /// Refuses settings no backend can run: an unknown backend or storage, a density, sample
+    /// count or light-sample count out of range, a bad adaptive threshold.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        if !["cpu", "gpu"].contains(&self.backend.as_str()) {
+            return Err(format!("unknown backend {} (cpu or gpu)", self.backend));
+        }
+        if !["dense", "hashed"].contains(&self.grid_storage.as_str()) {
+            return Err(format!("unknown grid_storage {} (dense or hashed)", self.grid_storage));
+        }
+        if !(self.grid_density > 0.0 && self.grid_density.is_finite()) {
+            return Err(format!("grid_density {} must be a number above 0", self.grid_density));
+        }
+        if self.spp == 0 || self.spp > MAX_SPP {
+            return Err(format!("spp {} must be between 1 and {MAX_SPP}", self.spp));
+        }
+        if self.light_samples > MAX_LIGHT_SAMPLES {
+            return Err(format!("light_samples {} must be at most {MAX_LIGHT_SAMPLES}", self.light_samples));
+        }
+        if let Some(threshold) = self.adaptive {
+            adaptive::validate(self.spp, threshold).map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    }
 }
 
 /// Area-light samples per shaded point of the references of `light_samples` rows.
@@ -427,6 +457,31 @@ impl Sweep {
         let spps = std::iter::once(sweep.reference_spp).chain(sweep.scenes.iter().filter_map(|s| s.reference_spp));
         if let Some(bad) = spps.into_iter().find(|s| *s == 0 || *s > MAX_SPP) {
             return invalid(format!("reference_spp {bad} must be between 1 and {MAX_SPP}"));
+        }
+        let configs = sweep
+            .configs
+            .iter()
+            .chain(sweep.scaling_triangles.iter().flat_map(|t| &t.configs))
+            .chain(sweep.scaling_pixels.iter().flat_map(|p| &p.configs));
+        for c in configs {
+            if let Err(m) = c.validate() {
+                return invalid(format!("config \"{}\": {m}", c.name));
+            }
+        }
+        let sizes = std::iter::once((sweep.width, sweep.height))
+            .chain(sweep.scenes.iter().filter_map(|s| s.width.zip(s.height)))
+            .chain(sweep.scaling_pixels.iter().flat_map(|p| p.sizes.iter().map(|&[w, h]| (w, h))))
+            .chain(sweep.scaling_triangles.iter().filter_map(|t| t.width.zip(t.height)));
+        for (width, height) in sizes {
+            let settings = RenderSettings { width, height, ..Default::default() };
+            if let Err(e) = settings.validate() {
+                return invalid(e.to_string());
+            }
+        }
+        if let Some(&n) =
+            sweep.scaling_triangles.iter().flat_map(|t| &t.triangles).find(|&&n| n == 0 || n > MAX_SCALING_TRIANGLES)
+        {
+            return invalid(format!("scaling_triangles {n} must be between 1 and {MAX_SCALING_TRIANGLES}"));
         }
         if let Some(e) = sweep.embree.as_ref().filter(|e| !["low", "medium", "high"].contains(&e.quality.as_str())) {
             return invalid(format!("embree quality {} must be low, medium or high", e.quality));
@@ -908,6 +963,21 @@ mod tests {
         assert!(err(&format!(r#"{{"scenes": [], {base}, "embree": {{"quality": "ultra"}}}}"#))
             .contains("embree quality ultra"));
         assert!(err(&format!(r#"{{"scenes": [], {base}, "embree": {{"packets": 4}}}}"#)).contains("unknown field"));
+        // Settings no backend can run are one error before any work.
+        let with_config =
+            |c: &str| format!(r#"{{"scenes": [], "width": 16, "height": 12, "repetitions": 1, "configs": [{c}]}}"#);
+        assert!(err(&with_config(r#"{"name": "a", "spp": 0}"#)).contains("config \"a\": spp 0"));
+        assert!(err(&with_config(r#"{"name": "a", "backend": "tpu"}"#)).contains("unknown backend tpu"));
+        assert!(err(&with_config(r#"{"name": "a", "grid_density": -1}"#)).contains("grid_density -1"));
+        assert!(err(&with_config(r#"{"name": "a", "grid_storage": "sparse"}"#)).contains("unknown grid_storage"));
+        assert!(err(&with_config(r#"{"name": "a", "light_samples": 100000}"#)).contains("light_samples 100000"));
+        assert!(err(&with_config(r#"{"name": "a", "spp": 2, "adaptive": 0.1}"#)).contains("--spp 4 or more"));
+        assert!(err(r#"{"scenes": [], "width": 0, "height": 12, "repetitions": 1, "configs": [{"name": "x"}]}"#)
+            .contains("zero side"));
+        assert!(err(&format!(r#"{{"scenes": [], {base}, "scaling_triangles": {{"triangles": [1000000000000]}}}}"#))
+            .contains("scaling_triangles 1000000000000"));
+        assert!(err(&format!(r#"{{"scenes": [], {base}, "scaling_pixels": {{"scene": "a", "sizes": [[0, 4]]}}}}"#))
+            .contains("zero side"));
     }
 
     #[test]

@@ -312,17 +312,45 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let result = match cli.command {
-        Command::Render(args) => render(*args),
-        Command::Compare(args) => compare(args),
-        Command::Bench(args) => bench(args),
-        Command::Plot(args) => replot(args),
-    };
+    // The last line of defence: a panic anywhere (a bug, or input no check foresaw) still ends
+    // in one line and a non-zero exit, and unwinding removes any staged output.
+    let panic_message = std::sync::Arc::new(std::sync::Mutex::new(None::<String>));
+    let slot = panic_message.clone();
+    std::panic::set_hook(Box::new(move |info| {
+        let payload = info.payload();
+        let text = payload
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "unknown panic".into());
+        let place = info.location().map(|l| format!(" at {}:{}", l.file(), l.line())).unwrap_or_default();
+        let line = format!("{}{place}", text.lines().next().unwrap_or_default());
+        if let Ok(mut s) = slot.lock() {
+            s.get_or_insert(line);
+        }
+    }));
+    let result = std::panic::catch_unwind(move || {
+        // Lets the tests check this guard on a real panic.
+        if std::env::var_os("GRIDTRACE_PANIC_FOR_TEST").is_some() {
+            panic!("panic asked for by GRIDTRACE_PANIC_FOR_TEST");
+        }
+        match cli.command {
+            Command::Render(args) => render(*args),
+            Command::Compare(args) => compare(args),
+            Command::Bench(args) => bench(args),
+            Command::Plot(args) => replot(args),
+        }
+    });
     match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
+        Ok(Ok(())) => ExitCode::SUCCESS,
+        Ok(Err(e)) => {
             eprintln!("error: {e}");
             ExitCode::FAILURE
+        }
+        Err(_) => {
+            let what = panic_message.lock().ok().and_then(|s| s.clone()).unwrap_or_else(|| "unknown panic".into());
+            eprintln!("error: internal error ({what}); this is a bug in gridtrace, please report it with the input");
+            ExitCode::from(70)
         }
     }
 }
@@ -614,6 +642,16 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         return Err(Error::InvalidSetting(format!(
             "--fov {} must be between 0 and 180 degrees",
             args.fov.unwrap_or(0.0)
+        )));
+    }
+    if !args.exposure.is_finite() || args.exposure.abs() > 64.0 {
+        return Err(Error::InvalidSetting(format!("--exposure {} must be between -64 and 64 stops", args.exposure)));
+    }
+    if args.light_samples > gridtrace::render::MAX_LIGHT_SAMPLES {
+        return Err(Error::InvalidSetting(format!(
+            "--light-samples {} must be at most {}",
+            args.light_samples,
+            gridtrace::render::MAX_LIGHT_SAMPLES
         )));
     }
     // Everything that can be checked before the work starts is checked here.

@@ -18,6 +18,10 @@ use crate::grid::TraversalCounters;
 
 /// Largest image gridtrace will allocate, in pixels (about 1.6 GiB of linear color).
 pub const MAX_PIXELS: u64 = 1 << 27;
+
+/// Most area-light shadow rays per shaded point (`--light-samples`): beyond this the estimate
+/// gains nothing visible and the render would run for days.
+pub const MAX_LIGHT_SAMPLES: u32 = 4096;
 /// Most samples per pixel.
 pub const MAX_SPP: u32 = 1 << 16;
 

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use glam::{DMat3, DMat4, DVec3, Vec3};
 use gltf::mesh::Mode;
 
+use super::gltf_data::{self, Accessed, Expect};
 use super::{Light, LightKind, Material, Scene};
 use crate::camera::Camera;
 use crate::error::{Error, Result};
@@ -24,39 +25,44 @@ pub struct LoadOptions {
 
 /// Loads a `.gltf` or `.glb` file into a world-space [`Scene`].
 pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene> {
-    let bytes = std::fs::read(path).map_err(|source| Error::SceneRead { path: path.to_owned(), source })?;
+    let bytes = read_scene_file(path)?;
     let invalid = |message: String| Error::GltfInvalid { path: path.to_owned(), message };
     let (json_bytes, blob) = if bytes.starts_with(b"glTF") {
         let glb = gltf::Glb::from_slice(&bytes).map_err(|e| invalid(e.to_string()))?;
+        if glb.header.length as usize != bytes.len() {
+            return Err(invalid(format!(
+                "the GLB header says the file is {} bytes long, but it is {}",
+                glb.header.length,
+                bytes.len()
+            )));
+        }
         (glb.json.into_owned(), glb.bin.map(|b| b.into_owned()))
     } else {
         (bytes, None)
     };
     let mut json: serde_json::Value = serde_json::from_slice(&json_bytes).map_err(|e| invalid(e.to_string()))?;
+    check_version(&json).map_err(invalid)?;
     let mut warnings = Vec::new();
     check_required_extensions(path, &mut json, options, &mut warnings)?;
     let root: gltf::json::Root = serde_json::from_value(json).map_err(|e| invalid(e.to_string()))?;
+    // Before the crate's validator, which indexes some arrays unchecked (a POSITION accessor
+    // out of range panics there).
+    check_structure(&root).map_err(invalid)?;
     let document = gltf::Document::from_json(root).map_err(|e| invalid(describe_gltf_error(&e)))?;
 
     let base = path.parent().unwrap_or(Path::new("."));
     let mut blob = blob;
     let mut buffers = Vec::new();
-    for buffer in document.buffers() {
-        let data = gltf::buffer::Data::from_source_and_blob(buffer.source(), Some(base), &mut blob)
-            .map_err(|e| Error::GltfBuffer { path: path.to_owned(), index: buffer.index(), message: e.to_string() })?;
-        if data.len() < buffer.length() {
-            return Err(Error::GltfBuffer {
-                path: path.to_owned(),
-                index: buffer.index(),
-                message: format!("holds {} bytes but the glTF declares {}", data.len(), buffer.length()),
-            });
-        }
+    for index in 0..document.as_json().buffers.len() {
+        let data = gltf_data::read_buffer(document.as_json(), index, base, &mut blob)
+            .map_err(|message| Error::GltfBuffer { path: path.to_owned(), index, message })?;
         buffers.push(data);
     }
     note_images(&document, base, &mut warnings);
 
     let mut loader = Loader {
         path: path.to_owned(),
+        root: document.as_json(),
         buffers: &buffers,
         scene: Scene { warnings, ..Default::default() },
         skipped_modes: BTreeMap::new(),
@@ -102,6 +108,128 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene> {
         loader.visit(&node, DMat4::IDENTITY, 0)?;
     }
     loader.finish()
+}
+
+/// The scene file's bytes; it must be a regular file (not a device or a pipe).
+fn read_scene_file(path: &Path) -> Result<Vec<u8>> {
+    let read_error = |source| Error::SceneRead { path: path.to_owned(), source };
+    let meta = std::fs::metadata(path).map_err(read_error)?;
+    if !meta.is_file() {
+        return Err(Error::GltfInvalid { path: path.to_owned(), message: "is not a regular file".into() });
+    }
+    std::fs::read(path).map_err(read_error)
+}
+
+/// glTF 2.0 only: `asset.version` must be 2.x and `asset.minVersion`, if given, at most 2.0.
+fn check_version(json: &serde_json::Value) -> std::result::Result<(), String> {
+    let asset = json.get("asset").ok_or("has no asset object (is it a glTF file?)")?;
+    let version = asset.get("version").and_then(|v| v.as_str()).ok_or("asset.version is missing or not a string")?;
+    let parse = |v: &str| -> Option<(u32, u32)> {
+        let (major, minor) = v.split_once('.')?;
+        Some((major.parse().ok()?, minor.parse().ok()?))
+    };
+    match parse(version) {
+        Some((2, _)) => {}
+        Some((1, _)) => return Err(format!("is glTF {version}; gridtrace reads glTF 2.0 (convert the file first)")),
+        _ => return Err(format!("asset.version \"{version}\" is not a glTF 2.x version")),
+    }
+    if let Some(min) = asset.get("minVersion") {
+        let min = min.as_str().ok_or("asset.minVersion is not a string")?;
+        match parse(min) {
+            Some((2, 0)) => {}
+            Some(_) => {
+                return Err(format!("requires glTF {min} (asset.minVersion), newer than the 2.0 gridtrace reads"))
+            }
+            None => return Err(format!("asset.minVersion \"{min}\" is not a version")),
+        }
+    }
+    Ok(())
+}
+
+/// At most this many triangles after the node hierarchy is flattened (a scene shares meshes
+/// between nodes, so a small file can describe far more).
+pub const MAX_TRIANGLES: u64 = 1 << 28;
+
+/// What the glTF crate would otherwise panic on or explode into, checked on the parsed JSON:
+/// cameras carry the projection their type names; nodes form trees (at most one parent, no
+/// root that is also a child: a DAG would be flattened into exponentially many instances);
+/// accessors referenced by primitives exist; and the flattened scene has at most
+/// [`MAX_TRIANGLES`] triangles.
+fn check_structure(root: &gltf::json::Root) -> std::result::Result<(), String> {
+    use gltf::json::camera::Type as CameraType;
+    use gltf::json::validation::Checked;
+    for (i, cam) in root.cameras.iter().enumerate() {
+        match cam.type_ {
+            Checked::Valid(CameraType::Perspective) if cam.perspective.is_none() => {
+                return Err(format!("camera {i} is of type perspective but has no perspective object"))
+            }
+            Checked::Valid(CameraType::Orthographic) if cam.orthographic.is_none() => {
+                return Err(format!("camera {i} is of type orthographic but has no orthographic object"))
+            }
+            _ => {}
+        }
+    }
+    let mut parent: Vec<Option<usize>> = vec![None; root.nodes.len()];
+    for (i, node) in root.nodes.iter().enumerate() {
+        for child in node.children.iter().flatten() {
+            let c = child.value();
+            if c >= root.nodes.len() {
+                return Err(format!("node {i} has child {c}, which does not exist"));
+            }
+            if let Some(p) = parent[c] {
+                return Err(format!("node {c} is a child of both node {p} and node {i}; glTF nodes form trees"));
+            }
+            parent[c] = Some(i);
+        }
+    }
+    for (s, scene) in root.scenes.iter().enumerate() {
+        let mut seen = std::collections::BTreeSet::new();
+        for n in &scene.nodes {
+            let n = n.value();
+            if let Some(Some(p)) = parent.get(n) {
+                return Err(format!("scene {s} lists node {n} as a root, but it is a child of node {p}"));
+            }
+            if !seen.insert(n) {
+                return Err(format!("scene {s} lists node {n} twice"));
+            }
+        }
+    }
+    // Triangles per mesh (an upper bound: strips and fans make count - 2), then per tree.
+    let accessor_count = |i: usize| root.accessors.get(i).map(|a| a.count.0);
+    let mut mesh_triangles = Vec::with_capacity(root.meshes.len());
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        let mut total = 0u64;
+        for (p, primitive) in mesh.primitives.iter().enumerate() {
+            for accessor in primitive.attributes.values().chain(primitive.indices.iter()) {
+                if accessor_count(accessor.value()).is_none() {
+                    return Err(format!(
+                        "mesh {m} primitive {p} uses accessor {}, which does not exist",
+                        accessor.value()
+                    ));
+                }
+            }
+            let position = primitive
+                .attributes
+                .get(&Checked::Valid(gltf::Semantic::Positions))
+                .and_then(|a| accessor_count(a.value()));
+            let corners = primitive.indices.and_then(|a| accessor_count(a.value())).or(position).unwrap_or(0);
+            total = total.saturating_add(corners);
+        }
+        mesh_triangles.push(total / 3 + 1);
+    }
+    let mut triangles = 0u64;
+    for (i, node) in root.nodes.iter().enumerate() {
+        // Each node is one instance: with at most one parent, a tree visits it once.
+        if let Some(m) = node.mesh {
+            triangles = triangles.saturating_add(*mesh_triangles.get(m.value()).unwrap_or(&0));
+            if triangles > MAX_TRIANGLES {
+                return Err(format!(
+                    "the scene has more than {MAX_TRIANGLES} triangles once its nodes are flattened (at node {i})"
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The validator can report hundreds of problems; the first few make a readable one-line error.
@@ -167,7 +295,8 @@ fn note_images(document: &gltf::Document, base: &Path, warnings: &mut Vec<String
 
 struct Loader<'a> {
     path: PathBuf,
-    buffers: &'a [gltf::buffer::Data],
+    root: &'a gltf::json::Root,
+    buffers: &'a [Vec<u8>],
     scene: Scene,
     skipped_modes: BTreeMap<&'static str, usize>,
     has_normals: bool,
@@ -243,15 +372,35 @@ impl Loader<'_> {
             *self.skipped_modes.entry(name).or_default() += 1;
             return Ok(());
         }
-        let reader = primitive.reader(|b| self.buffers.get(b.index()).map(|d| &d.0[..]));
-        let positions: Vec<Vec3> =
-            reader.read_positions().ok_or_else(|| bad("has no POSITION attribute".into()))?.map(Vec3::from).collect();
+        let json = &self.root.meshes[mesh.index()].primitives[primitive.index()];
+        let root = self.root;
+        let read = |index: usize, expect: Expect| gltf_data::read_accessor(root, self.buffers, index, expect);
+        let attribute =
+            |semantic: gltf::Semantic| json.attributes.get(&gltf::json::validation::Checked::Valid(semantic));
+        let position_accessor =
+            attribute(gltf::Semantic::Positions).ok_or_else(|| bad("has no POSITION attribute".into()))?;
+        let positions: Vec<Vec3> = match read(position_accessor.value(), Expect::Vec3Float) {
+            Ok(Accessed::Vec3(v)) => v.into_iter().map(Vec3::from).collect(),
+            Ok(_) => unreachable!("Vec3Float reads Vec3"),
+            Err(e) => return Err(bad(format!("POSITION: {e}"))),
+        };
         if let Some(i) = positions.iter().position(|p| !p.is_finite()) {
             return Err(bad(format!("vertex {i} has a non-finite position")));
         }
-        let normals: Option<Vec<Vec3>> = reader.read_normals().map(|n| n.map(Vec3::from).collect());
-        let indices: Vec<u32> = match reader.read_indices() {
-            Some(ix) => ix.into_u32().collect(),
+        let normals: Option<Vec<Vec3>> = match attribute(gltf::Semantic::Normals) {
+            None => None,
+            Some(a) => match read(a.value(), Expect::Vec3Float) {
+                Ok(Accessed::Vec3(v)) => Some(v.into_iter().map(Vec3::from).collect()),
+                Ok(_) => unreachable!("Vec3Float reads Vec3"),
+                Err(e) => return Err(bad(format!("NORMAL: {e}"))),
+            },
+        };
+        let indices: Vec<u32> = match json.indices {
+            Some(a) => match read(a.value(), Expect::Indices) {
+                Ok(Accessed::U32(v)) => v,
+                Ok(_) => unreachable!("Indices reads U32"),
+                Err(e) => return Err(bad(format!("indices: {e}"))),
+            },
             None => (0..positions.len() as u32).collect(),
         };
         if let Some(&i) = indices.iter().find(|&&i| i as usize >= positions.len()) {

@@ -591,6 +591,17 @@ fn compare(args: CompareArgs) -> Result<(), Error> {
     if let Some(d) = &args.diff {
         output::Format::from_path(d, &[output::Format::Png])?;
         output::check_writable(d)?;
+        // The diff must not overwrite an image it is computed from.
+        let same = |a: &std::path::Path| match (std::fs::canonicalize(a), std::fs::canonicalize(d)) {
+            (Ok(a), Ok(d)) => a == d,
+            _ => a == d.as_path(),
+        };
+        if same(&args.reference) || same(&args.test) {
+            return Err(Error::InvalidSetting(format!(
+                "--diff {} is one of the images compared; name another file",
+                d.display()
+            )));
+        }
     }
     let (w, h, reference) = metrics::read_linear(&args.reference)?;
     let (tw, th, test) = metrics::read_linear(&args.test)?;

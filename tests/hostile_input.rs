@@ -463,6 +463,13 @@ fn legal_oddities_keep_rendering() {
             v["accessors"][0]["sparse"] = sparse_positions;
         }),
     ];
+    cases.push(gltf_case("an animation channel without a target node (ignored, as glTF says)", "", |v| {
+        v["accessors"].as_array_mut().unwrap().push(
+            json!({"bufferView": 2, "componentType": 5126, "count": 1, "type": "SCALAR", "min": [0.0], "max": [0.0]}),
+        );
+        v["animations"] = json!([{"channels": [{"sampler": 0, "target": {"path": "translation"}}],
+                                   "samplers": [{"input": 3, "output": 0}]}]);
+    }));
     let data = base64::engine::general_purpose::STANDARD.encode(base_bin());
     cases.push(gltf_case("a data URI", "", |v| {
         v["buffers"][0]["uri"] = json!(format!("data:application/octet-stream;base64,{data}"))
@@ -523,5 +530,127 @@ fn flags_out_of_range_are_refused() {
         assert_eq!(stderr.lines().count(), 1, "{stderr}");
         assert!(stderr.contains(expect), "{flag} {value}: {stderr}");
         assert!(!out.exists());
+    }
+}
+
+/// `compare --diff` never overwrites one of the images it compares.
+#[test]
+fn compare_refuses_a_diff_path_that_is_an_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a.png"), dir.path().join("b.png"));
+    image::RgbImage::from_pixel(4, 4, image::Rgb([10, 20, 30])).save(&a).unwrap();
+    image::RgbImage::from_pixel(4, 4, image::Rgb([40, 50, 60])).save(&b).unwrap();
+    let before = std::fs::read(&a).unwrap();
+    let alias = dir.path().join(".").join("a.png");
+    for diff in [&a, &b, &alias] {
+        let r = Command::new(env!("CARGO_BIN_EXE_gridtrace"))
+            .args(["compare", a.to_str().unwrap(), b.to_str().unwrap(), "--diff", diff.to_str().unwrap()])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(1), "{stderr}");
+        assert!(stderr.contains("is one of the images compared"), "{stderr}");
+    }
+    assert_eq!(std::fs::read(&a).unwrap(), before, "the reference is untouched");
+}
+
+/// Every leaf of a JSON document, as a JSON pointer.
+fn leaf_pointers(v: &Value, at: String, out: &mut Vec<String>) {
+    match v {
+        Value::Object(m) => m.iter().for_each(|(k, c)| leaf_pointers(c, format!("{at}/{k}"), out)),
+        Value::Array(a) => a.iter().enumerate().for_each(|(i, c)| leaf_pointers(c, format!("{at}/{i}"), out)),
+        _ => out.push(at),
+    }
+}
+
+/// Values that break assumptions: zero, negatives, fractions, huge and overflowing numbers,
+/// the wrong JSON kind, the names of other glTF types.
+fn hostile_value(k: usize) -> Value {
+    let values = [
+        json!(0),
+        json!(1),
+        json!(-1),
+        json!(2),
+        json!(3),
+        json!(4),
+        json!(7),
+        json!(255),
+        json!(65535),
+        json!(1u64 << 31),
+        json!(1u64 << 32),
+        json!(u64::MAX),
+        json!(1e308),
+        json!(-0.5),
+        json!(0.1),
+        json!("x"),
+        json!(""),
+        Value::Null,
+        json!([]),
+        json!({}),
+        json!(true),
+        json!("VEC2"),
+        json!("SCALAR"),
+        json!("MAT4"),
+        json!(5120),
+        json!(5121),
+        json!(5123),
+        json!(5125),
+        json!(5126),
+        json!([0, 0]),
+        json!("data:application/octet-stream;base64,AAAA"),
+        json!("../../../etc/passwd"),
+    ];
+    values[k % values.len()].clone()
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig {
+        cases: std::env::var("GRIDTRACE_FUZZ_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(1500),
+        failure_persistence: None,
+        ..Default::default()
+    })]
+
+    /// Structure-aware fuzzing of the loader: up to four leaves of the valid file replaced by
+    /// hostile values, and bytes of its buffer flipped, as `.gltf` and as `.glb`. The loader
+    /// must return (a scene or an error), never panic. A short run is part of the tests
+    /// (`GRIDTRACE_FUZZ_CASES`, default 1500); docs/robustness.md has the long run.
+    #[test]
+    fn the_loader_never_panics_on_mutated_gltf(
+        edits in proptest::collection::vec((0usize..10_000, 0usize..10_000), 1..5),
+        flips in proptest::collection::vec((0usize..80, proptest::num::u8::ANY), 0..4),
+        as_glb in proptest::bool::ANY,
+    ) {
+        let mut v = base_gltf();
+        let mut pointers = Vec::new();
+        leaf_pointers(&v, String::new(), &mut pointers);
+        for (p, value) in &edits {
+            if let Some(slot) = v.pointer_mut(&pointers[p % pointers.len()]) {
+                *slot = hostile_value(*value);
+            }
+        }
+        let mut bin = base_bin();
+        for (at, byte) in &flips {
+            bin[*at] = *byte;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let path = if as_glb {
+            if let Some(b) = v.pointer_mut("/buffers/0") {
+                if let Some(o) = b.as_object_mut() {
+                    o.remove("uri");
+                }
+            }
+            let p = dir.path().join("scene.glb");
+            std::fs::write(&p, glb(&serde_json::to_vec(&v).unwrap(), Some(&bin))).unwrap();
+            p
+        } else {
+            std::fs::write(dir.path().join("base.bin"), &bin).unwrap();
+            let p = dir.path().join("scene.gltf");
+            std::fs::write(&p, serde_json::to_vec(&v).unwrap()).unwrap();
+            p
+        };
+        let result = std::panic::catch_unwind(|| {
+            gridtrace::scene::load(&path, &gridtrace::scene::LoadOptions::default()).map(|s| s.triangle_count())
+        });
+        proptest::prop_assert!(result.is_ok(), "the loader panicked on {}", serde_json::to_string(&v).unwrap());
     }
 }

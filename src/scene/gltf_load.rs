@@ -44,6 +44,7 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene> {
     check_version(&json).map_err(invalid)?;
     let mut warnings = Vec::new();
     check_required_extensions(path, &mut json, options, &mut warnings)?;
+    drop_untargeted_channels(&mut json, &mut warnings);
     let root: gltf::json::Root = serde_json::from_value(json).map_err(|e| invalid(e.to_string()))?;
     // Before the crate's validator, which indexes some arrays unchecked (a POSITION accessor
     // out of range panics there).
@@ -144,6 +145,26 @@ fn check_version(json: &serde_json::Value) -> std::result::Result<(), String> {
         }
     }
     Ok(())
+}
+
+/// The glTF spec says an animation channel whose target has no `node` is ignored (it may be
+/// meant for an extension); the glTF crate refuses such a file ("missing field `node`"). Such
+/// channels are removed before the crate parses the file, and an animation left without any
+/// channel with them.
+fn drop_untargeted_channels(json: &mut serde_json::Value, warnings: &mut Vec<String>) {
+    let Some(animations) = json.get_mut("animations").and_then(|a| a.as_array_mut()) else { return };
+    let mut dropped = 0;
+    for animation in animations.iter_mut() {
+        if let Some(channels) = animation.get_mut("channels").and_then(|c| c.as_array_mut()) {
+            let before = channels.len();
+            channels.retain(|c| c.get("target").is_none_or(|t| t.get("node").is_some()));
+            dropped += before - channels.len();
+        }
+    }
+    if dropped > 0 {
+        animations.retain(|a| a.get("channels").and_then(|c| c.as_array()).is_none_or(|c| !c.is_empty()));
+        warnings.push(format!("ignored {dropped} animation channel(s) without a target node, as glTF says"));
+    }
 }
 
 /// At most this many triangles after the node hierarchy is flattened (a scene shares meshes

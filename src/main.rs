@@ -185,6 +185,9 @@ struct RenderArgs {
     /// Load the file even though it requires this unsupported extension; repeatable.
     #[arg(long, value_name = "NAME")]
     ignore_extension: Vec<String>,
+    /// Read buffers only from inside the scene file's folder (for files you did not write).
+    #[arg(long)]
+    confine_reads: bool,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -676,7 +679,8 @@ fn render(args: RenderArgs) -> Result<(), Error> {
 
     let show_stats = args.stats || args.stats_format.is_some();
     let load_start = Instant::now();
-    let load_options = LoadOptions { ignore_extensions: args.ignore_extension.clone() };
+    let load_options =
+        LoadOptions { ignore_extensions: args.ignore_extension.clone(), confine_reads: args.confine_reads };
     let mut scene = scene::load(&args.scene, &load_options)?;
     let load_ms = load_start.elapsed().as_secs_f64() * 1e3;
     for w in &scene.warnings {

@@ -654,3 +654,44 @@ proptest::proptest! {
         proptest::prop_assert!(result.is_ok(), "the loader panicked on {}", serde_json::to_string(&v).unwrap());
     }
 }
+
+/// Buffer files outside the scene's folder are read by the CLI (the user names their own
+/// files) unless `--confine-reads`, and never by the library's default options; schemes other
+/// than `data:` are refused everywhere.
+#[test]
+fn reads_outside_the_scene_folder_follow_the_confinement_option() {
+    let dir = tempfile::tempdir().unwrap();
+    let inner = dir.path().join("inner");
+    std::fs::create_dir(&inner).unwrap();
+    std::fs::write(dir.path().join("outside.bin"), base_bin()).unwrap();
+    let absolute = dir.path().join("outside.bin");
+    let out = dir.path().join("x.png");
+    for (uri, confined_error) in [("../outside.bin", true), (absolute.to_str().unwrap(), true)] {
+        let mut v = base_gltf();
+        v["buffers"][0]["uri"] = json!(uri);
+        let scene = inner.join("scene.gltf");
+        std::fs::write(&scene, serde_json::to_vec(&v).unwrap()).unwrap();
+        let run = |extra: &[&str]| {
+            let mut args = vec!["render", scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "--width", "8"];
+            args.extend_from_slice(extra);
+            Command::new(env!("CARGO_BIN_EXE_gridtrace")).args(&args).output().unwrap()
+        };
+        let free = run(&[]);
+        assert_eq!(free.status.code(), Some(0), "{uri}: {}", String::from_utf8_lossy(&free.stderr));
+        std::fs::remove_file(&out).unwrap();
+        let confined = run(&["--confine-reads"]);
+        let stderr = String::from_utf8_lossy(&confined.stderr);
+        assert_eq!(confined.status.code(), Some(1), "{uri}: {stderr}");
+        assert_eq!(confined_error, stderr.contains("outside the scene's folder"), "{uri}: {stderr}");
+        assert!(!out.exists());
+        let library = gridtrace::scene::load(&scene, &gridtrace::scene::LoadOptions::default());
+        assert!(library.unwrap_err().to_string().contains("outside the scene's folder"));
+    }
+    let mut v = base_gltf();
+    v["buffers"][0]["uri"] = json!(format!("file://{}", absolute.display()));
+    let scene = inner.join("scene.gltf");
+    std::fs::write(&scene, serde_json::to_vec(&v).unwrap()).unwrap();
+    let options = gridtrace::scene::LoadOptions { confine_reads: false, ..Default::default() };
+    let err = gridtrace::scene::load(&scene, &options).unwrap_err().to_string();
+    assert!(err.contains("file: uri"), "{err}");
+}

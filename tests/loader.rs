@@ -46,7 +46,8 @@ fn unmodified_models_load_despite_missing_images_and_vendor_extensions() {
                 ),
             }
         }
-        let options = LoadOptions { ignore_extensions: ignore.iter().map(|s| s.to_string()).collect() };
+        let options =
+            LoadOptions { ignore_extensions: ignore.iter().map(|s| s.to_string()).collect(), ..Default::default() };
         let s = scene::load(&dir.join(file), &options).unwrap_or_else(|e| panic!("{file}: {e}"));
         assert_eq!(s.triangle_count(), expected, "{file}");
         let image_warnings = s.warnings.iter().filter(|w| w.contains("image(s) not read")).count();

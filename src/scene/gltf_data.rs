@@ -19,8 +19,14 @@ pub const MAX_VIEWLESS_ELEMENTS: u64 = 1 << 26;
 
 /// Reads buffer `index` of `root`: the GLB binary chunk, a `data:` URI or a file beside the
 /// scene (`base`). A file must be a regular file holding at least `byteLength` bytes; only
-/// `byteLength` bytes are read.
-pub fn read_buffer(root: &Root, index: usize, base: &Path, glb_blob: &mut Option<Vec<u8>>) -> Result<Vec<u8>, String> {
+/// `byteLength` bytes are read. With `confine`, the file must lie inside `base`.
+pub fn read_buffer(
+    root: &Root,
+    index: usize,
+    base: &Path,
+    confine: bool,
+    glb_blob: &mut Option<Vec<u8>>,
+) -> Result<Vec<u8>, String> {
     let buffer = &root.buffers[index];
     let declared = buffer.byte_length.0;
     let data = match buffer.uri.as_deref() {
@@ -42,8 +48,23 @@ pub fn read_buffer(root: &Root, index: usize, base: &Path, glb_blob: &mut Option
                 .map_err(|e| format!("has a data URI that is not valid base64: {e}"))?
         }
         Some(uri) => {
+            // A scheme (`file:`, `http:`): only relative references and data URIs are read.
+            if let Some((scheme, _)) = uri.split_once(':') {
+                if !scheme.is_empty() && !scheme.contains('/') && scheme.len() > 1 {
+                    return Err(format!("has a {scheme}: uri; gridtrace reads relative paths and data: URIs"));
+                }
+            }
             let relative = percent_decode(uri)?;
             let path = base.join(&relative);
+            if confine {
+                let inside = match (std::fs::canonicalize(&path), std::fs::canonicalize(base)) {
+                    (Ok(p), Ok(b)) => p.starts_with(b),
+                    _ => !Path::new(&relative).is_absolute() && !relative.split(['/', '\\']).any(|c| c == ".."),
+                };
+                if !inside {
+                    return Err(format!("names {relative}, outside the scene's folder (reads are confined to it)"));
+                }
+            }
             let meta = std::fs::metadata(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
             if !meta.is_file() {
                 return Err(format!("names {}, which is not a regular file", path.display()));

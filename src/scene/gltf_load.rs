@@ -17,10 +17,22 @@ use crate::error::{Error, Result};
 pub const SUPPORTED_EXTENSIONS: &[&str] = &["KHR_lights_punctual", "KHR_materials_emissive_strength"];
 
 /// Options for [`load`].
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub struct LoadOptions {
     /// Required extensions to ignore by name instead of refusing the file.
     pub ignore_extensions: Vec<String>,
+    /// Buffers may only be files inside the scene file's folder (after resolving `..` and
+    /// symbolic links). On by default: an application that loads files it did not write (an
+    /// upload) must not let a glTF read `/etc/passwd` or `../../secret.bin` into a buffer.
+    /// The CLI turns it off unless `--confine-reads` is given, since there the user names
+    /// their own files, and asset packs do share buffers across folders.
+    pub confine_reads: bool,
+}
+
+impl Default for LoadOptions {
+    fn default() -> Self {
+        LoadOptions { ignore_extensions: Vec::new(), confine_reads: true }
+    }
 }
 
 /// Loads a `.gltf` or `.glb` file into a world-space [`Scene`].
@@ -55,7 +67,7 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene> {
     let mut blob = blob;
     let mut buffers = Vec::new();
     for index in 0..document.as_json().buffers.len() {
-        let data = gltf_data::read_buffer(document.as_json(), index, base, &mut blob)
+        let data = gltf_data::read_buffer(document.as_json(), index, base, options.confine_reads, &mut blob)
             .map_err(|message| Error::GltfBuffer { path: path.to_owned(), index, message })?;
         buffers.push(data);
     }

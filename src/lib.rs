@@ -26,6 +26,7 @@ pub mod geometry;
 pub mod gpu;
 pub mod grid;
 pub mod light_buffer;
+pub mod memory;
 pub mod metrics;
 pub mod output;
 pub mod plot;

@@ -695,3 +695,36 @@ fn reads_outside_the_scene_folder_follow_the_confinement_option() {
     let err = gridtrace::scene::load(&scene, &options).unwrap_err().to_string();
     assert!(err.contains("file: uri"), "{err}");
 }
+
+/// An image whose buffers would not fit in the memory available is refused before rendering,
+/// with the sizes in the message (the available memory capped through the environment).
+#[test]
+fn an_image_larger_than_memory_is_refused_up_front() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x.png");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    let run = |cap: &str| {
+        Command::new(env!("CARGO_BIN_EXE_gridtrace"))
+            .args([
+                "render",
+                scene.to_str().unwrap(),
+                "-o",
+                out.to_str().unwrap(),
+                "--width",
+                "4096",
+                "--height",
+                "4096",
+            ])
+            .args(["--grid-density", "0.5"])
+            .env("GRIDTRACE_MEMORY_AVAILABLE", cap)
+            .output()
+            .unwrap()
+    };
+    // 16.8 M pixels at 64 bytes: about 1 GiB.
+    let r = run("500000000");
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("resolution 4096x4096 needs about 1.0 GiB"), "{stderr}");
+    assert!(stderr.contains("0.5 GiB of memory available"), "{stderr}");
+    assert!(!out.exists());
+}

@@ -80,7 +80,25 @@ impl RenderSettings {
         if self.spp == 0 || self.spp > MAX_SPP {
             return Err(Error::InvalidSetting(format!("--spp {} must be between 1 and {MAX_SPP}", self.spp)));
         }
+        let needed = self.memory_bytes();
+        if let Some(available) = crate::memory::available_bytes().filter(|&a| needed > a) {
+            return Err(Error::InvalidSetting(format!(
+                "resolution {}x{} needs about {:.1} GiB for its image buffers, more than the {:.1} GiB of memory available",
+                self.width,
+                self.height,
+                crate::memory::gib(needed),
+                crate::memory::gib(available)
+            )));
+        }
         Ok(())
+    }
+
+    /// About how many bytes the image buffers of a render at these settings take at their peak
+    /// (accumulated color, per-tile results, the 8-bit copy and the encoder's buffers: 59 bytes a
+    /// pixel measured for a PNG of 134 M pixels, rounded up), plus each AOV's float and copy.
+    pub fn memory_bytes(&self) -> u64 {
+        let aovs = [self.aovs.depth, self.aovs.prim, self.aovs.visibility].iter().filter(|&&a| a).count() as u64;
+        self.width as u64 * self.height as u64 * (64 + 12 * aovs)
     }
 }
 

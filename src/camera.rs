@@ -44,7 +44,10 @@ impl Camera {
     pub fn frame(&self, width: u32, height: u32) -> Result<CameraFrame> {
         let finite = self.eye.is_finite() && self.target.is_finite() && self.up.is_finite();
         if !finite || !self.yfov.is_finite() {
-            return Err(Error::InvalidSetting("camera has non-finite values".into()));
+            return Err(Error::InvalidSetting(format!(
+                "camera has non-finite values (eye {}, target {}, up {}, fov {})",
+                self.eye, self.target, self.up, self.yfov
+            )));
         }
         if !(self.yfov > 0.0 && self.yfov < std::f32::consts::PI) {
             return Err(Error::InvalidSetting(format!(

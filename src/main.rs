@@ -713,7 +713,15 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         fov_degrees: args.fov,
     };
     let camera = overrides.apply(base_camera);
-    let frame = camera.frame(settings.width, settings.height)?;
+    let frame = camera.frame(settings.width, settings.height).map_err(|e| match camera_index {
+        // The default camera stands back from the scene's box by its size: beyond f32 for a
+        // scene near f32's limits. Say that, not that "the camera" (the scene has none) is bad.
+        None if !(camera.eye.is_finite() && camera.target.is_finite()) => Error::InvalidSetting(format!(
+            "the scene has no camera, and its box (size {:e}) is too large for a default one: give --eye and --target",
+            scene.bounds().extent().max_element()
+        )),
+        _ => e,
+    })?;
     let grid_options = GridOptions {
         density: args.grid_density,
         dims: args.grid,

@@ -342,6 +342,11 @@ fn corpus() -> Vec<Case> {
     cases.push(gltf_case("no POSITION", "POSITION", |v| {
         v["meshes"][0]["primitives"][0]["attributes"].as_object_mut().unwrap().remove("POSITION");
     }));
+    cases.push(gltf_case("no camera, and a box too large for a default one", "too large for a default one", |v| {
+        // The triangle's box spans 2e38: a default camera would stand beyond f32.
+        v["nodes"][0]["scale"] = json!([1e38, 1e38, 1.0]);
+        v["nodes"][1].as_object_mut().unwrap().remove("camera");
+    }));
     cases.push(gltf_case("unsupported required extension", "", |v| v["extensionsRequired"] = json!(["EXT_unknown"])));
     // Not JSON, not glTF.
     for (name, bytes) in [
@@ -418,7 +423,8 @@ fn every_bad_input_is_one_line_exit_1_and_no_file() {
     for case in &cases {
         let (r, left) = run_case(dir.path(), case);
         let stderr = String::from_utf8_lossy(&r.stderr);
-        let lines: Vec<&str> = stderr.lines().filter(|l| !l.starts_with("warning:")).collect();
+        let lines: Vec<&str> =
+            stderr.lines().filter(|l| !l.starts_with("warning:") && !l.starts_with("note:")).collect();
         let ok = r.status.code() == Some(1)
             && lines.len() == 1
             && lines[0].starts_with("error: ")

@@ -29,9 +29,9 @@ struct AreaSample {
     pdf_area: f32,
 }
 
-// AreaLights::sample. The search loop runs at most 32 times; a cut-short search sets
-// `truncated` like every other loop (see grid.wgsl).
-fn area_sample(u0: f32, u1: f32, u2: f32, c: ptr<function, Counters>) -> AreaSample {
+// AreaLights::sample. The search loop runs at most 32 times, added to `spent` (pixel.wgsl); a
+// cut-short search sets `truncated` like every other loop.
+fn area_sample(u0: f32, u1: f32, u2: f32, spent: ptr<function, u32>, c: ptr<function, Counters>) -> AreaSample {
     let n = grid.area_count;
     let total = bitcast<f32>(scene_word(grid.area_power_base + n - 1u));
     let target_power = u0 * total;
@@ -47,6 +47,7 @@ fn area_sample(u0: f32, u1: f32, u2: f32, c: ptr<function, Counters>) -> AreaSam
             hi = mid;
         }
     }
+    *spent += i;
     (*c).truncated |= u32(lo < hi);
     let k = min(lo, n - 1u);
     var previous = 0.0;

@@ -1,5 +1,6 @@
-// The light buffer (Haines and Greenberg): twin of src/light_buffer/mod.rs. A shadow ray looks
-// up the cell of its direction from the light and tests only that cell's list, nearest first,
+// The light buffer (Haines and Greenberg): twin of src/light_buffer/mod.rs, resumable like
+// grid.wgsl. A shadow ray looks up the cell of its direction from the light and tests only that
+// cell's list, nearest first,
 // stopping at the first occluder or once the list lies beyond the shaded point. LIGHT_BUFFER =
 // false compiles it away (shadow rays walk the grid); LIGHT_BUFFER_CACHE tries the cell's last
 // occluder first (the on-demand variant).
@@ -78,9 +79,26 @@ fn lb_lookup(light: u32, origin: vec3<f32>) -> LightBufferCell {
     return LightBufferCell(frame.base + j * r + i, -h + abs(h) * LB_KEY_SLACK + LB_KEY_SLACK);
 }
 
-// LightBuffer::occluded: true when a triangle of the ray's cell blocks it within (0, t_max].
-// One exit, and a truncation check on the list loop (see grid.wgsl).
-fn lb_occluded(light: u32, ray: Ray, t_max: f32, c: ptr<function, Counters>) -> bool {
+// A shadow ray's light-buffer lookup, kept while its cell's list is walked.
+struct LightBufferSearch {
+    cell: u32,
+    // Keys above this lie beyond the ray's origin.
+    bound: f32,
+    // The cell's cached last occluder, tested first (NO_PRIM: none).
+    cached: u32,
+}
+
+// LightBuffer::occluded up to its list loop: the ray's cell, and its cached occluder tried first.
+// The list itself is walked by lb_resume, prim_ids[k..last] of `s`; `s.searching` is false once
+// the answer (`s.blocked`) is known.
+fn lb_start(
+    light: u32,
+    ray: Ray,
+    t_max: f32,
+    s: ptr<function, GridSearch>,
+    lb: ptr<function, LightBufferSearch>,
+    c: ptr<function, Counters>,
+) {
     (*c).rays += 1u;
     (*c).cells += 1u;
     let look = lb_lookup(light, ray.origin);
@@ -88,8 +106,8 @@ fn lb_occluded(light: u32, ray: Ray, t_max: f32, c: ptr<function, Counters>) -> 
     let end = scene_word(grid.lb_cell_start_base + look.cell + 1u);
     var blocked = false;
     (*c).light_buffer_empty += u32(start == end);
+    var cached = NO_PRIM;
     if start < end {
-        var cached = NO_PRIM;
         if LIGHT_BUFFER_CACHE {
             cached = atomicLoad(&lb_last_occluder[look.cell]);
         }
@@ -98,20 +116,44 @@ fn lb_occluded(light: u32, ray: Ray, t_max: f32, c: ptr<function, Counters>) -> 
             blocked = intersect_triangle(ray, scene_triangle(cached), 0.0, t_max).hit;
             (*c).light_buffer_cache_hits += u32(blocked);
         }
-        var beyond = false;
-        var k = start;
-        for (; k < end && !blocked && !beyond; k++) {
-            beyond = bitcast<f32>(scene_word(grid.lb_keys_base + k)) > look.bound;
-            let id = scene_word(grid.lb_prim_ids_base + k);
-            if !beyond && id != cached {
-                (*c).tests += 1u;
-                blocked = intersect_triangle(ray, scene_triangle(id), 0.0, t_max).hit;
-                if blocked && LIGHT_BUFFER_CACHE {
-                    atomicStore(&lb_last_occluder[look.cell], id);
-                }
+    }
+    *lb = LightBufferSearch(look.cell, look.bound, cached);
+    (*s).k = start;
+    (*s).last = end;
+    (*s).blocked = blocked;
+    (*s).searching = start < end && !blocked;
+}
+
+// LightBuffer::occluded's list loop, resumed: nearest first, until an occluder or a key beyond
+// the ray's origin, or until the budget is spent (pixel.wgsl).
+fn lb_resume(
+    ray: Ray,
+    t_max: f32,
+    s: ptr<function, GridSearch>,
+    lb: ptr<function, LightBufferSearch>,
+    spent: ptr<function, u32>,
+    c: ptr<function, Counters>,
+) {
+    let budget = band.budget;
+    let end = (*s).last;
+    let cached = (*lb).cached;
+    var blocked = false;
+    var beyond = false;
+    var k = (*s).k;
+    for (; k < end && !blocked && !beyond && *spent < budget; k++) {
+        *spent += 1u;
+        beyond = bitcast<f32>(scene_word(grid.lb_keys_base + k)) > (*lb).bound;
+        let id = scene_word(grid.lb_prim_ids_base + k);
+        if !beyond && id != cached {
+            (*c).tests += 1u;
+            blocked = intersect_triangle(ray, scene_triangle(id), 0.0, t_max).hit;
+            if blocked && LIGHT_BUFFER_CACHE {
+                atomicStore(&lb_last_occluder[(*lb).cell], id);
             }
         }
-        (*c).truncated |= u32(k < end && !blocked && !beyond);
     }
-    return blocked;
+    (*c).truncated |= u32(k < end && !blocked && !beyond && *spent < budget);
+    (*s).k = k;
+    (*s).blocked = blocked;
+    (*s).searching = k < end && !blocked && !beyond;
 }

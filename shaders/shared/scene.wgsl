@@ -52,8 +52,10 @@ fn scene_hash_cell(key: u32) -> u32 {
 
 // The range of `prim_ids` cell `index` lists, as (first, last, truncated): Grid::cell for both
 // storages. The hashed lookup is HashedCells::lookup: linear probing, at most hash_max_probe
-// slots, an empty slot ends the search early; z is 1 when the driver cut the probe loop short.
-fn scene_cell_range(index: u32) -> vec3<u32> {
+// slots, an empty slot ends the search early; its iterations are added to `spent` (the host
+// keeps hash_max_probe far below the budget's headroom); z is 1 when the driver cut the probe
+// loop short.
+fn scene_cell_range(index: u32, spent: ptr<function, u32>) -> vec3<u32> {
     if !HASHED {
         return vec3<u32>(scene_cell_start(index), scene_cell_start(index + 1u), 0u);
     }
@@ -71,6 +73,7 @@ fn scene_cell_range(index: u32) -> vec3<u32> {
         searching = key != index && key != EMPTY_KEY;
         slot = (slot + 1u) & grid.hash_mask;
     }
+    *spent += p;
     range.z = u32(searching && p < grid.hash_max_probe);
     return range;
 }

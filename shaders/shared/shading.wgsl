@@ -1,4 +1,7 @@
-// Direct lighting at a hit: twin of CpuTracer::shade, shading_normal and lighting::incident_light.
+// Direct lighting at a hit: twin of CpuTracer::shade, shading_normal and lighting::incident_light,
+// resumable: shading_begin sets up the point, shading_next takes one light (then one area-light
+// sample) per call and starts its shadow ray, shading_shadow_done adds what it let through; the
+// pixel's state (PixelWork, pixel.wgsl) carries everything between them.
 
 struct Incident {
     to_light: vec3<f32>,
@@ -12,8 +15,6 @@ fn shading_luminance(c: vec3<f32>) -> f32 {
 }
 
 // lighting::incident_light: what `light` sends to `p` before the cosine and shadowing.
-// Written with a single exit, like every function the light loop calls: loop exits are kept
-// in loop conditions so that the truncation checks of grid.wgsl see every way out.
 fn shading_incident(light: GpuLight, p: vec3<f32>) -> Incident {
     var inc = Incident(-light.direction.xyz, NEVER, light.radiant.xyz, true);
     if light.kind != 2u {
@@ -58,85 +59,143 @@ fn shading_normal(hit: GridHit, w: f32, ng: vec3<f32>) -> vec3<f32> {
     return n;
 }
 
-// CpuTracer::shade: emission plus Lambertian reflection of each light an any-hit shadow ray
-// reaches. Returns rgb color and the visibility AOV in w. One exit only (see shading_incident);
-// the light loop checks afterwards whether the driver cut it short (see grid.wgsl).
-fn shading_shade(ray: Ray, hit: GridHit, key: u32, c: ptr<function, Counters>) -> vec4<f32> {
-    var color = vec3<f32>(0.0);
-    var reaching = 0.0;
-    var possible = 0.0;
+// CpuTracer::shade up to its light loop, at the camera ray's closest hit (s.search.best): the
+// shading frame, and the emission as the color so far; a miss goes straight to PH_FINISH.
+fn shading_begin(s: ptr<function, PixelWork>) {
+    (*s).color = vec3<f32>(0.0);
+    (*s).reaching = 0.0;
+    (*s).possible = 0.0;
+    (*s).light = 0u;
+    (*s).phase = PH_FINISH;
+    let hit = (*s).search.best;
     if hit.found {
         let tri = scene_triangle(hit.prim);
         let w = 1.0 - hit.u - hit.v;
         let p = tri.v0.xyz * w + tri.v1.xyz * hit.u + tri.v2.xyz * hit.v;
         var ng = vec_normalize(vec_cross(tri.v1.xyz - tri.v0.xyz, tri.v2.xyz - tri.v0.xyz));
-        if vec_dot(ng, ray.dir) > 0.0 {
+        if vec_dot(ng, (*s).dir) > 0.0 {
             ng = -ng;
         }
-        let n = shading_normal(hit, w, ng);
         let material = scene_material_of(hit.prim);
-        color = material.emissive.xyz;
-        let origin = intersect_offset_origin(p, ng);
-        let light_count = select(0u, grid.light_count, HAS_LIGHTS);
-        var i = 0u;
-        for (; i < light_count; i++) {
-            let light = scene_light(i);
-            let inc = shading_incident(light, p);
-            let cos = vec_dot(n, inc.to_light);
-            if inc.valid && cos > 0.0 && vec_dot(ng, inc.to_light) > 0.0 {
-                let e = inc.irradiance * cos;
+        (*s).color = material.emissive.xyz;
+        (*s).base_color = material.base_color.xyz;
+        (*s).p = p;
+        (*s).ng = ng;
+        (*s).n = shading_normal(hit, w, ng);
+        // Every shadow ray of this point starts here.
+        (*s).origin = intersect_offset_origin(p, ng);
+        (*s).phase = PH_LIGHTS;
+    }
+}
+
+// Starts the shadow ray towards `dir` over (0, t_max] that decides whether `contribution`
+// (luminance `weight`) reaches the point: through light `light`'s light buffer (PH_LB) or the
+// grid (PH_SHADOW).
+fn shading_start_shadow(
+    s: ptr<function, PixelWork>,
+    dir: vec3<f32>,
+    t_max: f32,
+    contribution: vec3<f32>,
+    weight: f32,
+    light: u32,
+    through_light_buffer: bool,
+    mailbox: ptr<function, MailboxSlots>,
+    spent: ptr<function, u32>,
+    c: ptr<function, Counters>,
+) {
+    let ray = intersect_make_ray((*s).origin, dir);
+    (*s).dir = dir;
+    (*s).t_max = t_max;
+    (*s).contribution = contribution;
+    (*s).weight = weight;
+    // Copied out and back: see grid_search_advance.
+    var search = (*s).search;
+    if through_light_buffer {
+        var lb = (*s).lb;
+        lb_start(light, ray, t_max, &search, &lb, c);
+        (*s).lb = lb;
+        (*s).phase = PH_LB;
+    } else {
+        grid_search_start(ray, t_max, &search, mailbox, spent, c);
+        (*s).phase = PH_SHADOW;
+    }
+    (*s).search = search;
+}
+
+// One step of CpuTracer::shade's loops over the lights, then over the area light's samples
+// (compiled away without HAS_AREA_LIGHTS): the next one whose light may reach the point starts
+// its shadow ray; one that cannot is passed over; after the last, PH_FINISH.
+fn shading_next(
+    s: ptr<function, PixelWork>,
+    key: u32,
+    mailbox: ptr<function, MailboxSlots>,
+    spent: ptr<function, u32>,
+    c: ptr<function, Counters>,
+) {
+    *spent += 1u;
+    let light_count = select(0u, grid.light_count, HAS_LIGHTS);
+    let samples = select(0u, grid.light_samples, HAS_AREA_LIGHTS);
+    let i = (*s).light;
+    (*s).light = i + 1u;
+    let p = (*s).p;
+    let n = (*s).n;
+    let ng = (*s).ng;
+    if i < light_count {
+        let light = scene_light(i);
+        let inc = shading_incident(light, p);
+        let cos = vec_dot(n, inc.to_light);
+        if inc.valid && cos > 0.0 && vec_dot(ng, inc.to_light) > 0.0 {
+            let e = inc.irradiance * cos;
+            let weight = shading_luminance(e);
+            (*s).possible += weight;
+            var t_max = NEVER;
+            if inc.distance != NEVER {
+                let to_light = light.position.xyz - (*s).origin;
+                t_max = sqrt(vec_dot(to_light, to_light)) * SHADOW_REACH;
+            }
+            let contribution = (*s).base_color * INV_PI * e;
+            shading_start_shadow(s, inc.to_light, t_max, contribution, weight, i, LIGHT_BUFFER, mailbox, spent, c);
+        }
+    } else if i < light_count + samples {
+        let k = i - light_count;
+        let u0 = area_uniform(key, k, 0u);
+        let sample = area_sample(u0, area_uniform(key, k, 1u), area_uniform(key, k, 2u), spent, c);
+        let d = sample.point - p;
+        let dist2 = vec_dot(d, d);
+        if sample.triangle != (*s).search.best.prim && dist2 > 0.0 {
+            let to_light = d / sqrt(dist2);
+            let cos = vec_dot(n, to_light);
+            let cos_light = abs(vec_dot(sample.normal, to_light));
+            if cos > 0.0 && vec_dot(ng, to_light) > 0.0 && cos_light > 0.0 {
+                let emitted = scene_material_of(sample.triangle).emissive.xyz;
+                let e = emitted * (cos * cos_light / (dist2 * sample.pdf_area * f32(samples)));
                 let weight = shading_luminance(e);
-                possible += weight;
-                let shadow_ray = intersect_make_ray(origin, inc.to_light);
-                var t_max = NEVER;
-                if inc.distance != NEVER {
-                    let to_light = light.position.xyz - origin;
-                    t_max = sqrt(vec_dot(to_light, to_light)) * SHADOW_REACH;
-                }
-                var blocked = false;
-                if LIGHT_BUFFER {
-                    blocked = lb_occluded(i, shadow_ray, t_max, c);
-                } else {
-                    blocked = grid_any_hit(shadow_ray, 0.0, t_max, c);
-                }
-                if !blocked {
-                    color += material.base_color.xyz * INV_PI * e;
-                    reaching += weight;
-                }
+                (*s).possible += weight;
+                let to_point = sample.point - (*s).origin;
+                let t_max = sqrt(vec_dot(to_point, to_point)) * SHADOW_REACH;
+                let contribution = (*s).base_color * INV_PI * e;
+                shading_start_shadow(s, to_light, t_max, contribution, weight, 0u, false, mailbox, spent, c);
             }
         }
-        (*c).truncated |= u32(i < light_count);
-        // The area light's samples (CpuTracer::shade), compiled away without HAS_AREA_LIGHTS.
-        let samples = select(0u, grid.light_samples, HAS_AREA_LIGHTS);
-        var k = 0u;
-        for (; k < samples; k++) {
-            let sample = area_sample(area_uniform(key, k, 0u), area_uniform(key, k, 1u), area_uniform(key, k, 2u), c);
-            let d = sample.point - p;
-            let dist2 = vec_dot(d, d);
-            if sample.triangle != hit.prim && dist2 > 0.0 {
-                let to_light = d / sqrt(dist2);
-                let cos = vec_dot(n, to_light);
-                let cos_light = abs(vec_dot(sample.normal, to_light));
-                if cos > 0.0 && vec_dot(ng, to_light) > 0.0 && cos_light > 0.0 {
-                    let emitted = scene_material_of(sample.triangle).emissive.xyz;
-                    let e = emitted * (cos * cos_light / (dist2 * sample.pdf_area * f32(samples)));
-                    let weight = shading_luminance(e);
-                    possible += weight;
-                    let shadow_ray = intersect_make_ray(origin, to_light);
-                    let to_point = sample.point - origin;
-                    let t_max = sqrt(vec_dot(to_point, to_point)) * SHADOW_REACH;
-                    if !grid_any_hit(shadow_ray, 0.0, t_max, c) {
-                        color += material.base_color.xyz * INV_PI * e;
-                        reaching += weight;
-                    }
-                }
-            }
-        }
-        (*c).truncated |= u32(k < samples);
+    } else {
+        (*s).phase = PH_FINISH;
     }
+}
+
+// The shadow ray's answer: its contribution counts where nothing blocked it.
+fn shading_shadow_done(s: ptr<function, PixelWork>) {
+    if !(*s).search.blocked {
+        (*s).color += (*s).contribution;
+        (*s).reaching += (*s).weight;
+    }
+    (*s).phase = PH_LIGHTS;
+}
+
+// The sample's shaded color (rgb) and visibility AOV (w).
+fn shading_result(s: PixelWork) -> vec4<f32> {
     var visibility = 0.0;
-    if possible > 0.0 {
-        visibility = reaching / possible;
+    if s.possible > 0.0 {
+        visibility = s.reaching / s.possible;
     }
-    return vec4<f32>(color, visibility);
+    return vec4<f32>(s.color, visibility);
 }

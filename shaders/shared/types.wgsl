@@ -88,20 +88,23 @@ struct CameraUniform {
 // Sample number of the centre ray (the AOVs, and the color when spp is 1).
 const CENTRE: u32 = 0xffffffffu;
 
-// Twin: layout::TileUniform. The image rectangle one dispatch covers and the sample it traces.
-struct TileUniform {
+// Twin: layout::BandUniform. The rows of the image one render's dispatches cover (the whole
+// image when its pixels' state fits one binding) and what each advance dispatch may spend.
+struct BandUniform {
     x0: u32,
     y0: u32,
     width: u32,
     height: u32,
-    // CENTRE, or the sample number s of sample_offset.
-    sample: u32,
-    // 1 on the tile's first dispatch: start from a cleared pixel instead of accumulating.
+    // Loop iterations one invocation may run in one advance dispatch, all loops together: far
+    // below llvmpipe's 65535 per invocation (see pixel.wgsl), whatever the scene.
+    budget: u32,
+    // Camera samples per pixel: the centre ray (camera.want_centre), then spp jittered samples
+    // when spp > 1.
+    samples: u32,
+    // 1: every pixel starts cleared; 0: from what the host uploaded (adaptive refinement).
     first: u32,
     _pad0: u32,
-    _pad1: u32,
 }
-
 // Twin: layout::GpuTriangle. Corners pre-gathered by primitive id (w unused).
 struct GpuTriangle {
     v0: vec4<f32>,
@@ -168,26 +171,57 @@ struct GpuPixel {
     _pad0: u32,
 }
 
-// Twin: layout::GpuHit. What render_trace hands render_shade for one pixel of the current
-// tile and sample: the primary ray's direction (the ray is rebuilt from it and the camera's
-// eye, exactly as camera_ray made it), its closest hit (GridHit) and the primary counters.
-struct GpuHit {
-    // xyz: the unit direction; w unused.
+// Twin: layout::GpuRayState. One pixel's work between two advance dispatches (pixel.wgsl):
+// the ray being traced, its 3D-DDA state (GridWalk), the triangles of the visited cell still to
+// test, the closest hit so far, and the shading of the current sample.
+struct GpuRayState {
+    // xyz: the ray's origin; w: its t_max.
+    origin: vec4<f32>,
+    // xyz: its unit direction; w: GridWalk.t_exit.
     dir: vec4<f32>,
-    t: f32,
-    prim: u32,
-    u: f32,
-    v: f32,
-    // 1 when the ray hit a triangle.
-    found: u32,
-    rays: u32,
-    cells: u32,
-    tests: u32,
-    non_finite: u32,
-    mailbox_skips: u32,
-    // Non-zero when the driver cut the trace short.
-    truncated: u32,
-    _pad0: u32,
+    // xyz: GridWalk.next; w: GridWalk.confirm_below.
+    next: vec4<f32>,
+    // xyz: GridWalk.cell (i32 bits); w: GridWalk.pending.
+    cell: vec4<u32>,
+    // xyz: GridWalk.step (i32 bits); w: GridWalk.steps.
+    step: vec4<u32>,
+    // xyz: GridWalk.visit (i32 bits); w: GridWalk.axis.
+    visit: vec4<u32>,
+    // The closest hit so far (GridHit).
+    best_t: f32,
+    best_prim: u32,
+    best_u: f32,
+    best_v: f32,
+    // The visited cell's triangles still to test: prim_ids[k..last].
+    k: u32,
+    last: u32,
+    // STATE_* bits: walk alive, behind, hit found, shadow ray blocked, search going on.
+    flags: u32,
+    // PH_* (pixel.wgsl).
+    phase: u32,
+    // The camera sample being traced (0 .. band.samples), and the light (then area sample)
+    // being shaded.
+    slot: u32,
+    light: u32,
+    // A shadow ray's light-buffer cell, its key bound and the cell's cached occluder.
+    lb_cell: u32,
+    lb_bound: f32,
+    lb_cached: u32,
+    // Luminance of the lights that may reach the point, of those that do, and of the pending
+    // shadow ray's contribution.
+    reaching: f32,
+    possible: f32,
+    weight: f32,
+    // The shaded point, its geometric and shading normals, its material's base color, the color
+    // so far and the pending shadow ray's contribution (xyz; w unused).
+    p: vec4<f32>,
+    ng: vec4<f32>,
+    n: vec4<f32>,
+    base_color: vec4<f32>,
+    color: vec4<f32>,
+    contribution: vec4<f32>,
+    // MAILBOX: the ray's mailbox (16 slots).
+    mailbox: array<vec4<u32>, 4>,
 }
 
 struct Ray {
@@ -237,7 +271,9 @@ override HAS_AREA_LIGHTS: bool = false;
 @group(0) @binding(5) var<storage, read_write> lb_last_occluder: array<atomic<u32>>;
 
 @group(1) @binding(0) var<uniform> camera: CameraUniform;
-@group(1) @binding(1) var<uniform> tile: TileUniform;
+@group(1) @binding(1) var<uniform> band: BandUniform;
 @group(1) @binding(2) var<storage, read_write> pixels: array<GpuPixel>;
-// One hit record per pixel of the tile, from render_trace to render_shade.
-@group(1) @binding(3) var<storage, read_write> hits: array<GpuHit>;
+// One state per pixel of the band, carried from one advance dispatch to the next.
+@group(1) @binding(3) var<storage, read_write> states: array<GpuRayState>;
+// [0]: pixels still live after the last advance dispatch (band_args.wgsl reads and clears it).
+@group(1) @binding(4) var<storage, read_write> control: array<atomic<u32>>;

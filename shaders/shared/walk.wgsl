@@ -40,8 +40,8 @@ fn grid_dims() -> vec3<i32> {
 
 // Entry cell and first crossing on one axis (one cell ahead when the entry already crossed the
 // plane ahead, within the slack); true when the plane behind is crossed at or after the entry
-// (within the slack), so the ray may have entered in the cell behind. Called per axis rather than in a loop, so that llvmpipe's loop cap cannot cut it
-// short unnoticed (see grid.wgsl).
+// (within the slack), so the ray may have entered in the cell behind. Called per axis rather
+// than in a loop, so that no loop iteration escapes the budget (pixel.wgsl).
 fn grid_walk_start_axis(w: ptr<function, GridWalk>, ray: Ray, entry: vec3<f32>, t_enter: f32, a: u32) -> bool {
     let n = grid_dim(a);
     let f = floor((entry[a] - grid.bounds_min[a]) * grid.inv_cell_size[a]);
@@ -81,15 +81,20 @@ fn grid_in_range(c: vec3<i32>) -> bool {
     return all(c >= vec3<i32>(0)) && all(c < grid_dims());
 }
 
-// The masks (bit m for mask m, 1..7) of the non-empty subsets of `axes` whose cell is in range.
-fn grid_pending_masks(w: GridWalk, axes: u32, sign: i32) -> u32 {
-    var pending = 0u;
-    for (var m = 1u; m < 8u; m++) {
-        if (m & ~axes) == 0u && grid_in_range(grid_offset_cell(w, m, sign)) {
-            pending |= 1u << m;
-        }
+// Bit m when mask m (1..7) is a subset of `axes` and its cell is in range, else 0.
+fn grid_pending_mask(w: GridWalk, axes: u32, sign: i32, m: u32) -> u32 {
+    if (m & ~axes) == 0u && grid_in_range(grid_offset_cell(w, m, sign)) {
+        return 1u << m;
     }
-    return pending;
+    return 0u;
+}
+
+// The masks (bit m for mask m, 1..7) of the non-empty subsets of `axes` whose cell is in range.
+// Unrolled: every loop iteration counts towards the per-invocation budget (pixel.wgsl).
+fn grid_pending_masks(w: GridWalk, axes: u32, sign: i32) -> u32 {
+    let low = grid_pending_mask(w, axes, sign, 1u) | grid_pending_mask(w, axes, sign, 2u) | grid_pending_mask(w, axes, sign, 3u);
+    let high = grid_pending_mask(w, axes, sign, 4u) | grid_pending_mask(w, axes, sign, 5u) | grid_pending_mask(w, axes, sign, 6u);
+    return low | high | grid_pending_mask(w, axes, sign, 7u);
 }
 
 // The axis whose plane the ray crosses first; ties go to x, then y (as on the CPU).
@@ -110,7 +115,7 @@ fn grid_walk_enter_main(w: ptr<function, GridWalk>) {
     (*w).visit = (*w).cell;
     (*w).behind = false;
     (*w).confirm_below = min(first, (*w).t_exit) * (1.0 - CONFIRM_SLACK);
-    // Unrolled: every loop iteration counts towards llvmpipe's per-invocation cap (grid.wgsl).
+    // Unrolled, like grid_pending_masks.
     let late = (*w).next * (1.0 - CROSSING_SLACK);
     var ties = 0u;
     if axis != 0u && (*w).step.x != 0 && late.x <= first {

@@ -1,5 +1,6 @@
-//! Every struct the host shares with WGSL. Each is `#[repr(C)]` + `Pod`, made of u32, f32 and
-//! `[f32; 4]` only (vec3 is avoided: its 16-byte alignment inside structs is easy to get wrong),
+//! Every struct the host shares with WGSL. Each is `#[repr(C)]` + `Pod`, made of u32, f32,
+//! `[f32; 4]` and `[u32; 4]` only (vec3 is avoided: its 16-byte alignment inside structs is easy
+//! to get wrong),
 //! padded explicitly, and named like its twin in `shaders/shared/types.wgsl`.
 //! `tests/gpu_layout.rs` checks sizes and offsets against naga's reflection of the WGSL.
 
@@ -172,23 +173,62 @@ impl CameraUniform {
     }
 }
 
-/// Sample number of the centre ray in [`TileUniform::sample`].
+/// Sample number of the centre ray (WGSL `CENTRE`).
 pub const CENTRE_SAMPLE: u32 = u32::MAX;
 
-/// WGSL twin: `TileUniform`. The pixel rectangle of one dispatch (trace or shade) and the sample it traces
-/// ([`CENTRE_SAMPLE`] or `s` of `sample_offset`); `first` is 1 on a tile's first dispatch.
+/// WGSL twin: `BandUniform`. The rows of the image one render's dispatches cover, the loop
+/// iterations each invocation may run per advance dispatch, the camera samples per pixel, and
+/// `first` (1: start from cleared pixels; 0: from the uploaded ones).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]
 #[allow(missing_docs)]
-pub struct TileUniform {
+pub struct BandUniform {
     pub x0: u32,
     pub y0: u32,
     pub width: u32,
     pub height: u32,
-    pub sample: u32,
+    pub budget: u32,
+    pub samples: u32,
     pub first: u32,
     pub _pad0: u32,
-    pub _pad1: u32,
+}
+
+/// WGSL twin: `GpuRayState`. One pixel's resumable work between two advance dispatches (the
+/// ray, its grid walk, the closest hit so far, the shading of the current sample; see
+/// `shaders/shared/pixel.wgsl`). Device-only: the host never reads it, only sizes it.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+#[allow(missing_docs)]
+pub struct GpuRayState {
+    pub origin: [f32; 4],
+    pub dir: [f32; 4],
+    pub next: [f32; 4],
+    pub cell: [u32; 4],
+    pub step: [u32; 4],
+    pub visit: [u32; 4],
+    pub best_t: f32,
+    pub best_prim: u32,
+    pub best_u: f32,
+    pub best_v: f32,
+    pub k: u32,
+    pub last: u32,
+    pub flags: u32,
+    pub phase: u32,
+    pub slot: u32,
+    pub light: u32,
+    pub lb_cell: u32,
+    pub lb_bound: f32,
+    pub lb_cached: u32,
+    pub reaching: f32,
+    pub possible: f32,
+    pub weight: f32,
+    pub p: [f32; 4],
+    pub ng: [f32; 4],
+    pub n: [f32; 4],
+    pub base_color: [f32; 4],
+    pub color: [f32; 4],
+    pub contribution: [f32; 4],
+    pub mailbox: [[u32; 4]; 4],
 }
 
 /// WGSL twin: `GpuTriangle`. The three corners of one triangle (w unused), gathered by
@@ -343,28 +383,6 @@ pub struct GpuPixel {
     pub _pad0: u32,
 }
 
-/// WGSL twin: `GpuHit`. One pixel's primary ray as the trace kernel hands it to the shade
-/// kernel: the unit direction (xyz), the closest hit (`t`, `prim`, barycentrics `u`, `v`,
-/// `found` 1 on a hit) and the ray's counters. Device-only (never read back).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Pod, Zeroable)]
-#[allow(missing_docs)]
-pub struct GpuHit {
-    pub dir: [f32; 4],
-    pub t: f32,
-    pub prim: u32,
-    pub u: f32,
-    pub v: f32,
-    pub found: u32,
-    pub rays: u32,
-    pub cells: u32,
-    pub tests: u32,
-    pub non_finite: u32,
-    pub mailbox_skips: u32,
-    pub truncated: u32,
-    pub _pad0: u32,
-}
-
 /// One shared struct as Rust lays it out: (WGSL name, size, [(member, offset)]).
 pub type StructLayout = (&'static str, usize, Vec<(&'static str, usize)>);
 
@@ -428,7 +446,7 @@ pub fn reflection() -> Vec<StructLayout> {
             seed_lo,
             seed_hi
         }),
-        describe!(TileUniform { x0, y0, width, height, sample, first, _pad0, _pad1 }),
+        describe!(BandUniform { x0, y0, width, height, budget, samples, first, _pad0 }),
         describe!(GpuTriangle { v0, v1, v2 }),
         describe!(GpuMaterial { base_color, emissive }),
         describe!(GpuLight { position, direction, radiant, kind, spot_scale, spot_offset, _pad0 }),
@@ -452,20 +470,36 @@ pub fn reflection() -> Vec<StructLayout> {
             light_buffer_cache_hits,
             _pad0
         }),
-        describe!(GpuHit {
+        describe!(GpuRayState {
+            origin,
             dir,
-            t,
-            prim,
-            u,
-            v,
-            found,
-            rays,
-            cells,
-            tests,
-            non_finite,
-            mailbox_skips,
-            truncated,
-            _pad0
+            next,
+            cell,
+            step,
+            visit,
+            best_t,
+            best_prim,
+            best_u,
+            best_v,
+            k,
+            last,
+            flags,
+            phase,
+            slot,
+            light,
+            lb_cell,
+            lb_bound,
+            lb_cached,
+            reaching,
+            possible,
+            weight,
+            p,
+            ng,
+            n,
+            base_color,
+            color,
+            contribution,
+            mailbox
         }),
     ]
 }

@@ -14,13 +14,13 @@
 //! # Ok::<(), gridtrace::Error>(())
 //! ```
 
+mod band;
 mod context;
 pub mod layout;
 mod pipeline;
 mod report;
 pub mod shaders;
 mod texture;
-mod tiles;
 mod tracer;
 mod upload;
 pub mod walk;

@@ -17,9 +17,9 @@ pub(crate) struct Specialisation {
     pub shift: u32,
     pub chunks: u32,
     pub loop_bounding: bool,
-    /// Triangle tests per loop iteration: 1 (fast), or 4 (a quarter of the loop iterations,
-    /// for work that llvmpipe's per-invocation loop cap cut short).
-    pub unroll: u32,
+    /// What the advance kernel runs (pixel.wgsl `STAGE`): 0 everything, 1 the camera rays of
+    /// one sample (timed trace), 2 their shading (timed shade).
+    pub stage: u32,
 }
 
 /// Compiles entry point `entry` of `source` against `layouts` with the scene's constants.
@@ -48,9 +48,9 @@ pub(crate) fn make_pipelines<const N: usize>(
     let checks =
         wgpu::ShaderRuntimeChecks { force_loop_bounding: spec.loop_bounding, ..wgpu::ShaderRuntimeChecks::checked() };
     // SAFETY: only loop bounding may be turned off, and every loop in the kernels terminates on
-    // its own: the DDA walk runs at most `max_steps` (nx + ny + nz + 3) iterations, triangle
-    // loops run over one cell's entries, and the light loop over a uniform count (samples are
-    // separate dispatches). Bounds checks stay on.
+    // its own: each iteration of the advance kernel's loops spends one of the invocation's
+    // budget (BandUniform::budget), the hash probe and the area light's search are bounded by
+    // uniform counts, and the rest run a constant number of times. Bounds checks stay on.
     let module = unsafe { device.create_shader_module_trusted(desc, checks) };
     let layout_refs: Vec<Option<&wgpu::BindGroupLayout>> = layouts.iter().map(|l| Some(*l)).collect();
     let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -70,7 +70,7 @@ pub(crate) fn make_pipelines<const N: usize>(
         ("HAS_AREA_LIGHTS", flag(spec.has_area_lights)),
         ("HEAP_SHIFT", spec.shift as f64),
         ("HEAP_CHUNKS", spec.chunks as f64),
-        ("TRI_UNROLL", spec.unroll as f64),
+        ("STAGE", spec.stage as f64),
     ];
     entries.map(|entry| {
         device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {

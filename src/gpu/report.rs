@@ -17,8 +17,11 @@ pub struct GpuReport {
     pub upload_ms: f64,
     /// Mapping and copying results back, ms.
     pub readback_ms: f64,
-    /// Tiles traced again with four triangle tests per loop iteration (llvmpipe's loop cap).
-    pub retraced_tiles: u32,
+    /// Advance dispatches of the render that had a live pixel (each runs every live pixel for
+    /// at most the budget of loop iterations), and the submits they went in.
+    pub advance_dispatches: u32,
+    /// Submits of the render (batches of advance dispatches, and the readback).
+    pub submits: u32,
     /// Whether the device has timestamp queries, which `phases.trace_ms` and `shade_ms` need.
     pub timestamp_queries: bool,
 }
@@ -33,7 +36,8 @@ impl GpuReport {
             gpu_backend: format!("{:?}", info.backend),
             upload_ms: timings.upload_ms,
             readback_ms: timings.readback_ms,
-            retraced_tiles: timings.retraced_tiles,
+            advance_dispatches: timings.advance_dispatches,
+            submits: timings.submits,
             timestamp_queries: timings.timestamps,
         }
     }

@@ -28,9 +28,10 @@ pub const SHARED_FILES: &[ShaderFile] = &[
     shader_file!("shared/light_buffer.wgsl"),
     shader_file!("shared/area_lights.wgsl"),
     shader_file!("shared/shading.wgsl"),
+    shader_file!("shared/pixel.wgsl"),
 ];
 
-/// The render kernels' own file (trace and shade), after the shared ones.
+/// The render kernels' own file (init and advance), after the shared ones.
 pub const RENDER_KERNEL: &[ShaderFile] = &[shader_file!("render.wgsl")];
 
 /// The embedding kernel for an Rgba16Float texture (linear radiance), after the shared files.
@@ -44,6 +45,12 @@ pub const TEXTURE_RGBA8_KERNEL: &[ShaderFile] =
 /// The walk-only test kernel's own file (`gpu::walk`), after types, intersect and walk.
 pub const WALK_KERNEL: &[ShaderFile] = &[shader_file!("walk_debug.wgsl")];
 
+/// The standalone kernel between two advance dispatches: the next one's size from the live count.
+pub const BAND_ARGS_KERNEL: &[ShaderFile] = &[shader_file!("band_args.wgsl")];
+
+/// Entry point of [`BAND_ARGS_KERNEL`].
+pub const BAND_ARGS_ENTRY: &str = "band_args";
+
 /// Entry point of the walk-only test kernel.
 pub const WALK_ENTRY: &str = "walk_debug_main";
 
@@ -55,14 +62,12 @@ pub fn kernel_files(kernel: &[ShaderFile]) -> Vec<ShaderFile> {
 /// Entry point of the embedding kernel.
 pub const TEXTURE_ENTRY: &str = "render_texture_main";
 
-/// Entry point of the render module's trace kernel (primary rays into the hit buffer).
-pub const TRACE_ENTRY: &str = "render_trace";
+/// Entry point of the render module's init kernel (every pixel of a band started).
+pub const INIT_ENTRY: &str = "render_init";
 
-/// Entry point of the render module's shade kernel (shades the hit buffer into the pixels).
-pub const SHADE_ENTRY: &str = "render_shade";
-
-/// Entry point of the render module's fused kernel (trace and shade in one invocation).
-pub const FUSED_ENTRY: &str = "render_fused";
+/// Entry point of the render module's advance kernel (every live pixel advanced by a budget of
+/// loop iterations); its `STAGE` override makes it the whole work or the timed trace or shade.
+pub const ADVANCE_ENTRY: &str = "render_advance";
 
 /// Pixels one workgroup covers (x, y); must match `@workgroup_size` in the kernels.
 pub const WORKGROUP: (u32, u32) = (8, 8);
@@ -74,6 +79,7 @@ pub fn modules() -> Vec<(&'static str, String)> {
         ("render_texture", join(&kernel_files(TEXTURE_KERNEL))),
         ("render_texture_rgba8", join(&kernel_files(TEXTURE_RGBA8_KERNEL))),
         ("walk_debug", super::walk::walk_source()),
+        ("band_args", join(BAND_ARGS_KERNEL)),
     ]
 }
 

@@ -1,9 +1,10 @@
 //! Rendering straight into a caller's storage texture, for applications that embed the tracer
 //! in their own frame loop: no readback, the caller's later passes read the texture.
 
-use super::layout::{CameraUniform, TileUniform};
-use super::pipeline::{make_pipeline, workgroups};
+use super::layout::{BandUniform, CameraUniform};
+use super::pipeline::make_pipeline;
 use super::shaders;
+use super::tracer::{Costs, Stage};
 use super::GpuTracer;
 use crate::camera::CameraFrame;
 use crate::error::{Error, Result};
@@ -15,8 +16,10 @@ impl GpuTracer {
     /// `Rgba16Float` (linear radiance) or `Rgba8Unorm` (sRGB-encoded, ready to display, as the
     /// PNG the CPU writes; WebGPU cannot bind `*Srgb` formats for storage). Alpha is 1, or 0
     /// where the driver cut the pixel's work short.
-    /// The work is submitted (tile by tile) but not waited for: the queue orders it before the
-    /// caller's later submissions. `examples/embed.rs` is a whole frame loop.
+    /// The work is submitted in batches of advance dispatches (`GpuTracer`), and the call
+    /// returns once a batch reports no pixel left to run: it waits on a 16-byte live count, never
+    /// on the image, and the queue orders the texture's writes before the caller's later
+    /// submissions. `examples/embed.rs` is a whole frame loop.
     ///
     /// ```no_run
     /// # use gridtrace::{gpu::{GpuContext, GpuOptions, GpuTracer}, grid::{Grid, GridOptions}, scene};
@@ -66,24 +69,23 @@ impl GpuTracer {
             layout: &layout,
             entries: &[wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&view) }],
         });
-        let (tw, th) = (self.options.tile_width, self.options.tile_height);
-        for y0 in (0..h).step_by(th as usize) {
-            for x0 in (0..w).step_by(tw as usize) {
-                let (width, height) = (tw.min(w - x0), th.min(h - y0));
-                let tile = TileUniform { x0, y0, width, height, sample: 0, first: 1, _pad0: 0, _pad1: 0 };
-                self.queue.write_buffer(&self.tile, 0, bytemuck::bytes_of(&tile));
-                let mut encoder = self.device.create_command_encoder(&Default::default());
-                {
-                    let mut pass = encoder.begin_compute_pass(&Default::default());
-                    pass.set_pipeline(&pipeline);
-                    pass.set_bind_group(0, &self.scene_group, &[]);
-                    pass.set_bind_group(1, &self.frame_group, &[]);
-                    pass.set_bind_group(2, &group, &[]);
-                    let (gx, gy) = workgroups(width, height);
-                    pass.dispatch_workgroups(gx, gy, 1);
-                }
-                self.queue.submit([encoder.finish()]);
-            }
+        let rows = self.band_rows(w, h);
+        self.ensure_band(w as u64 * rows as u64)?;
+        let mut costs = Costs::default();
+        for y0 in (0..h).step_by(rows as usize) {
+            let height = rows.min(h - y0);
+            let band = BandUniform {
+                x0: 0,
+                y0,
+                width: w,
+                height,
+                budget: self.options.budget,
+                samples: 1,
+                first: 1,
+                _pad0: 0,
+            };
+            self.queue.write_buffer(&self.band_uniform, 0, bytemuck::bytes_of(&band));
+            self.drive_with(&pipeline, Some(&group), Stage::Whole, band, true, None, &mut costs)?;
         }
         Ok(())
     }

@@ -1,18 +1,23 @@
-//! The GPU tracer: the scene and grid uploaded once to a caller's device, images rendered tile
-//! by tile (one submit per tile and sample, so no single submission runs long enough to trip a
-//! driver watchdog or to hang lavapipe, and every wait has a timeout) and read back into the
-//! CPU path's [`RenderOutput`]. Each submit holds one compute pass of the fused kernel (trace
-//! and shade in one invocation) or, with [`GpuOptions::phase_timing`], two: the trace kernel
-//! (primary rays into a per-tile hit buffer) and the shade kernel (the hits shaded into the
-//! pixels), timed with timestamp queries when the device has `TIMESTAMP_QUERY`.
+//! The GPU tracer: the scene and grid uploaded once to a caller's device, images rendered whole
+//! (in bands of rows only where the pixels' state would not fit one storage binding) and read
+//! back once into the CPU path's [`RenderOutput`]. Each pixel's work is resumable
+//! (`shaders/shared/pixel.wgsl`): an init dispatch starts every pixel of the band, then advance
+//! dispatches each run every live pixel for a bounded number of loop iterations
+//! ([`GpuOptions::budget`]), until none is live. Advance dispatches go in batches of
+//! [`GpuOptions::rounds_per_submit`], two batches in flight, each ending with a 16-byte copy of
+//! the live count; a tiny kernel between two advance dispatches sizes the next from the count
+//! (none once the band is done), so a batch queued past the end costs only its launches. With
+//! [`GpuOptions::phase_timing`] each sample's camera rays and their shading run as two kernels
+//! one after the other, timed with timestamp queries when the device has `TIMESTAMP_QUERY`.
 
+use std::collections::VecDeque;
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use super::layout::{CameraUniform, GpuHit, GpuPixel, TileUniform, CENTRE_SAMPLE, SKIP_PIXEL};
-use super::pipeline::{make_pipelines, workgroups, Specialisation};
+use super::band::{bind_all, merge_band};
+use super::layout::{BandUniform, CameraUniform, GpuPixel, GpuRayState, SKIP_PIXEL};
+use super::pipeline::{make_pipeline, workgroups, Specialisation};
 use super::shaders;
-use super::tiles::{bind_all, merge_tile};
 use super::upload::{buffer_entry, scene_min_sizes, SceneHeap, HEAP_BINDINGS};
 use crate::camera::CameraFrame;
 use crate::error::{Error, Result};
@@ -22,20 +27,33 @@ use crate::render::area_lights::AreaLights;
 use crate::render::{RenderOutput, RenderSettings, TraceShadeSplit};
 use crate::scene::Scene;
 
+/// llvmpipe's cap on the loop iterations of one invocation, all loops together
+/// (`LP_MAX_TGSI_LOOP_ITERATIONS`); the budget stays below it with room for the steps that
+/// may run past the budget once it is reached.
+const DRIVER_LOOP_CAP: u32 = 65535;
+
+/// Loop iterations one step may run past the budget: the area light's search (32), a few
+/// fixed steps.
+const BUDGET_HEADROOM: u32 = 64;
+
 /// How the GPU tracer compiles and schedules its work.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GpuOptions {
-    /// Tile width in pixels (one trace and one shade dispatch per tile and sample).
-    pub tile_width: u32,
-    /// Tile height in pixels.
-    pub tile_height: u32,
-    /// Longest wait for one tile before giving up with an error.
+    /// Loop iterations (triangle tests, cell steps, lights) one invocation runs per advance
+    /// dispatch before it stores its pixel's state for the next: far below llvmpipe's 65535
+    /// per invocation, so no scene is cut short; a smaller budget balances the two cores
+    /// better at the end of a dispatch, a larger one needs fewer dispatches (see README).
+    pub budget: u32,
+    /// Advance dispatches per submit; the live count is read back after each submit, with the
+    /// next submit already queued.
+    pub rounds_per_submit: u32,
+    /// Largest band in pixels (`None`: as many as one storage binding holds the state of);
+    /// tests use it to render small images in several bands.
+    pub max_band_pixels: Option<u32>,
+    /// Longest wait for one submit before giving up with an error.
     pub timeout: Duration,
     /// Keep naga's injected loop-bounding counters (off by default). Every loop in the kernels
-    /// terminates on its own (the walk within `nx + ny + nz + 3` steps, triangle loops within a
-    /// cell's entries, the light loop within a uniform count), so they are redundant; on
-    /// lavapipe (Sponza, `examples/gpu_timing`) turning them off was 18-35% faster with
-    /// 128x64 tiles and within noise with 256x128 tiles.
+    /// is bounded by the budget or by a uniform count, so they are redundant.
     pub loop_bounding: bool,
     /// Compile the lighting code even for a scene without lights (off by default): only to
     /// measure what the `HAS_LIGHTS` specialisation saves (`examples/gpu_timing`). The light
@@ -61,19 +79,19 @@ pub struct GpuOptions {
     /// `CpuTracer::with_area_lights` (0: they only glow, the default; `HAS_AREA_LIGHTS`
     /// compiles the sampling away then, and for scenes without emissive triangles).
     pub light_samples: u32,
-    /// Trace and shade as two kernels in two passes, each timed with timestamp queries where
-    /// the device has them (`RenderOutput::split`: what `--stats` and the bench report). Off
-    /// by default: one fused kernel per tile and sample traces and shades each pixel in one
-    /// invocation, the same pixels and counters without the hit buffer's round trip through
-    /// memory and the second dispatch (see README for what it saves on lavapipe).
+    /// Trace and shade as two kernels, one after the other for each sample, each timed with
+    /// timestamp queries where the device has them (`RenderOutput::split`: what `--stats` and
+    /// the bench report). Off by default: one kernel runs every sample of a pixel through, the
+    /// same pixels and counters without waiting between the two halves.
     pub phase_timing: bool,
 }
 
 impl Default for GpuOptions {
     fn default() -> Self {
         GpuOptions {
-            tile_width: 128,
-            tile_height: 64,
+            budget: 8192,
+            rounds_per_submit: 4,
+            max_band_pixels: None,
             timeout: Duration::from_secs(120),
             loop_bounding: false,
             generic_lighting: false,
@@ -92,53 +110,70 @@ impl Default for GpuOptions {
 pub struct GpuTimings {
     /// Building and uploading the scene buffers and compiling the pipeline, in ms.
     pub upload_ms: f64,
-    /// Time spent copying mapped tile results back to the host in the last render, in ms
-    /// (after the GPU finished each tile; waiting for the GPU counts as render time).
+    /// Time spent copying mapped results back to the host in the last render, in ms (after
+    /// the GPU finished; waiting for the GPU counts as render time).
     pub readback_ms: f64,
-    /// Tiles of the last render traced a second time, four triangles per loop iteration,
-    /// because the driver's loop cap cut the first try short.
-    pub retraced_tiles: u32,
+    /// Advance dispatches of the last render that had a live pixel to run.
+    pub advance_dispatches: u32,
+    /// Submits of the last render.
+    pub submits: u32,
     /// Whether renders time their trace and shade kernels (`RenderOutput::split`): asked for
     /// with `GpuOptions::phase_timing` and the device has `TIMESTAMP_QUERY`; else the split is
     /// `None`.
     pub timestamps: bool,
 }
 
-/// The trace, shade and fused kernels of one specialisation.
-#[derive(Clone)]
+/// The pipelines of one specialisation.
 struct Kernels {
-    trace: wgpu::ComputePipeline,
-    shade: wgpu::ComputePipeline,
-    fused: wgpu::ComputePipeline,
+    init: wgpu::ComputePipeline,
+    /// Every sample through (STAGE 0), without `phase_timing`.
+    advance: Option<wgpu::ComputePipeline>,
+    /// The timed pair (STAGE 1 and 2), with `phase_timing`.
+    trace: Option<wgpu::ComputePipeline>,
+    shade: Option<wgpu::ComputePipeline>,
+    args: wgpu::ComputePipeline,
 }
 
-impl Kernels {
-    fn compile(device: &wgpu::Device, layouts: &[&wgpu::BindGroupLayout], spec: &Specialisation) -> Kernels {
-        let entries = [shaders::TRACE_ENTRY, shaders::SHADE_ENTRY, shaders::FUSED_ENTRY];
-        let [trace, shade, fused] = make_pipelines(device, layouts, spec, shaders::render_source(), entries);
-        Kernels { trace, shade, fused }
-    }
-}
+/// Submits whose readbacks (live count, timestamps) may be pending at once.
+const IN_FLIGHT: usize = 2;
 
-/// Samples whose two passes' timestamps (four queries each) the query set holds before they
-/// are read back; a tile with more samples reads them back in chunks.
-const TIMED_SAMPLES: u32 = 256;
+/// Bytes of one readback slot: the control words (16), then the batch's two timestamps.
+const SLOT_BYTES: u64 = 32;
 
-/// Timestamp queries at the beginning and end of each trace and shade pass.
+/// Timestamp queries at the beginning and end of each batch, two per readback slot.
 struct Timer {
     queries: wgpu::QuerySet,
+    /// Resolved queries, slot s at 256 s (the resolve alignment).
     resolve: wgpu::Buffer,
-    staging: wgpu::Buffer,
     /// Nanoseconds per timestamp tick (`Queue::get_timestamp_period`).
     period_ns: f64,
 }
 
-/// What a render's tiles cost, summed over its tiles.
+/// The per-pixel buffers of the largest band rendered so far, and the frame bind group over
+/// them.
+struct BandBuffers {
+    pixels_capacity: u64,
+    pixels: wgpu::Buffer,
+    staging: wgpu::Buffer,
+    frame_group: wgpu::BindGroup,
+}
+
+/// What one render's batches cost, summed.
 #[derive(Default)]
-struct TileCosts {
+pub(super) struct Costs {
     readback: Duration,
     trace_ns: f64,
     shade_ns: f64,
+    advance_dispatches: u32,
+    submits: u32,
+}
+
+/// Which kernel a drive runs, and where its GPU time goes.
+#[derive(Clone, Copy, PartialEq)]
+pub(super) enum Stage {
+    Whole,
+    Trace,
+    Shade,
 }
 
 /// A scene ready to trace on a GPU.
@@ -146,18 +181,19 @@ pub struct GpuTracer {
     pub(super) device: wgpu::Device,
     pub(super) queue: wgpu::Queue,
     kernels: Kernels,
-    /// The TRI_UNROLL = 4 variants, compiled the first time a tile is cut short (see grid.wgsl).
-    wide_kernels: Option<Kernels>,
-    /// The tile's hit records, from the trace kernel to the shade kernel (device only).
-    _hits: wgpu::Buffer,
-    /// Timestamp queries, when the device has `TIMESTAMP_QUERY`.
+    /// Timestamp queries, when asked for and the device has `TIMESTAMP_QUERY`.
     timer: Option<Timer>,
     pub(super) scene_group: wgpu::BindGroup,
-    pub(super) frame_group: wgpu::BindGroup,
     pub(super) camera: wgpu::Buffer,
-    pub(super) tile: wgpu::Buffer,
-    pixels: wgpu::Buffer,
-    staging: wgpu::Buffer,
+    pub(super) band_uniform: wgpu::Buffer,
+    /// [live pixels, band workgroups x, y, advance dispatches that ran].
+    control: wgpu::Buffer,
+    /// The next advance dispatch's size, written by `band_args`.
+    args: wgpu::Buffer,
+    args_group: wgpu::BindGroup,
+    /// One per readback slot.
+    readback: Vec<wgpu::Buffer>,
+    band: Option<BandBuffers>,
     pub(super) options: GpuOptions,
     timings: GpuTimings,
     heap: (u64, u32),
@@ -168,6 +204,10 @@ pub struct GpuTracer {
     area_light_triangles: usize,
     /// The embedding kernels (per output format) and their texture layouts, made on first use.
     pub(super) texture_kernels: Vec<(wgpu::TextureFormat, wgpu::BindGroupLayout, wgpu::ComputePipeline)>,
+}
+
+fn storage_usage() -> wgpu::BufferUsages {
+    wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST
 }
 
 impl GpuTracer {
@@ -195,17 +235,21 @@ impl GpuTracer {
         options: GpuOptions,
     ) -> Result<GpuTracer> {
         let start = Instant::now();
-        if options.tile_width == 0 || options.tile_height == 0 {
-            return Err(Error::InvalidSetting("GPU tile size has a zero side".into()));
+        let probe = grid.hashed.as_ref().map_or(0, |h| h.max_probe);
+        if options.budget == 0 || options.budget + BUDGET_HEADROOM + probe >= DRIVER_LOOP_CAP {
+            return Err(Error::InvalidSetting(format!(
+                "GPU budget {} (plus the hash table's longest probe, {probe}) must be between 1 and {}",
+                options.budget,
+                DRIVER_LOOP_CAP - BUDGET_HEADROOM - 1
+            )));
+        }
+        if options.rounds_per_submit == 0 || options.max_band_pixels == Some(0) {
+            return Err(Error::InvalidSetting("GPU rounds per submit and band size must be positive".into()));
         }
         let area_lights = (options.light_samples > 0).then(|| AreaLights::from_scene(scene)).flatten();
         let area = area_lights.as_ref().map(|a| (a, options.light_samples));
         let heap = SceneHeap::new(scene, grid, light_buffer, options.indexed_triangles, area)?;
         let shift = SceneHeap::chunk_shift(&device.limits(), options.max_chunk_bytes);
-        let tile_bytes = options.tile_width as u64 * options.tile_height as u64 * size_of::<GpuPixel>() as u64;
-        if tile_bytes > device.limits().max_storage_buffer_binding_size {
-            return Err(Error::InvalidSetting("GPU tile is larger than one storage binding".into()));
-        }
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let (buffers, chunks) = heap.upload(device, shift)?;
         let storage = wgpu::BufferBindingType::Storage { read_only: true };
@@ -223,10 +267,15 @@ impl GpuTracer {
             label: Some("frame"),
             entries: &[
                 buffer_entry(0, wgpu::BufferBindingType::Uniform, size_of::<CameraUniform>() as u64),
-                buffer_entry(1, wgpu::BufferBindingType::Uniform, size_of::<TileUniform>() as u64),
-                buffer_entry(2, wgpu::BufferBindingType::Storage { read_only: false }, size_of::<GpuPixel>() as u64),
-                buffer_entry(3, wgpu::BufferBindingType::Storage { read_only: false }, size_of::<GpuHit>() as u64),
+                buffer_entry(1, wgpu::BufferBindingType::Uniform, size_of::<BandUniform>() as u64),
+                buffer_entry(2, read_write, size_of::<GpuPixel>() as u64),
+                buffer_entry(3, read_write, size_of::<GpuRayState>() as u64),
+                buffer_entry(4, read_write, 16),
             ],
+        });
+        let args_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("band args"),
+            entries: &[buffer_entry(0, read_write, 16), buffer_entry(1, read_write, 12)],
         });
         let scene_group = bind_all(device, "scene", &scene_layout, &buffers);
         let uniform = |label, size: usize| {
@@ -238,50 +287,29 @@ impl GpuTracer {
             })
         };
         let camera = uniform("camera", size_of::<CameraUniform>());
-        let tile = uniform("tile", size_of::<TileUniform>());
-        let pixels = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("tile pixels"),
-            size: tile_bytes,
-            // COPY_DST: adaptive refinement uploads the pixels it accumulates onto.
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let staging = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("tile readback"),
-            size: tile_bytes,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let hits = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("tile hits"),
-            size: options.tile_width as u64 * options.tile_height as u64 * size_of::<GpuHit>() as u64,
-            usage: wgpu::BufferUsages::STORAGE,
-            mapped_at_creation: false,
-        });
-        let frame_buffers = [camera.clone(), tile.clone(), pixels.clone(), hits.clone()];
-        let frame_group = bind_all(device, "frame", &frame_layout, &frame_buffers);
+        let band_uniform = uniform("band", size_of::<BandUniform>());
+        let buffer = |label, size, usage| {
+            device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage, mapped_at_creation: false })
+        };
+        let control = buffer("band control", 16, storage_usage());
+        let args = buffer("advance size", 16, wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::INDIRECT);
+        let args_group = bind_all(device, "band args", &args_layout, &[control.clone(), args.clone()]);
+        let readback_usage = wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST;
+        let readback = (0..IN_FLIGHT).map(|_| buffer("live count readback", SLOT_BYTES, readback_usage)).collect();
         // An embedding application's device may lack timestamp queries: then nothing is timed.
         let timed = options.phase_timing && device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
-        let timer = timed.then(|| {
-            let bytes = TIMED_SAMPLES as u64 * 4 * size_of::<u64>() as u64;
-            let buffer = |label, usage| {
-                device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some(label),
-                    size: bytes,
-                    usage,
-                    mapped_at_creation: false,
-                })
-            };
-            Timer {
-                queries: device.create_query_set(&wgpu::QuerySetDescriptor {
-                    label: Some("trace and shade timestamps"),
-                    ty: wgpu::QueryType::Timestamp,
-                    count: TIMED_SAMPLES * 4,
-                }),
-                resolve: buffer("timestamp resolve", wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC),
-                staging: buffer("timestamp readback", wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST),
-                period_ns: queue.get_timestamp_period() as f64,
-            }
+        let timer = timed.then(|| Timer {
+            queries: device.create_query_set(&wgpu::QuerySetDescriptor {
+                label: Some("batch timestamps"),
+                ty: wgpu::QueryType::Timestamp,
+                count: 2 * IN_FLIGHT as u32,
+            }),
+            resolve: buffer(
+                "timestamp resolve",
+                256 * IN_FLIGHT as u64,
+                wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+            ),
+            period_ns: queue.get_timestamp_period() as f64,
         });
         let spec = Specialisation {
             has_lights: heap.has_lights || options.generic_lighting,
@@ -295,9 +323,39 @@ impl GpuTracer {
             shift,
             chunks,
             loop_bounding: options.loop_bounding,
-            unroll: 1,
+            stage: 0,
         };
-        let kernels = Kernels::compile(device, &[&scene_layout, &frame_layout], &spec);
+        let layouts = [&scene_layout, &frame_layout];
+        let compile = |entry, stage| {
+            make_pipeline(device, &layouts, &Specialisation { stage, ..spec }, shaders::render_source(), entry)
+        };
+        let args_pipeline = {
+            let source = shaders::join(shaders::BAND_ARGS_KERNEL);
+            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some("band_args"),
+                source: wgpu::ShaderSource::Wgsl(source.into()),
+            });
+            let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("band_args"),
+                bind_group_layouts: &[Some(&args_layout)],
+                immediate_size: 0,
+            });
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some("band_args"),
+                layout: Some(&layout),
+                module: &module,
+                entry_point: Some(shaders::BAND_ARGS_ENTRY),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        };
+        let kernels = Kernels {
+            init: compile(shaders::INIT_ENTRY, 0),
+            advance: (!options.phase_timing).then(|| compile(shaders::ADVANCE_ENTRY, 0)),
+            trace: options.phase_timing.then(|| compile(shaders::ADVANCE_ENTRY, 1)),
+            shade: options.phase_timing.then(|| compile(shaders::ADVANCE_ENTRY, 2)),
+            args: args_pipeline,
+        };
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("cannot set up the GPU tracer: {e}")));
         }
@@ -305,16 +363,16 @@ impl GpuTracer {
             device: device.clone(),
             queue: queue.clone(),
             kernels,
-            wide_kernels: None,
-            _hits: hits,
             timings: GpuTimings { timestamps: timer.is_some(), ..GpuTimings::default() },
             timer,
             scene_group,
-            frame_group,
             camera,
-            tile,
-            pixels,
-            staging,
+            band_uniform,
+            control,
+            args,
+            args_group,
+            readback,
+            band: None,
             options,
             heap: (heap.words.len() as u64 * 4, chunks),
             spec,
@@ -323,25 +381,19 @@ impl GpuTracer {
             texture_kernels: Vec::new(),
             area_light_triangles: area_lights.as_ref().map_or(0, |a| a.triangles.len()),
         };
-        // Drivers compile lazily, lavapipe at the first dispatch: one 1x1 dispatch here puts
+        // Drivers compile lazily, lavapipe at the first dispatch: one 1-pixel band here puts
         // that cost in upload_ms instead of the first render. The zeroed camera gives a
         // non-finite ray, which ends at once.
-        let mut warm_up = TileCosts::default();
-        let split = tracer.timer.is_some();
-        tracer.trace_tile(&tracer.kernels, split, [0, 0, 1, 1], &[CENTRE_SAMPLE], None, &mut warm_up)?;
+        let mut warm_up = Costs::default();
+        tracer.ensure_band(1)?;
+        let band = BandUniform { x0: 0, y0: 0, width: 1, height: 1, budget: 64, samples: 1, first: 1, _pad0: 0 };
+        tracer.queue.write_buffer(&tracer.band_uniform, 0, bytemuck::bytes_of(&band));
+        let stages: &[Stage] = if tracer.kernels.trace.is_some() { &[Stage::Trace, Stage::Shade] } else { &[Stage::Whole] };
+        for (i, &stage) in stages.iter().enumerate() {
+            tracer.drive(stage, band, i == 0, None, &mut warm_up)?;
+        }
         tracer.timings.upload_ms = start.elapsed().as_secs_f64() * 1e3;
         Ok(tracer)
-    }
-
-    /// The four-tests-per-iteration kernels, compiled on first use.
-    fn wide_kernels(&mut self) -> Kernels {
-        if let Some(k) = &self.wide_kernels {
-            return k.clone();
-        }
-        let spec = Specialisation { unroll: 4, ..self.spec };
-        let k = Kernels::compile(&self.device, &[&self.scene_layout, &self.frame_layout], &spec);
-        self.wide_kernels = Some(k.clone());
-        k
     }
 
     /// Emissive triangles sampled as the area light (`GpuOptions::light_samples`).
@@ -365,8 +417,55 @@ impl GpuTracer {
         self.queue.write_buffer(&self.camera, 0, bytemuck::bytes_of(&CameraUniform::new(frame, settings)));
     }
 
+    /// Pixels in the largest band: what one storage binding holds the state of (or the
+    /// option's cap).
+    pub(super) fn band_capacity(&self) -> u64 {
+        let limits = self.device.limits();
+        let binding = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
+        let fits = binding / size_of::<GpuRayState>() as u64;
+        self.options.max_band_pixels.map_or(fits, |cap| fits.min(cap as u64)).max(1)
+    }
+
+    /// The rows of each band of a `width` x `height` image: as few bands as the capacity
+    /// allows, of equal height (the last one possibly shorter).
+    pub(super) fn band_rows(&self, width: u32, height: u32) -> u32 {
+        let rows = (self.band_capacity() / width as u64).clamp(1, height as u64) as u32;
+        height.div_ceil(height.div_ceil(rows))
+    }
+
+    /// Makes the per-pixel buffers hold at least `pixels` pixels (they only grow).
+    pub(super) fn ensure_band(&mut self, pixels: u64) -> Result<()> {
+        if self.band.as_ref().is_some_and(|b| b.pixels_capacity >= pixels) {
+            return Ok(());
+        }
+        let limit = self.device.limits().max_storage_buffer_binding_size;
+        if pixels * size_of::<GpuRayState>() as u64 > limit {
+            return Err(Error::InvalidSetting("GPU band is larger than one storage binding".into()));
+        }
+        let buffer = |label, size: u64, usage| {
+            self.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: size.max(16),
+                usage,
+                mapped_at_creation: false,
+            })
+        };
+        let pixels_buffer = buffer("band pixels", pixels * size_of::<GpuPixel>() as u64, storage_usage());
+        let staging = buffer(
+            "band readback",
+            pixels * size_of::<GpuPixel>() as u64,
+            wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        );
+        let states = buffer("ray states", pixels * size_of::<GpuRayState>() as u64, wgpu::BufferUsages::STORAGE);
+        let frame_buffers =
+            [self.camera.clone(), self.band_uniform.clone(), pixels_buffer.clone(), states, self.control.clone()];
+        let frame_group = bind_all(&self.device, "frame", &self.frame_layout, &frame_buffers);
+        self.band = Some(BandBuffers { pixels_capacity: pixels, pixels: pixels_buffer, staging, frame_group });
+        Ok(())
+    }
+
     /// Renders an image exactly as [`CpuTracer::render`](crate::render::CpuTracer::render) does:
-    /// same rays, same AOVs, same counters. `on_tile(pixels)` is called as each tile finishes.
+    /// same rays, same AOVs, same counters. `on_tile(pixels)` is called as pixels finish.
     pub fn render(
         &mut self,
         frame: &CameraFrame,
@@ -374,19 +473,13 @@ impl GpuTracer {
         on_tile: &dyn Fn(u64),
     ) -> Result<RenderOutput> {
         settings.validate()?;
-        // The centre ray first (AOVs, or the color at spp 1), then the samples in order.
-        let want_centre = settings.spp == 1 || settings.aovs.any();
-        let mut samples: Vec<u32> = if want_centre { vec![CENTRE_SAMPLE] } else { Vec::new() };
-        if settings.spp > 1 {
-            samples.extend(0..settings.spp);
-        }
-        self.render_tiles(frame, settings, &samples, None, on_tile)
+        self.render_bands(frame, settings, None, on_tile)
     }
 
     /// Renders only the pixels where `mask` is true (row-major), `settings.spp` samples each,
     /// color only; the others stay black: [`CpuTracer::render_masked`] on the GPU, the
-    /// refinement pass of adaptive supersampling. Tiles without a masked pixel are not
-    /// dispatched; within a tile, unmasked pixels are marked `SKIP_PIXEL` and left alone.
+    /// refinement pass of adaptive supersampling. Bands without a masked pixel are not
+    /// dispatched; within a band, unmasked pixels are marked `SKIP_PIXEL` and left alone.
     ///
     /// [`CpuTracer::render_masked`]: crate::render::CpuTracer::render_masked
     pub fn render_masked(
@@ -401,17 +494,21 @@ impl GpuTracer {
         if mask.len() != settings.width as usize * settings.height as usize || settings.spp < 2 {
             return Err(Error::InvalidSetting("a refinement mask needs one entry per pixel and spp >= 2".into()));
         }
-        let samples: Vec<u32> = (0..settings.spp).collect();
-        self.render_tiles(frame, &settings, &samples, Some(mask), on_tile)
+        self.render_bands(frame, &settings, Some(mask), on_tile)
     }
 
-    /// The tile loop of both renders: `samples` per pixel, on every pixel or (with `mask`) on
-    /// the masked ones only; tiles the driver's loop cap cut short are traced again 4-wide.
-    fn render_tiles(
+    /// Camera samples per pixel of a render: the centre ray first (AOVs, or the color at spp
+    /// 1), then the jittered samples in order, as `CameraUniform::want_centre` says.
+    fn samples(settings: &RenderSettings) -> u32 {
+        let centre = settings.spp == 1 || settings.aovs.any();
+        centre as u32 + if settings.spp > 1 { settings.spp } else { 0 }
+    }
+
+    /// The band loop of both renders: every pixel or (with `mask`) the masked ones only.
+    fn render_bands(
         &mut self,
         frame: &CameraFrame,
         settings: &RenderSettings,
-        samples: &[u32],
         mask: Option<&[bool]>,
         on_tile: &dyn Fn(u64),
     ) -> Result<RenderOutput> {
@@ -419,58 +516,72 @@ impl GpuTracer {
         self.set_camera(frame, settings);
         let (w, h) = (settings.width, settings.height);
         let mut out = RenderOutput::blank(settings);
-        let (tw, th) = (self.options.tile_width, self.options.tile_height);
-        let mut costs = TileCosts::default();
+        let mut costs = Costs::default();
+        let rows = self.band_rows(w, h);
+        self.ensure_band(w as u64 * rows as u64)?;
+        let samples = Self::samples(settings);
         let mut truncated = 0u64;
-        self.timings.retraced_tiles = 0;
-        // Truncation flags; SKIP_PIXEL is the host's own mark, not the driver's.
-        let cut = |p: &GpuPixel| p.truncated & !SKIP_PIXEL != 0;
-        for y0 in (0..h).step_by(th as usize) {
-            for x0 in (0..w).step_by(tw as usize) {
-                let (width, height) = (tw.min(w - x0), th.min(h - y0));
-                let rect = [x0, y0, width, height];
-                // With a mask: the tile's starting pixels, SKIP_PIXEL on those to leave alone.
-                let initial: Option<Vec<GpuPixel>> = mask.map(|m| {
-                    (0..width * height)
-                        .map(|i| {
-                            let marked = m[((y0 + i / width) * w + x0 + i % width) as usize];
-                            let truncated = if marked { 0 } else { SKIP_PIXEL };
-                            GpuPixel { truncated, ..bytemuck::Zeroable::zeroed() }
-                        })
-                        .collect()
-                });
-                let traced = match &initial {
-                    Some(pixels) => pixels.iter().filter(|p| p.truncated == 0).count() as u64,
-                    None => (width * height) as u64,
-                };
-                if traced == 0 {
-                    continue;
-                }
-                let init = initial.as_deref();
-                let split = self.timer.is_some();
-                let mut pixels = self.trace_tile(&self.kernels, split, rect, samples, init, &mut costs)?;
-                if pixels.iter().any(cut) {
-                    // Cut short by the driver's loop cap: again with a quarter of the iterations,
-                    // and as the trace/shade pair, each kernel with a budget of its own.
-                    let wide = self.wide_kernels();
-                    pixels = self.trace_tile(&wide, true, rect, samples, init, &mut costs)?;
-                    self.timings.retraced_tiles += 1;
-                }
-                truncated += pixels.iter().filter(|p| cut(p)).count() as u64;
-                merge_tile(&mut out, [x0, y0, width], &pixels, settings.spp);
-                on_tile(traced);
+        for y0 in (0..h).step_by(rows as usize) {
+            let height = rows.min(h - y0);
+            let count = (w * height) as usize;
+            // With a mask: the band's starting pixels, SKIP_PIXEL on those to leave alone.
+            let initial: Option<Vec<GpuPixel>> = mask.map(|m| {
+                let start = (y0 * w) as usize;
+                m[start..start + count]
+                    .iter()
+                    .map(|&marked| GpuPixel {
+                        truncated: if marked { 0 } else { SKIP_PIXEL },
+                        ..bytemuck::Zeroable::zeroed()
+                    })
+                    .collect()
+            });
+            let traced = match &initial {
+                Some(pixels) => pixels.iter().filter(|p| p.truncated == 0).count() as u64,
+                None => count as u64,
+            };
+            if traced == 0 {
+                continue;
             }
+            let band = BandUniform {
+                x0: 0,
+                y0,
+                width: w,
+                height,
+                budget: self.options.budget,
+                samples,
+                first: initial.is_none() as u32,
+                _pad0: 0,
+            };
+            if let (Some(pixels), Some(b)) = (&initial, &self.band) {
+                self.queue.write_buffer(&b.pixels, 0, bytemuck::cast_slice(pixels));
+            }
+            self.queue.write_buffer(&self.band_uniform, 0, bytemuck::bytes_of(&band));
+            if self.kernels.trace.is_some() {
+                for slot in 0..samples {
+                    self.drive(Stage::Trace, band, slot == 0, None, &mut costs)?;
+                    self.drive(Stage::Shade, band, false, None, &mut costs)?;
+                }
+                on_tile(traced);
+            } else {
+                self.drive(Stage::Whole, band, true, Some((traced, on_tile)), &mut costs)?;
+            }
+            let pixels = self.read_band(count, &mut costs)?;
+            // Bits other than SKIP_PIXEL: a loop the driver ended early (never, by the budget).
+            truncated += pixels.iter().filter(|p| p.truncated & !SKIP_PIXEL != 0).count() as u64;
+            merge_band(&mut out, [0, y0, w], &pixels, settings.spp);
         }
         if truncated > 0 {
             return Err(Error::Gpu(format!(
-                "{truncated} pixel(s) needed more loop iterations than the driver runs in one invocation \
-                 (llvmpipe stops at 65535), so the image would be wrong; use a finer grid (--grid-density) \
-                 or --cpu"
+                "the driver ended a loop early in {truncated} pixel(s), although each dispatch stays within \
+                 its budget of {} iterations; use --cpu",
+                self.options.budget
             )));
         }
         self.timings.readback_ms = costs.readback.as_secs_f64() * 1e3;
+        self.timings.advance_dispatches = costs.advance_dispatches;
+        self.timings.submits = costs.submits;
         out.render_ms = start.elapsed().as_secs_f64() * 1e3;
-        // The kernels' GPU time (retraced tiles included): what the trace and shade passes took.
+        // What the trace and shade kernels took on the GPU.
         out.split = self.timer.as_ref().map(|_| TraceShadeSplit {
             trace_ms: costs.trace_ns / 1e6,
             shade_ms: costs.shade_ns / 1e6,
@@ -479,143 +590,164 @@ impl GpuTracer {
         Ok(out)
     }
 
-    /// Dispatches one tile, one submit per sample (the tile uniform is rewritten in between)
-    /// holding the fused pass or (`split`) a trace pass and a shade pass, then waits for it
-    /// (bounded by the timeout) and returns its pixels; adds the passes' timestamps (when timed)
-    /// and the readback time to `costs`.
-    fn trace_tile(
-        &self,
-        kernels: &Kernels,
-        split: bool,
-        rect: [u32; 4],
-        samples: &[u32],
-        initial: Option<&[GpuPixel]>,
-        costs: &mut TileCosts,
-    ) -> Result<Vec<GpuPixel>> {
-        let [x0, y0, width, height] = rect;
-        let bytes = width as u64 * height as u64 * size_of::<GpuPixel>() as u64;
-        if let Some(pixels) = initial {
-            // Accumulate onto the given pixels (SKIP_PIXEL marks the ones to leave alone).
-            self.queue.write_buffer(&self.pixels, 0, bytemuck::cast_slice(pixels));
-        }
-        // Samples whose timestamps wait in the query set (read back with the pixels).
-        let mut pending = 0u32;
-        for (i, &sample) in samples.iter().enumerate() {
-            let first = (i == 0 && initial.is_none()) as u32;
-            let tile = TileUniform { x0, y0, width, height, sample, first, _pad0: 0, _pad1: 0 };
-            self.queue.write_buffer(&self.tile, 0, bytemuck::bytes_of(&tile));
-            let mut encoder =
-                self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("sample") });
-            let slot = pending;
-            // Split: the trace pass, then the shade pass, their timestamps (when timed) at
-            // 4 slot + 0..2 and + 2..4. Else the fused pass alone.
-            let pair = [("trace", &kernels.trace, 4 * slot), ("shade", &kernels.shade, 4 * slot + 2)];
-            let fused = [("trace and shade", &kernels.fused, 0)];
-            let passes: &[_] = if split { &pair } else { &fused };
-            for &(label, kernel, query) in passes {
-                let timestamp_writes = self.timer.as_ref().map(|t| wgpu::ComputePassTimestampWrites {
-                    query_set: &t.queries,
-                    beginning_of_pass_write_index: Some(query),
-                    end_of_pass_write_index: Some(query + 1),
-                });
-                let mut pass =
-                    encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes });
-                pass.set_pipeline(kernel);
-                pass.set_bind_group(0, &self.scene_group, &[]);
-                pass.set_bind_group(1, &self.frame_group, &[]);
-                let (gx, gy) = workgroups(width, height);
-                pass.dispatch_workgroups(gx, gy, 1);
-            }
-            let last = i + 1 == samples.len();
-            if let Some(timer) = &self.timer {
-                pending += 1;
-                if pending == TIMED_SAMPLES || last {
-                    encoder.resolve_query_set(&timer.queries, 0..4 * pending, &timer.resolve, 0);
-                    encoder.copy_buffer_to_buffer(&timer.resolve, 0, &timer.staging, 0, Self::timestamp_bytes(pending));
-                }
-            }
-            let index = self.queue.submit([encoder.finish()]);
-            if let (Some(timer), true) = (&self.timer, pending == TIMED_SAMPLES && !last) {
-                // The query set is full: read its timestamps before the next sample reuses it.
-                let slice = timer.staging.slice(..Self::timestamp_bytes(pending));
-                self.wait_mapped(&[slice], index, rect)?;
-                Self::add_timestamps(timer, pending, costs)?;
-                pending = 0;
-            }
-        }
-        let mut encoder =
-            self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
-        encoder.copy_buffer_to_buffer(&self.pixels, 0, &self.staging, 0, bytes);
+    /// Copies the band's `count` pixels back (after everything submitted so far) and returns
+    /// them.
+    fn read_band(&self, count: usize, costs: &mut Costs) -> Result<Vec<GpuPixel>> {
+        let b = self.band.as_ref().expect("band buffers made before a render");
+        let bytes = (count * size_of::<GpuPixel>()) as u64;
+        let mut encoder = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
+        encoder.copy_buffer_to_buffer(&b.pixels, 0, &b.staging, 0, bytes);
         let index = self.queue.submit([encoder.finish()]);
-        let slice = self.staging.slice(..bytes);
-        let timed = self.timer.as_ref().filter(|_| pending > 0);
-        let mut slices = vec![slice];
-        slices.extend(timed.map(|t| t.staging.slice(..Self::timestamp_bytes(pending))));
-        self.wait_mapped(&slices, index, rect)?;
+        let slice = b.staging.slice(..bytes);
+        self.wait_mapped(&slice, index)?;
         let copy_start = Instant::now();
-        let view = slice.get_mapped_range().map_err(|e| Error::Gpu(format!("cannot read the tile back: {e}")))?;
+        let view = slice.get_mapped_range().map_err(|e| Error::Gpu(format!("cannot read the image back: {e}")))?;
         let pixels = bytemuck::pod_collect_to_vec::<u8, GpuPixel>(&view);
         drop(view);
         costs.readback += copy_start.elapsed();
-        self.staging.unmap();
-        if let Some(timer) = timed {
-            Self::add_timestamps(timer, pending, costs)?;
-        }
+        b.staging.unmap();
         Ok(pixels)
     }
 
-    /// Bytes of the timestamps of `samples` samples (four u64 queries each).
-    fn timestamp_bytes(samples: u32) -> u64 {
-        samples as u64 * 4 * size_of::<u64>() as u64
+    /// Runs `stage`'s kernel over `band` (after the init kernel when `init`) until no pixel is
+    /// live: batches of advance dispatches, each ending with a copy of the live count, the
+    /// next batch submitted before the last one's count is read. `progress`: the band's traced
+    /// pixels and the callback told of each one as it finishes. `output`: the embedding
+    /// kernel's texture group, in place of the stage's kernel.
+    pub(super) fn drive(
+        &self,
+        stage: Stage,
+        band: BandUniform,
+        init: bool,
+        progress: Option<(u64, &dyn Fn(u64))>,
+        costs: &mut Costs,
+    ) -> Result<()> {
+        let kernel = match stage {
+            Stage::Whole => self.kernels.advance.as_ref().expect("untimed kernel"),
+            Stage::Trace => self.kernels.trace.as_ref().expect("timed kernels"),
+            Stage::Shade => self.kernels.shade.as_ref().expect("timed kernels"),
+        };
+        self.drive_with(kernel, None, stage, band, init, progress, costs)
     }
 
-    /// Maps `slices` for reading once submission `index` is done; every wait is bounded by the
-    /// timeout (`rect`: the tile, for the error message).
-    fn wait_mapped(
+    /// [`drive`](Self::drive) with any advance kernel and an optional third bind group.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn drive_with(
         &self,
-        slices: &[wgpu::BufferSlice<'_>],
-        index: wgpu::SubmissionIndex,
-        rect: [u32; 4],
+        kernel: &wgpu::ComputePipeline,
+        extra: Option<&wgpu::BindGroup>,
+        stage: Stage,
+        band: BandUniform,
+        init: bool,
+        progress: Option<(u64, &dyn Fn(u64))>,
+        costs: &mut Costs,
     ) -> Result<()> {
-        let [_, _, width, height] = rect;
-        let (sender, receiver) = mpsc::channel();
-        for slice in slices {
-            let sender = sender.clone();
-            slice.map_async(wgpu::MapMode::Read, move |r| {
-                let _ = sender.send(r);
-            });
+        let frame_group = &self.band.as_ref().expect("band buffers made before a render").frame_group;
+        let (gx, gy) = workgroups(band.width, band.height);
+        // Live: anything but 0 makes the first band_args dispatch the whole band.
+        self.queue.write_buffer(&self.control, 0, bytemuck::cast_slice(&[1u32, gx, gy, 0]));
+        let mut pending: VecDeque<(usize, wgpu::SubmissionIndex)> = VecDeque::new();
+        let mut batch = 0usize;
+        let mut reported = 0u64;
+        let mut done = false;
+        while !done || !pending.is_empty() {
+            if !done && pending.len() < IN_FLIGHT {
+                let slot = batch % IN_FLIGHT;
+                let mut encoder =
+                    self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("advance") });
+                {
+                    let timestamp_writes = self.timer.as_ref().map(|t| wgpu::ComputePassTimestampWrites {
+                        query_set: &t.queries,
+                        beginning_of_pass_write_index: Some(2 * slot as u32),
+                        end_of_pass_write_index: Some(2 * slot as u32 + 1),
+                    });
+                    let mut pass = encoder
+                        .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("advance"), timestamp_writes });
+                    pass.set_bind_group(0, &self.scene_group, &[]);
+                    pass.set_bind_group(1, frame_group, &[]);
+                    if let Some(group) = extra {
+                        pass.set_bind_group(2, group, &[]);
+                    }
+                    if init && batch == 0 {
+                        pass.set_pipeline(&self.kernels.init);
+                        pass.dispatch_workgroups(gx, gy, 1);
+                    }
+                    for _ in 0..self.options.rounds_per_submit {
+                        pass.set_pipeline(&self.kernels.args);
+                        pass.set_bind_group(0, &self.args_group, &[]);
+                        pass.dispatch_workgroups(1, 1, 1);
+                        pass.set_pipeline(kernel);
+                        pass.set_bind_group(0, &self.scene_group, &[]);
+                        pass.dispatch_workgroups_indirect(&self.args, 0);
+                    }
+                }
+                encoder.copy_buffer_to_buffer(&self.control, 0, &self.readback[slot], 0, 16);
+                if let Some(t) = &self.timer {
+                    let q = 2 * slot as u32;
+                    encoder.resolve_query_set(&t.queries, q..q + 2, &t.resolve, 256 * slot as u64);
+                    encoder.copy_buffer_to_buffer(&t.resolve, 256 * slot as u64, &self.readback[slot], 16, 16);
+                }
+                pending.push_back((slot, self.queue.submit([encoder.finish()])));
+                costs.submits += 1;
+                batch += 1;
+                if pending.len() < IN_FLIGHT && !done {
+                    continue;
+                }
+            }
+            let (slot, index) = pending.pop_front().expect("a batch in flight");
+            let readback = &self.readback[slot];
+            let slice = readback.slice(..);
+            self.wait_mapped(&slice, index)?;
+            let view = slice.get_mapped_range().map_err(|e| Error::Gpu(format!("cannot read the live count: {e}")))?;
+            let words: &[u32] = bytemuck::cast_slice(&view);
+            let (live, rounds) = (words[0], words[3]);
+            let ticks: &[u64] = bytemuck::cast_slice(&view[16..32]);
+            if let Some(t) = &self.timer {
+                let ns = ticks[1].saturating_sub(ticks[0]) as f64 * t.period_ns;
+                match stage {
+                    Stage::Shade => costs.shade_ns += ns,
+                    _ => costs.trace_ns += ns,
+                }
+            }
+            drop(view);
+            readback.unmap();
+            if let Some((traced, on_tile)) = progress {
+                let finished = traced.saturating_sub(live as u64);
+                if finished > reported {
+                    on_tile(finished - reported);
+                    reported = finished;
+                }
+            }
+            if live == 0 && !done {
+                // control[3] counts from this drive's start: this read has them all.
+                done = true;
+                costs.advance_dispatches += rounds;
+            }
         }
+        Ok(())
+    }
+
+    /// Maps `slice` for reading once submission `index` is done; the wait is bounded by the
+    /// timeout.
+    fn wait_mapped(&self, slice: &wgpu::BufferSlice<'_>, index: wgpu::SubmissionIndex) -> Result<()> {
+        let (sender, receiver) = mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = sender.send(r);
+        });
         let wait = wgpu::PollType::Wait { submission_index: Some(index), timeout: Some(self.options.timeout) };
         self.device.poll(wait).map_err(|e| match e {
             wgpu::PollError::Timeout => Error::Gpu(format!(
-                "the GPU did not finish a {width}x{height} tile within {:.0} s (try smaller tiles or a faster adapter)",
+                "the GPU did not finish {} advance dispatches within {:.0} s (try a smaller budget or a faster adapter)",
+                self.options.rounds_per_submit,
                 self.options.timeout.as_secs_f64()
             )),
             other => Error::Gpu(format!("waiting for the GPU failed: {other}")),
         })?;
-        for _ in slices {
-            match receiver.recv_timeout(self.options.timeout) {
-                Ok(Ok(())) => {}
-                Ok(Err(e)) => return Err(Error::Gpu(format!("cannot map the tile for reading: {e}"))),
-                Err(_) => return Err(Error::Gpu("the tile readback never completed".into())),
-            }
+        match receiver.recv_timeout(self.options.timeout) {
+            Ok(Ok(())) => Ok(()),
+            Ok(Err(e)) => Err(Error::Gpu(format!("cannot map a buffer for reading: {e}"))),
+            Err(_) => Err(Error::Gpu("a readback never completed".into())),
         }
-        Ok(())
-    }
-
-    /// Adds the mapped timestamps of `samples` samples to `costs` and unmaps them: per sample,
-    /// the trace pass's end minus its beginning, and the shade pass's.
-    fn add_timestamps(timer: &Timer, samples: u32, costs: &mut TileCosts) -> Result<()> {
-        let slice = timer.staging.slice(..Self::timestamp_bytes(samples));
-        let view = slice.get_mapped_range().map_err(|e| Error::Gpu(format!("cannot read the timestamps: {e}")))?;
-        let ticks = bytemuck::pod_collect_to_vec::<u8, u64>(&view);
-        drop(view);
-        timer.staging.unmap();
-        for q in ticks.chunks_exact(4) {
-            costs.trace_ns += q[1].saturating_sub(q[0]) as f64 * timer.period_ns;
-            costs.shade_ns += q[3].saturating_sub(q[2]) as f64 * timer.period_ns;
-        }
-        Ok(())
     }
 }
 

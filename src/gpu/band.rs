@@ -1,4 +1,4 @@
-//! Host-side helpers of the tile loop: binding buffers, and scattering a tile's pixels and
+//! Host-side helpers of the band loop: binding buffers, and scattering a band's pixels and
 //! counters into the image the CPU path also returns.
 
 use glam::Vec3;
@@ -7,10 +7,10 @@ use super::layout::GpuPixel;
 use crate::grid::TraversalCounters;
 use crate::render::RenderOutput;
 
-/// Scatters a tile's pixels (`[x0, y0, width]`) into the image and adds its counters. For
+/// Scatters a band's pixels (`[x0, y0, width]`) into the image and adds its counters. For
 /// spp > 1 the GPU returns the sum of the samples; the division is the CPU's `sum / spp`.
-pub(crate) fn merge_tile(out: &mut RenderOutput, tile: [u32; 3], pixels: &[GpuPixel], spp: u32) {
-    let [x0, y0, width] = tile;
+pub(crate) fn merge_band(out: &mut RenderOutput, band: [u32; 3], pixels: &[GpuPixel], spp: u32) {
+    let [x0, y0, width] = band;
     for (i, p) in pixels.iter().enumerate() {
         let (lx, ly) = (i as u32 % width, i as u32 / width);
         let index = (y0 + ly) as usize * out.width as usize + (x0 + lx) as usize;

@@ -1,0 +1,349 @@
+// One pixel's work as a resumable state machine: twin of CpuTracer::render_tile's work on one
+// pixel (each camera sample traced to its closest hit, shaded with a shadow ray per light and
+// area-light sample, added to the pixel). Its state lives in `states` between dispatches: each
+// advance dispatch loads it, runs it until it is parked (below) or has spent band.budget loop
+// iterations, all loops together, and stores it back; the host repeats advance dispatches until
+// no pixel of the band is live (band_args.wgsl). So no invocation comes near llvmpipe's cap of
+// 65535 loop iterations (LP_MAX_TGSI_LOOP_ITERATIONS), however much work a pixel needs.
+//
+// The loops nest as the CPU's do (samples, then the walk, then the lights with a walk each)
+// rather than as one flat switch over the phases: llvmpipe runs the body of every `if` whether
+// or not a lane of its SIMD group takes it, but leaves a loop once no lane is left in it, so a
+// triangle test or a cell step runs only the code of the loop it is in.
+
+const PH_GEN: u32 = 0u;
+const PH_CLOSEST: u32 = 1u;
+const PH_SHADE: u32 = 2u;
+const PH_LIGHTS: u32 = 3u;
+const PH_SHADOW: u32 = 4u;
+const PH_LB: u32 = 5u;
+const PH_FINISH: u32 = 6u;
+const PH_DONE: u32 = 7u;
+
+// What the pipeline runs. 0 (the default kernel): everything, every sample. 1 (the timed trace
+// kernel): one sample's camera rays, each parked at PH_SHADE once its closest hit is known.
+// 2 (the timed shade kernel): their shading, each parked at the next PH_GEN.
+override STAGE: u32 = 0u;
+
+// pixel_advance's answers.
+const PIXEL_IDLE: u32 = 0u;
+const PIXEL_LIVE: u32 = 1u;
+const PIXEL_FINISHED: u32 = 2u;
+
+// GpuRayState.flags.
+const STATE_ALIVE: u32 = 1u;
+const STATE_BEHIND: u32 = 2u;
+const STATE_FOUND: u32 = 4u;
+const STATE_BLOCKED: u32 = 8u;
+const STATE_SEARCHING: u32 = 16u;
+
+// GpuRayState unpacked: PH_GEN starts camera sample `slot`; PH_CLOSEST walks its ray (origin,
+// dir) to the closest hit (search.best, kept through the shading); PH_SHADE sets up the shading
+// at it; PH_LIGHTS takes light (then area sample) `light`; PH_SHADOW and PH_LB walk its shadow
+// ray through the grid or the light buffer; PH_FINISH adds the sample to the pixel.
+struct PixelWork {
+    phase: u32,
+    slot: u32,
+    light: u32,
+    origin: vec3<f32>,
+    dir: vec3<f32>,
+    t_max: f32,
+    search: GridSearch,
+    lb: LightBufferSearch,
+    p: vec3<f32>,
+    ng: vec3<f32>,
+    n: vec3<f32>,
+    base_color: vec3<f32>,
+    color: vec3<f32>,
+    reaching: f32,
+    possible: f32,
+    contribution: vec3<f32>,
+    weight: f32,
+}
+
+fn pixel_flag(flags: u32, bit: u32) -> bool {
+    return (flags & bit) != 0u;
+}
+
+fn pixel_load(index: u32) -> PixelWork {
+    let r = states[index];
+    let f = r.flags;
+    let walk = GridWalk(
+        bitcast<vec3<i32>>(r.cell.xyz),
+        bitcast<vec3<i32>>(r.step.xyz),
+        r.next.xyz,
+        r.dir.w,
+        pixel_flag(f, STATE_ALIVE),
+        bitcast<vec3<i32>>(r.visit.xyz),
+        r.cell.w,
+        pixel_flag(f, STATE_BEHIND),
+        r.next.w,
+        r.step.w,
+        r.visit.w,
+    );
+    let best = GridHit(r.best_t, r.best_prim, r.best_u, r.best_v, pixel_flag(f, STATE_FOUND));
+    let search = GridSearch(walk, r.k, r.last, best, pixel_flag(f, STATE_BLOCKED), pixel_flag(f, STATE_SEARCHING));
+    return PixelWork(
+        r.phase,
+        r.slot,
+        r.light,
+        r.origin.xyz,
+        r.dir.xyz,
+        r.origin.w,
+        search,
+        LightBufferSearch(r.lb_cell, r.lb_bound, r.lb_cached),
+        r.p.xyz,
+        r.ng.xyz,
+        r.n.xyz,
+        r.base_color.xyz,
+        r.color.xyz,
+        r.reaching,
+        r.possible,
+        r.contribution.xyz,
+        r.weight,
+    );
+}
+
+// Stores the state, and the mailbox where MAILBOX carries one.
+fn pixel_store(index: u32, s: PixelWork, m: MailboxSlots) {
+    let w = s.search.walk;
+    let b = s.search.best;
+    var f = select(0u, STATE_ALIVE, w.alive) | select(0u, STATE_BEHIND, w.behind);
+    f |= select(0u, STATE_FOUND, b.found) | select(0u, STATE_BLOCKED, s.search.blocked);
+    f |= select(0u, STATE_SEARCHING, s.search.searching);
+    var mailbox: array<vec4<u32>, 4>;
+    if MAILBOX {
+        mailbox[0] = vec4<u32>(m[0], m[1], m[2], m[3]);
+        mailbox[1] = vec4<u32>(m[4], m[5], m[6], m[7]);
+        mailbox[2] = vec4<u32>(m[8], m[9], m[10], m[11]);
+        mailbox[3] = vec4<u32>(m[12], m[13], m[14], m[15]);
+    }
+    states[index] = GpuRayState(
+        vec4<f32>(s.origin, s.t_max),
+        vec4<f32>(s.dir, w.t_exit),
+        vec4<f32>(w.next, w.confirm_below),
+        vec4<u32>(bitcast<vec3<u32>>(w.cell), w.pending),
+        vec4<u32>(bitcast<vec3<u32>>(w.step), w.steps),
+        vec4<u32>(bitcast<vec3<u32>>(w.visit), w.axis),
+        b.t,
+        b.prim,
+        b.u,
+        b.v,
+        s.search.k,
+        s.search.last,
+        f,
+        s.phase,
+        s.slot,
+        s.light,
+        s.lb.cell,
+        s.lb.bound,
+        s.lb.cached,
+        s.reaching,
+        s.possible,
+        s.weight,
+        vec4<f32>(s.p, 0.0),
+        vec4<f32>(s.ng, 0.0),
+        vec4<f32>(s.n, 0.0),
+        vec4<f32>(s.base_color, 0.0),
+        vec4<f32>(s.color, 0.0),
+        vec4<f32>(s.contribution, 0.0),
+        mailbox,
+    );
+}
+
+// The camera sample of `slot`: the centre ray first when the render wants it (the AOVs, or
+// the color at spp 1), then the jittered samples 0 .. spp in order.
+fn pixel_sample(slot: u32) -> u32 {
+    if camera.want_centre == 0u {
+        return slot;
+    }
+    if slot == 0u {
+        return CENTRE;
+    }
+    return slot - 1u;
+}
+
+// Whether a pixel in `phase` waits for another kernel (or is done): it is not live.
+fn pixel_parked(phase: u32) -> bool {
+    var waits = PH_DONE;
+    if STAGE == 1u {
+        waits = PH_SHADE;
+    } else if STAGE == 2u {
+        waits = PH_GEN;
+    }
+    return phase == PH_DONE || phase == waits;
+}
+
+// The state every pixel of the band starts from, and the pixel it accumulates onto: cleared,
+// or (band.first = 0) the host's, whose SKIP_PIXEL ones are done already.
+fn pixel_init(index: u32) {
+    var px = GpuPixel(vec4<f32>(0.0), NEVER, NO_PRIM, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u);
+    if band.first == 0u {
+        px = pixels[index];
+    }
+    pixels[index] = px;
+    var state: GpuRayState;
+    state.phase = select(PH_GEN, PH_DONE, (px.truncated & SKIP_PIXEL) != 0u);
+    states[index] = state;
+}
+
+// The camera ray of sample `slot` at pixel (x, y), started on its closest-hit search.
+fn pixel_generate(
+    s: ptr<function, PixelWork>,
+    x: u32,
+    y: u32,
+    mailbox: ptr<function, MailboxSlots>,
+    spent: ptr<function, u32>,
+    c: ptr<function, Counters>,
+) {
+    *spent += 1u;
+    let sample = pixel_sample((*s).slot);
+    var o = vec2<f32>(0.5, 0.5);
+    if sample != CENTRE {
+        o = camera_sample_offset(x, y, sample);
+    }
+    let ray = camera_ray(f32(x) + o.x, f32(y) + o.y);
+    (*s).origin = ray.origin;
+    (*s).dir = ray.dir;
+    (*s).t_max = NEVER;
+    // Copied out and back: see grid_search_advance.
+    var search = (*s).search;
+    search.best = GridHit(NEVER, NO_PRIM, 0.0, 0.0, false);
+    grid_search_start(ray, NEVER, &search, mailbox, spent, c);
+    (*s).search = search;
+    (*s).phase = PH_CLOSEST;
+}
+
+// Adds the finished sample to the pixel, as render_tile does: the centre ray gives the AOVs
+// (and the color at spp 1); a jittered sample adds to the sum the host divides by spp.
+fn pixel_finish(s: ptr<function, PixelWork>, px: ptr<function, GpuPixel>) {
+    let shaded = shading_result(*s);
+    let hit = (*s).search.best;
+    if pixel_sample((*s).slot) == CENTRE {
+        if hit.found {
+            (*px).depth = hit.t;
+            (*px).prim = hit.prim;
+        }
+        (*px).color.w = shaded.w;
+        if camera.spp == 1u {
+            (*px).color = shaded;
+        }
+    } else {
+        (*px).color = vec4<f32>((*px).color.xyz + shaded.xyz, (*px).color.w);
+    }
+    (*s).slot += 1u;
+    (*s).phase = select(PH_DONE, PH_GEN, (*s).slot < band.samples);
+}
+
+// Adds one dispatch's counters to the pixel.
+fn pixel_count(px: ptr<function, GpuPixel>, primary: Counters, shadow: Counters) {
+    (*px).primary_rays += primary.rays;
+    (*px).primary_cells += primary.cells;
+    (*px).primary_tests += primary.tests;
+    (*px).primary_non_finite += primary.non_finite;
+    (*px).shadow_rays += shadow.rays;
+    (*px).shadow_cells += shadow.cells;
+    (*px).shadow_tests += shadow.tests;
+    (*px).shadow_non_finite += shadow.non_finite;
+    (*px).primary_mailbox_skips += primary.mailbox_skips;
+    (*px).shadow_mailbox_skips += shadow.mailbox_skips;
+    (*px).light_buffer_empty += shadow.light_buffer_empty;
+    (*px).light_buffer_cache_hits += shadow.light_buffer_cache_hits;
+    (*px).truncated |= primary.truncated | shadow.truncated;
+}
+
+// Runs pixel `index` of the band (image pixel x, y) for at most band.budget loop iterations:
+// PIXEL_LIVE when it has work left for this kernel, PIXEL_FINISHED when its last sample ended in
+// this dispatch, PIXEL_IDLE when it had nothing to do.
+fn pixel_advance(index: u32, x: u32, y: u32) -> u32 {
+    if pixel_parked(states[index].phase) {
+        return PIXEL_IDLE;
+    }
+    var s = pixel_load(index);
+    var px = pixels[index];
+    var mailbox = grid_mailbox_new();
+    if MAILBOX {
+        let m = states[index].mailbox;
+        mailbox = MailboxSlots(
+            m[0].x, m[0].y, m[0].z, m[0].w, m[1].x, m[1].y, m[1].z, m[1].w,
+            m[2].x, m[2].y, m[2].z, m[2].w, m[3].x, m[3].y, m[3].z, m[3].w,
+        );
+    }
+    var primary = Counters(0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u);
+    var shadow = Counters(0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u);
+    var spent = 0u;
+    let budget = band.budget;
+    var cut = false;
+    loop {
+        if pixel_parked(s.phase) || spent >= budget {
+            break;
+        }
+        if STAGE != 2u {
+            if s.phase == PH_GEN {
+                pixel_generate(&s, x, y, &mailbox, &spent, &primary);
+            }
+            if s.phase == PH_CLOSEST {
+                var search = s.search;
+                grid_closest_resume(intersect_make_ray(s.origin, s.dir), &search, &mailbox, &spent, &primary);
+                s.search = search;
+                if !search.searching {
+                    s.phase = PH_SHADE;
+                }
+            }
+        }
+        if STAGE != 1u {
+            if s.phase == PH_SHADE {
+                spent += 1u;
+                shading_begin(&s);
+            }
+        }
+        if STAGE != 1u {
+            var key = 0u;
+            if HAS_AREA_LIGHTS {
+                key = area_stream_key(x, y, pixel_sample(s.slot));
+            }
+            loop {
+                let shading = s.phase == PH_LIGHTS || s.phase == PH_SHADOW || s.phase == PH_LB;
+                if !shading || spent >= budget {
+                    break;
+                }
+                if s.phase == PH_LIGHTS {
+                    shading_next(&s, key, &mailbox, &spent, &shadow);
+                }
+                if s.phase == PH_SHADOW {
+                    var search = s.search;
+                    grid_any_resume(intersect_make_ray(s.origin, s.dir), s.t_max, &search, &mailbox, &spent, &shadow);
+                    s.search = search;
+                    if !search.searching {
+                        shading_shadow_done(&s);
+                    }
+                }
+                if LIGHT_BUFFER {
+                    if s.phase == PH_LB {
+                        var search = s.search;
+                        var lb = s.lb;
+                        lb_resume(intersect_make_ray(s.origin, s.dir), s.t_max, &search, &lb, &spent, &shadow);
+                        s.search = search;
+                        if !search.searching {
+                            shading_shadow_done(&s);
+                        }
+                    }
+                }
+            }
+            let shading = s.phase == PH_LIGHTS || s.phase == PH_SHADOW || s.phase == PH_LB;
+            cut = cut || (shading && spent < budget);
+            if s.phase == PH_FINISH {
+                pixel_finish(&s, &px);
+            }
+        }
+    }
+    cut = cut || !(pixel_parked(s.phase) || spent >= budget);
+    primary.truncated |= u32(cut);
+    pixel_count(&px, primary, shadow);
+    pixels[index] = px;
+    pixel_store(index, s, mailbox);
+    if s.phase == PH_DONE {
+        return PIXEL_FINISHED;
+    }
+    return select(PIXEL_LIVE, PIXEL_IDLE, pixel_parked(s.phase));
+}

@@ -1,7 +1,7 @@
-//! Times the GPU tracer under different options on one scene (loop-bounding checks on and off,
-//! tile sizes, the fused kernel against the timed trace/shade pair, the per-ray mailbox on and
-//! off, pre-gathered or indexed triangles), each after a warm-up render so shader compilation
-//! is not counted; then the same
+//! Times the GPU tracer under different options on one scene (the advance budget, rounds per
+//! submit, band size, loop-bounding checks, one kernel against the timed trace/shade pair, the
+//! per-ray mailbox, pre-gathered or indexed triangles), each after a warm-up render so shader
+//! compilation is not counted; then the same
 //! scene without lights, with the kernel specialised on that (`HAS_LIGHTS` off) and with the
 //! generic lighting kernel, to measure that a scene pays nothing for lighting it does not use.
 //!
@@ -34,19 +34,16 @@ fn main() -> Result<(), gridtrace::Error> {
     println!("adapter: {}", ctx.describe());
     let base = GpuOptions::default();
     let variants = [
-        ("loop checks on, 128x64 tiles", GpuOptions { loop_bounding: true, ..base }),
-        ("loop checks off, 128x64 tiles", GpuOptions { loop_bounding: false, ..base }),
-        (
-            "loop checks on, 256x128 tiles",
-            GpuOptions { tile_width: 256, tile_height: 128, loop_bounding: true, ..base },
-        ),
-        (
-            "loop checks off, 256x128 tiles",
-            GpuOptions { tile_width: 256, tile_height: 128, loop_bounding: false, ..base },
-        ),
-        ("trace and shade kernels timed apart, 128x64 tiles", GpuOptions { phase_timing: true, ..base }),
-        ("mailbox on, loop checks off, 128x64 tiles", GpuOptions { mailbox: true, ..base }),
-        ("indexed triangles, loop checks off, 128x64 tiles", GpuOptions { indexed_triangles: true, ..base }),
+        ("default (budget 8192, 4 rounds per submit)", base),
+        ("budget 2048", GpuOptions { budget: 2048, ..base }),
+        ("budget 32768", GpuOptions { budget: 32768, ..base }),
+        ("1 round per submit", GpuOptions { rounds_per_submit: 1, ..base }),
+        ("16 rounds per submit", GpuOptions { rounds_per_submit: 16, ..base }),
+        ("bands of 65536 pixels", GpuOptions { max_band_pixels: Some(65536), ..base }),
+        ("loop checks on", GpuOptions { loop_bounding: true, ..base }),
+        ("trace and shade kernels one after the other, timed", GpuOptions { phase_timing: true, ..base }),
+        ("mailbox on", GpuOptions { mailbox: true, ..base }),
+        ("indexed triangles", GpuOptions { indexed_triangles: true, ..base }),
     ];
     let mut tracers = Vec::new();
     for (name, options) in variants {

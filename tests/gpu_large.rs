@@ -92,16 +92,13 @@ fn a_multi_million_triangle_scene_over_one_binding_matches_the_cpu() {
     assert_parity("height field", &cpu, &gpu);
 }
 
-/// A 1x1x1 grid over Sponza puts all 262k triangles in one cell: a primary ray needs about
-/// 65.5k iterations of the 4-wide triangle loop, just below llvmpipe's 65535 per invocation, and
-/// its shadow ray as many again. The fused kernel spends both against one invocation's budget
-/// and is cut short; the tile is then traced again 4-wide as the trace/shade pair (each
-/// invocation with its own budget), which llvmpipe finishes, and the image must match the CPU's. With Sponza's
-/// triangles twice over (524k in the cell) one primary ray alone exceeds the cap even 4-wide:
-/// the tracer must refuse that image on llvmpipe (never return a wrong one), and match the CPU
-/// on drivers without the cap.
+/// A 1x1x1 grid over Sponza puts all 262k triangles in one cell: a primary ray tests every one
+/// of them, and its shadow ray as many again, far more loop iterations than llvmpipe runs in
+/// one invocation (65535); with Sponza's triangles twice over (524k in the cell) one primary ray
+/// alone needs eight times the cap. Each advance dispatch runs a pixel for at most its budget,
+/// so both take many dispatches and must match the CPU.
 #[test]
-fn work_cut_short_by_the_driver_is_an_error_never_a_wrong_image() {
+fn work_beyond_the_drivers_loop_cap_resumes_across_dispatches() {
     let Some(ctx) = context() else { return };
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/models/Sponza/Sponza.geom.gltf");
     if !path.exists() {
@@ -118,23 +115,71 @@ fn work_cut_short_by_the_driver_is_an_error_never_a_wrong_image() {
         scene.lights.push(light);
         let settings = RenderSettings { width: 4, height: 4, aovs: ALL_AOVS, ..Default::default() };
         let frame = camera.frame(4, 4).unwrap();
-        let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+        let options = GpuOptions::default();
+        let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options).unwrap();
         let what = format!("Sponza x{copies} in one cell");
-        match tracer.render(&frame, &settings, &|_| {}) {
-            Err(e) => {
-                println!("{what}: refused as expected: {e}");
-                assert!(copies == 2, "{what}: each kernel's loops fit the cap, yet: {e}");
-                assert!(e.to_string().contains("loop iterations"), "{e}");
-            }
-            Ok(gpu) => {
-                let llvmpipe = ctx.info.name.contains("llvmpipe");
-                assert!(copies == 1 || !llvmpipe, "{what}: llvmpipe cannot have finished this image");
-                let retraced = tracer.timings().retraced_tiles;
-                println!("{what}: finished, {retraced} tile(s) retraced 4-wide");
-                assert!(retraced > 0 || !llvmpipe, "{what}: llvmpipe cannot have finished it without the retry");
-                let cpu = CpuTracer::new(&scene, &grid).render(&frame, &settings, &|_| {});
-                assert_parity(&what, &cpu, &gpu);
+        let gpu = tracer.render(&frame, &settings, &|_| {}).unwrap();
+        let dispatches = tracer.timings().advance_dispatches;
+        println!("{what}: {dispatches} advance dispatches of {} iterations", options.budget);
+        // Every primary ray alone tests all the cell's triangles: more than one budget's worth.
+        let per_ray = (copies * sponza.triangle_count()) as u32;
+        assert!(dispatches > per_ray / options.budget, "{what}: {dispatches} dispatches cannot have done it");
+        let cpu = CpuTracer::new(&scene, &grid).render(&frame, &settings, &|_| {});
+        assert_parity(&what, &cpu, &gpu);
+        assert_eq!((cpu.primary, cpu.shadow), (gpu.primary, gpu.shadow), "{what}: counters");
+    }
+}
+
+/// "Teapot in a stadium" made denser: each triangle of the committed scene's teapot (the
+/// triangles near the origin) split into 9 (3 x 3 by barycentric thirds), for 146k teapot
+/// triangles at the centre of a stadium about 1,000 times its size, at the default grid
+/// density. Most of the teapot falls in a handful of cells, so a ray through them tests
+/// tens of thousands of triangles (the old per-invocation kernel refused 624 pixels of the
+/// 81,932-triangle version). Its primitive ids must equal the CPU's.
+#[test]
+fn a_dense_teapot_in_a_stadium_renders_with_the_cpus_primitive_ids() {
+    let Some(ctx) = context() else { return };
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/teapot-stadium.glb");
+    let original = scene::load(&path, &LoadOptions::default()).unwrap();
+    let near = |p: Vec3| p.abs().max_element() < 5.0;
+    let mut corners = Vec::new();
+    let mut teapot = 0;
+    for i in 0..original.triangle_count() as u32 {
+        let [a, b, c] = original.triangle(i);
+        if !(near(a) && near(b) && near(c)) {
+            corners.push([a, b, c]);
+            continue;
+        }
+        // Barycentric grid of thirds: 9 sub-triangles covering the triangle.
+        let at = |i: f32, j: f32| a + (b - a) * (i / 3.0) + (c - a) * (j / 3.0);
+        for i in 0..3 {
+            for j in 0..3 - i {
+                let (fi, fj) = (i as f32, j as f32);
+                corners.push([at(fi, fj), at(fi + 1.0, fj), at(fi, fj + 1.0)]);
+                if i + j < 2 {
+                    corners.push([at(fi + 1.0, fj), at(fi + 1.0, fj + 1.0), at(fi, fj + 1.0)]);
+                }
+                teapot += 1 + (i + j < 2) as usize;
             }
         }
     }
+    let mut scene = Scene::from_triangles(&corners);
+    scene.lights = original.lights.clone();
+    let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+    let largest = (0..grid.cell_count() as usize).map(|c| grid.cell(c).len()).max().unwrap();
+    println!(
+        "{} triangles ({teapot} teapot), grid {:?}, largest cell {largest} triangles",
+        scene.triangle_count(),
+        grid.dims
+    );
+    assert!(teapot >= 81_932 && largest > 20_000, "not the worst case it is meant to be");
+    let camera = original.cameras[0];
+    let settings = RenderSettings { width: 64, height: 36, aovs: ALL_AOVS, ..Default::default() };
+    let frame = camera.frame(settings.width, settings.height).unwrap();
+    let cpu = CpuTracer::new(&scene, &grid).render(&frame, &settings, &|_| {});
+    let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+    let gpu = tracer.render(&frame, &settings, &|_| {}).unwrap();
+    println!("{} advance dispatches", tracer.timings().advance_dispatches);
+    assert_eq!(cpu.prim, gpu.prim, "primitive ids");
+    assert_parity("dense teapot in a stadium", &cpu, &gpu);
 }

@@ -35,10 +35,10 @@ fn check(ctx: &GpuContext, path: &Path, width: u32, height: u32) {
     let name = path.file_name().unwrap().to_string_lossy();
     let p = assert_parity(&format!("{name} {width}x{height}"), &cpu, &gpu);
     println!(
-        "  cpu {:.0} ms, gpu {:.0} ms ({} tile(s) retraced), {} of {} px bit-identical",
+        "  cpu {:.0} ms, gpu {:.0} ms ({} advance dispatches), {} of {} px bit-identical",
         cpu.render_ms,
         gpu.render_ms,
-        tracer.timings().retraced_tiles,
+        tracer.timings().advance_dispatches,
         p.identical,
         p.pixels
     );

@@ -182,9 +182,9 @@ fn pixel_init(index: u32) {
         px = pixels[index];
     }
     pixels[index] = px;
-    var state: GpuRayState;
-    state.phase = select(PH_GEN, PH_DONE, (px.truncated & SKIP_PIXEL) != 0u);
-    states[index] = state;
+    // PH_GEN sets up everything else (pixel_advance reads nothing more before it).
+    states[index].phase = select(PH_GEN, PH_DONE, (px.truncated & SKIP_PIXEL) != 0u);
+    states[index].slot = 0u;
 }
 
 // The camera ray of sample `slot` at pixel (x, y), started on its closest-hit search.
@@ -256,14 +256,28 @@ fn pixel_count(px: ptr<function, GpuPixel>, primary: Counters, shadow: Counters)
 // PIXEL_LIVE when it has work left for this kernel, PIXEL_FINISHED when its last sample ended in
 // this dispatch, PIXEL_IDLE when it had nothing to do.
 fn pixel_advance(index: u32, x: u32, y: u32) -> u32 {
-    if pixel_parked(states[index].phase) {
+    let phase = states[index].phase;
+    if pixel_parked(phase) {
         return PIXEL_IDLE;
     }
-    var s = pixel_load(index);
+    // A pixel about to start a sample needs only its sample number: every other part of the
+    // state is set up anew (most pixels of a scene finish within one dispatch, so this saves
+    // them the whole load, and the store below, of GpuRayState).
+    var s: PixelWork;
+    if phase == PH_GEN {
+        s.phase = PH_GEN;
+        s.slot = states[index].slot;
+    } else {
+        s = pixel_load(index);
+    }
     var px = pixels[index];
     var mailbox = grid_mailbox_new();
     if MAILBOX {
-        let m = states[index].mailbox;
+        // PH_GEN starts a fresh mailbox.
+        var m = array<vec4<u32>, 4>(vec4<u32>(MAILBOX_EMPTY), vec4<u32>(MAILBOX_EMPTY), vec4<u32>(MAILBOX_EMPTY), vec4<u32>(MAILBOX_EMPTY));
+        if phase != PH_GEN {
+            m = states[index].mailbox;
+        }
         mailbox = MailboxSlots(
             m[0].x, m[0].y, m[0].z, m[0].w, m[1].x, m[1].y, m[1].z, m[1].w,
             m[2].x, m[2].y, m[2].z, m[2].w, m[3].x, m[3].y, m[3].z, m[3].w,
@@ -341,7 +355,12 @@ fn pixel_advance(index: u32, x: u32, y: u32) -> u32 {
     primary.truncated |= u32(cut);
     pixel_count(&px, primary, shadow);
     pixels[index] = px;
-    pixel_store(index, s, mailbox);
+    if s.phase == PH_DONE || s.phase == PH_GEN {
+        states[index].phase = s.phase;
+        states[index].slot = s.slot;
+    } else {
+        pixel_store(index, s, mailbox);
+    }
     if s.phase == PH_DONE {
         return PIXEL_FINISHED;
     }

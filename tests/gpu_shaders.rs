@@ -65,12 +65,8 @@ fn every_specialisation_writes_spirv() {
         let entries: Vec<String> = module.entry_points.iter().map(|e| e.name.clone()).collect();
         for (variant, stage) in [(0u32, 0.0), (1, 1.0), (2, 2.0), (3, 0.0)] {
             let on = |i: usize| if (variant + i as u32) % 2 == 0 { 1.0 } else { 0.0 };
-            let mut constants: naga::back::PipelineConstants = switches
-                .iter()
-                .chain(&more)
-                .enumerate()
-                .map(|(i, s)| (s.to_string(), on(i)))
-                .collect();
+            let mut constants: naga::back::PipelineConstants =
+                switches.iter().chain(&more).enumerate().map(|(i, s)| (s.to_string(), on(i))).collect();
             constants.insert("STAGE".into(), stage);
             constants.insert("HEAP_CHUNKS".into(), if variant == 3 { 3.0 } else { 1.0 });
             let flags = naga::valid::ValidationFlags::all();

@@ -388,7 +388,8 @@ impl GpuTracer {
         tracer.ensure_band(1)?;
         let band = BandUniform { x0: 0, y0: 0, width: 1, height: 1, budget: 64, samples: 1, first: 1, _pad0: 0 };
         tracer.queue.write_buffer(&tracer.band_uniform, 0, bytemuck::bytes_of(&band));
-        let stages: &[Stage] = if tracer.kernels.trace.is_some() { &[Stage::Trace, Stage::Shade] } else { &[Stage::Whole] };
+        let stages: &[Stage] =
+            if tracer.kernels.trace.is_some() { &[Stage::Trace, Stage::Shade] } else { &[Stage::Whole] };
         for (i, &stage) in stages.iter().enumerate() {
             tracer.drive(stage, band, i == 0, None, &mut warm_up)?;
         }
@@ -595,7 +596,8 @@ impl GpuTracer {
     fn read_band(&self, count: usize, costs: &mut Costs) -> Result<Vec<GpuPixel>> {
         let b = self.band.as_ref().expect("band buffers made before a render");
         let bytes = (count * size_of::<GpuPixel>()) as u64;
-        let mut encoder = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
+        let mut encoder =
+            self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
         encoder.copy_buffer_to_buffer(&b.pixels, 0, &b.staging, 0, bytes);
         let index = self.queue.submit([encoder.finish()]);
         let slice = b.staging.slice(..bytes);

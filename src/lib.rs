@@ -16,6 +16,7 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod accel;
 pub mod bench;
 pub mod brute;
 pub mod camera;
@@ -30,5 +31,6 @@ pub mod plot;
 pub mod render;
 pub mod scene;
 pub mod stats;
+pub mod two_level;
 
 pub use error::{Error, Result};

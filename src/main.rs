@@ -8,14 +8,15 @@ use std::time::Instant;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use glam::Vec3;
+use gridtrace::accel::{AccelKind, AccelOptions, Structure};
 use gridtrace::camera::CameraOverrides;
 use gridtrace::gpu::{GpuContext, GpuOptions, GpuReport, GpuTracer};
-use gridtrace::grid::{Grid, GridOptions, Insertion, Storage, DEFAULT_DENSITY, DEFAULT_MAX_CELLS};
+use gridtrace::grid::{GridOptions, Insertion, Storage, DEFAULT_DENSITY, DEFAULT_MAX_CELLS};
 use gridtrace::light_buffer::{LightBuffer, LightBufferOptions};
 use gridtrace::render::{adaptive, AovSet, CpuTracer, ReferenceTracer, RenderSettings, REFERENCE_SPP};
 use gridtrace::scene::{self, LoadOptions};
 use gridtrace::stats::{self, LightBufferStats, Phases, RenderStats};
-use gridtrace::{metrics, output, Error};
+use gridtrace::{metrics, output, two_level, Error};
 
 #[derive(Parser)]
 #[command(name = "gridtrace", version, about = "Ray tracing through a uniform grid, on the CPU or the GPU")]
@@ -134,9 +135,19 @@ struct RenderArgs {
     /// Seed of the sample jitter.
     #[arg(long, default_value_t = 0x5eed, allow_negative_numbers = true)]
     seed: u64,
+    /// Acceleration structure: the uniform grid, or a two-level grid (a coarse top grid whose
+    /// non-empty cells hold their own grids; CPU only for now).
+    #[arg(long, value_enum, default_value_t = AccelArg::Grid)]
+    accel: AccelArg,
     /// Grid density lambda: cells per triangle.
     #[arg(long, value_name = "LAMBDA", default_value_t = DEFAULT_DENSITY, allow_negative_numbers = true)]
     grid_density: f32,
+    /// Two-level grid: top cells per triangle.
+    #[arg(long, value_name = "LAMBDA", default_value_t = two_level::DEFAULT_TOP_DENSITY, allow_negative_numbers = true)]
+    top_density: f32,
+    /// Two-level grid: leaf cells per triangle of each top cell.
+    #[arg(long, value_name = "LAMBDA", default_value_t = two_level::DEFAULT_LEAF_DENSITY, allow_negative_numbers = true)]
+    leaf_density: f32,
     /// Explicit grid resolution, overriding --grid-density.
     #[arg(long, value_name = "NX,NY,NZ", value_parser = parse_dims, allow_hyphen_values = true)]
     grid: Option<[u32; 3]>,
@@ -218,6 +229,14 @@ enum MailboxArg {
     Auto,
     On,
     Off,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum AccelArg {
+    /// The uniform grid.
+    Grid,
+    /// Top grid + one grid per non-empty top cell.
+    TwoLevel,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -585,6 +604,12 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     if let Some(threshold) = args.adaptive {
         adaptive::validate(spp, threshold)?;
     }
+    if args.accel == AccelArg::TwoLevel && (args.gpu || args.reference) {
+        return Err(Error::InvalidSetting(format!(
+            "--accel two-level is CPU only for now: {} walks the uniform grid (use --accel grid)",
+            if args.gpu { "--gpu" } else { "--reference" }
+        )));
+    }
     if args.fov.is_some_and(|f| !(f > 0.0 && f < 180.0)) {
         return Err(Error::InvalidSetting(format!(
             "--fov {} must be between 0 and 180 degrees",
@@ -636,28 +661,44 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     };
     let camera = overrides.apply(base_camera);
     let frame = camera.frame(settings.width, settings.height)?;
-    let grid_options = GridOptions {
-        density: args.grid_density,
-        dims: args.grid,
-        insertion: match args.insertion {
-            InsertionArg::Bbox => Insertion::Bbox,
-            InsertionArg::Exact => Insertion::Exact,
+    let insertion = match args.insertion {
+        InsertionArg::Bbox => Insertion::Bbox,
+        InsertionArg::Exact => Insertion::Exact,
+    };
+    let accel_options = AccelOptions {
+        kind: match args.accel {
+            AccelArg::Grid => AccelKind::Grid,
+            AccelArg::TwoLevel => AccelKind::TwoLevel,
         },
-        max_cells: args.max_cells,
-        storage: match args.grid_storage {
-            StorageArg::Dense => Storage::Dense,
-            StorageArg::Hashed => Storage::Hashed,
-            StorageArg::Auto => Storage::Auto,
+        grid: GridOptions {
+            density: args.grid_density,
+            dims: args.grid,
+            insertion,
+            max_cells: args.max_cells,
+            storage: match args.grid_storage {
+                StorageArg::Dense => Storage::Dense,
+                StorageArg::Hashed => Storage::Hashed,
+                StorageArg::Auto => Storage::Auto,
+            },
+        },
+        two_level: two_level::TwoLevelOptions {
+            top_density: args.top_density,
+            leaf_density: args.leaf_density,
+            insertion,
+            max_cells: args.max_cells,
         },
     };
-    let mut grid = Grid::build(&scene, &grid_options)?;
-    if show_stats && grid.info.references_exact.is_none() {
-        // Report what exact insertion would store too, so the two methods can be compared.
-        grid.info.references_exact = Some(grid.count_references(&scene, Insertion::Exact));
+    let mut structure = Structure::build(&scene, &accel_options)?;
+    if let (true, Structure::Grid(grid)) = (show_stats, &mut structure) {
+        if grid.info.references_exact.is_none() {
+            // Report what exact insertion would store too, so the two methods can be compared.
+            grid.info.references_exact = Some(grid.count_references(&scene, Insertion::Exact));
+        }
     }
+    let accel = structure.as_accel();
     if scene.lights.is_empty() {
         eprintln!("note: the scene has no lights: adding a default point light near the camera");
-        let probe = CpuTracer::new(&scene, &grid);
+        let probe = CpuTracer::new(&scene, accel);
         let light = scene.default_light(&camera, |from, to| probe.segment_clear(from, to));
         scene.lights.push(light);
     }
@@ -707,8 +748,9 @@ fn render(args: RenderArgs) -> Result<(), Error> {
             phase_timing: show_stats,
             ..GpuOptions::default()
         };
+        let grid = structure.uniform_grid("--gpu")?;
         let mut tracer =
-            GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, &scene, &grid, light_buffer.as_ref(), options)?;
+            GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, &scene, grid, light_buffer.as_ref(), options)?;
         let image = match args.adaptive {
             Some(threshold) => {
                 let (image, report) =
@@ -722,10 +764,11 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         area_light_triangles = tracer.area_light_triangles();
         image
     } else if args.reference {
-        let tracer = ReferenceTracer::new(&scene, &grid).with_area_lights(args.light_samples);
+        let tracer =
+            ReferenceTracer::new(&scene, structure.uniform_grid("--reference")?).with_area_lights(args.light_samples);
         tracer.render(&frame, &settings, &|pixels| bar.inc(pixels))
     } else {
-        let tracer = CpuTracer::new(&scene, &grid)
+        let tracer = CpuTracer::new(&scene, accel)
             .with_mailbox(mailbox)
             .with_light_buffer(light_buffer.as_ref(), args.light_buffer_cache == Switch::On)
             .with_area_lights(args.light_samples);
@@ -773,7 +816,7 @@ fn render(args: RenderArgs) -> Result<(), Error> {
             "cpu"
         };
         let mailbox = mailbox && !args.reference;
-        let mut stats = RenderStats::new(backend, &grid, &image, settings.spp, scene.lights.len(), load_ms, mailbox);
+        let mut stats = RenderStats::new(backend, accel, &image, settings.spp, scene.lights.len(), load_ms, mailbox);
         stats.light_buffer = light_buffer.as_ref().map(LightBufferStats::new);
         stats.world_origin = scene.origin.to_array();
         stats.adaptive = adaptive_report;
@@ -781,7 +824,7 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         stats.area_light_triangles = area_light_triangles;
         stats.phases = Phases {
             load_ms,
-            grid_build_ms: grid.info.build_ms,
+            grid_build_ms: accel.build_ms(),
             light_buffer_build_ms: light_buffer.as_ref().map(|b| b.build_ms),
             upload_ms: gpu_report.as_ref().map(|r| r.upload_ms),
             readback_ms: gpu_report.as_ref().map(|r| r.readback_ms),

@@ -4,7 +4,8 @@
 
 use serde::Serialize;
 
-use crate::grid::{Grid, TraversalCounters};
+use crate::accel::{Accel, AccelKind};
+use crate::grid::TraversalCounters;
 use crate::render::RenderOutput;
 
 /// Per-kind ray costs.
@@ -12,8 +13,10 @@ use crate::render::RenderOutput;
 pub struct RayStats {
     /// Rays traced.
     pub rays: u64,
-    /// Mean cells visited per ray.
+    /// Mean cells visited per ray, at every level.
     pub cells_per_ray: f64,
+    /// Of those, mean top cells per ray (two-level grid; 0 for the uniform grid).
+    pub top_cells_per_ray: f64,
     /// Mean ray/triangle tests per ray.
     pub tests_per_ray: f64,
     /// Rays with non-finite origin or direction (ended as misses).
@@ -32,6 +35,7 @@ impl RayStats {
         RayStats {
             rays: c.rays,
             cells_per_ray: per(c.cells),
+            top_cells_per_ray: per(c.top_cells),
             tests_per_ray: per(c.tests),
             non_finite: c.non_finite,
             mailbox_skips_per_ray: per(c.mailbox_skips),
@@ -89,13 +93,15 @@ pub struct RenderStats {
     pub triangles: usize,
     /// Zero-area triangles left out of the grid.
     pub degenerate_triangles: usize,
-    /// Cells per axis.
+    /// The acceleration structure (`--accel`).
+    pub accel: AccelKind,
+    /// Cells per axis (two-level: of the top grid).
     pub grid_dims: [u32; 3],
-    /// Total cells.
+    /// Total cells (two-level: top and leaf cells).
     pub cells: u64,
-    /// Cells with no triangle.
+    /// Cells with no triangle (two-level: empty top and leaf cells).
     pub empty_cells: u64,
-    /// Triangle references stored.
+    /// Triangle references stored (two-level: in the leaf cells).
     pub references: u64,
     /// References bounding-box insertion makes.
     pub references_bbox: u64,
@@ -107,11 +113,16 @@ pub struct RenderStats {
     pub grid_density: Option<f32>,
     /// Dense or hashed.
     pub grid_storage: crate::grid::Storage,
-    /// Bytes of the grid in use (cell storage + `prim_ids`).
+    /// Bytes of the structure in use (cell storage + `prim_ids`; two-level: with the sub-grid
+    /// records).
     pub grid_bytes: u64,
-    /// Bytes the dense layout takes or would take.
+    /// `grid_bytes` per triangle.
+    pub bytes_per_triangle: f64,
+    /// The two-level grid's own figures, when it was used.
+    pub two_level: Option<crate::two_level::TwoLevelInfo>,
+    /// Bytes the dense layout takes or would take (two-level: `grid_bytes`).
     pub grid_bytes_dense: u64,
-    /// Bytes the hashed layout takes or would take.
+    /// Bytes the hashed layout takes or would take (two-level: `grid_bytes`).
     pub grid_bytes_hashed: u64,
     /// Scene load time.
     pub load_ms: f64,
@@ -197,45 +208,47 @@ impl Phases {
 }
 
 impl RenderStats {
-    /// Collects the report from a grid and a finished render.
-    pub fn new(
+    /// Collects the report from the structure (a `&Grid`, a `&TwoLevelGrid` or an [`Accel`])
+    /// and a finished render.
+    pub fn new<'a>(
         backend: &str,
-        grid: &Grid,
+        accel: impl Into<Accel<'a>>,
         out: &RenderOutput,
         spp: u32,
         lights: usize,
         load_ms: f64,
         mailbox: bool,
     ) -> RenderStats {
+        let accel = accel.into();
         let mut all = out.primary;
         all.add(&out.shadow);
         let total = RayStats::of(&all);
-        let info = &grid.info;
-        RenderStats {
+        let bytes = accel.memory_bytes();
+        let mut stats = RenderStats {
             backend: backend.to_owned(),
             width: out.width,
             height: out.height,
             spp,
             lights,
-            triangles: info.triangles,
-            degenerate_triangles: info.degenerate_triangles,
-            grid_dims: grid.dims,
-            cells: grid.cell_count(),
-            empty_cells: info.empty_cells,
-            references: info.references,
-            references_bbox: info.references_bbox,
-            references_exact: info.references_exact,
-            insertion: info.insertion,
-            grid_density: info.density,
-            grid_storage: info.storage,
-            grid_bytes: grid.memory_bytes(),
-            grid_bytes_dense: grid.dense_bytes(),
-            grid_bytes_hashed: grid
-                .hashed
-                .as_ref()
-                .map_or(grid.hashed_bytes(), |h| h.memory_bytes() + 4 * grid.prim_ids.len() as u64),
+            triangles: 0,
+            degenerate_triangles: 0,
+            accel: accel.kind(),
+            grid_dims: [0; 3],
+            cells: 0,
+            empty_cells: 0,
+            references: 0,
+            references_bbox: 0,
+            references_exact: None,
+            insertion: crate::grid::Insertion::Bbox,
+            grid_density: None,
+            grid_storage: crate::grid::Storage::Dense,
+            grid_bytes: bytes,
+            bytes_per_triangle: 0.0,
+            two_level: None,
+            grid_bytes_dense: bytes,
+            grid_bytes_hashed: bytes,
             load_ms,
-            build_ms: info.build_ms,
+            build_ms: accel.build_ms(),
             render_ms: out.render_ms,
             primary_rays: out.primary.rays,
             shadow_rays: out.shadow.rays,
@@ -248,7 +261,7 @@ impl RenderStats {
             shadow: RayStats::of(&out.shadow),
             pixels: out.width as u64 * out.height as u64,
             phases: {
-                let mut phases = Phases { load_ms, grid_build_ms: info.build_ms, ..Phases::default() };
+                let mut phases = Phases { load_ms, grid_build_ms: accel.build_ms(), ..Phases::default() };
                 phases.set_render(out);
                 phases
             },
@@ -256,7 +269,42 @@ impl RenderStats {
             adaptive: None,
             light_samples: 0,
             area_light_triangles: 0,
+        };
+        match accel {
+            Accel::Grid(grid) => {
+                let info = &grid.info;
+                stats.triangles = info.triangles;
+                stats.degenerate_triangles = info.degenerate_triangles;
+                stats.grid_dims = grid.dims;
+                stats.cells = grid.cell_count();
+                stats.empty_cells = info.empty_cells;
+                stats.references = info.references;
+                stats.references_bbox = info.references_bbox;
+                stats.references_exact = info.references_exact;
+                stats.insertion = info.insertion;
+                stats.grid_density = info.density;
+                stats.grid_storage = info.storage;
+                stats.grid_bytes_dense = grid.dense_bytes();
+                stats.grid_bytes_hashed = grid
+                    .hashed
+                    .as_ref()
+                    .map_or(grid.hashed_bytes(), |h| h.memory_bytes() + 4 * grid.prim_ids.len() as u64);
+            }
+            Accel::TwoLevel(grid) => {
+                let info = &grid.info;
+                stats.triangles = info.triangles;
+                stats.degenerate_triangles = info.degenerate_triangles;
+                stats.grid_dims = info.top_dims;
+                stats.cells = info.top_cells + info.leaf_cells;
+                stats.empty_cells = info.empty_top_cells + info.empty_leaf_cells;
+                stats.references = info.references;
+                stats.references_bbox = info.references_bbox;
+                stats.insertion = info.insertion;
+                stats.two_level = Some(info.clone());
+            }
         }
+        stats.bytes_per_triangle = if stats.triangles == 0 { 0.0 } else { bytes as f64 / stats.triangles as f64 };
+        stats
     }
 }
 
@@ -280,7 +328,8 @@ pub fn text_report(v: &serde_json::Value) -> String {
     let dims: Vec<String> = v["grid_dims"].as_array().map_or(vec![], |d| d.iter().map(|x| x.to_string()).collect());
     let _ = writeln!(
         out,
-        "grid {} ({}, {} insertion), {} references, {:.2} MiB; mailbox {}",
+        "{} {} ({}, {} insertion), {} references, {:.2} MiB; mailbox {}",
+        if v["accel"].as_str() == Some("two-level") { "two-level grid, top" } else { "grid" },
         dims.join("x"),
         text("grid_storage"),
         text("insertion"),
@@ -288,6 +337,21 @@ pub fn text_report(v: &serde_json::Value) -> String {
         num(&["grid_bytes"]).unwrap_or(0.0) / 1048576.0,
         if v["mailbox"].as_bool() == Some(true) { "on" } else { "off" },
     );
+    if v["two_level"].is_object() {
+        let t = |k: &str| num(&["two_level", k]).unwrap_or(0.0);
+        let _ = writeln!(
+            out,
+            "two-level: top lambda {} ({} of {} top cells non-empty), leaf lambda {} ({} leaf cells, {} empty); \
+             {:.1} bytes per triangle",
+            t("top_density"),
+            t("top_cells") - t("empty_top_cells"),
+            t("top_cells"),
+            t("leaf_density"),
+            t("leaf_cells"),
+            t("empty_leaf_cells"),
+            num(&["bytes_per_triangle"]).unwrap_or(0.0),
+        );
+    }
     if v["light_buffer"].is_object() {
         let _ = writeln!(
             out,
@@ -323,15 +387,19 @@ pub fn text_report(v: &serde_json::Value) -> String {
             let _ = writeln!(out, "trace/shade: not measured ({why})");
         }
     }
-    let _ =
-        writeln!(out, "{:<8} {:>12} {:>10} {:>10} {:>14}", "rays", "count", "cells/ray", "tests/ray", "mailbox skips");
+    let _ = writeln!(
+        out,
+        "{:<8} {:>12} {:>10} {:>10} {:>10} {:>14}",
+        "rays", "count", "cells/ray", "top cells", "tests/ray", "mailbox skips"
+    );
     for kind in ["primary", "shadow"] {
         let f = |k: &str| num(&[kind, k]).unwrap_or(0.0);
         let _ = writeln!(
             out,
-            "{kind:<8} {:>12} {:>10.2} {:>10.2} {:>14.2}",
+            "{kind:<8} {:>12} {:>10.2} {:>10.2} {:>10.2} {:>14.2}",
             f("rays"),
             f("cells_per_ray"),
+            f("top_cells_per_ray"),
             f("tests_per_ray"),
             f("mailbox_skips_per_ray")
         );

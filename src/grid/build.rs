@@ -70,7 +70,7 @@ impl Default for GridOptions {
 }
 
 /// Most references (triangle-in-cell entries) a grid may hold: 2 GiB of `prim_ids`.
-const MAX_REFERENCES: u64 = 1 << 29;
+pub(crate) const MAX_REFERENCES: u64 = 1 << 29;
 
 /// Cells per axis: `n_a = ceil(d_a * cbrt(lambda * N / V))`, clamped to at least 1 and to
 /// `max_cells`. An axis whose extent would get less than one cell (a flat scene) is given one
@@ -114,17 +114,23 @@ pub fn resolution(extent: Vec3, triangles: usize, density: f32, max_cells: u64) 
 /// Pads the scene box so no triangle lies on the outer planes by accident, and so a flat scene
 /// still has a box of non-zero volume. The pad grows with the coordinates' magnitude because
 /// f32 spacing does.
-fn padded_bounds(b: Aabb) -> Aabb {
+pub(crate) fn padded_bounds(b: Aabb) -> Aabb {
     let largest_extent = b.extent().max_element();
     let largest_coord = b.min.abs().max(b.max.abs()).max_element();
     let pad = (largest_extent * 1e-5 + largest_coord * 1e-6).max(f32::MIN_POSITIVE * 1e6);
     Aabb { min: b.min - Vec3::splat(pad), max: b.max + Vec3::splat(pad) }
 }
 
-impl Grid {
-    /// Builds the grid over the scene's non-degenerate triangles.
-    pub fn build(scene: &Scene, options: &GridOptions) -> Result<Grid> {
-        let start = Instant::now();
+/// A scene's triangles gathered by primitive id, the non-degenerate ones among them, and the
+/// padded box around those: where every structure's build starts.
+pub(crate) struct Prepared {
+    pub triangles: Vec<[Vec3; 3]>,
+    pub valid: Vec<u32>,
+    pub bounds: Aabb,
+}
+
+impl Prepared {
+    pub fn new(scene: &Scene) -> Prepared {
         let triangles: Vec<[Vec3; 3]> = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
         let valid: Vec<u32> =
             (0..triangles.len() as u32).into_par_iter().filter(|&i| !scene.is_degenerate(i)).collect();
@@ -137,7 +143,31 @@ impl Grid {
         if bounds.is_empty() {
             bounds = Aabb { min: Vec3::ZERO, max: Vec3::ZERO };
         }
-        let bounds = padded_bounds(bounds);
+        Prepared { triangles, valid, bounds: padded_bounds(bounds) }
+    }
+}
+
+/// `density` as a valid lambda, or the one-line error naming `what`.
+pub(crate) fn check_density(density: f32, what: &str) -> Result<()> {
+    if density > 0.0 && density.is_finite() {
+        Ok(())
+    } else {
+        Err(Error::InvalidSetting(format!("{what} {density} must be a positive number")))
+    }
+}
+
+impl Grid {
+    /// Builds the grid over the scene's non-degenerate triangles.
+    pub fn build(scene: &Scene, options: &GridOptions) -> Result<Grid> {
+        let start = Instant::now();
+        let mut grid = Grid::build_prepared(&Prepared::new(scene), options)?;
+        grid.info.build_ms = start.elapsed().as_secs_f64() * 1e3;
+        Ok(grid)
+    }
+
+    /// [`Grid::build`] from gathered triangles (`build_ms` is left 0).
+    pub(crate) fn build_prepared(prepared: &Prepared, options: &GridOptions) -> Result<Grid> {
+        let (triangles, valid, bounds) = (&prepared.triangles, &prepared.valid, prepared.bounds);
         let dims = match options.dims {
             Some(d) => {
                 let cells: u64 = d.iter().map(|&x| x as u64).product();
@@ -154,12 +184,7 @@ impl Grid {
                 d
             }
             None => {
-                if !(options.density > 0.0 && options.density.is_finite()) {
-                    return Err(Error::InvalidSetting(format!(
-                        "grid density {} must be a positive number",
-                        options.density
-                    )));
-                }
+                check_density(options.density, "grid density")?;
                 resolution(bounds.extent(), valid.len(), options.density, options.max_cells)
             }
         };
@@ -170,9 +195,9 @@ impl Grid {
             Storage::Auto => grid.cell_count() > options.max_cells,
         };
         if hashed {
-            grid.fill_hashed(&triangles, &valid, options.insertion)?;
+            grid.fill_hashed(triangles, valid, options.insertion)?;
         } else {
-            grid.fill(&triangles, &valid, options.insertion)?;
+            grid.fill(triangles, valid, options.insertion)?;
         }
         let empty_cells = match &grid.hashed {
             None => grid.cell_start.windows(2).filter(|w| w[0] == w[1]).count() as u64,
@@ -197,7 +222,6 @@ impl Grid {
         if options.storage == Storage::Auto && grid.hashed.is_none() && 2 * grid.hashed_bytes() <= grid.dense_bytes() {
             grid.convert_to_hashed();
         }
-        grid.info.build_ms = start.elapsed().as_secs_f64() * 1e3;
         Ok(grid)
     }
 
@@ -367,7 +391,7 @@ const GIB: f64 = (1u64 << 30) as f64;
 pub const MAX_DENSE_CELLS: u64 = u32::MAX as u64;
 
 /// `MemAvailable` from `/proc/meminfo` (Linux), in bytes; `None` elsewhere.
-fn available_memory_bytes() -> Option<u64> {
+pub(crate) fn available_memory_bytes() -> Option<u64> {
     let info = std::fs::read_to_string("/proc/meminfo").ok()?;
     let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
     let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;

@@ -2,13 +2,16 @@
 //! that overlap them, stored flat (Lagae and Dutre's compact grid) as `cell_start` + `prim_ids`,
 //! exactly the two arrays the GPU path uploads.
 
-mod build;
+pub(crate) mod build;
 mod hashed;
+mod lattice;
 mod overlap;
 mod traverse;
 
 pub use build::{resolution, GridOptions, Insertion, Storage};
 pub use hashed::{hash_cell, HashSlot, HashedCells, EMPTY_KEY};
+pub use lattice::Lattice;
+pub use overlap::triangle_overlaps_box;
 pub use traverse::{
     Hit, Mailbox, NoMailbox, TestFilter, TraversalCounters, CONFIRM_SLACK, CROSSING_SLACK, MAILBOX_SLOTS,
 };
@@ -77,12 +80,12 @@ impl Grid {
     /// The geometry of a grid (box, dims, cell size) with no cell filled yet: what the build
     /// starts from, and all a walk needs (tests of the DDA alone use it).
     pub fn without_cells(bounds: Aabb, dims: [u32; 3]) -> Grid {
-        let cell_size = bounds.extent() / Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32);
+        let lattice = Lattice::new(bounds, dims);
         Grid {
             bounds,
             dims,
-            cell_size,
-            inv_cell_size: cell_size.recip(),
+            cell_size: lattice.cell_size,
+            inv_cell_size: lattice.inv_cell_size,
             cell_start: Vec::new(),
             hashed: None,
             prim_ids: Vec::new(),
@@ -90,22 +93,27 @@ impl Grid {
         }
     }
 
+    /// The lattice of cells this grid subdivides its box into: what a walk needs.
+    #[inline(always)]
+    pub fn lattice(&self) -> Lattice {
+        Lattice { bounds: self.bounds, dims: self.dims, cell_size: self.cell_size, inv_cell_size: self.inv_cell_size }
+    }
+
     /// Total number of cells.
     pub fn cell_count(&self) -> u64 {
-        self.dims.iter().map(|&d| d as u64).product()
+        self.lattice().cell_count()
     }
 
     /// Linear index of cell `(x, y, z)`.
     #[inline]
     pub fn cell_index(&self, c: [u32; 3]) -> usize {
-        c[0] as usize + self.dims[0] as usize * (c[1] as usize + self.dims[1] as usize * c[2] as usize)
+        self.lattice().cell_index(c)
     }
 
-    /// Coordinate of the `k`-th cell plane on `axis` (k = 0 is `bounds.min`). Insertion and
-    /// traversal both use this one formula, so they agree on where every cell boundary lies.
+    /// Coordinate of the `k`-th cell plane on `axis` (k = 0 is `bounds.min`): [`Lattice::plane`].
     #[inline]
     pub fn plane(&self, axis: usize, k: u32) -> f32 {
-        self.bounds.min[axis] + k as f32 * self.cell_size[axis]
+        self.lattice().plane(axis, k)
     }
 
     /// The triangles listed in cell `index`.
@@ -122,39 +130,12 @@ impl Grid {
 
     /// The box of cell `c` as insertion and traversal see it.
     pub fn cell_box(&self, c: [u32; 3]) -> Aabb {
-        let lo = Vec3::new(self.plane(0, c[0]), self.plane(1, c[1]), self.plane(2, c[2]));
-        let hi = Vec3::new(self.plane(0, c[0] + 1), self.plane(1, c[1] + 1), self.plane(2, c[2] + 1));
-        Aabb { min: lo, max: hi }
+        self.lattice().cell_box(c)
     }
 
-    /// Cells overlapped by the closed box `[lo, hi]` on `axis`: cell i spans
-    /// `[plane(i), plane(i+1)]`, and touching a plane counts as overlapping both neighbours.
+    /// Cells overlapped by the closed box `[lo, hi]` on `axis`: [`Lattice::cell_range`].
     pub fn cell_range(&self, axis: usize, lo: f32, hi: f32) -> (u32, u32) {
-        let n = self.dims[axis];
-        let first = |x: f32| -> u32 {
-            let f = ((x - self.bounds.min[axis]) * self.inv_cell_size[axis]).floor();
-            if f.is_nan() || f < 0.0 {
-                0
-            } else {
-                (f as u32).min(n - 1)
-            }
-        };
-        // The float estimate can be one cell off; settle it against the exact plane positions.
-        let mut i0 = first(lo);
-        while i0 > 0 && lo <= self.plane(axis, i0) {
-            i0 -= 1;
-        }
-        while i0 + 1 < n && lo > self.plane(axis, i0 + 1) {
-            i0 += 1;
-        }
-        let mut i1 = first(hi).max(i0);
-        while i1 + 1 < n && hi >= self.plane(axis, i1 + 1) {
-            i1 += 1;
-        }
-        while i1 > i0 && hi < self.plane(axis, i1) {
-            i1 -= 1;
-        }
-        (i0, i1)
+        self.lattice().cell_range(axis, lo, hi)
     }
 
     /// Bytes of the cell storage in use plus `prim_ids`.

@@ -8,7 +8,7 @@ use glam::Vec3;
 
 use super::Grid;
 pub use crate::geometry::CROSSING_SLACK;
-use crate::geometry::{intersect_triangle_in, ray_box, Ray};
+use crate::geometry::{intersect_triangle_in, Ray};
 
 /// A confirmed closest hit.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -28,8 +28,10 @@ pub struct Hit {
 pub struct TraversalCounters {
     /// Rays traced.
     pub rays: u64,
-    /// Cells visited.
+    /// Cells visited, at every level (a two-level grid's top cells included).
     pub cells: u64,
+    /// Of `cells`, those of a two-level grid's top level (0 for the uniform grid).
+    pub top_cells: u64,
     /// Ray/triangle tests.
     pub tests: u64,
     /// Rays with non-finite origin or direction, ended at once as misses.
@@ -47,6 +49,7 @@ impl TraversalCounters {
     pub fn add(&mut self, o: &TraversalCounters) {
         self.rays += o.rays;
         self.cells += o.cells;
+        self.top_cells += o.top_cells;
         self.tests += o.tests;
         self.non_finite += o.non_finite;
         self.mailbox_skips += o.mailbox_skips;
@@ -117,27 +120,10 @@ impl TestFilter for Mailbox {
 /// the ray/triangle distance's own rounding. 2^-17 is 64 ulps.
 pub const CONFIRM_SLACK: f32 = 1.0 / 131_072.0;
 
-/// The confirmation threshold of a cell visited before the entry cell (a cell the ray may have
-/// started in): nothing is confirmed there.
-const NO_CONFIRM: f32 = f32::MIN;
-
-/// Stands in for "no plane crossing on this axis" without relying on infinity.
-const NEVER: f32 = f32::MAX;
-
 impl Grid {
     /// Walks every cell the ray passes through between `t_min` and `t_max`, in order, calling
-    /// `visit(cell_index, confirm_below)`. Stops when `visit` breaks, the ray leaves the grid, or
-    /// after `nx + ny + nz + 3` steps (more than any straight line can take).
-    ///
-    /// The walk is conservative, in the spirit of Ize's robust BVH traversal (2013): where two
-    /// plane crossings lie within [`CROSSING_SLACK`] of each other, so f32 cannot tell which comes
-    /// first, the cells of both orders are visited (the "side" cells, right after the main cell),
-    /// and where the entry point lies within that slack of a plane behind it, the cell behind is
-    /// visited first. So no cell the exact ray passes through is ever skipped, however short its
-    /// segment (`tests/dda_reference.rs` checks this against f64). `confirm_below` is the cell's
-    /// exit widened down by [`CONFIRM_SLACK`]: a hit at or below it cannot be beaten by any cell
-    /// not yet visited, so a closest-hit search may stop there; a hit between it and the exit is
-    /// confirmed in a later cell. The box's exit is widened up by [`CROSSING_SLACK`].
+    /// `visit(cell_index, confirm_below)`: [`Lattice::walk`](super::Lattice::walk) over this
+    /// grid's cells, counting the ray (a non-finite ray ends at once, visiting nothing).
     #[inline]
     pub fn walk<B>(
         &self,
@@ -145,119 +131,14 @@ impl Grid {
         t_min: f32,
         t_max: f32,
         counters: &mut TraversalCounters,
-        mut visit: impl FnMut(usize, f32) -> ControlFlow<B>,
+        visit: impl FnMut(usize, f32) -> ControlFlow<B>,
     ) -> Option<B> {
         counters.rays += 1;
         if !ray.is_finite() {
             counters.non_finite += 1;
             return None;
         }
-        let (t_enter, t_exit) = ray_box(ray, &self.bounds, t_min, t_max)?;
-        let entry = ray.at(t_enter);
-        let dims = self.dims.map(|d| d as i64);
-        let mut cell = [0i64; 3];
-        let mut step = [0i64; 3];
-        let mut next = [NEVER; 3];
-        let mut behind = 0usize;
-        for a in 0..3 {
-            let f = ((entry[a] - self.bounds.min[a]) * self.inv_cell_size[a]).floor();
-            cell[a] = if f.is_nan() { 0 } else { (f as i64).clamp(0, dims[a] - 1) };
-            let inv = ray.inv_dir[a];
-            let (ahead, back) = if inv > 0.0 {
-                step[a] = 1;
-                (cell[a] + 1, cell[a])
-            } else if inv < 0.0 {
-                step[a] = -1;
-                (cell[a], cell[a] + 1)
-            } else {
-                continue;
-            };
-            next[a] = (self.plane(a, ahead as u32) - ray.origin[a]) * inv;
-            // The entry point is rounded, so its cell can be one off either way. If the plane
-            // ahead is crossed by the entry (within the slack), start one cell ahead; then if
-            // the plane behind is crossed at or after the entry, the ray may have entered in the
-            // cell behind, which is visited first.
-            let mut back = back;
-            let ahead_cell = cell[a] + step[a];
-            if next[a] * (1.0 - CROSSING_SLACK) <= t_enter && ahead_cell >= 0 && ahead_cell < dims[a] {
-                cell[a] = ahead_cell;
-                back += step[a];
-                next[a] = (self.plane(a, (ahead + step[a]) as u32) - ray.origin[a]) * inv;
-            }
-            let back_t = (self.plane(a, back as u32) - ray.origin[a]) * inv;
-            if back_t >= t_enter * (1.0 - CROSSING_SLACK) {
-                behind |= 1 << a;
-            }
-        }
-        let index = |c: [i64; 3]| -> Option<usize> {
-            (0..3)
-                .all(|a| c[a] >= 0 && c[a] < dims[a])
-                .then(|| self.cell_index([c[0] as u32, c[1] as u32, c[2] as u32]))
-        };
-        // The cell `c + sign * sum(step[a] for a in mask)`.
-        let offset = |c: [i64; 3], mask: usize, sign: i64| -> [i64; 3] {
-            std::array::from_fn(|a| c[a] + if mask & (1 << a) != 0 { sign * step[a] } else { 0 })
-        };
-        if behind != 0 {
-            // Largest mask first: a superset's number is larger, so the cells come in the order
-            // the ray may pass them (furthest behind first).
-            for mask in (1..8).rev() {
-                if mask & !behind == 0 {
-                    if let Some(i) = index(offset(cell, mask, -1)) {
-                        counters.cells += 1;
-                        if let ControlFlow::Break(b) = visit(i, NO_CONFIRM) {
-                            return Some(b);
-                        }
-                    }
-                }
-            }
-        }
-        let cap = self.dims.iter().map(|&d| d as u64).sum::<u64>() + 3;
-        for _ in 0..cap {
-            let axis = if next[0] <= next[1] && next[0] <= next[2] {
-                0
-            } else if next[1] <= next[2] {
-                1
-            } else {
-                2
-            };
-            let confirm_below = next[axis].min(t_exit) * (1.0 - CONFIRM_SLACK);
-            counters.cells += 1;
-            let main = self.cell_index([cell[0] as u32, cell[1] as u32, cell[2] as u32]);
-            if let ControlFlow::Break(b) = visit(main, confirm_below) {
-                return Some(b);
-            }
-            // Crossings within the slack of the first one: the ray may cross those planes first.
-            let mut ties = 0usize;
-            for b in 0..3 {
-                if b != axis && step[b] != 0 && next[b] * (1.0 - CROSSING_SLACK) <= next[axis] {
-                    ties |= 1 << b;
-                }
-            }
-            if ties != 0 {
-                for mask in 1..8 {
-                    if mask & !ties == 0 {
-                        if let Some(i) = index(offset(cell, mask, 1)) {
-                            counters.cells += 1;
-                            if let ControlFlow::Break(b) = visit(i, confirm_below) {
-                                return Some(b);
-                            }
-                        }
-                    }
-                }
-            }
-            if next[axis] * (1.0 - CROSSING_SLACK) >= t_exit {
-                return None;
-            }
-            cell[axis] += step[axis];
-            if cell[axis] < 0 || cell[axis] >= dims[axis] {
-                return None;
-            }
-            // Recomputed from the integer cell coordinate, not accumulated: no drift on long walks.
-            let plane = if step[axis] > 0 { cell[axis] + 1 } else { cell[axis] };
-            next[axis] = (self.plane(axis, plane as u32) - ray.origin[axis]) * ray.inv_dir[axis];
-        }
-        None
+        self.lattice().walk(ray, t_min, t_max, &mut counters.cells, visit)
     }
 
     /// The nearest hit in `(t_min, t_max]`. A hit found in a cell counts only once the walk has

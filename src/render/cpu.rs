@@ -11,9 +11,10 @@ use rayon::prelude::*;
 
 use super::area_lights::{stream_key, uniform, AreaLights};
 use super::{incident_light, luminance, sample_offset, AovSet, RenderOutput, RenderSettings, TraceShadeSplit};
+use crate::accel::{Accel, Traversal};
 use crate::camera::CameraFrame;
 use crate::geometry::{offset_ray_origin, Ray};
-use crate::grid::{Grid, Hit, Mailbox, TraversalCounters};
+use crate::grid::{Hit, Mailbox, TraversalCounters};
 use crate::light_buffer::LightBuffer;
 use crate::scene::Scene;
 
@@ -30,10 +31,11 @@ struct Shaded {
     visibility: f32,
 }
 
-/// A scene ready to trace on the CPU: the grid plus triangles gathered by primitive id.
+/// A scene ready to trace on the CPU: the acceleration structure (either kind) plus triangles
+/// gathered by primitive id.
 pub struct CpuTracer<'a> {
     scene: &'a Scene,
-    grid: &'a Grid,
+    accel: Accel<'a>,
     triangles: Vec<[Vec3; 3]>,
     mailbox: bool,
     light_buffer: Option<(&'a LightBuffer, bool)>,
@@ -42,10 +44,11 @@ pub struct CpuTracer<'a> {
 }
 
 impl<'a> CpuTracer<'a> {
-    /// Prepares `scene` (already indexed by `grid`) for tracing.
-    pub fn new(scene: &'a Scene, grid: &'a Grid) -> Self {
+    /// Prepares `scene` (already indexed by `accel`: a `&Grid`, a `&TwoLevelGrid` or an
+    /// [`Accel`]) for tracing.
+    pub fn new(scene: &'a Scene, accel: impl Into<Accel<'a>>) -> Self {
         let triangles = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
-        CpuTracer { scene, grid, triangles, mailbox: true, light_buffer: None, area_lights: None }
+        CpuTracer { scene, accel: accel.into(), triangles, mailbox: true, light_buffer: None, area_lights: None }
     }
 
     /// Lights every shaded point also by the scene's emissive triangles, with `samples` shadow
@@ -85,11 +88,11 @@ impl<'a> CpuTracer<'a> {
     pub fn closest_hit(&self, ray: &Ray, counters: &mut TraversalCounters) -> Option<Hit> {
         if self.mailbox {
             let mut mailbox = Mailbox::default();
-            let hit = self.grid.closest_hit_filtered(&self.triangles, ray, 0.0, f32::MAX, counters, &mut mailbox);
+            let hit = self.accel.closest_hit_filtered(&self.triangles, ray, 0.0, f32::MAX, counters, &mut mailbox);
             counters.mailbox_skips += mailbox.skipped;
             hit
         } else {
-            self.grid.closest_hit(&self.triangles, ray, 0.0, f32::MAX, counters)
+            self.accel.closest_hit(&self.triangles, ray, 0.0, f32::MAX, counters)
         }
     }
 
@@ -97,11 +100,11 @@ impl<'a> CpuTracer<'a> {
     pub fn any_hit(&self, ray: &Ray, t_min: f32, t_max: f32, counters: &mut TraversalCounters) -> bool {
         if self.mailbox {
             let mut mailbox = Mailbox::default();
-            let hit = self.grid.any_hit_filtered(&self.triangles, ray, t_min, t_max, counters, &mut mailbox);
+            let hit = self.accel.any_hit_filtered(&self.triangles, ray, t_min, t_max, counters, &mut mailbox);
             counters.mailbox_skips += mailbox.skipped;
             hit
         } else {
-            self.grid.any_hit(&self.triangles, ray, t_min, t_max, counters)
+            self.accel.any_hit(&self.triangles, ray, t_min, t_max, counters)
         }
     }
 

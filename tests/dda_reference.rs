@@ -11,7 +11,9 @@ mod gpu_common;
 use common::Rng;
 use glam::{DVec3, Vec3};
 use gridtrace::geometry::{Aabb, Ray};
-use gridtrace::grid::Grid;
+use gridtrace::grid::{Grid, Lattice};
+use gridtrace::scene::Scene;
+use gridtrace::two_level::{TwoLevelGrid, TwoLevelOptions};
 
 /// A grid with geometry but no triangles: the walk needs only bounds and dims.
 fn empty_grid(bounds: Aabb, dims: [u32; 3]) -> Grid {
@@ -25,7 +27,7 @@ type Choices = [(u32, u32); 3];
 
 /// Cells the ray crosses for longer than `min_len` (in f64), in order: sample the ray's interval
 /// inside the box at the midpoints between consecutive plane crossings.
-fn reference_cells(grid: &Grid, ray: &Ray, min_len: f64) -> Vec<(Choices, f64)> {
+fn reference_cells(grid: &Lattice, ray: &Ray, min_len: f64) -> Vec<(Choices, f64)> {
     let o = DVec3::new(ray.origin.x as f64, ray.origin.y as f64, ray.origin.z as f64);
     let d = DVec3::new(ray.dir.x as f64, ray.dir.y as f64, ray.dir.z as f64);
     let plane = |a: usize, k: u32| grid.plane(a, k) as f64;
@@ -96,7 +98,7 @@ struct Extra {
 
 /// Checks one walk (`visited`, in order) against the f64 reference and returns how many cells
 /// it visited beyond the reference.
-fn check_visits(grid: &Grid, ray: &Ray, visited: &[[u32; 3]], what: &str) -> usize {
+fn check_visits(grid: &Lattice, ray: &Ray, visited: &[[u32; 3]], what: &str) -> usize {
     let cap = 4 * (grid.dims.iter().map(|&d| d as usize).sum::<usize>() + 3) + 8;
     assert!(visited.len() <= cap, "{what}: {} cells > cap {cap}", visited.len());
     for w in visited.windows(2) {
@@ -126,14 +128,14 @@ fn check_visits(grid: &Grid, ray: &Ray, visited: &[[u32; 3]], what: &str) -> usi
 
 fn check(grid: &Grid, ray: &Ray, what: &str, extra: &mut Extra) {
     let visited = grid.visited_cells(ray, 0.0, f32::MAX);
-    let e = check_visits(grid, ray, &visited, what);
+    let e = check_visits(&grid.lattice(), ray, &visited, what);
     extra.rays += 1;
     extra.visited += visited.len();
     extra.extra += e;
     extra.rays_with_extra += (e > 0) as usize;
 }
 
-fn adversarial_rays(grid: &Grid, rng: &mut Rng, n: usize) -> Vec<Ray> {
+fn adversarial_rays(grid: &Lattice, rng: &mut Rng, n: usize) -> Vec<Ray> {
     let b = grid.bounds;
     let mut rays = Vec::new();
     for i in 0..n {
@@ -176,7 +178,7 @@ fn dda_visits_every_cell_the_ray_crosses() {
     for dims in [[1, 1, 1], [2, 3, 5], [17, 1, 9], [64, 64, 64], [200, 3, 150], [512, 512, 512]] {
         let grid = empty_grid(bounds, dims);
         let n = if dims[0] >= 512 { 300 } else { 1500 };
-        for (i, ray) in adversarial_rays(&grid, &mut rng, n).iter().enumerate() {
+        for (i, ray) in adversarial_rays(&grid.lattice(), &mut rng, n).iter().enumerate() {
             check(&grid, ray, &format!("grid {dims:?} ray {i}"), &mut extra);
         }
     }
@@ -184,6 +186,71 @@ fn dda_visits_every_cell_the_ray_crosses() {
         "adversarial rays: {} rays, {} cells visited, {} beyond the exact sequence ({} rays)",
         extra.rays, extra.visited, extra.extra, extra.rays_with_extra
     );
+}
+
+/// A two-level walk checked level by level against the f64 reference: the top walk visits every
+/// top cell the exact ray crosses, and in every non-empty top cell it visits, the sub-grid's walk
+/// visits every leaf cell the exact ray crosses in that sub-grid's box. Together: no leaf cell
+/// holding a triangle part the ray passes through is skipped. Returns the cells beyond the
+/// reference (top, leaf) and the leaf cells visited.
+fn check_two_level(grid: &TwoLevelGrid, ray: &Ray, what: &str) -> (usize, usize, usize) {
+    let visited = grid.visited_cells(ray, 0.0, f32::MAX);
+    let tops: Vec<[u32; 3]> = visited.iter().map(|v| v.0).collect();
+    let top_extra = check_visits(&grid.top, ray, &tops, &format!("{what} (top)"));
+    let (mut leaf_extra, mut leaves) = (0, 0);
+    for (top, leaf_cells) in &visited {
+        let sub = &grid.sub_grids[grid.top.cell_index(*top)];
+        if sub.is_empty() {
+            assert!(leaf_cells.is_empty());
+            continue;
+        }
+        leaf_extra += check_visits(&sub.lattice(), ray, leaf_cells, &format!("{what} (top cell {top:?})"));
+        leaves += leaf_cells.len();
+    }
+    (top_extra, leaf_extra, leaves)
+}
+
+fn soup(rng: &mut Rng, n: usize, b: &Aabb, size: f32) -> Scene {
+    let tris: Vec<[Vec3; 3]> = (0..n)
+        .map(|_| {
+            let c = rng.point_in(b);
+            [c, c + rng.unit() * rng.range(0.001, size), c + rng.unit() * rng.range(0.001, size)]
+        })
+        .collect();
+    Scene::from_triangles(&tris)
+}
+
+#[test]
+fn two_level_walk_visits_every_cell_the_ray_crosses_at_both_levels() {
+    let mut rng = Rng(0x2DDA);
+    let bounds = Aabb { min: Vec3::new(-1.5, 0.25, -3.0), max: Vec3::new(2.0, 1.75, 4.0) };
+    let (mut rays, mut leaves, mut top_extra, mut leaf_extra) = (0, 0, 0, 0);
+    // Clustered and spread soups, coarse and fine top levels, coarse and fine leaves.
+    for (n, size, top_density, leaf_density) in
+        [(300, 0.5, 0.05, 4.0), (2000, 0.2, 0.5, 8.0), (800, 1.5, 2.0, 1.0), (5000, 0.05, 0.125, 16.0)]
+    {
+        let scene = soup(&mut rng, n, &bounds, size);
+        let options = TwoLevelOptions { top_density, leaf_density, ..Default::default() };
+        let grid = TwoLevelGrid::build(&scene, &options).unwrap();
+        // Adversarial rays of the top lattice, then of sub-grids: origins on their planes,
+        // edges and corners, directions along axes and diagonals.
+        let mut set = adversarial_rays(&grid.top, &mut rng, 600);
+        let subs: Vec<Lattice> = grid.sub_grids.iter().filter(|s| !s.is_empty()).map(|s| s.lattice()).collect();
+        assert!(subs.len() > 1, "{n} triangles: want several sub-grids");
+        for k in 0..40 {
+            set.extend(adversarial_rays(&subs[(k * 7919) % subs.len()], &mut rng, 40));
+        }
+        for (i, ray) in set.iter().enumerate() {
+            let (t, l, v) = check_two_level(&grid, ray, &format!("two-level {n} tris ray {i}"));
+            (top_extra, leaf_extra, leaves) = (top_extra + t, leaf_extra + l, leaves + v);
+            rays += 1;
+        }
+    }
+    println!(
+        "two-level: {rays} rays, {leaves} leaf cells visited, {top_extra} top and {leaf_extra} leaf cells beyond the \
+         exact sequence"
+    );
+    assert!(leaves > 10_000, "the rays must cross sub-grids: {leaves} leaf cells");
 }
 
 #[test]
@@ -232,10 +299,10 @@ fn gpu_walk_visits_every_cell_the_ray_crosses() {
     for dims in [[1, 1, 1], [2, 3, 5], [17, 1, 9], [64, 64, 64], [200, 3, 150], [512, 512, 512]] {
         let grid = empty_grid(bounds, dims);
         let n = if dims[0] >= 512 { 300 } else { 1500 };
-        let rays = adversarial_rays(&grid, &mut rng, n);
+        let rays = adversarial_rays(&grid.lattice(), &mut rng, n);
         let gpu = gridtrace::gpu::walk::gpu_visited_cells(&ctx.device, &ctx.queue, &grid, &rays).unwrap();
         for (i, (ray, visited)) in rays.iter().zip(&gpu).enumerate() {
-            extra += check_visits(&grid, ray, visited, &format!("GPU grid {dims:?} ray {i}"));
+            extra += check_visits(&grid.lattice(), ray, visited, &format!("GPU grid {dims:?} ray {i}"));
             same_as_cpu += (*visited == grid.visited_cells(ray, 0.0, f32::MAX)) as usize;
             rays_checked += 1;
         }
@@ -261,7 +328,7 @@ fn gpu_walk_far_from_the_origin_does_not_drift() {
     let gpu = gridtrace::gpu::walk::gpu_visited_cells(&ctx.device, &ctx.queue, &grid, &rays).unwrap();
     let mut same_as_cpu = 0;
     for (ray, visited) in rays.iter().zip(&gpu) {
-        check_visits(&grid, ray, visited, "GPU far");
+        check_visits(&grid.lattice(), ray, visited, "GPU far");
         same_as_cpu += (*visited == grid.visited_cells(ray, 0.0, f32::MAX)) as usize;
     }
     assert!(same_as_cpu >= 499, "{same_as_cpu} of 500 GPU walks equal the CPU's");

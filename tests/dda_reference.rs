@@ -33,7 +33,8 @@ fn reference_cells(grid: &Lattice, ray: &Ray, min_len: f64) -> Vec<(Choices, f64
     let plane = |a: usize, k: u32| grid.plane(a, k) as f64;
     let (mut t0, mut t1) = (0.0f64, f64::MAX);
     for a in 0..3 {
-        let (bmin, bmax) = (plane(a, 0), plane(a, grid.dims[a]));
+        // The walk clips the ray to `bounds`; a grid's last plane may round an ulp past it.
+        let (bmin, bmax) = (plane(a, 0), plane(a, grid.dims[a]).min(grid.bounds.max[a] as f64));
         if d[a] == 0.0 {
             if o[a] < bmin || o[a] > bmax {
                 return Vec::new();

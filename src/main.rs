@@ -683,6 +683,7 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         },
         two_level: two_level::TwoLevelOptions {
             top_density: args.top_density,
+            top_dims: None,
             leaf_density: args.leaf_density,
             insertion,
             max_cells: args.max_cells,

@@ -1,4 +1,6 @@
-//! The hard cases, each on the CPU and (through camera renders) on the GPU: rays from inside
+//! The hard cases, each on the CPU with both structures (the uniform and the two-level grid;
+//! every CPU render is repeated on two-level grids and must be identical) and (through camera
+//! renders) on the GPU: rays from inside
 //! closed meshes never escape, axis-parallel rays in grid planes match brute force, surfaces lit
 //! at grazing angles show no acne at any scale, thin walls do not leak, scaled and translated
 //! copies of a scene see the same triangles, and degenerate input renders without NaN.
@@ -8,6 +10,7 @@ mod common;
 
 use common::{gpu_context, models_dir, Rng};
 use glam::{Mat4, Vec3};
+use gridtrace::accel::{Accel, Traversal};
 use gridtrace::brute::brute_force_closest_hit;
 use gridtrace::camera::Camera;
 use gridtrace::geometry::Ray;
@@ -15,13 +18,29 @@ use gridtrace::gpu::{GpuOptions, GpuTracer};
 use gridtrace::grid::{Grid, GridOptions, TraversalCounters};
 use gridtrace::render::{AovSet, CpuTracer, RenderOutput, RenderSettings};
 use gridtrace::scene::{self, Light, LightKind, LoadOptions, Scene};
+use gridtrace::two_level::{TwoLevelGrid, TwoLevelOptions};
 use rayon::prelude::*;
 
 fn all_aovs(width: u32, height: u32) -> RenderSettings {
     RenderSettings { width, height, aovs: AovSet { depth: true, prim: true, visibility: true }, ..Default::default() }
 }
 
-/// The same view on both tracers (GPU `None` without an adapter outside CI).
+/// Two-level grids over `scene`: one whose top planes are `grid`'s (so the hard cases built on
+/// those planes meet the top level), one with the default densities.
+fn two_level_grids(scene: &Scene, grid: &Grid) -> Vec<TwoLevelGrid> {
+    [TwoLevelOptions { top_dims: Some(grid.dims), ..Default::default() }, TwoLevelOptions::default()]
+        .iter()
+        .map(|o| TwoLevelGrid::build(scene, o).unwrap())
+        .collect()
+}
+
+/// The uniform grid and the two-level grids, as the structures the ray-level checks loop over.
+fn structures<'a>(grid: &'a Grid, two_level: &'a [TwoLevelGrid]) -> Vec<Accel<'a>> {
+    std::iter::once(Accel::from(grid)).chain(two_level.iter().map(Accel::from)).collect()
+}
+
+/// The same view on both tracers (GPU `None` without an adapter outside CI). The CPU render is
+/// repeated on two-level grids, which must give the same image and AOVs to the bit.
 fn render_both(
     scene: &Scene,
     grid: &Grid,
@@ -30,6 +49,14 @@ fn render_both(
 ) -> (RenderOutput, Option<RenderOutput>) {
     let frame = camera.frame(settings.width, settings.height).unwrap();
     let cpu = CpuTracer::new(scene, grid).render(&frame, settings, &|_| {});
+    for two_level in two_level_grids(scene, grid) {
+        let other = CpuTracer::new(scene, &two_level).render(&frame, settings, &|_| {});
+        let top = two_level.info.top_dims;
+        assert_eq!(cpu.prim, other.prim, "two-level (top {top:?}) hits other triangles than the uniform grid");
+        assert_eq!(cpu.depth, other.depth, "two-level (top {top:?}) depth differs");
+        assert_eq!(cpu.visibility, other.visibility, "two-level (top {top:?}) shadows differ");
+        assert_eq!(cpu.color, other.color, "two-level (top {top:?}) colors differ");
+    }
     let gpu = gpu_context().map(|ctx| {
         let mut t = GpuTracer::new(&ctx.device, &ctx.queue, scene, grid, GpuOptions::default()).unwrap();
         t.render(&frame, settings, &|_| {}).unwrap()
@@ -91,7 +118,7 @@ fn indexed_cube(lo: Vec3, hi: Vec3) -> Scene {
 
 /// Rays from inside: random directions from several interior points, plus rays aimed exactly
 /// at every vertex and edge midpoint. Returns (rays, misses) on the CPU.
-fn rays_from_inside(scene: &Scene, grid: &Grid, inside: &[Vec3], random_per_point: usize) -> (usize, usize) {
+fn rays_from_inside(scene: &Scene, grid: &impl Traversal, inside: &[Vec3], random_per_point: usize) -> (usize, usize) {
     let tris: Vec<[Vec3; 3]> = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
     let mut targets: Vec<Vec3> = scene.positions.clone();
     for t in &scene.triangles {
@@ -158,9 +185,13 @@ fn rays_from_inside_closed_meshes_never_escape() {
             c + e * Vec3::new(-0.9, 0.9, 0.9),
         ];
         let random = 1_000_000 / inside.len() + 1;
-        let (rays, misses) = rays_from_inside(&scene, &grid, &inside, random);
-        println!("closed {name}: {rays} CPU rays from inside (vertices, edge midpoints, random), {misses} misses");
-        assert_eq!(misses, 0, "{name}: rays escaped");
+        let two_level = two_level_grids(&scene, &grid);
+        for accel in structures(&grid, &two_level) {
+            let (rays, misses) = rays_from_inside(&scene, &accel, &inside, random);
+            let kind = accel.kind();
+            println!("closed {name} ({kind:?}): {rays} CPU rays from inside (vertices, edge midpoints, random), {misses} misses");
+            assert_eq!(misses, 0, "{name} ({kind:?}): rays escaped");
+        }
         scene.lights.clear();
         let (rays, cpu, gpu) = cube_map_misses(&scene, &grid, inside[1], 236);
         println!("closed {name}: cube map of {rays} rays: CPU misses {cpu}, GPU misses {gpu:?}");
@@ -192,6 +223,8 @@ fn axis_parallel_rays_in_grid_planes_match_brute_force() {
     assert_eq!(grid.bounds, g0.bounds);
     let all: Vec<[Vec3; 3]> = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
     let mut checked = 0;
+    let two_level = two_level_grids(&scene, &grid);
+    let accels = structures(&grid, &two_level);
     for _ in 0..20_000 {
         let axis = (rng.next_u64() % 3) as usize;
         let along = (axis + 1 + (rng.next_u64() % 2) as usize) % 3;
@@ -201,9 +234,16 @@ fn axis_parallel_rays_in_grid_planes_match_brute_force() {
         let mut d = Vec3::ZERO;
         d[along] = 1.0;
         let ray = Ray::new(o, d);
-        let g = grid.closest_hit(&all, &ray, 0.0, f32::MAX, &mut TraversalCounters::default());
         let b = brute_force_closest_hit(&all, |i| scene.is_degenerate(i), &ray, 0.0, f32::MAX);
-        assert_eq!(g.map(|h| h.t), b.map(|h| h.t), "{ray:?}: grid {g:?} brute {b:?}");
+        for accel in &accels {
+            let g = accel.closest_hit(&all, &ray, 0.0, f32::MAX, &mut TraversalCounters::default());
+            assert_eq!(
+                g.map(|h| (h.t, h.prim)),
+                b.map(|h| (h.t, h.prim)),
+                "{ray:?}: {:?} {g:?} brute {b:?}",
+                accel.kind()
+            );
+        }
         checked += 1;
     }
     println!("axis-parallel in-plane rays: {checked} checked against brute force");
@@ -256,16 +296,26 @@ fn hits_on_cell_faces_are_never_lost() {
         p
     };
     let (mut hits, mut rays) = (0, 0);
+    let two_level = two_level_grids(&scene, &grid);
+    let accels = structures(&grid, &two_level);
     for q in 0..30_000 {
         let o = rng.point_in(&grid.bounds) + rng.unit() * 6.0;
         let target = if q % 2 == 0 { corner(&mut rng) } else { rng.point_in(&grid.bounds) };
         let ray = Ray::new(o, (target - o).normalize_or_zero());
         let b = brute_force_closest_hit(&all, |i| scene.is_degenerate(i), &ray, 0.0, f32::MAX);
-        let g = grid.closest_hit(&all, &ray, 0.0, f32::MAX, &mut TraversalCounters::default());
-        assert_eq!(g.map(|h| (h.t, h.prim)), b.map(|h| (h.t, h.prim)), "{ray:?}");
-        let mut mailbox = gridtrace::grid::Mailbox::default();
-        let m = grid.closest_hit_filtered(&all, &ray, 0.0, f32::MAX, &mut TraversalCounters::default(), &mut mailbox);
-        assert_eq!(m.map(|h| (h.t, h.prim)), b.map(|h| (h.t, h.prim)), "{ray:?} with the mailbox");
+        for accel in &accels {
+            let g = accel.closest_hit(&all, &ray, 0.0, f32::MAX, &mut TraversalCounters::default());
+            assert_eq!(g.map(|h| (h.t, h.prim)), b.map(|h| (h.t, h.prim)), "{ray:?} ({:?})", accel.kind());
+            let mut mailbox = gridtrace::grid::Mailbox::default();
+            let m =
+                accel.closest_hit_filtered(&all, &ray, 0.0, f32::MAX, &mut TraversalCounters::default(), &mut mailbox);
+            assert_eq!(
+                m.map(|h| (h.t, h.prim)),
+                b.map(|h| (h.t, h.prim)),
+                "{ray:?} with the mailbox ({:?})",
+                accel.kind()
+            );
+        }
         hits += b.is_some() as usize;
         rays += 1;
     }
@@ -315,6 +365,8 @@ fn hits_in_cells_crossed_for_a_few_ulps_are_found() {
     assert_eq!(grid.bounds, g0.bounds);
     let all: Vec<[Vec3; 3]> = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
     let mut rng = Rng(0xC0FE);
+    let two_level = two_level_grids(&scene, &grid);
+    let accels = structures(&grid, &two_level);
     let (mut hits, mut misordered_hits) = (0, 0);
     let mut misordered_rays = Vec::new();
     for _ in 0..40_000 {
@@ -328,11 +380,15 @@ fn hits_in_cells_crossed_for_a_few_ulps_are_found() {
             Vec3::new(1.0 + rng.range(-1e-3, 1e-3), 1.0 + rng.range(-1e-3, 1e-3), rng.range(0.3, 0.9)).normalize();
         let ray = Ray::new(q - dir * rng.range(2.0, 5.0), dir);
         let brute = brute_force_closest_hit(&all, |i| scene.is_degenerate(i), &ray, 0.0, f32::MAX);
-        let g = grid.closest_hit(&all, &ray, 0.0, f32::MAX, &mut TraversalCounters::default());
-        assert_eq!(g.map(|h| (h.t, h.prim)), brute.map(|h| (h.t, h.prim)), "{ray:?}");
-        let mut mailbox = gridtrace::grid::Mailbox::default();
-        let m = grid.closest_hit_filtered(&all, &ray, 0.0, f32::MAX, &mut TraversalCounters::default(), &mut mailbox);
-        assert_eq!(m.map(|h| (h.t, h.prim)), brute.map(|h| (h.t, h.prim)), "{ray:?} with the mailbox");
+        for accel in &accels {
+            let g = accel.closest_hit(&all, &ray, 0.0, f32::MAX, &mut TraversalCounters::default());
+            assert_eq!(g.map(|h| (h.t, h.prim)), brute.map(|h| (h.t, h.prim)), "{ray:?} ({:?})", accel.kind());
+            let mut mailbox = gridtrace::grid::Mailbox::default();
+            let m =
+                accel.closest_hit_filtered(&all, &ray, 0.0, f32::MAX, &mut TraversalCounters::default(), &mut mailbox);
+            let kind = accel.kind();
+            assert_eq!(m.map(|h| (h.t, h.prim)), brute.map(|h| (h.t, h.prim)), "{ray:?} with the mailbox ({kind:?})");
+        }
         if brute.is_some_and(|h| h.prim == id) {
             hits += 1;
             // The walk's own crossing arithmetic: y = B is truly crossed first (the hit lies

@@ -38,7 +38,7 @@ impl TwoLevelGrid {
         let prepared = Prepared::new(scene);
         let top_options = GridOptions {
             density: options.top_density,
-            dims: None,
+            dims: options.top_dims,
             insertion: options.insertion,
             max_cells: options.max_cells,
             storage: Storage::Dense,

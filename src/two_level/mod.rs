@@ -99,6 +99,8 @@ impl SubGrid {
 pub struct TwoLevelOptions {
     /// `lambda` of the top grid: top cells per triangle.
     pub top_density: f32,
+    /// Explicit top cells per axis, overriding `top_density` (the uniform grid's `dims`).
+    pub top_dims: Option<[u32; 3]>,
     /// `lambda` of each sub-grid: leaf cells per triangle listed in its top cell.
     pub leaf_density: f32,
     /// Insertion method at both levels.
@@ -111,6 +113,7 @@ impl Default for TwoLevelOptions {
     fn default() -> Self {
         TwoLevelOptions {
             top_density: DEFAULT_TOP_DENSITY,
+            top_dims: None,
             leaf_density: DEFAULT_LEAF_DENSITY,
             insertion: Insertion::Bbox,
             max_cells: DEFAULT_MAX_CELLS,

@@ -6,8 +6,9 @@ mod common;
 use common::{models_dir, scene_files, Rng, MODELS};
 use glam::Vec3;
 use gridtrace::geometry::Aabb;
-use gridtrace::grid::{Grid, GridOptions, Insertion};
+use gridtrace::grid::{Grid, GridOptions, Insertion, Lattice};
 use gridtrace::scene::{self, LoadOptions, Scene};
+use gridtrace::two_level::{SubGrid, TwoLevelGrid, TwoLevelOptions};
 
 fn overlaps_closed(a: &Aabb, b: &Aabb) -> bool {
     (0..3).all(|k| a.min[k] <= b.max[k] && a.max[k] >= b.min[k])
@@ -185,4 +186,129 @@ fn auto_storage_hashes_sparse_grids_and_keeps_dense_ones() {
     let dense_scene = random_soup(4000, 8, false);
     let grid = Grid::build(&dense_scene, &GridOptions { storage: Storage::Auto, ..Default::default() }).unwrap();
     assert_eq!(grid.info.storage, Storage::Dense);
+}
+
+/// The two-level grid's flat layout: one record per top cell, the sub-grids' leaf cells back to
+/// back in top-cell order, `cell_start` monotone, ids strictly ascending per leaf cell; and
+/// bounding-box insertion at both levels, recounted independently: a triangle is in the
+/// sub-grid of every top cell its box overlaps (closed), that sub-grid's box holds the part of
+/// its box inside the top cell, and it is listed in exactly the leaf cells its box overlaps.
+fn check_two_level_invariants(name: &str, scene: &Scene, grid: &TwoLevelGrid) {
+    let top = &grid.top;
+    assert_eq!(grid.sub_grids.len() as u64, top.cell_count(), "{name}");
+    let mut next = 0u32;
+    for (c, s) in grid.sub_grids.iter().enumerate() {
+        if s.is_empty() {
+            assert_eq!(s.dims(), [0, 0, 0], "{name}: top cell {c}");
+            continue;
+        }
+        assert_eq!(s.first_cell, next, "{name}: top cell {c}: sub-grids not back to back");
+        next += s.cell_count() as u32;
+        let l = s.lattice();
+        for a in 0..3 {
+            assert!(s.dims()[a] >= 1);
+            assert_eq!(l.plane(a, s.dims()[a]), s.max[a], "{name}: top cell {c}: max is not the last plane");
+            assert_eq!(s.inv_cell_size[a], 1.0 / s.cell_size[a]);
+        }
+    }
+    assert_eq!(grid.cell_start.len(), next as usize + 1, "{name}");
+    assert_eq!(grid.cell_start[0], 0);
+    assert!(grid.cell_start.windows(2).all(|w| w[0] <= w[1]), "{name}: cell_start not monotone");
+    assert_eq!(*grid.cell_start.last().unwrap() as usize, grid.prim_ids.len(), "{name}");
+    for c in 0..next as usize {
+        assert!(grid.leaf(c).windows(2).all(|w| w[0] < w[1]), "{name}: leaf cell {c} not strictly ascending");
+    }
+    assert_eq!(grid.info.leaf_cells, next as u64);
+    assert_eq!(grid.info.references, grid.prim_ids.len() as u64);
+    // Cells of `l` whose box may overlap `b`: the float estimate, one cell wider on each side.
+    let window = |l: &Lattice, b: &Aabb| -> [(u32, u32); 3] {
+        std::array::from_fn(|a| {
+            let f = |x: f32| ((x - l.bounds.min[a]) * l.inv_cell_size[a]).floor();
+            let clamp = |v: f32| v.clamp(0.0, (l.dims[a] - 1) as f32) as u32;
+            (clamp(f(b.min[a]) - 1.0), clamp(f(b.max[a]) + 1.0))
+        })
+    };
+    let cells = |r: [(u32, u32); 3]| {
+        (r[2].0..=r[2].1)
+            .flat_map(move |z| (r[1].0..=r[1].1).flat_map(move |y| (r[0].0..=r[0].1).map(move |x| [x, y, z])))
+    };
+    let mut expected = 0usize;
+    for id in 0..scene.triangle_count() as u32 {
+        if scene.is_degenerate(id) {
+            continue;
+        }
+        let tb = Aabb::of_triangle(&scene.triangle(id));
+        for t in cells(window(top, &tb)) {
+            let top_box = top.cell_box(t);
+            if !overlaps_closed(&tb, &top_box) {
+                continue;
+            }
+            let s = &grid.sub_grids[top.cell_index(t)];
+            assert!(!s.is_empty(), "{name}: triangle {id} overlaps top cell {t:?}, which has no sub-grid");
+            let l = s.lattice();
+            let part = Aabb { min: tb.min.max(top_box.min), max: tb.max.min(top_box.max) };
+            assert!(
+                (0..3).all(|a| l.bounds.min[a] <= part.min[a] && part.max[a] <= l.bounds.max[a]),
+                "{name}: sub-grid of top cell {t:?} does not hold triangle {id}'s part"
+            );
+            for c in cells(window(&l, &tb)) {
+                let should = overlaps_closed(&tb, &l.cell_box(c));
+                let listed = grid.leaf(s.first_cell as usize + l.cell_index(c)).binary_search(&id).is_ok();
+                assert_eq!(should, listed, "{name}: triangle {id} in top cell {t:?} leaf {c:?}: expected {should}");
+                expected += should as usize;
+            }
+        }
+    }
+    assert_eq!(expected, grid.prim_ids.len(), "{name}: extra references");
+    assert_eq!(grid.info.references_bbox as usize, expected);
+}
+
+#[test]
+fn two_level_layout_holds_its_invariants() {
+    assert_eq!(std::mem::size_of::<SubGrid>(), 64, "four vec4s for upload");
+    for (i, (top_density, leaf_density)) in
+        [(0.05f32, 4.0f32), (0.5, 1.0), (2.0, 8.0), (0.125, 30.0)].into_iter().enumerate()
+    {
+        for flat in [false, true] {
+            let scene = random_soup(600, 21 + i as u64, flat);
+            let options = TwoLevelOptions { top_density, leaf_density, ..Default::default() };
+            let grid = TwoLevelGrid::build(&scene, &options).unwrap();
+            assert!(grid.info.top_cells > 1 && grid.info.top_cells > grid.info.empty_top_cells);
+            check_two_level_invariants(
+                &format!("soup top {top_density} leaf {leaf_density} flat {flat}"),
+                &scene,
+                &grid,
+            );
+        }
+    }
+    let mut paths = scene_files();
+    if let Some(dir) = models_dir() {
+        paths.extend(MODELS.iter().map(|(f, _)| dir.join(f)));
+    }
+    for path in paths {
+        let scene = scene::load(&path, &LoadOptions::default()).unwrap();
+        let grid = TwoLevelGrid::build(&scene, &TwoLevelOptions::default()).unwrap();
+        check_two_level_invariants(&path.display().to_string(), &scene, &grid);
+    }
+}
+
+#[test]
+fn two_level_build_is_deterministic() {
+    let scene = random_soup(3000, 6, false);
+    let a = TwoLevelGrid::build(&scene, &TwoLevelOptions::default()).unwrap();
+    let b = TwoLevelGrid::build(&scene, &TwoLevelOptions::default()).unwrap();
+    assert_eq!(a.sub_grids, b.sub_grids);
+    assert_eq!(a.cell_start, b.cell_start);
+    assert_eq!(a.prim_ids, b.prim_ids);
+}
+
+#[test]
+fn two_level_refuses_bad_densities_in_one_line() {
+    let scene = random_soup(10, 1, false);
+    for (top_density, leaf_density) in [(0.0, 4.0), (1.0, f32::NAN), (-1.0, 1.0)] {
+        let e = TwoLevelGrid::build(&scene, &TwoLevelOptions { top_density, leaf_density, ..Default::default() })
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("density") && !e.contains('\n'), "{e}");
+    }
 }

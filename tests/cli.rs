@@ -733,3 +733,41 @@ fn progress_bar_shows_on_a_terminal_unless_quiet() {
     let piped = gridtrace(&base);
     assert!(!String::from_utf8_lossy(&piped.stderr).contains("rendering ["));
 }
+
+#[test]
+fn two_level_renders_the_same_image_and_reports_both_levels() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = some_scene(dir.path());
+    let (a, b) = (dir.path().join("grid.png"), dir.path().join("two.png"));
+    let size = ["--width", "48", "--height", "36", "--stats", "--quiet"];
+    let r = gridtrace(&[&["render", s(&scene), "-o", s(&a), "--accel", "grid"][..], &size].concat());
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let grid: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    let r = gridtrace(&[&["render", s(&scene), "-o", s(&b), "--accel", "two-level"][..], &size].concat());
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let two: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert_eq!(image::open(&a).unwrap().to_rgb8(), image::open(&b).unwrap().to_rgb8());
+    assert_eq!(grid["accel"], "grid");
+    assert_eq!(two["accel"], "two-level");
+    assert!(grid["two_level"].is_null() && two["two_level"].is_object());
+    for field in ["top_dims", "top_cells", "empty_top_cells", "leaf_cells", "references", "top_density", "build_ms"] {
+        assert!(!two["two_level"][field].is_null(), "two_level.{field} missing");
+    }
+    assert!(two["bytes_per_triangle"].as_f64().unwrap() > 0.0);
+    assert!(two["primary"]["top_cells_per_ray"].as_f64().unwrap() > 0.0);
+    assert_eq!(grid["primary"]["top_cells_per_ray"].as_f64(), Some(0.0));
+    assert_eq!(grid["primary_rays"], two["primary_rays"]);
+}
+
+#[test]
+fn two_level_options_refuse_what_they_cannot_do_in_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = some_scene(dir.path());
+    let out = dir.path().join("out.png");
+    let o = s(&out);
+    assert_refused(&["render", s(&scene), "-o", o, "--gpu", "--accel", "two-level"], &out, "CPU only");
+    assert_refused(&["render", s(&scene), "-o", o, "--reference", "--accel", "two-level"], &out, "CPU only");
+    assert_refused(&["render", s(&scene), "-o", o, "--accel", "two-level", "--top-density", "0"], &out, "density");
+    assert_refused(&["render", s(&scene), "-o", o, "--accel", "two-level", "--leaf-density", "-2"], &out, "density");
+    assert_refused(&["render", s(&scene), "-o", o, "--accel", "three-level"], &out, "three-level");
+}

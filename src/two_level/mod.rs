@@ -19,11 +19,11 @@ use crate::grid::{Insertion, Lattice, DEFAULT_MAX_CELLS};
 
 /// Default top-level `lambda` (top cells per triangle); chosen by measuring render time on the
 /// shared models (README, "Two-level grid").
-pub const DEFAULT_TOP_DENSITY: f32 = 1.0 / 8.0;
+pub const DEFAULT_TOP_DENSITY: f32 = 1.0 / 32.0;
 
 /// Default leaf-level `lambda` (leaf cells per triangle reference of a top cell); measured with
 /// [`DEFAULT_TOP_DENSITY`].
-pub const DEFAULT_LEAF_DENSITY: f32 = 4.0;
+pub const DEFAULT_LEAF_DENSITY: f32 = 1.0;
 
 /// One top cell's sub-grid: `dims` cells over `[min, max]`, its leaf cell `(x, y, z)` at
 /// `cell_start[first_cell + x + nx * (y + ny * z)]`. `nx == 0` marks an empty top cell. The box

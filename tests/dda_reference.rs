@@ -201,7 +201,7 @@ fn check_two_level(grid: &TwoLevelGrid, ray: &Ray, what: &str) -> (usize, usize,
     let (mut leaf_extra, mut leaves) = (0, 0);
     for (top, leaf_cells) in &visited {
         let sub = &grid.sub_grids[grid.top.cell_index(*top)];
-        if sub.is_empty() {
+        if !sub.has_leaves() {
             assert!(leaf_cells.is_empty());
             continue;
         }
@@ -236,7 +236,7 @@ fn two_level_walk_visits_every_cell_the_ray_crosses_at_both_levels() {
         // Adversarial rays of the top lattice, then of sub-grids: origins on their planes,
         // edges and corners, directions along axes and diagonals.
         let mut set = adversarial_rays(&grid.top, &mut rng, 600);
-        let subs: Vec<Lattice> = grid.sub_grids.iter().filter(|s| !s.is_empty()).map(|s| s.lattice()).collect();
+        let subs: Vec<Lattice> = grid.sub_grids.iter().filter(|s| s.has_leaves()).map(|s| s.lattice()).collect();
         assert!(subs.len() > 1, "{n} triangles: want several sub-grids");
         for k in 0..40 {
             set.extend(adversarial_rays(&subs[(k * 7919) % subs.len()], &mut rng, 40));

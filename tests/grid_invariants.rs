@@ -191,14 +191,20 @@ fn auto_storage_hashes_sparse_grids_and_keeps_dense_ones() {
 /// The two-level grid's flat layout: one record per top cell, the sub-grids' leaf cells back to
 /// back in top-cell order, `cell_start` monotone, ids strictly ascending per leaf cell; and
 /// bounding-box insertion at both levels, recounted independently: a triangle is in the
-/// sub-grid of every top cell its box overlaps (closed), that sub-grid's box holds the part of
-/// its box inside the top cell, and it is listed in exactly the leaf cells its box overlaps.
+/// sub-grid of every top cell its box overlaps (closed), or in that top cell's own list, that
+/// sub-grid's box holds the part of its box inside the top cell, and it is listed in exactly
+/// the leaf cells its box overlaps.
 fn check_two_level_invariants(name: &str, scene: &Scene, grid: &TwoLevelGrid) {
     let top = &grid.top;
     assert_eq!(grid.sub_grids.len() as u64, top.cell_count(), "{name}");
-    let mut next = 0u32;
+    // All leaf cells' ids, then the top cells' own lists, top cell after top cell.
+    let (mut next, mut next_big) = (0u32, grid.info.references as u32);
     for (c, s) in grid.sub_grids.iter().enumerate() {
-        if s.is_empty() {
+        assert_eq!(s.big_start, next_big, "{name}: top cell {c}: own lists not back to back");
+        assert!(s.big_count as usize <= 8, "{name}: top cell {c} lists {} triangles itself", s.big_count);
+        assert!(grid.big(s).windows(2).all(|w| w[0] < w[1]), "{name}: top cell {c}: own list not ascending");
+        next_big += s.big_count;
+        if !s.has_leaves() {
             assert_eq!(s.dims(), [0, 0, 0], "{name}: top cell {c}");
             continue;
         }
@@ -208,18 +214,18 @@ fn check_two_level_invariants(name: &str, scene: &Scene, grid: &TwoLevelGrid) {
         for a in 0..3 {
             assert!(s.dims()[a] >= 1);
             assert_eq!(l.plane(a, s.dims()[a]), s.max[a], "{name}: top cell {c}: max is not the last plane");
-            assert_eq!(s.inv_cell_size[a], 1.0 / s.cell_size[a]);
         }
     }
+    assert_eq!(next_big as usize, grid.prim_ids.len(), "{name}");
+    assert_eq!(grid.cell_start[next as usize], grid.info.references as u32, "{name}: leaf ids end");
     assert_eq!(grid.cell_start.len(), next as usize + 1, "{name}");
     assert_eq!(grid.cell_start[0], 0);
     assert!(grid.cell_start.windows(2).all(|w| w[0] <= w[1]), "{name}: cell_start not monotone");
-    assert_eq!(*grid.cell_start.last().unwrap() as usize, grid.prim_ids.len(), "{name}");
     for c in 0..next as usize {
         assert!(grid.leaf(c).windows(2).all(|w| w[0] < w[1]), "{name}: leaf cell {c} not strictly ascending");
     }
     assert_eq!(grid.info.leaf_cells, next as u64);
-    assert_eq!(grid.info.references, grid.prim_ids.len() as u64);
+    assert_eq!(grid.info.references + grid.info.big_references, grid.prim_ids.len() as u64);
     // Cells of `l` whose box may overlap `b`: the float estimate, one cell wider on each side.
     let window = |l: &Lattice, b: &Aabb| -> [(u32, u32); 3] {
         std::array::from_fn(|a| {
@@ -244,7 +250,12 @@ fn check_two_level_invariants(name: &str, scene: &Scene, grid: &TwoLevelGrid) {
                 continue;
             }
             let s = &grid.sub_grids[top.cell_index(t)];
-            assert!(!s.is_empty(), "{name}: triangle {id} overlaps top cell {t:?}, which has no sub-grid");
+            assert!(!s.is_empty(), "{name}: triangle {id} overlaps top cell {t:?}, which lists nothing");
+            if grid.big(s).binary_search(&id).is_ok() {
+                expected += 1;
+                continue;
+            }
+            assert!(s.has_leaves(), "{name}: triangle {id} overlaps top cell {t:?}, which has no sub-grid");
             let l = s.lattice();
             let part = Aabb { min: tb.min.max(top_box.min), max: tb.max.min(top_box.max) };
             assert!(

@@ -122,6 +122,38 @@ impl Lattice {
         t_min: f32,
         t_max: f32,
         cells: &mut u64,
+        visit: impl FnMut(usize, f32) -> ControlFlow<B>,
+    ) -> Option<B> {
+        self.walk_from::<B, false>(ray, t_min, t_max, cells, visit)
+    }
+
+    /// [`Lattice::walk`] with the entry cell settled against the cell planes themselves (as
+    /// `cell_range` settles insertion), not only estimated by `floor`. Where the cell size is not
+    /// a power of two, the estimate can be one cell off; for a ray that barely moves on that axis
+    /// (a direction component of 1e-30, say) the plain walk then walks a whole column one cell
+    /// over and skips the cells the ray is in (`tests/dda_reference.rs` finds such rays on the
+    /// two-level grid's sub-grids). The two-level grid walks both its levels this way; the
+    /// uniform grid keeps the plain walk for now, because its WGSL twin (`walk.wgsl`) must make
+    /// the same visits.
+    #[inline(always)]
+    pub fn walk_settled<B>(
+        &self,
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+        cells: &mut u64,
+        visit: impl FnMut(usize, f32) -> ControlFlow<B>,
+    ) -> Option<B> {
+        self.walk_from::<B, true>(ray, t_min, t_max, cells, visit)
+    }
+
+    #[inline(always)]
+    fn walk_from<B, const SETTLE: bool>(
+        &self,
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+        cells: &mut u64,
         mut visit: impl FnMut(usize, f32) -> ControlFlow<B>,
     ) -> Option<B> {
         let (t_enter, t_exit) = ray_box(ray, &self.bounds, t_min, t_max)?;
@@ -134,6 +166,14 @@ impl Lattice {
         for a in 0..3 {
             let f = ((entry[a] - self.bounds.min[a]) * self.inv_cell_size[a]).floor();
             cell[a] = if f.is_nan() { 0 } else { (f as i64).clamp(0, dims[a] - 1) };
+            if SETTLE {
+                while cell[a] > 0 && entry[a] < self.plane(a, cell[a] as u32) {
+                    cell[a] -= 1;
+                }
+                while cell[a] + 1 < dims[a] && entry[a] >= self.plane(a, (cell[a] + 1) as u32) {
+                    cell[a] += 1;
+                }
+            }
             let inv = ray.inv_dir[a];
             let (ahead, back) = if inv > 0.0 {
                 step[a] = 1;

@@ -16,18 +16,24 @@ use crate::scene::Scene;
 
 use glam::Vec3;
 
-/// One sub-grid before concatenation: its record (`first_cell` still 0), the triangle count of
-/// each of its leaf cells, and their ids cell after cell.
+/// One top cell before concatenation: its record (`first_cell` and `big_start` still 0), the
+/// triangle count of each of its leaf cells, the leaves' ids cell after cell, and its own list.
 struct Part {
     sub: SubGrid,
     counts: Vec<u32>,
     ids: Vec<u32>,
+    big: Vec<u32>,
     references_bbox: u64,
 }
 
 impl Part {
-    const EMPTY: Part = Part { sub: SubGrid::EMPTY, counts: Vec::new(), ids: Vec::new(), references_bbox: 0 };
+    const EMPTY: Part =
+        Part { sub: SubGrid::EMPTY, counts: Vec::new(), ids: Vec::new(), big: Vec::new(), references_bbox: 0 };
 }
+
+/// Most triangles a top cell lists itself; where more span most of it, they all go into the
+/// sub-grid (testing them on every visit would cost more than the leaves they stretch).
+const MAX_BIG: usize = 8;
 
 impl TwoLevelGrid {
     /// Builds the two-level grid over the scene's non-degenerate triangles.
@@ -63,37 +69,45 @@ impl TwoLevelGrid {
             .collect();
 
         let leaf_cells: u64 = parts.iter().map(|p| p.counts.len() as u64).sum();
-        let references: u64 = parts.iter().map(|p| p.ids.len() as u64).sum();
+        let leaf_references: u64 = parts.iter().map(|p| p.ids.len() as u64).sum();
+        let big_references: u64 = parts.iter().map(|p| p.big.len() as u64).sum();
+        let references = leaf_references + big_references;
         if leaf_cells >= u32::MAX as u64 || references > MAX_REFERENCES {
             return Err(Error::InvalidSetting(format!(
                 "two-level grid would hold {leaf_cells} leaf cells and {references} triangle references, more than \
                  fits: lower --leaf-density"
             )));
         }
-        // Offsets of each part's cells and ids, then a parallel copy into disjoint slices.
+        // Offsets of each part's cells and ids (all leaves' ids first, then all top cells' own
+        // lists), then a parallel copy into disjoint slices.
         let mut cell_start = vec![0u32; leaf_cells as usize + 1];
         let mut prim_ids = vec![0u32; references as usize];
         let mut sub_grids = Vec::with_capacity(parts.len());
         let mut chunks = Vec::with_capacity(parts.len());
-        let (mut cells_rest, mut ids_rest) = (&mut cell_start[1..], &mut prim_ids[..]);
-        let (mut first_cell, mut first_id) = (0u32, 0u32);
+        let (leaf_ids, big_ids) = prim_ids.split_at_mut(leaf_references as usize);
+        let (mut cells_rest, mut ids_rest, mut big_rest) = (&mut cell_start[1..], leaf_ids, big_ids);
+        let (mut first_cell, mut first_id, mut big_start) = (0u32, 0u32, leaf_references as u32);
         for part in &parts {
             let (cells, tail) = std::mem::take(&mut cells_rest).split_at_mut(part.counts.len());
             cells_rest = tail;
             let (ids, tail) = std::mem::take(&mut ids_rest).split_at_mut(part.ids.len());
             ids_rest = tail;
-            sub_grids.push(SubGrid { first_cell, ..part.sub });
-            chunks.push((part, first_id, cells, ids));
+            let (big, tail) = std::mem::take(&mut big_rest).split_at_mut(part.big.len());
+            big_rest = tail;
+            sub_grids.push(SubGrid { first_cell, big_start, big_count: part.big.len() as u32, ..part.sub });
+            chunks.push((part, first_id, cells, ids, big));
             first_cell += part.counts.len() as u32;
             first_id += part.ids.len() as u32;
+            big_start += part.big.len() as u32;
         }
-        chunks.into_par_iter().for_each(|(part, first_id, cells, ids)| {
+        chunks.into_par_iter().for_each(|(part, first_id, cells, ids, big)| {
             let mut end = first_id;
             for (slot, &n) in cells.iter_mut().zip(&part.counts) {
                 end += n;
                 *slot = end;
             }
             ids.copy_from_slice(&part.ids);
+            big.copy_from_slice(&part.big);
         });
 
         let empty_top_cells = parts.iter().filter(|p| p.sub.is_empty()).count() as u64;
@@ -108,7 +122,8 @@ impl TwoLevelGrid {
             top_references: top.prim_ids.len() as u64,
             leaf_cells,
             empty_leaf_cells,
-            references,
+            references: leaf_references,
+            big_references,
             references_bbox,
             insertion: options.insertion,
             top_density: options.top_density,
@@ -147,8 +162,26 @@ fn sub_lattice(bounds: Aabb, triangles: usize, options: &TwoLevelOptions) -> Lat
     lattice
 }
 
-/// The sub-grid of one non-empty top cell listing `ids` (ascending), whose box is `cell`.
+/// True when `tri`'s box covers at least half of `cell` on two axes or more.
+fn spans_cell(tri: &[Vec3; 3], cell: &Aabb) -> bool {
+    let t = Aabb::of_triangle(tri);
+    let covered = t.max.min(cell.max) - t.min.max(cell.min);
+    (0..3).filter(|&a| covered[a] >= 0.5 * cell.extent()[a]).count() >= 2
+}
+
+/// The sub-grid of one non-empty top cell listing `ids` (ascending), whose box is `cell`; the
+/// few triangles spanning most of the cell stay in the top cell's own list.
 fn sub_grid(triangles: &[[Vec3; 3]], ids: &[u32], cell: &Aabb, options: &TwoLevelOptions) -> Part {
+    let (big, small): (Vec<u32>, Vec<u32>) = ids.iter().partition(|&&id| spans_cell(&triangles[id as usize], cell));
+    let (big, small) = if big.len() <= MAX_BIG && !big.is_empty() { (big, small) } else { (Vec::new(), ids.to_vec()) };
+    let mut part = if small.is_empty() { Part::EMPTY } else { leaves(triangles, &small, cell, options) };
+    part.references_bbox += big.len() as u64;
+    part.big = big;
+    part
+}
+
+/// The sub-grid over the triangles `ids` (ascending) of the top cell whose box is `cell`.
+fn leaves(triangles: &[[Vec3; 3]], ids: &[u32], cell: &Aabb, options: &TwoLevelOptions) -> Part {
     let lattice = sub_lattice(padded_bounds(occupied_box(triangles, ids, cell)), ids.len(), options);
     // (leaf cell, id) pairs in id order, then a stable counting sort by cell: ids stay ascending.
     let mut pairs: Vec<(u32, u32)> = Vec::with_capacity(ids.len() * 2);
@@ -186,13 +219,12 @@ fn sub_grid(triangles: &[[Vec3; 3]], ids: &[u32], cell: &Aabb, options: &TwoLeve
     }
     let sub = SubGrid {
         min: lattice.bounds.min.to_array(),
-        first_cell: 0,
         cell_size: lattice.cell_size.to_array(),
         nx: lattice.dims[0],
-        inv_cell_size: lattice.inv_cell_size.to_array(),
-        ny: lattice.dims[1],
         max: lattice.bounds.max.to_array(),
+        ny: lattice.dims[1],
         nz: lattice.dims[2],
+        ..SubGrid::EMPTY
     };
-    Part { sub, counts, ids: sorted, references_bbox }
+    Part { sub, counts, ids: sorted, big: Vec::new(), references_bbox }
 }

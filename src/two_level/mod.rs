@@ -26,11 +26,15 @@ pub const DEFAULT_TOP_DENSITY: f32 = 1.0 / 32.0;
 pub const DEFAULT_LEAF_DENSITY: f32 = 1.0;
 
 /// One top cell's sub-grid: `dims` cells over `[min, max]`, its leaf cell `(x, y, z)` at
-/// `cell_start[first_cell + x + nx * (y + ny * z)]`. `nx == 0` marks an empty top cell. The box
-/// is the top cell's box shrunk to the triangles in it (then padded), so a ray that misses the
-/// geometry of a top cell tests no leaf at all. `max` is the lattice's last plane
-/// (`min + n * cell_size`), so the walk and insertion agree on it. `#[repr(C)]`, u32/f32 only,
-/// 64 bytes (four vec4s) for upload.
+/// `cell_start[first_cell + x + nx * (y + ny * z)]`; and the few triangles that span most of the
+/// top cell (a floor under a teapot), listed in the top cell itself at
+/// `prim_ids[big_start .. big_start + big_count]` (after all leaf cells' ids) and tested once
+/// per visit, so they do not
+/// stretch the sub-grid over the whole cell. The box is the top cell's box shrunk to the other
+/// triangles in it (then padded), so a ray that misses the geometry of a top cell tests no leaf
+/// at all. `nx == 0`: no sub-grid; with `big_count == 0` too, an empty top cell. `max` is the
+/// lattice's last plane (`min + n * cell_size`), so the walk and insertion agree on it.
+/// `#[repr(C)]`, u32/f32 only, 64 bytes (four vec4s) for upload.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct SubGrid {
@@ -38,18 +42,22 @@ pub struct SubGrid {
     pub min: [f32; 3],
     /// Index in `cell_start` of the sub-grid's first leaf cell.
     pub first_cell: u32,
-    /// Edge lengths of one leaf cell.
+    /// Edge lengths of one leaf cell (the walk uses their reciprocals, `1.0 / cell_size`).
     pub cell_size: [f32; 3],
-    /// Leaf cells on x (0: empty top cell).
+    /// Leaf cells on x (0: no sub-grid).
     pub nx: u32,
-    /// Reciprocal of `cell_size`.
-    pub inv_cell_size: [f32; 3],
-    /// Leaf cells on y.
-    pub ny: u32,
     /// Highest corner of the box: the last cell plane on each axis.
     pub max: [f32; 3],
+    /// Leaf cells on y.
+    pub ny: u32,
     /// Leaf cells on z.
     pub nz: u32,
+    /// First entry in `prim_ids` of the triangles listed in the top cell itself.
+    pub big_start: u32,
+    /// Number of those triangles.
+    pub big_count: u32,
+    /// Padding to 64 bytes.
+    pub reserved: u32,
 }
 
 impl SubGrid {
@@ -59,16 +67,24 @@ impl SubGrid {
         first_cell: 0,
         cell_size: [0.0; 3],
         nx: 0,
-        inv_cell_size: [0.0; 3],
-        ny: 0,
         max: [0.0; 3],
+        ny: 0,
         nz: 0,
+        big_start: 0,
+        big_count: 0,
+        reserved: 0,
     };
 
-    /// True for an empty top cell (no sub-grid).
+    /// True for an empty top cell (no triangle at all).
     #[inline(always)]
     pub fn is_empty(&self) -> bool {
-        self.nx == 0
+        self.nx == 0 && self.big_count == 0
+    }
+
+    /// True when the top cell has a sub-grid.
+    #[inline(always)]
+    pub fn has_leaves(&self) -> bool {
+        self.nx != 0
     }
 
     /// Leaf cells per axis.
@@ -85,11 +101,12 @@ impl SubGrid {
     /// The lattice its walk and its insertion use.
     #[inline(always)]
     pub fn lattice(&self) -> Lattice {
+        let cell_size = Vec3::from(self.cell_size);
         Lattice {
             bounds: Aabb { min: Vec3::from(self.min), max: Vec3::from(self.max) },
             dims: self.dims(),
-            cell_size: Vec3::from(self.cell_size),
-            inv_cell_size: Vec3::from(self.inv_cell_size),
+            cell_size,
+            inv_cell_size: cell_size.recip(),
         }
     }
 }
@@ -140,8 +157,10 @@ pub struct TwoLevelInfo {
     pub leaf_cells: u64,
     /// Leaf cells without any triangle.
     pub empty_leaf_cells: u64,
-    /// Triangle references stored in the leaves (`prim_ids.len()`).
+    /// Triangle references stored in the leaves.
     pub references: u64,
+    /// Triangles listed in top cells themselves (spanning most of their top cell).
+    pub big_references: u64,
     /// Leaf references bounding-box insertion makes (equal to `references` with it).
     pub references_bbox: u64,
     /// Insertion method at both levels.
@@ -163,13 +182,20 @@ pub struct TwoLevelGrid {
     pub sub_grids: Vec<SubGrid>,
     /// Prefix sums over the leaf cells of all sub-grids, back to back; length leaf cells + 1.
     pub cell_start: Vec<u32>,
-    /// Triangle ids of all leaf cells, cell after cell, ascending within a cell.
+    /// Triangle ids of all leaf cells, cell after cell, ascending within a cell; then the top
+    /// cells' own lists, top cell after top cell.
     pub prim_ids: Vec<u32>,
     /// Facts about the build.
     pub info: TwoLevelInfo,
 }
 
 impl TwoLevelGrid {
+    /// The triangles top cell record `sub` lists itself.
+    #[inline(always)]
+    pub fn big(&self, sub: &SubGrid) -> &[u32] {
+        &self.prim_ids[sub.big_start as usize..(sub.big_start + sub.big_count) as usize]
+    }
+
     /// The triangles listed in leaf cell `index` (an index into `cell_start`).
     #[inline(always)]
     pub fn leaf(&self, index: usize) -> &[u32] {

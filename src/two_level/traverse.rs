@@ -1,6 +1,7 @@
-//! Two-level traversal: the uniform grid's conservative walk ([`Lattice::walk`]) over the top
-//! cells, and inside each non-empty top cell the same walk over its sub-grid, with the same two
-//! entry points (`closest_hit`, `any_hit`).
+//! Two-level traversal: the uniform grid's conservative walk over the top cells, and inside
+//! each non-empty top cell the same walk over its sub-grid ([`Lattice::walk_settled`](crate::grid::Lattice::walk_settled), whose
+//! entry cell is settled against the planes at both levels), with the same two entry points
+//! (`closest_hit`, `any_hit`).
 //!
 //! "Hit must lie in the current cell" holds at the leaf level, across top cells: the closest
 //! candidate found so far is confirmed in a leaf cell only when its distance is at most both the
@@ -9,7 +10,8 @@
 //! most the top cell's. Until then it is carried on, into later leaf cells and top cells. A
 //! sub-grid is walked only up to the candidate's distance (widened by [`CONFIRM_SLACK`], so a
 //! tie is still met), so a sub-grid beyond the candidate, like one whose box the ray misses,
-//! costs one slab test.
+//! costs one slab test. A top cell's own triangles (those spanning most of it) are tested
+//! before its sub-grid is walked.
 
 use std::ops::ControlFlow;
 
@@ -83,11 +85,11 @@ impl TwoLevelGrid {
             let (nx, ny) = (d[0] as usize, d[1] as usize);
             [(i % nx) as u32, ((i / nx) % ny) as u32, (i / (nx * ny)) as u32]
         };
-        self.top.walk::<()>(ray, t_min, t_max, &mut 0, |top, _| {
+        self.top.walk_settled::<()>(ray, t_min, t_max, &mut 0, |top, _| {
             let sub = &self.sub_grids[top];
             let mut leaves = Vec::new();
-            if !sub.is_empty() {
-                sub.lattice().walk::<()>(ray, t_min, t_max, &mut 0, |leaf, _| {
+            if sub.has_leaves() {
+                sub.lattice().walk_settled::<()>(ray, t_min, t_max, &mut 0, |leaf, _| {
                     leaves.push(coords(leaf, sub.dims()));
                     ControlFlow::Continue(())
                 });
@@ -118,34 +120,41 @@ fn closest_hit_in<const KX: usize, const KY: usize, const KZ: usize>(
     let mut best: Option<Hit> = None;
     let mut best_t = t_max;
     let (mut tests, mut top_cells, mut leaf_cells) = (0u64, 0u64, 0u64);
-    let confirmed = grid.top.walk(ray, t_min, t_max, &mut top_cells, |top, top_confirm| {
+    let confirmed = grid.top.walk_settled(ray, t_min, t_max, &mut top_cells, |top, top_confirm| {
         let sub = &grid.sub_grids[top];
         if sub.is_empty() {
             return ControlFlow::Continue(());
         }
-        // A hit computed at or below best_t lies at most this far along the exact ray.
-        let reach = if best.is_some() { (best_t / (1.0 - CONFIRM_SLACK)).min(t_max) } else { t_max };
-        let first = sub.first_cell as usize;
-        let leaf = sub.lattice().walk(ray, t_min, reach, &mut leaf_cells, |cell, leaf_confirm| {
-            for &id in grid.leaf(first + cell) {
+        let mut test = |ids: &[u32], best: &mut Option<Hit>, best_t: &mut f32| {
+            for &id in ids {
                 if !filter.first_test(id) {
                     continue;
                 }
                 tests += 1;
-                if let Some(h) = intersect_triangle_in::<KX, KY, KZ>(ray, &triangles[id as usize], t_min, best_t) {
-                    if h.t < best_t || best.is_none_or(|b| id < b.prim) {
-                        best_t = h.t;
-                        best = Some(Hit { t: h.t, prim: id, u: h.u, v: h.v });
+                if let Some(h) = intersect_triangle_in::<KX, KY, KZ>(ray, &triangles[id as usize], t_min, *best_t) {
+                    if h.t < *best_t || best.is_none_or(|b| id < b.prim) {
+                        *best_t = h.t;
+                        *best = Some(Hit { t: h.t, prim: id, u: h.u, v: h.v });
                     }
                 }
             }
-            match best {
-                Some(b) if b.t <= leaf_confirm.min(top_confirm) => ControlFlow::Break(b),
-                _ => ControlFlow::Continue(()),
+        };
+        // The top cell's own triangles first: a leaf may then confirm against all of them.
+        test(grid.big(sub), &mut best, &mut best_t);
+        if sub.has_leaves() {
+            // A hit computed at or below best_t lies at most this far along the exact ray.
+            let reach = if best.is_some() { (best_t / (1.0 - CONFIRM_SLACK)).min(t_max) } else { t_max };
+            let first = sub.first_cell as usize;
+            let leaf = sub.lattice().walk_settled(ray, t_min, reach, &mut leaf_cells, |cell, leaf_confirm| {
+                test(grid.leaf(first + cell), &mut best, &mut best_t);
+                match best {
+                    Some(b) if b.t <= leaf_confirm.min(top_confirm) => ControlFlow::Break(b),
+                    _ => ControlFlow::Continue(()),
+                }
+            });
+            if let Some(b) = leaf {
+                return ControlFlow::Break(b);
             }
-        });
-        if let Some(b) = leaf {
-            return ControlFlow::Break(b);
         }
         match best {
             Some(b) if b.t <= top_confirm => ControlFlow::Break(b),
@@ -175,23 +184,36 @@ fn any_hit_in<const KX: usize, const KY: usize, const KZ: usize>(
         return false;
     }
     let (mut tests, mut top_cells, mut leaf_cells) = (0u64, 0u64, 0u64);
-    let hit = grid.top.walk(ray, t_min, t_max, &mut top_cells, |top, _| {
+    let hit = grid.top.walk_settled(ray, t_min, t_max, &mut top_cells, |top, _| {
         let sub = &grid.sub_grids[top];
         if sub.is_empty() {
             return ControlFlow::Continue(());
         }
-        let first = sub.first_cell as usize;
-        let found = sub.lattice().walk(ray, t_min, t_max, &mut leaf_cells, |cell, _| {
-            for &id in grid.leaf(first + cell) {
+        let mut occluded = |ids: &[u32]| {
+            for &id in ids {
                 if !filter.first_test(id) {
                     continue;
                 }
                 tests += 1;
                 if intersect_triangle_in::<KX, KY, KZ>(ray, &triangles[id as usize], t_min, t_max).is_some() {
-                    return ControlFlow::Break(());
+                    return true;
                 }
             }
-            ControlFlow::Continue(())
+            false
+        };
+        if occluded(grid.big(sub)) {
+            return ControlFlow::Break(());
+        }
+        if !sub.has_leaves() {
+            return ControlFlow::Continue(());
+        }
+        let first = sub.first_cell as usize;
+        let found = sub.lattice().walk_settled(ray, t_min, t_max, &mut leaf_cells, |cell, _| {
+            if occluded(grid.leaf(first + cell)) {
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
+            }
         });
         match found {
             Some(()) => ControlFlow::Break(()),

@@ -136,8 +136,9 @@ struct RenderArgs {
     #[arg(long, default_value_t = 0x5eed, allow_negative_numbers = true)]
     seed: u64,
     /// Acceleration structure: the uniform grid, or a two-level grid (a coarse top grid whose
-    /// non-empty cells hold their own grids; CPU only for now).
-    #[arg(long, value_enum, default_value_t = AccelArg::Grid)]
+    /// non-empty cells hold their own grids; CPU only for now). auto: two-level on the CPU
+    /// (measured faster on every shared model), the grid for --gpu and --reference.
+    #[arg(long, value_enum, default_value_t = AccelArg::Auto)]
     accel: AccelArg,
     /// Grid density lambda: cells per triangle.
     #[arg(long, value_name = "LAMBDA", default_value_t = DEFAULT_DENSITY, allow_negative_numbers = true)]
@@ -148,7 +149,7 @@ struct RenderArgs {
     /// Two-level grid: leaf cells per triangle of each top cell.
     #[arg(long, value_name = "LAMBDA", default_value_t = two_level::DEFAULT_LEAF_DENSITY, allow_negative_numbers = true)]
     leaf_density: f32,
-    /// Explicit grid resolution, overriding --grid-density.
+    /// Explicit grid resolution, overriding --grid-density (two-level: of the top grid).
     #[arg(long, value_name = "NX,NY,NZ", value_parser = parse_dims, allow_hyphen_values = true)]
     grid: Option<[u32; 3]>,
     /// Most cells the grid may have.
@@ -233,6 +234,8 @@ enum MailboxArg {
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum AccelArg {
+    /// Two-level on the CPU, the uniform grid for --gpu and --reference.
+    Auto,
     /// The uniform grid.
     Grid,
     /// Top grid + one grid per non-empty top cell.
@@ -604,6 +607,16 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     if let Some(threshold) = args.adaptive {
         adaptive::validate(spp, threshold)?;
     }
+    // Every density is checked, also those of the structure not chosen: bad input is an error.
+    for (what, lambda) in [
+        ("grid density", args.grid_density),
+        ("top-level density", args.top_density),
+        ("leaf-level density", args.leaf_density),
+    ] {
+        if !(lambda > 0.0 && lambda.is_finite()) {
+            return Err(Error::InvalidSetting(format!("{what} {lambda} must be a positive number")));
+        }
+    }
     if args.accel == AccelArg::TwoLevel && (args.gpu || args.reference) {
         return Err(Error::InvalidSetting(format!(
             "--accel two-level is CPU only for now: {} walks the uniform grid (use --accel grid)",
@@ -667,8 +680,9 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     };
     let accel_options = AccelOptions {
         kind: match args.accel {
+            AccelArg::Auto if args.gpu || args.reference => AccelKind::Grid,
+            AccelArg::Auto | AccelArg::TwoLevel => AccelKind::TwoLevel,
             AccelArg::Grid => AccelKind::Grid,
-            AccelArg::TwoLevel => AccelKind::TwoLevel,
         },
         grid: GridOptions {
             density: args.grid_density,
@@ -683,7 +697,7 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         },
         two_level: two_level::TwoLevelOptions {
             top_density: args.top_density,
-            top_dims: None,
+            top_dims: args.grid,
             leaf_density: args.leaf_density,
             insertion,
             max_cells: args.max_cells,

@@ -51,7 +51,12 @@ fn stats_is_valid_json_with_the_documented_fields() {
     let dir = tempfile::tempdir().unwrap();
     let scene = some_scene(dir.path());
     let out = dir.path().join("out.png");
-    let r = gridtrace(&["render", s(&scene), "-o", s(&out), "--width", "40", "--height", "30", "--stats", "--quiet"]);
+    // The uniform grid's own figures (the CPU default is the two-level grid: see its own test).
+    let grid = ["--accel", "grid"];
+    let r = gridtrace(
+        &[&["render", s(&scene), "-o", s(&out), "--width", "40", "--height", "30", "--stats", "--quiet"][..], &grid]
+            .concat(),
+    );
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let v: serde_json::Value = serde_json::from_slice(&r.stdout).expect("stdout is one JSON object");
     for field in [
@@ -77,7 +82,10 @@ fn stats_is_valid_json_with_the_documented_fields() {
     let (bbox, exact) = (v["references_bbox"].as_u64().unwrap(), v["references_exact"].as_u64().unwrap());
     assert_eq!(v["references"].as_u64(), Some(bbox), "bounding-box insertion is the default");
     assert!(0 < exact && exact <= bbox, "exact insertion lists a subset: {exact} > {bbox}");
-    let r = gridtrace(&["render", s(&scene), "-o", s(&out), "--width", "8", "--insertion", "exact", "--stats", "-q"]);
+    let r = gridtrace(
+        &[&["render", s(&scene), "-o", s(&out), "--width", "8", "--insertion", "exact", "--stats", "-q"][..], &grid]
+            .concat(),
+    );
     let e: serde_json::Value = serde_json::from_slice(&r.stdout).expect("stdout is one JSON object");
     assert_eq!((e["references"].as_u64(), e["references_exact"].as_u64()), (Some(exact), Some(exact)));
     assert_eq!(e["references_bbox"].as_u64(), Some(bbox));
@@ -757,6 +765,10 @@ fn two_level_renders_the_same_image_and_reports_both_levels() {
     assert!(two["primary"]["top_cells_per_ray"].as_f64().unwrap() > 0.0);
     assert_eq!(grid["primary"]["top_cells_per_ray"].as_f64(), Some(0.0));
     assert_eq!(grid["primary_rays"], two["primary_rays"]);
+    // The CPU default is the two-level grid.
+    let r = gridtrace(&[&["render", s(&scene), "-o", s(&b)][..], &size].concat());
+    let default: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert_eq!(default["accel"], "two-level");
 }
 
 #[test]

@@ -152,11 +152,11 @@ fn occupied_box(triangles: &[[Vec3; 3]], ids: &[u32], cell: &Aabb) -> Aabb {
 fn sub_lattice(bounds: Aabb, triangles: usize, options: &TwoLevelOptions) -> Lattice {
     let dims = resolution(bounds.extent(), triangles, options.leaf_density, options.max_cells);
     let mut lattice = Lattice::new(bounds, dims);
-    for a in 0..3 {
-        while lattice.plane(a, dims[a]) < bounds.max[a] {
+    for (a, &n) in dims.iter().enumerate() {
+        while lattice.plane(a, n) < bounds.max[a] {
             lattice.cell_size[a] = f32::from_bits(lattice.cell_size[a].to_bits() + 1);
         }
-        lattice.bounds.max[a] = lattice.plane(a, dims[a]);
+        lattice.bounds.max[a] = lattice.plane(a, n);
     }
     lattice.inv_cell_size = lattice.cell_size.recip();
     lattice

@@ -134,6 +134,11 @@ fn lb_resume(
     spent: ptr<function, u32>,
     c: ptr<function, Counters>,
 ) {
+    // Already answered by lb_start (the cached occluder blocks): the list, which skips that
+    // occluder, must not be walked again and overwrite the answer.
+    if !(*s).searching {
+        return;
+    }
     let budget = band.budget;
     let end = (*s).last;
     let cached = (*lb).cached;

@@ -46,7 +46,22 @@ fn grid_walk_start_axis(w: ptr<function, GridWalk>, ray: Ray, entry: vec3<f32>, 
     let n = grid_dim(a);
     let f = floor((entry[a] - grid.bounds_min[a]) * grid.inv_cell_size[a]);
     // Clamped as a float first: out-of-range float-to-int conversion is not portable.
-    let cell = i32(clamp(f, 0.0, f32(n - 1)));
+    var cell = i32(clamp(f, 0.0, f32(n - 1)));
+    // Settled against the planes themselves, as Lattice::walk_settled does: where the cell size
+    // is not a power of two the float estimate can be a cell off, and a ray that barely moves on
+    // this axis would then walk the neighbouring column. Two steps each way, unrolled.
+    if cell > 0 && entry[a] < grid_plane(a, cell) {
+        cell -= 1;
+    }
+    if cell > 0 && entry[a] < grid_plane(a, cell) {
+        cell -= 1;
+    }
+    if cell + 1 < n && entry[a] >= grid_plane(a, cell + 1) {
+        cell += 1;
+    }
+    if cell + 1 < n && entry[a] >= grid_plane(a, cell + 1) {
+        cell += 1;
+    }
     (*w).cell[a] = cell;
     let inv = ray.inv_dir[a];
     var ahead = cell + 1;

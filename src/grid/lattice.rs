@@ -132,9 +132,8 @@ impl Lattice {
     /// a power of two, the estimate can be one cell off; for a ray that barely moves on that axis
     /// (a direction component of 1e-30, say) the plain walk then walks a whole column one cell
     /// over and skips the cells the ray is in (`tests/dda_reference.rs` finds such rays on the
-    /// two-level grid's sub-grids). The two-level grid walks both its levels this way; the
-    /// uniform grid keeps the plain walk for now, because its WGSL twin (`walk.wgsl`) must make
-    /// the same visits.
+    /// two-level grid's sub-grids, and on the uniform grid). Every structure walks this way, and
+    /// so does the WGSL twin (`walk.wgsl`), with the same two unrolled steps.
     #[inline(always)]
     pub fn walk_settled<B>(
         &self,
@@ -167,11 +166,17 @@ impl Lattice {
             let f = ((entry[a] - self.bounds.min[a]) * self.inv_cell_size[a]).floor();
             cell[a] = if f.is_nan() { 0 } else { (f as i64).clamp(0, dims[a] - 1) };
             if SETTLE {
-                while cell[a] > 0 && entry[a] < self.plane(a, cell[a] as u32) {
-                    cell[a] -= 1;
+                // Two steps each way, as the WGSL twin (walk.wgsl) unrolls them: the estimate
+                // is at most one cell off below 2^20 cells on an axis.
+                for _ in 0..2 {
+                    if cell[a] > 0 && entry[a] < self.plane(a, cell[a] as u32) {
+                        cell[a] -= 1;
+                    }
                 }
-                while cell[a] + 1 < dims[a] && entry[a] >= self.plane(a, (cell[a] + 1) as u32) {
-                    cell[a] += 1;
+                for _ in 0..2 {
+                    if cell[a] + 1 < dims[a] && entry[a] >= self.plane(a, (cell[a] + 1) as u32) {
+                        cell[a] += 1;
+                    }
                 }
             }
             let inv = ray.inv_dir[a];

@@ -122,7 +122,7 @@ pub const CONFIRM_SLACK: f32 = 1.0 / 131_072.0;
 
 impl Grid {
     /// Walks every cell the ray passes through between `t_min` and `t_max`, in order, calling
-    /// `visit(cell_index, confirm_below)`: [`Lattice::walk`](super::Lattice::walk) over this
+    /// `visit(cell_index, confirm_below)`: [`Lattice::walk_settled`](super::Lattice::walk_settled) over this
     /// grid's cells, counting the ray (a non-finite ray ends at once, visiting nothing).
     #[inline]
     pub fn walk<B>(
@@ -138,7 +138,7 @@ impl Grid {
             counters.non_finite += 1;
             return None;
         }
-        self.lattice().walk(ray, t_min, t_max, &mut counters.cells, visit)
+        self.lattice().walk_settled(ray, t_min, t_max, &mut counters.cells, visit)
     }
 
     /// The nearest hit in `(t_min, t_max]`. A hit found in a cell counts only once the walk has

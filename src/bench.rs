@@ -15,6 +15,7 @@ use std::time::Instant;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
+use crate::accel::{AccelKind, AccelOptions, Structure};
 use crate::camera::{Camera, CameraOverrides};
 use crate::error::{Error, Result};
 use crate::gpu::{GpuContext, GpuOptions, GpuTracer};
@@ -26,6 +27,7 @@ use crate::render::{
     REFERENCE_SPP,
 };
 use crate::scene::{self, procedural, Light, LightKind, LoadOptions, Scene};
+use crate::two_level::TwoLevelOptions;
 
 /// What the reference images are, in words (also in every JSON line that has error metrics):
 /// the f64 reference renderer ([`ReferenceTracer`], `render --reference`) at a high sample
@@ -68,6 +70,11 @@ pub struct BenchConfig {
     /// such rows are measured against a reference that samples the area light too.
     #[serde(default)]
     pub light_samples: u32,
+    /// Acceleration structure, `grid` or `two-level` (`render --accel`); absent: the backend's
+    /// default (two-level on the CPU, the grid on the GPU). `grid_density` and `grid_storage`
+    /// apply to the uniform grid.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub accel: Option<String>,
 }
 
 /// Largest generated height field of a triangle-scaling series.
@@ -79,6 +86,12 @@ impl BenchConfig {
     pub fn validate(&self) -> std::result::Result<(), String> {
         if !["cpu", "gpu"].contains(&self.backend.as_str()) {
             return Err(format!("unknown backend {} (cpu or gpu)", self.backend));
+        }
+        if let Some(a) = self.accel.as_deref().filter(|a| !["grid", "two-level"].contains(a)) {
+            return Err(format!("unknown accel {a} (grid or two-level)"));
+        }
+        if self.backend == "gpu" && self.accel_kind() == AccelKind::TwoLevel {
+            return Err("the GPU walks only the uniform grid for now (accel grid)".into());
         }
         if !["dense", "hashed"].contains(&self.grid_storage.as_str()) {
             return Err(format!("unknown grid_storage {} (dense or hashed)", self.grid_storage));
@@ -115,6 +128,16 @@ impl BenchConfig {
             spp: 1,
             adaptive: None,
             light_samples: 0,
+            accel: None,
+        }
+    }
+
+    /// The structure this configuration renders with.
+    pub fn accel_kind(&self) -> AccelKind {
+        match (self.accel.as_deref(), self.backend.as_str()) {
+            (Some("two-level"), _) => AccelKind::TwoLevel,
+            (Some(_), _) | (None, "gpu") => AccelKind::Grid,
+            (None, _) => AccelKind::TwoLevel,
         }
     }
 }
@@ -718,7 +741,15 @@ pub fn run_config(
         "hashed" => Storage::Hashed,
         other => return Err(Error::InvalidSetting(format!("unknown grid_storage {other}"))),
     };
-    let grid = Grid::build(scene, &GridOptions { density: config.grid_density, storage, ..Default::default() })?;
+    let structure = Structure::build(
+        scene,
+        &AccelOptions {
+            kind: config.accel_kind(),
+            grid: GridOptions { density: config.grid_density, storage, ..Default::default() },
+            two_level: TwoLevelOptions::default(),
+        },
+    )?;
+    let accel = structure.as_accel();
     let settings = RenderSettings { width, height, spp: config.spp, ..Default::default() };
     settings.validate()?;
     let frame = prepared.camera.frame(settings.width, settings.height)?;
@@ -745,11 +776,11 @@ pub fn run_config(
     let (lit, dark_times, adapter) = match (config.backend.as_str(), gpu) {
         ("cpu", _) => {
             let mailbox = config.mailbox.unwrap_or(true);
-            let tracer = CpuTracer::new(scene, &grid)
+            let tracer = CpuTracer::new(scene, accel)
                 .with_mailbox(mailbox)
                 .with_light_buffer(light_buffer.as_ref(), false)
                 .with_area_lights(config.light_samples);
-            let dark_tracer = CpuTracer::new(&dark, &grid).with_mailbox(mailbox);
+            let dark_tracer = CpuTracer::new(&dark, accel).with_mailbox(mailbox);
             let lit = timed(&mut || match config.adaptive {
                 Some(threshold) => adaptive::render(&mut &tracer, &frame, &settings, threshold).map(|r| r.0),
                 None => Ok(tracer.render(&frame, &settings, &|_| {})),
@@ -761,14 +792,15 @@ pub fn run_config(
             (lit, dark_times, None)
         }
         ("gpu", Some(ctx)) => {
+            let grid = structure.uniform_grid("the GPU")?;
             let defaults = GpuOptions::default();
             let mailbox = config.mailbox.unwrap_or(defaults.mailbox);
             // The bench reports the trace/shade split, so it times the two kernels apart.
             let options = GpuOptions { mailbox, light_samples: config.light_samples, phase_timing: true, ..defaults };
             let lb = light_buffer.as_ref();
-            let mut t = GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, scene, &grid, lb, options)?;
+            let mut t = GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, scene, grid, lb, options)?;
             let mut td =
-                GpuTracer::new(&ctx.device, &ctx.queue, &dark, &grid, GpuOptions { light_samples: 0, ..options })?;
+                GpuTracer::new(&ctx.device, &ctx.queue, &dark, grid, GpuOptions { light_samples: 0, ..options })?;
             let lit = timed(&mut || match config.adaptive {
                 Some(threshold) => adaptive::render(&mut t, &frame, &settings, threshold).map(|r| r.0),
                 None => t.render(&frame, &settings, &|_| {}),
@@ -802,7 +834,10 @@ pub fn run_config(
         adapter,
         width: settings.width,
         height: settings.height,
-        build_ms: grid.info.build_ms,
+        build_ms: match &structure {
+            Structure::Grid(g) => g.info.build_ms,
+            Structure::TwoLevel(t) => t.info.build_ms,
+        },
         light_buffer_build_ms: light_buffer.as_ref().map(|b| b.build_ms),
         render_ms_median,
         render_ms_min: times.iter().copied().fold(f64::MAX, f64::min),
@@ -820,7 +855,7 @@ pub fn run_config(
         primary_tests_per_ray: per(out.primary.tests, out.primary.rays),
         shadow_cells_per_ray: per(out.shadow.cells, out.shadow.rays),
         shadow_tests_per_ray: per(out.shadow.tests, out.shadow.rays),
-        grid_bytes: grid.memory_bytes(),
+        grid_bytes: accel.memory_bytes(),
         light_buffer_bytes: light_buffer.as_ref().map_or(0, |b| b.memory_bytes()),
         reference: reference.map(|_| REFERENCE_KIND.to_owned()),
         reference_spp: reference.map(|r| r.spp),
@@ -972,6 +1007,12 @@ mod tests {
         assert!(err(&with_config(r#"{"name": "a", "grid_storage": "sparse"}"#)).contains("unknown grid_storage"));
         assert!(err(&with_config(r#"{"name": "a", "light_samples": 100000}"#)).contains("light_samples 100000"));
         assert!(err(&with_config(r#"{"name": "a", "spp": 2, "adaptive": 0.1}"#)).contains("--spp 4 or more"));
+        assert!(err(&with_config(r#"{"name": "a", "accel": "bvh"}"#)).contains("unknown accel bvh"));
+        assert!(err(&with_config(r#"{"name": "a", "backend": "gpu", "accel": "two-level"}"#)).contains("uniform grid"));
+        let accel = |c: &str| sweep(&with_config(c)).unwrap().configs[0].accel_kind();
+        assert_eq!(accel(r#"{"name": "a"}"#), AccelKind::TwoLevel);
+        assert_eq!(accel(r#"{"name": "a", "accel": "grid"}"#), AccelKind::Grid);
+        assert_eq!(accel(r#"{"name": "a", "backend": "gpu"}"#), AccelKind::Grid);
         assert!(err(r#"{"scenes": [], "width": 0, "height": 12, "repetitions": 1, "configs": [{"name": "x"}]}"#)
             .contains("zero side"));
         assert!(err(&format!(r#"{{"scenes": [], {base}, "scaling_triangles": {{"triangles": [1000000000000]}}}}"#))

@@ -270,7 +270,7 @@ impl Grid {
     /// kernel's OOM killer). Where the available memory is unknown, allocation failures are
     /// still caught ([`try_filled`]).
     fn check_memory(&self, bytes: u64, what: &str) -> Result<()> {
-        match available_memory_bytes() {
+        match crate::memory::available_bytes() {
             Some(available) if bytes > available => Err(Error::InvalidSetting(format!(
                 "grid {}x{}x{} needs {:.1} GiB for {what}, more than the {:.1} GiB of memory available: lower --grid, \
                  --grid-density or --max-cells, or use --grid-storage hashed",
@@ -389,14 +389,6 @@ const GIB: f64 = (1u64 << 30) as f64;
 
 /// Most cells a dense grid may have: cell indices are `u32` on the GPU.
 pub const MAX_DENSE_CELLS: u64 = u32::MAX as u64;
-
-/// `MemAvailable` from `/proc/meminfo` (Linux), in bytes; `None` elsewhere.
-pub(crate) fn available_memory_bytes() -> Option<u64> {
-    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib * 1024)
-}
 
 /// A vector of `len` values made by `make`, or the allocation error instead of an abort.
 fn try_filled<T>(len: usize, make: impl Fn() -> T) -> std::result::Result<Vec<T>, std::collections::TryReserveError> {

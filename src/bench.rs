@@ -26,7 +26,7 @@ use crate::render::{
     adaptive, CpuTracer, ReferenceTracer, RenderOutput, RenderSettings, TraceShadeSplit, MAX_LIGHT_SAMPLES, MAX_SPP,
     REFERENCE_SPP,
 };
-use crate::scene::{self, procedural, Light, LightKind, LoadOptions, Scene};
+use crate::scene::{self, procedural, LoadOptions, Scene};
 use crate::two_level::TwoLevelOptions;
 
 /// What the reference images are, in words (also in every JSON line that has error metrics):
@@ -678,15 +678,7 @@ impl PreparedScene {
             if !position.is_finite() {
                 return Err(Error::InvalidSetting(format!("{name}: light position {p:?} is not finite")));
             }
-            let d2 = (scene.bounds().center() - position).length_squared().max(1e-12);
-            scene.lights = vec![Light {
-                kind: LightKind::Point,
-                position,
-                direction: -Vec3::Z,
-                color: Vec3::ONE,
-                intensity: 0.25 * std::f32::consts::PI * d2,
-                range: None,
-            }];
+            scene.lights = vec![scene.point_light_at(position)];
         } else if scene.lights.is_empty() {
             let grid = Grid::build(&scene, &GridOptions::default())?;
             let probe = CpuTracer::new(&scene, &grid);

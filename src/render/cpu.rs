@@ -281,14 +281,7 @@ impl<'a> CpuTracer<'a> {
         let Some(hit) = hit else {
             return Shaded::default();
         };
-        let tri = &self.triangles[hit.prim as usize];
-        let w = 1.0 - hit.u - hit.v;
-        let p = tri[0] * w + tri[1] * hit.u + tri[2] * hit.v;
-        let mut ng = (tri[1] - tri[0]).cross(tri[2] - tri[0]).normalize();
-        if ng.dot(ray.dir) > 0.0 {
-            ng = -ng;
-        }
-        let n = self.shading_normal(hit, w, ng);
+        let (p, ng, n) = self.surface(ray, hit);
         let material = &self.scene.materials[self.scene.triangle_materials[hit.prim as usize] as usize];
         let mut color = material.emissive;
         let (mut reaching, mut possible) = (0.0, 0.0);
@@ -351,10 +344,8 @@ impl<'a> CpuTracer<'a> {
         Shaded { color, visibility }
     }
 
-    /// The shadow rays towards the scene's lights that shading `hit` of `ray` casts, with their
-    /// `t_max`, in light order (the same origin offset, direction, reach and culling as the
-    /// shade loop): what `bench` hands Embree, so both trace exactly the same rays.
-    pub fn point_light_shadow_rays(&self, ray: &Ray, hit: &Hit) -> Vec<(Ray, f32)> {
+    /// The hit point, the geometric normal facing the ray's origin and the shading normal.
+    fn surface(&self, ray: &Ray, hit: &Hit) -> (Vec3, Vec3, Vec3) {
         let tri = &self.triangles[hit.prim as usize];
         let w = 1.0 - hit.u - hit.v;
         let p = tri[0] * w + tri[1] * hit.u + tri[2] * hit.v;
@@ -362,7 +353,14 @@ impl<'a> CpuTracer<'a> {
         if ng.dot(ray.dir) > 0.0 {
             ng = -ng;
         }
-        let n = self.shading_normal(hit, w, ng);
+        (p, ng, self.shading_normal(hit, w, ng))
+    }
+
+    /// The shadow rays towards the scene's lights that shading `hit` of `ray` casts, with their
+    /// `t_max`, in light order (the same origin offset, direction, reach and culling as the
+    /// shade loop): what `bench` hands Embree, so both trace exactly the same rays.
+    pub fn point_light_shadow_rays(&self, ray: &Ray, hit: &Hit) -> Vec<(Ray, f32)> {
+        let (p, ng, n) = self.surface(ray, hit);
         let origin = offset_ray_origin(p, ng);
         let mut rays = Vec::new();
         for light in &self.scene.lights {

@@ -180,7 +180,13 @@ impl Scene {
             .map(|&f| camera.eye + up * f)
             .find(|&p| unblocked(camera.eye, p))
             .unwrap_or(camera.eye);
-        let d2 = (b.center() - position).length_squared().max(1e-12);
+        self.point_light_at(position)
+    }
+
+    /// A white point light at `position`, as bright as [`Scene::default_light`] makes its own
+    /// (a white surface facing it at the scene's centre reflects radiance 1/4).
+    pub fn point_light_at(&self, position: Vec3) -> Light {
+        let d2 = (self.bounds().center() - position).length_squared().max(1e-12);
         Light {
             kind: LightKind::Point,
             position,

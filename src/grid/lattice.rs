@@ -115,23 +115,11 @@ impl Lattice {
     /// confirmed in a later cell. The box's exit is widened up by [`CROSSING_SLACK`]. `cells`
     /// counts the cells visited. The ray must be finite (`Grid::walk` checks; a two-level walk
     /// checks once for all its levels).
-    #[inline(always)]
-    pub fn walk<B>(
-        &self,
-        ray: &Ray,
-        t_min: f32,
-        t_max: f32,
-        cells: &mut u64,
-        visit: impl FnMut(usize, f32) -> ControlFlow<B>,
-    ) -> Option<B> {
-        self.walk_from::<B, false>(ray, t_min, t_max, cells, visit)
-    }
-
-    /// [`Lattice::walk`] with the entry cell settled against the cell planes themselves (as
-    /// `cell_range` settles insertion), not only estimated by `floor`. Where the cell size is not
-    /// a power of two, the estimate can be one cell off; for a ray that barely moves on that axis
-    /// (a direction component of 1e-30, say) the plain walk then walks a whole column one cell
-    /// over and skips the cells the ray is in (`tests/dda_reference.rs` finds such rays on the
+    ///
+    /// The entry cell is settled against the cell planes themselves (as `cell_range` settles
+    /// insertion), not only estimated by `floor`. Where the cell size is not a power of two, the
+    /// estimate can be one cell off; for a ray that barely moves on that axis (a direction
+    /// component of 1e-30, say) an unsettled walk would walk a whole column one cell over and skips the cells the ray is in (`tests/dda_reference.rs` finds such rays on the
     /// two-level grid's sub-grids, and on the uniform grid). Every structure walks this way, and
     /// so does the WGSL twin (`walk.wgsl`), with the same two unrolled steps.
     #[inline(always)]
@@ -143,11 +131,11 @@ impl Lattice {
         cells: &mut u64,
         visit: impl FnMut(usize, f32) -> ControlFlow<B>,
     ) -> Option<B> {
-        self.walk_from::<B, true>(ray, t_min, t_max, cells, visit)
+        self.walk_from::<B>(ray, t_min, t_max, cells, visit)
     }
 
     #[inline(always)]
-    fn walk_from<B, const SETTLE: bool>(
+    fn walk_from<B>(
         &self,
         ray: &Ray,
         t_min: f32,
@@ -165,7 +153,7 @@ impl Lattice {
         for a in 0..3 {
             let f = ((entry[a] - self.bounds.min[a]) * self.inv_cell_size[a]).floor();
             cell[a] = if f.is_nan() { 0 } else { (f as i64).clamp(0, dims[a] - 1) };
-            if SETTLE {
+            {
                 // Two steps each way, as the WGSL twin (walk.wgsl) unrolls them: the estimate
                 // is at most one cell off below 2^20 cells on an axis.
                 for _ in 0..2 {

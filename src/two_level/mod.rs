@@ -7,7 +7,7 @@
 //! cell (its box, dims and the offset of its first leaf cell; dims 0 marks an empty top cell),
 //! one `cell_start` over the leaf cells of all sub-grids back to back, and one `prim_ids`.
 //! `build.rs` fills them in parallel; `traverse.rs` walks both levels with the uniform grid's
-//! conservative walk ([`Lattice::walk`]).
+//! conservative walk ([`Lattice::walk_settled`]).
 
 mod build;
 mod traverse;

@@ -57,6 +57,9 @@ pub struct BenchConfig {
     /// it measured slower on lavapipe).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mailbox: Option<bool>,
+    /// CPU: packets of coherent rays (beam tracing); absent: on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub packets: Option<bool>,
     /// Light-buffer resolution, 0 for off.
     #[serde(default)]
     pub light_buffer: u32,
@@ -124,6 +127,7 @@ impl BenchConfig {
             grid_density: DEFAULT_DENSITY,
             grid_storage: default_storage(),
             mailbox: None,
+            packets: None,
             light_buffer: 0,
             spp: 1,
             adaptive: None,
@@ -768,11 +772,13 @@ pub fn run_config(
     let (lit, dark_times, adapter) = match (config.backend.as_str(), gpu) {
         ("cpu", _) => {
             let mailbox = config.mailbox.unwrap_or(true);
+            let packets = config.packets.unwrap_or(true);
             let tracer = CpuTracer::new(scene, accel)
                 .with_mailbox(mailbox)
+                .with_packets(packets)
                 .with_light_buffer(light_buffer.as_ref(), false)
                 .with_area_lights(config.light_samples);
-            let dark_tracer = CpuTracer::new(&dark, accel).with_mailbox(mailbox);
+            let dark_tracer = CpuTracer::new(&dark, accel).with_mailbox(mailbox).with_packets(packets);
             let lit = timed(&mut || match config.adaptive {
                 Some(threshold) => adaptive::render(&mut &tracer, &frame, &settings, threshold).map(|r| r.0),
                 None => Ok(tracer.render(&frame, &settings, &|_| {})),

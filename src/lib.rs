@@ -30,6 +30,7 @@ pub mod light_buffer;
 pub mod memory;
 pub mod metrics;
 pub mod output;
+pub mod packet;
 pub mod plot;
 pub mod render;
 pub mod scene;

@@ -169,6 +169,10 @@ struct RenderArgs {
     /// CPU, off for the GPU (where it measured slower on lavapipe).
     #[arg(long, value_enum, default_value_t = MailboxArg::Auto)]
     mailbox: MailboxArg,
+    /// CPU: trace primary rays (8 x 8 pixel blocks) and point-light shadow rays as packets,
+    /// slice by slice through the grid (beam tracing; same image, see docs). Needs the mailbox.
+    #[arg(long, value_enum, default_value_t = Switch::On)]
+    packets: Switch,
     /// Light buffer: a direction cube of R x R cells per face for each point and spot light (a
     /// parallel R x R grid for directional lights) listing the triangles in each direction;
     /// shadow rays test only their cell's list. Off (0) unless given; `--light-buffer` alone
@@ -871,6 +875,7 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     } else {
         let tracer = CpuTracer::new(&scene, accel)
             .with_mailbox(mailbox)
+            .with_packets(args.packets == Switch::On)
             .with_light_buffer(light_buffer.as_ref(), args.light_buffer_cache == Switch::On)
             .with_area_lights(args.light_samples);
         area_light_triangles = tracer.area_light_triangles();

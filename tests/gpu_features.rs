@@ -253,7 +253,8 @@ fn hashed_cell_storage_matches_dense_and_the_cpu() {
             "{name}: hashed and dense GPU images differ"
         );
         assert_eq!(gpu.primary.cells, gpu_dense.primary.cells, "{name}: cells walked");
-        let cpu = CpuTracer::new(scene, &hashed).render(&frame, &settings, &|_| {});
+        // Single rays: the counters are compared with the GPU's, which traces one ray at a time.
+        let cpu = CpuTracer::new(scene, &hashed).with_packets(false).render(&frame, &settings, &|_| {});
         assert_parity(&format!("{name} hashed"), &cpu, &gpu);
         // Cells walked agree (to the rare ray an ulp sends another way); tests do not have to
         // (the CPU's mailbox skips repeated ones).
@@ -317,7 +318,8 @@ fn the_gpu_mailbox_changes_no_pixel_and_saves_what_the_cpu_saves() {
             assert_eq!(off.primary.mailbox_skips + off.shadow.mailbox_skips, 0, "{name}: skips with the mailbox off");
             assert_eq!(a.tests + a.mailbox_skips, b.tests, "{name} {kind}: tests run + skipped != tests without");
         }
-        let cpu = CpuTracer::new(scene, &grid).with_mailbox(true).render(&frame, &settings, &|_| {});
+        let cpu =
+            CpuTracer::new(scene, &grid).with_packets(false).with_mailbox(true).render(&frame, &settings, &|_| {});
         let (c, g) = (cpu.primary.mailbox_skips as f64, on.primary.mailbox_skips as f64);
         println!(
             "{name}: primary tests {} -> {} with the mailbox (CPU skips {c}, GPU {g})",

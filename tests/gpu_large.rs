@@ -124,7 +124,8 @@ fn work_beyond_the_drivers_loop_cap_resumes_across_dispatches() {
         // Every primary ray alone tests all the cell's triangles: more than one budget's worth.
         let per_ray = (copies * sponza.triangle_count()) as u32;
         assert!(dispatches > per_ray / options.budget, "{what}: {dispatches} dispatches cannot have done it");
-        let cpu = CpuTracer::new(&scene, &grid).render(&frame, &settings, &|_| {});
+        // Single rays, so the counters can be compared with the GPU's.
+        let cpu = CpuTracer::new(&scene, &grid).with_packets(false).render(&frame, &settings, &|_| {});
         assert_parity(&what, &cpu, &gpu);
         assert_eq!((cpu.primary, cpu.shadow), (gpu.primary, gpu.shadow), "{what}: counters");
     }

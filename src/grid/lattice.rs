@@ -69,11 +69,13 @@ impl Lattice {
     pub fn cell_range(&self, axis: usize, lo: f32, hi: f32) -> (u32, u32) {
         let n = self.dims[axis];
         let first = |x: f32| -> u32 {
-            let f = ((x - self.bounds.min[axis]) * self.inv_cell_size[axis]).floor();
-            if f.is_nan() || f < 0.0 {
-                0
-            } else {
+            // Truncation is floor for f >= 0 (and far cheaper than a call to floorf where the
+            // target lacks SSE4.1); below 0 and NaN clamp to cell 0 either way.
+            let f = (x - self.bounds.min[axis]) * self.inv_cell_size[axis];
+            if f >= 0.0 {
                 (f as u32).min(n - 1)
+            } else {
+                0
             }
         };
         // The float estimate can be one cell off; settle it against the exact plane positions.
@@ -151,8 +153,9 @@ impl Lattice {
         let mut next = [NEVER; 3];
         let mut behind = 0usize;
         for a in 0..3 {
-            let f = ((entry[a] - self.bounds.min[a]) * self.inv_cell_size[a]).floor();
-            cell[a] = if f.is_nan() { 0 } else { (f as i64).clamp(0, dims[a] - 1) };
+            // As in `cell_range`: truncation, which is floor where it matters (f >= 0).
+            let f = (entry[a] - self.bounds.min[a]) * self.inv_cell_size[a];
+            cell[a] = if f >= 0.0 { (f as i64).min(dims[a] - 1) } else { 0 };
             {
                 // Two steps each way, as the WGSL twin (walk.wgsl) unrolls them: the estimate
                 // is at most one cell off below 2^20 cells on an axis.

@@ -16,6 +16,7 @@ use crate::camera::CameraFrame;
 use crate::geometry::{offset_ray_origin, Ray};
 use crate::grid::{Hit, Mailbox, TraversalCounters};
 use crate::light_buffer::LightBuffer;
+use crate::packet::{PacketAccel, RayPacket, MAX_RAYS, MIN_PACKET};
 use crate::scene::Scene;
 
 /// Fraction of the distance to a point light a shadow ray covers.
@@ -41,6 +42,8 @@ pub struct CpuTracer<'a> {
     light_buffer: Option<(&'a LightBuffer, bool)>,
     /// Emissive triangles as an area light, and the shadow rays per shaded point.
     area_lights: Option<(AreaLights, u32)>,
+    /// Trace coherent rays as packets ([`crate::packet`]).
+    packets: bool,
 }
 
 impl<'a> CpuTracer<'a> {
@@ -48,7 +51,15 @@ impl<'a> CpuTracer<'a> {
     /// [`Accel`]) for tracing.
     pub fn new(scene: &'a Scene, accel: impl Into<Accel<'a>>) -> Self {
         let triangles = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
-        CpuTracer { scene, accel: accel.into(), triangles, mailbox: true, light_buffer: None, area_lights: None }
+        CpuTracer {
+            scene,
+            accel: accel.into(),
+            triangles,
+            mailbox: true,
+            light_buffer: None,
+            area_lights: None,
+            packets: true,
+        }
     }
 
     /// Lights every shaded point also by the scene's emissive triangles, with `samples` shadow
@@ -70,6 +81,84 @@ impl<'a> CpuTracer<'a> {
     pub fn with_mailbox(mut self, on: bool) -> Self {
         self.mailbox = on;
         self
+    }
+
+    /// Traces primary rays (8 x 8 blocks of pixels) and point-light shadow rays (those of such a
+    /// block towards one light) as packets, slice by slice through the grid (on by default). The
+    /// hits, and so the image, are the same either way, bit for bit; the counters count per ray,
+    /// a packet's cells for every ray in the slice. Packets need the mailbox (theirs is one per
+    /// group of eight rays): with the mailbox off, rays are traced one at a time.
+    pub fn with_packets(mut self, on: bool) -> Self {
+        self.packets = on;
+        self
+    }
+
+    /// The structure as packets walk it, when packets are on.
+    fn packet_accel(&self) -> Option<PacketAccel<'a>> {
+        (self.packets && self.mailbox).then_some(match self.accel {
+            Accel::Grid(g) => PacketAccel::Grid(g),
+            Accel::TwoLevel(g) => PacketAccel::TwoLevel(g),
+        })
+    }
+
+    /// Closest hits of `rays` (each `t` in `(0, inf)`) into `hits`: in packets of the rays of
+    /// one axis frame within each run of [`MAX_RAYS`] (the caller orders rays so a run is a
+    /// coherent block), single rays where fewer than [`MIN_PACKET`] share a frame.
+    fn closest_hits(&self, rays: &[Ray], hits: &mut [Option<Hit>], counters: &mut TraversalCounters) {
+        let Some(accel) = self.packet_accel() else {
+            for (ray, hit) in rays.iter().zip(hits.iter_mut()) {
+                *hit = self.closest_hit(ray, counters);
+            }
+            return;
+        };
+        for (block, block_hits) in rays.chunks(MAX_RAYS).zip(hits.chunks_mut(MAX_RAYS)) {
+            for lanes in frames(block) {
+                let members: Vec<(Ray, f32, f32)> = lanes.iter().map(|&i| (block[i], 0.0, f32::MAX)).collect();
+                match RayPacket::new(&members).filter(|p| p.len() >= MIN_PACKET) {
+                    Some(packet) => {
+                        let found = accel.closest_hits(&self.triangles, &packet, counters);
+                        for (k, &i) in lanes.iter().enumerate() {
+                            block_hits[i] = found[k];
+                        }
+                    }
+                    None => {
+                        for &i in &lanes {
+                            block_hits[i] = self.closest_hit(&block[i], counters);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Occlusion of `rays` (each with its `t_max`, `t_min` 0) into `blocked`, in packets as
+    /// [`CpuTracer::closest_hits`] makes them.
+    fn occluded(&self, rays: &[(Ray, f32)], blocked: &mut [bool], counters: &mut TraversalCounters) {
+        let Some(accel) = self.packet_accel() else {
+            for (&(ray, t_max), b) in rays.iter().zip(blocked.iter_mut()) {
+                *b = self.any_hit(&ray, 0.0, t_max, counters);
+            }
+            return;
+        };
+        for (block, block_blocked) in rays.chunks(MAX_RAYS).zip(blocked.chunks_mut(MAX_RAYS)) {
+            let only_rays: Vec<Ray> = block.iter().map(|r| r.0).collect();
+            for lanes in frames(&only_rays) {
+                let members: Vec<(Ray, f32, f32)> = lanes.iter().map(|&i| (block[i].0, 0.0, block[i].1)).collect();
+                match RayPacket::new(&members).filter(|p| p.len() >= MIN_PACKET) {
+                    Some(packet) => {
+                        let mask = accel.occluded(&self.triangles, &packet, counters);
+                        for (k, &i) in lanes.iter().enumerate() {
+                            block_blocked[i] = mask >> k & 1 == 1;
+                        }
+                    }
+                    None => {
+                        for &i in &lanes {
+                            block_blocked[i] = self.any_hit(&block[i].0, 0.0, block[i].1, counters);
+                        }
+                    }
+                }
+            }
+        }
     }
 
     /// Triangles by global primitive id, as the traversal reads them.
@@ -213,16 +302,20 @@ impl<'a> CpuTracer<'a> {
             }
         }
         let n = r.pixels.len();
+        // The pixels block by block (8 x 8), each block a packet's worth of coherent rays.
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by_key(|&i| (r.pixels[i].1 / 8, r.pixels[i].0 / 8));
         let mut hits: Vec<(Ray, Option<Hit>)> = Vec::with_capacity(n);
         // The centre ray gives the AOVs, and the color too when spp is 1 (not when refining
         // masked pixels, which only add samples).
         if mask.is_none() && (spp == 1 || settings.aovs.any()) {
             let centre = |x: u32, y: u32| frame.ray(x as f32 + 0.5, y as f32 + 0.5);
-            r.trace += self.trace_pass(&r.pixels, centre, &mut hits, &mut r.primary);
+            r.trace += self.trace_pass(&r.pixels, &order, centre, &mut hits, &mut r.primary);
             let started = Instant::now();
-            for (&(x, y), (ray, hit)) in r.pixels.iter().zip(&hits) {
-                let key = stream_key(x, y, u32::MAX, settings.seed);
-                let shaded = self.shade(ray, hit.as_ref(), key, &mut r.shadow);
+            let pixels = &r.pixels;
+            let key = |i: usize| stream_key(pixels[i].0, pixels[i].1, u32::MAX, settings.seed);
+            let shaded = self.shade_pass(&hits, &order, key, &mut r.shadow);
+            for (shaded, (_, hit)) in shaded.into_iter().zip(&hits) {
                 if spp == 1 {
                     r.color.push(shaded.color);
                 }
@@ -239,11 +332,12 @@ impl<'a> CpuTracer<'a> {
                     let (dx, dy) = sample_offset(x, y, s, spp, settings.seed);
                     frame.ray(x as f32 + dx, y as f32 + dy)
                 };
-                r.trace += self.trace_pass(&r.pixels, ray_of, &mut hits, &mut r.primary);
+                r.trace += self.trace_pass(&r.pixels, &order, ray_of, &mut hits, &mut r.primary);
                 let started = Instant::now();
-                for ((&(x, y), (ray, hit)), sum) in r.pixels.iter().zip(&hits).zip(&mut sums) {
-                    let key = stream_key(x, y, s, settings.seed);
-                    *sum += self.shade(ray, hit.as_ref(), key, &mut r.shadow).color;
+                let pixels = &r.pixels;
+                let key = |i: usize| stream_key(pixels[i].0, pixels[i].1, s, settings.seed);
+                for (shaded, sum) in self.shade_pass(&hits, &order, key, &mut r.shadow).into_iter().zip(&mut sums) {
+                    *sum += shaded.color;
                 }
                 r.shade += started.elapsed();
             }
@@ -256,20 +350,24 @@ impl<'a> CpuTracer<'a> {
     }
 
     /// The trace loop of one tile and sample: the primary ray `ray_of(x, y)` of every pixel
-    /// and its closest hit into `hits`. Returns the loop's time.
+    /// and its closest hit into `hits` (in pixel order), traced in `order` (8 x 8 blocks, for
+    /// packets). Returns the loop's time.
     fn trace_pass(
         &self,
         pixels: &[(u32, u32)],
+        order: &[usize],
         ray_of: impl Fn(u32, u32) -> Ray,
         hits: &mut Vec<(Ray, Option<Hit>)>,
         primary: &mut TraversalCounters,
     ) -> Duration {
         let started = Instant::now();
         hits.clear();
-        for &(x, y) in pixels {
-            let ray = ray_of(x, y);
-            let hit = self.closest_hit(&ray, primary);
-            hits.push((ray, hit));
+        let rays: Vec<Ray> = order.iter().map(|&i| ray_of(pixels[i].0, pixels[i].1)).collect();
+        let mut found = vec![None; rays.len()];
+        self.closest_hits(&rays, &mut found, primary);
+        hits.resize(pixels.len(), (Ray::new(glam::Vec3::ZERO, glam::Vec3::Z), None));
+        for ((&i, ray), hit) in order.iter().zip(rays).zip(found) {
+            hits[i] = (ray, hit);
         }
         started.elapsed()
     }
@@ -277,7 +375,16 @@ impl<'a> CpuTracer<'a> {
     /// Direct lighting at a hit: emission plus, per light, Lambertian reflection of the light's
     /// irradiance, if an any-hit shadow ray reaches the light; then the area light's samples
     /// (random numbers from the camera sample's stream `key`).
-    fn shade(&self, ray: &Ray, hit: Option<&Hit>, key: u32, shadow: &mut TraversalCounters) -> Shaded {
+    /// `answered`: the occlusion of this hit's point-light shadow rays, in the order
+    /// [`CpuTracer::shadow_queries`] lists them, when they were traced beforehand (as packets).
+    fn shade(
+        &self,
+        ray: &Ray,
+        hit: Option<&Hit>,
+        key: u32,
+        shadow: &mut TraversalCounters,
+        answered: Option<&[bool]>,
+    ) -> Shaded {
         let Some(hit) = hit else {
             return Shaded::default();
         };
@@ -287,6 +394,7 @@ impl<'a> CpuTracer<'a> {
         let (mut reaching, mut possible) = (0.0, 0.0);
         // Off the surface on the side facing the viewer, robustly at any scale.
         let origin = offset_ray_origin(p, ng);
+        let mut asked = 0;
         for (index, light) in self.scene.lights.iter().enumerate() {
             let Some(inc) = incident_light(light, p) else { continue };
             let cos = n.dot(inc.to_light);
@@ -300,9 +408,16 @@ impl<'a> CpuTracer<'a> {
             // Stop just short of the light: a surface at the light itself does not shadow it.
             let t_max =
                 if inc.distance == f32::MAX { f32::MAX } else { (light.position - origin).length() * SHADOW_REACH };
-            let blocked = match self.light_buffer {
-                Some((buffer, cache)) => buffer.occluded(index, &self.triangles, &shadow_ray, t_max, cache, shadow),
-                None => self.any_hit(&shadow_ray, 0.0, t_max, shadow),
+            let blocked = match (answered, self.light_buffer) {
+                (Some(answers), _) => {
+                    let blocked = answers[asked];
+                    asked += 1;
+                    blocked
+                }
+                (None, Some((buffer, cache))) => {
+                    buffer.occluded(index, &self.triangles, &shadow_ray, t_max, cache, shadow)
+                }
+                (None, None) => self.any_hit(&shadow_ray, 0.0, t_max, shadow),
             };
             if !blocked {
                 color += material.base_color * (1.0 / PI) * e;
@@ -360,19 +475,87 @@ impl<'a> CpuTracer<'a> {
     /// `t_max`, in light order (the same origin offset, direction, reach and culling as the
     /// shade loop): what `bench` hands Embree, so both trace exactly the same rays.
     pub fn point_light_shadow_rays(&self, ray: &Ray, hit: &Hit) -> Vec<(Ray, f32)> {
+        self.shadow_queries(ray, hit).into_iter().map(|(_, r, t)| (r, t)).collect()
+    }
+
+    /// [`CpuTracer::point_light_shadow_rays`] with each ray's light index.
+    fn shadow_queries(&self, ray: &Ray, hit: &Hit) -> Vec<(usize, Ray, f32)> {
+        let mut rays = Vec::new();
+        self.shadow_queries_into(ray, hit, &mut rays);
+        rays
+    }
+
+    /// [`CpuTracer::shadow_queries`], appended to `rays`.
+    fn shadow_queries_into(&self, ray: &Ray, hit: &Hit, rays: &mut Vec<(usize, Ray, f32)>) {
         let (p, ng, n) = self.surface(ray, hit);
         let origin = offset_ray_origin(p, ng);
-        let mut rays = Vec::new();
-        for light in &self.scene.lights {
+        for (index, light) in self.scene.lights.iter().enumerate() {
             let Some(inc) = incident_light(light, p) else { continue };
             if n.dot(inc.to_light) <= 0.0 || ng.dot(inc.to_light) <= 0.0 {
                 continue;
             }
             let t_max =
                 if inc.distance == f32::MAX { f32::MAX } else { (light.position - origin).length() * SHADOW_REACH };
-            rays.push((Ray::new(origin, inc.to_light), t_max));
+            rays.push((index, Ray::new(origin, inc.to_light), t_max));
         }
-        rays
+    }
+
+    /// Shades every hit of a trace pass (`keys[i]` the random stream of pixel `i`). With
+    /// packets (and no light buffer), the point-light shadow rays are traced first, light by
+    /// light, in the pass's block order (`order`), as packets; the arithmetic of each pixel's
+    /// color is the same either way.
+    fn shade_pass(
+        &self,
+        hits: &[(Ray, Option<Hit>)],
+        order: &[usize],
+        keys: impl Fn(usize) -> u32,
+        shadow: &mut TraversalCounters,
+    ) -> Vec<Shaded> {
+        if self.packet_accel().is_none() || self.light_buffer.is_some() {
+            return hits
+                .iter()
+                .enumerate()
+                .map(|(i, (ray, hit))| self.shade(ray, hit.as_ref(), keys(i), shadow, None))
+                .collect();
+        }
+        // Each pixel's queries, back to back in pixel order: pixel i's are
+        // queries[start[i]..start[i + 1]].
+        let mut queries: Vec<(usize, Ray, f32)> = Vec::with_capacity(hits.len() * self.scene.lights.len());
+        let mut start = Vec::with_capacity(hits.len() + 1);
+        start.push(0);
+        for (ray, hit) in hits {
+            if let Some(h) = hit {
+                self.shadow_queries_into(ray, h, &mut queries);
+            }
+            start.push(queries.len());
+        }
+        let mut answers = vec![false; queries.len()];
+        let (mut rays, mut slots, mut blocked) = (Vec::new(), Vec::new(), Vec::new());
+        for light in 0..self.scene.lights.len() {
+            // This light's rays in block order, and where each answer goes.
+            rays.clear();
+            slots.clear();
+            for &i in order {
+                for (q, &(l, ray, t_max)) in queries.iter().enumerate().take(start[i + 1]).skip(start[i]) {
+                    if l == light {
+                        rays.push((ray, t_max));
+                        slots.push(q);
+                    }
+                }
+            }
+            blocked.clear();
+            blocked.resize(rays.len(), false);
+            self.occluded(&rays, &mut blocked, shadow);
+            for (&slot, &b) in slots.iter().zip(&blocked) {
+                answers[slot] = b;
+            }
+        }
+        hits.iter()
+            .enumerate()
+            .map(|(i, (ray, hit))| {
+                self.shade(ray, hit.as_ref(), keys(i), shadow, Some(&answers[start[i]..start[i + 1]]))
+            })
+            .collect()
     }
 
     /// Interpolated vertex normal facing the same side as `ng`, or `ng` for flat triangles.
@@ -406,4 +589,17 @@ struct TileResult {
     trace: Duration,
     /// Thread time of the tile's shade loops.
     shade: Duration,
+}
+
+/// The rays of `block` grouped by axis frame (indices, in order); non-finite rays alone.
+fn frames(block: &[Ray]) -> Vec<Vec<usize>> {
+    let mut groups: Vec<(Option<[usize; 3]>, Vec<usize>)> = Vec::new();
+    for (i, r) in block.iter().enumerate() {
+        let key = r.is_finite().then_some(r.axes);
+        match groups.iter_mut().find(|g| g.0.is_some() && g.0 == key) {
+            Some(g) => g.1.push(i),
+            None => groups.push((key, vec![i])),
+        }
+    }
+    groups.into_iter().map(|g| g.1).collect()
 }

@@ -1,0 +1,467 @@
+//! The slice-by-slice walk of a packet over a lattice, and the closest-hit and any-hit searches
+//! over the uniform and the two-level grid built on it.
+
+use glam::Vec3;
+
+use super::lanes::{test_group, SimdLevel};
+use super::{PacketAccel, RayPacket, GROUPS, LANES, MAX_RAYS};
+use crate::geometry::CROSSING_SLACK;
+use crate::grid::{Hit, Lattice, TraversalCounters, CONFIRM_SLACK};
+
+/// No hit yet.
+const NONE: u32 = u32::MAX;
+
+/// Per-lane values.
+type Lanes = [f32; MAX_RAYS];
+
+/// The search's state across both levels.
+struct Search {
+    /// Closest hit so far per lane (`t_max` while none), or the any-hit search's `t_max`.
+    best_t: Lanes,
+    prim: [u32; MAX_RAYS],
+    u: Lanes,
+    v: Lanes,
+    /// Rays still searching: not yet confirmed (closest hit) or not yet occluded (any hit).
+    active: u64,
+    /// Which groups of lanes have tested which triangles.
+    mailbox: PacketMailbox,
+    tests: u64,
+    cells: u64,
+    top_cells: u64,
+    skips: u64,
+}
+
+impl Search {
+    fn new(p: &RayPacket) -> Search {
+        Search {
+            best_t: p.t_max,
+            prim: [NONE; MAX_RAYS],
+            u: [0.0; MAX_RAYS],
+            v: [0.0; MAX_RAYS],
+            active: p.all_lanes(),
+            mailbox: PacketMailbox::new(),
+            tests: 0,
+            cells: 0,
+            top_cells: 0,
+            skips: 0,
+        }
+    }
+
+    /// How far along lane `l` a closer hit can still lie (the single-ray walk's reach).
+    #[inline(always)]
+    fn reach(&self, l: usize, p: &RayPacket) -> f32 {
+        if self.prim[l] == NONE {
+            p.t_max[l]
+        } else {
+            (self.best_t[l] / (1.0 - CONFIRM_SLACK)).min(p.t_max[l])
+        }
+    }
+
+    fn finish(self, p: &RayPacket, counters: &mut TraversalCounters) -> Self {
+        counters.rays += p.len as u64;
+        counters.cells += self.cells;
+        counters.top_cells += self.top_cells;
+        counters.tests += self.tests;
+        counters.mailbox_skips += self.skips;
+        self
+    }
+}
+
+/// The groups of lanes with a bit set in `mask`.
+#[inline(always)]
+fn groups(mask: u64) -> impl Iterator<Item = usize> {
+    (0..GROUPS).filter(move |g| (mask >> (g * LANES)) & 0xff != 0)
+}
+
+/// Widens `[lo, hi]` by the crossing slack of values of magnitude up to `mag`.
+#[inline(always)]
+fn widen(lo: f32, hi: f32, mag: f32) -> (f32, f32) {
+    (lo - CROSSING_SLACK * (lo.abs() + mag), hi + CROSSING_SLACK * (hi.abs() + mag))
+}
+
+/// Which lattice a walk is over: where hits are confirmed (a uniform grid's cells, a two-level
+/// grid's top cells; in a sub-grid a lane only stops walking it) and which cells count as top.
+#[derive(Clone, Copy, PartialEq)]
+enum Level {
+    Uniform,
+    Top,
+    Leaf,
+}
+
+/// The lanes that pass through a box, with their parametric intervals `[lo, hi]` inside it.
+struct Segments {
+    lanes: u64,
+    lo: Lanes,
+    hi: Lanes,
+}
+
+/// Clips each lane of `lanes` to the box `[min, max]` within `[t_min, reach]`, as
+/// [`ray_box`](crate::geometry::ray_box) does.
+#[inline(always)]
+fn clip(p: &RayPacket, s: &Search, lanes: u64, min: Vec3, max: Vec3) -> Segments {
+    let mut out = Segments { lanes: 0, lo: [0.0; MAX_RAYS], hi: [0.0; MAX_RAYS] };
+    for g in groups(lanes) {
+        for i in 0..LANES {
+            let l = g * LANES + i;
+            let (mut t0, mut t1) = (p.t_min[l], s.reach(l, p));
+            for a in 0..3 {
+                let (o, inv) = (p.origin[a][l], p.inv_dir[a][l]);
+                let (n, f) = ((min[a] - o) * inv, (max[a] - o) * inv);
+                let (near, far) = if inv == 0.0 {
+                    let within = o >= min[a] && o <= max[a];
+                    (f32::NEG_INFINITY, if within { f32::INFINITY } else { f32::NEG_INFINITY })
+                } else {
+                    (n.min(f), n.max(f))
+                };
+                t0 = t0.max(near);
+                t1 = t1.min(far);
+            }
+            out.lo[l] = t0;
+            out.hi[l] = t1;
+            out.lanes |= ((t0 * (1.0 - CROSSING_SLACK) <= t1) as u64) << l;
+        }
+    }
+    out.lanes &= lanes;
+    out
+}
+
+/// Walks `lattice` slice by slice along axis `K` (the packet's dominant axis) with the
+/// `segments` of the lanes inside its box, calling `visit(search, cell, in_slice)`
+/// for every cell of each slice's rectangle, `in_slice` being the lanes whose segments pass the
+/// slice. After each slice a lane whose hit lies before the slice's far plane (less the
+/// confirmation slack) leaves this walk, and above the leaf level also the search: nothing it has not
+/// met can be closer.
+#[inline(always)]
+fn walk_lattice<const U: usize, const V: usize, const K: usize>(
+    lattice: &Lattice,
+    p: &RayPacket,
+    s: &mut Search,
+    segments: &Segments,
+    level: Level,
+    mut visit: impl FnMut(&mut Search, usize, u64),
+) {
+    let (mut lanes, lo, hi) = (segments.lanes, &segments.lo, &segments.hi);
+    if lanes == 0 {
+        return;
+    }
+    // Magnitudes of the origins, for the rounding slack of positions.
+    let mut mag = [0.0f32; 3];
+    let (mut k_lo, mut k_hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    for g in groups(lanes) {
+        for i in 0..LANES {
+            let l = g * LANES + i;
+            if lanes >> l & 1 == 0 {
+                continue;
+            }
+            for (a, m) in mag.iter_mut().enumerate() {
+                *m = m.max(p.origin[a][l].abs());
+            }
+            let (a, b) = (p.origin[K][l] + p.dir[K][l] * lo[l], p.origin[K][l] + p.dir[K][l] * hi[l]);
+            k_lo = k_lo.min(a.min(b));
+            k_hi = k_hi.max(a.max(b));
+        }
+    }
+    let (k_lo, k_hi) = widen(k_lo, k_hi, mag[K]);
+    let (first, last) = lattice.cell_range(K, k_lo, k_hi);
+    let forward = p.dir[K][lanes.trailing_zeros() as usize] > 0.0;
+    let (nu, nv) = (lattice.dims[U] as usize, lattice.dims[V] as usize);
+    let stride = |axis: usize| match axis {
+        0 => 1,
+        1 => lattice.dims[0] as usize,
+        _ => lattice.dims[0] as usize * lattice.dims[1] as usize,
+    };
+    let (su, sv, sk) = (stride(U), stride(V), stride(K));
+    for n in 0..=(last - first) {
+        let slice = if forward { first + n } else { last - n };
+        lanes &= s.active;
+        if lanes == 0 {
+            return;
+        }
+        let (near_plane, far_plane) = if forward {
+            (lattice.plane(K, slice), lattice.plane(K, slice + 1))
+        } else {
+            (lattice.plane(K, slice + 1), lattice.plane(K, slice))
+        };
+        let (mut u_lo, mut u_hi, mut v_lo, mut v_hi) =
+            (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
+        let mut in_slice = 0u64;
+        let mut far_t = [0.0f32; MAX_RAYS];
+        for g in groups(lanes) {
+            for i in 0..LANES {
+                let l = g * LANES + i;
+                let (o, inv) = (p.origin[K][l], p.inv_dir[K][l]);
+                let (t_near, t_far) = ((near_plane - o) * inv, (far_plane - o) * inv);
+                far_t[l] = t_far;
+                let a = lo[l].max(t_near - CROSSING_SLACK * t_near.abs());
+                let b = hi[l].min(s.reach(l, p)).min(t_far + CROSSING_SLACK * t_far.abs());
+                let passes = a <= b && lanes >> l & 1 == 1;
+                in_slice |= (passes as u64) << l;
+                let (ua, ub) = (p.origin[U][l] + p.dir[U][l] * a, p.origin[U][l] + p.dir[U][l] * b);
+                let (va, vb) = (p.origin[V][l] + p.dir[V][l] * a, p.origin[V][l] + p.dir[V][l] * b);
+                if passes {
+                    u_lo = u_lo.min(ua.min(ub));
+                    u_hi = u_hi.max(ua.max(ub));
+                    v_lo = v_lo.min(va.min(vb));
+                    v_hi = v_hi.max(va.max(vb));
+                }
+            }
+        }
+        if in_slice != 0 {
+            let (u_lo, u_hi) = widen(u_lo, u_hi, mag[U]);
+            let (v_lo, v_hi) = widen(v_lo, v_hi, mag[V]);
+            let (u0, u1) = lattice.cell_range(U, u_lo, u_hi);
+            let (v0, v1) = lattice.cell_range(V, v_lo, v_hi);
+            debug_assert!(u1 < nu as u32 && v1 < nv as u32);
+            let base = slice as usize * sk;
+            for v in v0..=v1 {
+                for u in u0..=u1 {
+                    s.cells += in_slice.count_ones() as u64;
+                    if level == Level::Top {
+                        s.top_cells += in_slice.count_ones() as u64;
+                    }
+                    visit(s, base + v as usize * sv + u as usize * su, in_slice & s.active);
+                }
+            }
+        }
+        // A hit before the slice's far plane cannot be beaten by a cell beyond it.
+        for g in groups(lanes) {
+            for i in 0..LANES {
+                let l = g * LANES + i;
+                let done = s.prim[l] != NONE && s.best_t[l] <= far_t[l].min(hi[l]) * (1.0 - CONFIRM_SLACK);
+                if done && lanes >> l & 1 == 1 {
+                    lanes &= !(1u64 << l);
+                    if level != Level::Leaf {
+                        s.active &= !(1u64 << l);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Tests the triangles `ids` against the lanes of `lanes`: each group of lanes that has one
+/// tests all its active lanes (eight at once), unless the mailbox says it already has.
+#[inline(always)]
+fn test_ids<const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
+    triangles: &[[Vec3; 3]],
+    ids: &[u32],
+    p: &RayPacket,
+    s: &mut Search,
+    lanes: u64,
+) {
+    let (mut t, mut u, mut v) = ([0.0f32; LANES], [0.0f32; LANES], [0.0f32; LANES]);
+    for &id in ids {
+        let lanes = lanes & s.active;
+        if lanes == 0 {
+            return;
+        }
+        let wanted = group_mask(lanes);
+        let fresh = s.mailbox.claim(id, wanted);
+        if fresh != wanted {
+            s.skips += (lanes & lanes_of(wanted & !fresh)).count_ones() as u64;
+        }
+        let tri = &triangles[id as usize];
+        for g in (0..GROUPS).filter(|g| fresh >> g & 1 == 1) {
+            let shift = g * LANES;
+            let group = ((s.active >> shift) & 0xff) as u8;
+            s.tests += group.count_ones() as u64;
+            let hits =
+                test_group::<KX, KY, KZ>(p, g, tri, &s.best_t[shift..shift + LANES], &mut t, &mut u, &mut v) & group;
+            if hits == 0 {
+                continue;
+            }
+            if ANY {
+                s.active &= !((hits as u64) << shift);
+                continue;
+            }
+            for i in 0..LANES {
+                let l = shift + i;
+                let better = hits >> i & 1 == 1 && (t[i] < s.best_t[l] || id < s.prim[l]);
+                if better {
+                    s.best_t[l] = t[i];
+                    s.prim[l] = id;
+                    s.u[l] = u[i];
+                    s.v[l] = v[i];
+                }
+            }
+        }
+    }
+}
+
+/// Bit `g` set for every group of lanes with a lane in `lanes`.
+#[inline(always)]
+fn group_mask(lanes: u64) -> u8 {
+    let mut m = 0u8;
+    for g in 0..GROUPS {
+        m |= (((lanes >> (g * LANES)) & 0xff != 0) as u8) << g;
+    }
+    m
+}
+
+/// Every lane of the groups in `groups`.
+#[inline(always)]
+fn lanes_of(groups: u8) -> u64 {
+    let mut m = 0u64;
+    for g in 0..GROUPS {
+        if groups >> g & 1 == 1 {
+            m |= 0xff << (g * LANES);
+        }
+    }
+    m
+}
+
+/// The packet's mailbox (the lecture's per-ray hash table, one per packet): for each triangle
+/// recently met, the groups of lanes that have tested it (each for all its active lanes, and a
+/// lane only ever leaves the active set). An evicted entry costs a repeated test, never a
+/// missed one.
+pub(super) struct PacketMailbox {
+    ids: [u32; MAILBOX_SLOTS],
+    groups: [u8; MAILBOX_SLOTS],
+}
+
+/// Slots of the packet mailbox (a power of two).
+const MAILBOX_SLOTS: usize = 64;
+
+impl PacketMailbox {
+    fn new() -> PacketMailbox {
+        PacketMailbox { ids: [u32::MAX; MAILBOX_SLOTS], groups: [0; MAILBOX_SLOTS] }
+    }
+
+    /// Of the groups `wanted`, those that have not tested triangle `id` yet; records them as
+    /// having tested it.
+    #[inline(always)]
+    fn claim(&mut self, id: u32, wanted: u8) -> u8 {
+        let slot = (id.wrapping_mul(0x9E37_79B9) >> (32 - MAILBOX_SLOTS.trailing_zeros())) as usize;
+        if self.ids[slot] != id {
+            self.ids[slot] = id;
+            self.groups[slot] = 0;
+        }
+        let fresh = wanted & !self.groups[slot];
+        self.groups[slot] |= fresh;
+        fresh
+    }
+}
+
+/// The search over either structure, for one axis frame.
+#[inline(always)]
+fn search<const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
+    accel: &PacketAccel,
+    triangles: &[[Vec3; 3]],
+    p: &RayPacket,
+) -> Search {
+    let mut s = Search::new(p);
+    match accel {
+        PacketAccel::Grid(grid) => {
+            let lattice = grid.lattice();
+            let segments = clip(p, &s, s.active, lattice.bounds.min, lattice.bounds.max);
+            walk_lattice::<KX, KY, KZ>(
+                &lattice,
+                p,
+                &mut s,
+                &segments,
+                Level::Uniform,
+                #[inline(always)]
+                |s, cell, lanes| {
+                    test_ids::<KX, KY, KZ, ANY>(triangles, grid.cell(cell), p, s, lanes);
+                },
+            );
+        }
+        PacketAccel::TwoLevel(grid) => {
+            let top = &grid.top;
+            let segments = clip(p, &s, s.active, top.bounds.min, top.bounds.max);
+            walk_lattice::<KX, KY, KZ>(
+                top,
+                p,
+                &mut s,
+                &segments,
+                Level::Top,
+                #[inline(always)]
+                |s, top_cell, lanes| {
+                    let sub = &grid.sub_grids[top_cell];
+                    if sub.is_empty() {
+                        return;
+                    }
+                    // The top cell's own triangles, for every ray in the slice (they need not lie
+                    // in the sub-grid's box); then the sub-grid, for the rays through its box.
+                    test_ids::<KX, KY, KZ, ANY>(triangles, grid.big(sub), p, s, lanes);
+                    if sub.has_leaves() {
+                        let segments = clip(p, s, lanes & s.active, Vec3::from(sub.min), Vec3::from(sub.max));
+                        let first = sub.first_cell as usize;
+                        walk_lattice::<KX, KY, KZ>(
+                            &sub.lattice(),
+                            p,
+                            s,
+                            &segments,
+                            Level::Leaf,
+                            #[inline(always)]
+                            |s, cell, lanes| {
+                                test_ids::<KX, KY, KZ, ANY>(triangles, grid.leaf(first + cell), p, s, lanes);
+                            },
+                        );
+                    }
+                },
+            );
+        }
+    }
+    s
+}
+
+/// [`search`] for the packet's axis frame.
+#[inline(always)]
+fn search_frame<const ANY: bool>(accel: &PacketAccel, triangles: &[[Vec3; 3]], p: &RayPacket) -> Search {
+    match p.axes {
+        [1, 2, 0] => search::<1, 2, 0, ANY>(accel, triangles, p),
+        [2, 1, 0] => search::<2, 1, 0, ANY>(accel, triangles, p),
+        [2, 0, 1] => search::<2, 0, 1, ANY>(accel, triangles, p),
+        [0, 2, 1] => search::<0, 2, 1, ANY>(accel, triangles, p),
+        [0, 1, 2] => search::<0, 1, 2, ANY>(accel, triangles, p),
+        _ => search::<1, 0, 2, ANY>(accel, triangles, p),
+    }
+}
+
+/// [`search_frame`] compiled for AVX2: every loop inlined into it runs eight lanes a register.
+///
+/// # Safety
+/// The CPU must support AVX2 ([`simd_level`](super::simd_level) says so).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn search_avx2<const ANY: bool>(accel: &PacketAccel, triangles: &[[Vec3; 3]], p: &RayPacket) -> Search {
+    search_frame::<ANY>(accel, triangles, p)
+}
+
+/// [`search_frame`] on `level` (AVX2 only where the CPU has it; else the portable build).
+fn run<const ANY: bool>(level: SimdLevel, accel: &PacketAccel, triangles: &[[Vec3; 3]], p: &RayPacket) -> Search {
+    #[cfg(target_arch = "x86_64")]
+    if level == SimdLevel::Avx2 && super::simd_level() == SimdLevel::Avx2 {
+        // SAFETY: AVX2 was detected on this CPU just above.
+        return unsafe { search_avx2::<ANY>(accel, triangles, p) };
+    }
+    let _ = level;
+    search_frame::<ANY>(accel, triangles, p)
+}
+
+/// Closest hits of a packet (see [`PacketAccel::closest_hits`]).
+pub(super) fn closest_hits(
+    level: SimdLevel,
+    accel: &PacketAccel,
+    triangles: &[[Vec3; 3]],
+    p: &RayPacket,
+    counters: &mut TraversalCounters,
+) -> [Option<Hit>; MAX_RAYS] {
+    let s = run::<false>(level, accel, triangles, p).finish(p, counters);
+    std::array::from_fn(|l| {
+        (l < p.len && s.prim[l] != NONE).then(|| Hit { t: s.best_t[l], prim: s.prim[l], u: s.u[l], v: s.v[l] })
+    })
+}
+
+/// Occlusion of a packet's rays (see [`PacketAccel::occluded`]).
+pub(super) fn occluded(
+    level: SimdLevel,
+    accel: &PacketAccel,
+    triangles: &[[Vec3; 3]],
+    p: &RayPacket,
+    counters: &mut TraversalCounters,
+) -> u64 {
+    let s = run::<true>(level, accel, triangles, p).finish(p, counters);
+    !s.active & p.all_lanes()
+}

@@ -32,7 +32,8 @@ pub fn simd_level() -> SimdLevel {
 /// [`edge_function`](crate::geometry)'s orders are computed and the canonical one selected.
 #[inline(always)]
 fn edge(px: f32, py: f32, qx: f32, qy: f32) -> f32 {
-    let forward = px < qx || (px == qx && py <= qy);
+    // `|` and `&`, not `||` and `&&`: no branch, so the eight lanes stay in one register.
+    let forward = (px < qx) | ((px == qx) & (py <= qy));
     let a = (qx - px) * py - (qy - py) * px;
     let b = -((px - qx) * qy - (py - qy) * qx);
     if forward {
@@ -71,7 +72,7 @@ pub(super) fn test_group<const KX: usize, const KY: usize, const KZ: usize>(
         let e0 = edge(pbx, pby, pcx, pcy);
         let e1 = edge(pcx, pcy, pax, pay);
         let e2 = edge(pax, pay, pbx, pby);
-        let outside = (e0 < 0.0 || e1 < 0.0 || e2 < 0.0) && (e0 > 0.0 || e1 > 0.0 || e2 > 0.0);
+        let outside = ((e0 < 0.0) | (e1 < 0.0) | (e2 < 0.0)) & ((e0 > 0.0) | (e1 > 0.0) | (e2 > 0.0));
         let det = e0 + e1 + e2;
         let t_scaled = e0 * (sz * az) + e1 * (sz * bz) + e2 * (sz * cz);
         let inv_det = 1.0 / det;
@@ -79,7 +80,7 @@ pub(super) fn test_group<const KX: usize, const KY: usize, const KZ: usize>(
         t[i] = d;
         u[i] = e1 * inv_det;
         v[i] = e2 * inv_det;
-        hit[i] = !outside && det != 0.0 && d > p.t_min[l] && d <= t_max[i];
+        hit[i] = !outside & (det != 0.0) & (d > p.t_min[l]) & (d <= t_max[i]);
     }
     let mut mask = 0u8;
     for (i, &h) in hit.iter().enumerate() {

@@ -50,10 +50,11 @@ impl Search {
     /// How far along lane `l` a closer hit can still lie (the single-ray walk's reach).
     #[inline(always)]
     fn reach(&self, l: usize, p: &RayPacket) -> f32 {
+        let widened = (self.best_t[l] / (1.0 - CONFIRM_SLACK)).min(p.t_max[l]);
         if self.prim[l] == NONE {
             p.t_max[l]
         } else {
-            (self.best_t[l] / (1.0 - CONFIRM_SLACK)).min(p.t_max[l])
+            widened
         }
     }
 
@@ -194,7 +195,7 @@ fn walk_lattice<const U: usize, const V: usize, const K: usize>(
                 far_t[l] = t_far;
                 let a = lo[l].max(t_near - CROSSING_SLACK * t_near.abs());
                 let b = hi[l].min(s.reach(l, p)).min(t_far + CROSSING_SLACK * t_far.abs());
-                let passes = a <= b && lanes >> l & 1 == 1;
+                let passes = (a <= b) & (lanes >> l & 1 == 1);
                 in_slice |= (passes as u64) << l;
                 let (ua, ub) = (p.origin[U][l] + p.dir[U][l] * a, p.origin[U][l] + p.dir[U][l] * b);
                 let (va, vb) = (p.origin[V][l] + p.dir[V][l] * a, p.origin[V][l] + p.dir[V][l] * b);

@@ -337,6 +337,11 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    // For tests/docs.rs, which checks that every command in the docs parses: with this set, the
+    // command stops once clap has accepted its arguments, before it reads or writes anything.
+    if std::env::var_os("GRIDTRACE_PARSE_ONLY").is_some() {
+        return ExitCode::SUCCESS;
+    }
     // The last line of defence: a panic anywhere (a bug, or input no check foresaw) still ends
     // in one line and a non-zero exit, and unwinding removes any staged output.
     let panic_message = std::sync::Arc::new(std::sync::Mutex::new(None::<String>));

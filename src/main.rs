@@ -124,8 +124,8 @@ struct RenderArgs {
     #[arg(long, default_value_t = 1, allow_negative_numbers = true)]
     spp: u32,
     /// Adaptive supersampling: a quarter of --spp samples (at least 2) in every pixel, then
-    /// --spp more where a neighbouring pixel differs by more than THRESHOLD in some channel
-    /// (colors clamped to [0, 1]).
+    /// --spp more where a neighbouring pixel differs by more than THRESHOLD in some channel of
+    /// the Reinhard-mapped color c / (1 + c).
     #[arg(long, value_name = "THRESHOLD", conflicts_with = "reference", allow_negative_numbers = true)]
     adaptive: Option<f32>,
     /// Emissive triangles act as area lights, sampled with N shadow rays per shaded point
@@ -173,7 +173,7 @@ struct RenderArgs {
     /// parallel R x R grid for directional lights) listing the triangles in each direction;
     /// shadow rays test only their cell's list. Off (0) unless given; `--light-buffer` alone
     /// (or `auto`) picks R by measurement: 256, halved while the lists would hold more than 16
-    /// references per triangle and light (see README).
+    /// references per triangle and light (see docs/design.md).
     #[arg(long, value_name = "R|auto", default_value = "0", num_args = 0..=1, default_missing_value = "auto",
           value_parser = parse_light_buffer)]
     light_buffer: LightBufferArg,

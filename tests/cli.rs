@@ -610,7 +610,7 @@ fn quadrant_plane() -> Vec<[f32; 3]> {
     tris
 }
 
-/// Checks a render's depth and prim AOVs of [`quadrant_plane`] against the README's camera
+/// Checks a render's depth and prim AOVs of [`quadrant_plane`] against docs/cli.md's camera
 /// convention evaluated here in f64: every pixel's ray from `eye` through its centre must hit
 /// the plane at that distance, in the quadrant its triangle lies in.
 fn assert_camera(

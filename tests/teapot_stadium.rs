@@ -2,7 +2,7 @@
 //! per camera ray on `scenes/teapot-stadium.glb` against the same teapot alone, on the uniform
 //! and the two-level grid; on the rays that hit the teapot, the two-level grid in the stadium
 //! must stay within 2x of the uniform grid on the teapot alone. Figures are printed
-//! (`-- --nocapture`) for the README.
+//! (`-- --nocapture`) for docs/design.md.
 
 use glam::Vec3;
 use gridtrace::accel::{Accel, Traversal};

@@ -847,11 +847,17 @@ fn render(args: RenderArgs) -> Result<(), Error> {
             light_samples: args.light_samples,
             // The trace/shade split only where it is reported: two timed kernels cost more.
             phase_timing: show_stats,
+            // Counters cost a read and write of the pixel's counter words per dispatch.
+            counters: show_stats,
             ..GpuOptions::default()
         };
         let grid = structure.uniform_grid("--gpu")?;
         let mut tracer =
             GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, &scene, grid, light_buffer.as_ref(), options)?;
+        // Lets the tests check that a command the device rejects ends in one line, not a panic.
+        if std::env::var_os("GRIDTRACE_GPU_FAULT_FOR_TEST").is_some() {
+            tracer.inject_fault_for_test();
+        }
         let image = match args.adaptive {
             Some(threshold) => {
                 let (image, report) =
@@ -861,6 +867,9 @@ fn render(args: RenderArgs) -> Result<(), Error> {
             }
             None => tracer.render(&frame, &settings, &|pixels| bar.inc(pixels))?,
         };
+        if let Some(fault) = ctx.fault() {
+            return Err(gridtrace::Error::Gpu(fault));
+        }
         gpu_report = Some(GpuReport::new(&ctx, tracer.timings()));
         area_light_triangles = tracer.area_light_triangles();
         image

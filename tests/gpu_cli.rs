@@ -198,3 +198,23 @@ fn gpu_light_buffer_from_the_command_line_matches_the_cpu() {
     let worst = images[0].as_raw().iter().zip(images[1].as_raw()).map(|(x, y)| x.abs_diff(*y)).max().unwrap();
     assert!(worst <= 2, "GPU PNG differs from CPU PNG by {worst}/255");
 }
+
+#[test]
+fn a_command_the_device_rejects_is_one_clear_line_and_a_failure() {
+    if !have_adapter() || !Path::new(&scene()).exists() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x.png");
+    let r = Command::new(env!("CARGO_BIN_EXE_gridtrace"))
+        .args(["render", &scene(), "-o", out.to_str().unwrap(), "--gpu", "--width", "16", "-q"])
+        .env("GRIDTRACE_GPU_FAULT_FOR_TEST", "1")
+        .output()
+        .expect("run gridtrace");
+    assert_eq!(r.status.code(), Some(1), "{}", String::from_utf8_lossy(&r.stderr));
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    let lines: Vec<&str> = stderr.lines().filter(|l| !l.starts_with("note:")).collect();
+    assert_eq!(lines.len(), 1, "{stderr}");
+    assert!(lines[0].starts_with("error: gpu: the GPU rejected"), "{stderr}");
+    assert!(!out.exists());
+}

@@ -372,3 +372,63 @@ fn indexed_triangles_render_the_same_image_in_less_memory() {
     }
     assert!(checked >= 1);
 }
+
+/// `GpuOptions::counters` off (the command line without `--stats`) compiles the counters out:
+/// the same image and AOVs to the bit, counts of zero; on, they are the CPU's.
+#[test]
+fn counters_compiled_out_leave_the_image_and_are_right_when_asked_for() {
+    let Some(ctx) = context() else { return };
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    if !path.exists() {
+        return;
+    }
+    let (scene, camera) = gpu_common::prepare(&path);
+    let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+    let aovs = AovSet { depth: true, prim: true, visibility: true };
+    let settings = RenderSettings { width: 40, height: 40, spp: 2, aovs, ..Default::default() };
+    let frame = camera.frame(settings.width, settings.height).unwrap();
+    // Without the mailbox, as the GPU's default: the same tests counted.
+    let cpu = CpuTracer::new(&scene, &grid).with_mailbox(false).render(&frame, &settings, &|_| {});
+    let render = |counters: bool, phase_timing: bool| {
+        let options = GpuOptions { counters, phase_timing, ..GpuOptions::default() };
+        let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options).unwrap();
+        tracer.render(&frame, &settings, &|_| {}).unwrap()
+    };
+    for phase_timing in [false, true] {
+        let on = render(true, phase_timing);
+        let off = render(false, phase_timing);
+        assert!(on.color == off.color && on.depth == off.depth, "phase timing {phase_timing}: images differ");
+        assert!(on.prim == off.prim && on.visibility == off.visibility, "phase timing {phase_timing}: AOVs differ");
+        assert!(cpu.primary.rays > 0 && cpu.shadow.rays > 0);
+        for (what, gpu, cpu) in [("primary", &on.primary, &cpu.primary), ("shadow", &on.shadow, &cpu.shadow)] {
+            assert_eq!((gpu.rays, gpu.cells, gpu.tests), (cpu.rays, cpu.cells, cpu.tests), "{what} counters");
+        }
+        let zero = gridtrace::grid::TraversalCounters::default();
+        assert!(off.primary == zero && off.shadow == zero, "counters off: {:?} {:?}", off.primary, off.shadow);
+    }
+}
+
+/// A command the device rejects (here a dispatch larger than any device allows, through the
+/// test hook) ends the render with one line of error, not a panic, and the tracer renders
+/// normally afterwards.
+#[test]
+fn a_rejected_dispatch_is_one_line_of_error_and_the_tracer_recovers() {
+    let Some(ctx) = context() else { return };
+    let (scene, camera) = gpu_common::emissive_only_scene();
+    let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+    let settings = RenderSettings { width: 16, height: 16, ..Default::default() };
+    let frame = camera.frame(settings.width, settings.height).unwrap();
+    let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+    let good = tracer.render(&frame, &settings, &|_| {}).unwrap();
+    tracer.inject_fault_for_test();
+    match tracer.render(&frame, &settings, &|_| {}) {
+        Err(gridtrace::Error::Gpu(message)) => {
+            assert!(!message.contains('\n') && message.contains("rejected"), "{message}");
+        }
+        Err(other) => panic!("expected a GPU error, got {other}"),
+        Ok(_) => panic!("a rejected dispatch must not give an image"),
+    }
+    let again = tracer.render(&frame, &settings, &|_| {}).unwrap();
+    assert!(again.color == good.color, "the tracer renders as before after the error");
+    assert_eq!(ctx.fault(), None, "the tracer's own scopes caught the error");
+}

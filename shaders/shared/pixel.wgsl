@@ -353,8 +353,16 @@ fn pixel_advance(index: u32, x: u32, y: u32) -> u32 {
     }
     cut = cut || !(pixel_parked(s.phase) || spent >= budget);
     primary.truncated |= u32(cut);
-    pixel_count(&px, primary, shadow);
-    pixels[index] = px;
+    if COUNTERS {
+        pixel_count(&px, primary, shadow);
+        pixels[index] = px;
+    } else {
+        // Only what the image needs: the counter words are neither read nor written.
+        pixels[index].color = px.color;
+        pixels[index].depth = px.depth;
+        pixels[index].prim = px.prim;
+        pixels[index].truncated = px.truncated | primary.truncated | shadow.truncated;
+    }
     if s.phase == PH_DONE || s.phase == PH_GEN {
         states[index].phase = s.phase;
         states[index].slot = s.slot;

@@ -258,6 +258,9 @@ override HEAP_CHUNKS: u32 = 1u;
 override HASHED: bool = false;
 // A scene with emissive triangles lit as an area light (--light-samples > 0).
 override HAS_AREA_LIGHTS: bool = false;
+// The work counters of GpuPixel (rays, cells, tests, ...; GpuOptions::counters): off, they
+// are never stored, so the compiler drops their arithmetic; `truncated` is kept either way.
+override COUNTERS: bool = true;
 
 @group(0) @binding(0) var<uniform> grid: GridUniform;
 // The scene heap: every array (cell_start, prim_ids, triangles, normals, materials, lights)

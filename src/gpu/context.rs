@@ -1,6 +1,8 @@
 //! A headless wgpu device for the command line and the tests. Embedding applications skip this
 //! and hand their own device and queue to [`GpuTracer`](super::GpuTracer).
 
+use std::sync::{Arc, Mutex};
+
 use crate::error::{Error, Result};
 
 /// Fix named in the error when no adapter is found.
@@ -17,6 +19,10 @@ pub struct GpuContext {
     pub queue: wgpu::Queue,
     /// Adapter name, driver and backend, for `--verbose` and `--stats`.
     pub info: wgpu::AdapterInfo,
+    /// The first error no error scope caught, or why the device was lost (see [`fault`]).
+    ///
+    /// [`fault`]: GpuContext::fault
+    fault: Arc<Mutex<Option<String>>>,
 }
 
 impl GpuContext {
@@ -70,7 +76,23 @@ impl GpuContext {
             })
             .await
             .map_err(|e| Error::Gpu(format!("cannot open a device on {}: {e}", describe(&info))))?;
-        Ok(GpuContext { adapter, device, queue, info })
+        // wgpu's default handler panics on an error no scope caught; the tracer catches its own,
+        // so this is the last net: the error is kept for `fault` (and the command line's exit).
+        let fault = Arc::new(Mutex::new(None::<String>));
+        let slot = fault.clone();
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            let line = super::tracer::one_line(&e.to_string());
+            slot.lock().unwrap_or_else(|p| p.into_inner()).get_or_insert(line);
+        }));
+        let slot = fault.clone();
+        device.set_device_lost_callback(move |reason, message| {
+            // Dropping the device reports it as destroyed: not a fault.
+            if reason != wgpu::DeviceLostReason::Destroyed {
+                let line = format!("the GPU device was lost ({reason:?}): {}", super::tracer::one_line(&message));
+                slot.lock().unwrap_or_else(|p| p.into_inner()).get_or_insert(line);
+            }
+        });
+        Ok(GpuContext { adapter, device, queue, info, fault })
     }
 
     /// WebGPU's default limits with the buffer-size limits raised to what the adapter offers
@@ -83,6 +105,13 @@ impl GpuContext {
             ..wgpu::Limits::defaults()
         }
         .or_worse_values_from(adapter)
+    }
+
+    /// The first device error that no error scope caught, or why the device was lost, as one
+    /// line; `None` while the device is healthy. A render that returned `Ok` is only to be
+    /// trusted while this is `None`.
+    pub fn fault(&self) -> Option<String> {
+        self.fault.lock().unwrap_or_else(|p| p.into_inner()).clone()
     }
 
     /// One line naming the adapter: name, driver and backend.

@@ -17,6 +17,8 @@ pub(crate) struct Specialisation {
     pub shift: u32,
     pub chunks: u32,
     pub loop_bounding: bool,
+    /// The work counters (`COUNTERS`, `GpuOptions::counters`).
+    pub counters: bool,
     /// What the advance kernel runs (pixel.wgsl `STAGE`): 0 everything, 1 the camera rays of
     /// one sample (timed trace), 2 their shading (timed shade).
     pub stage: u32,
@@ -68,6 +70,7 @@ pub(crate) fn make_pipelines<const N: usize>(
         ("LIGHT_BUFFER_CACHE", flag(spec.light_buffer_cache)),
         ("INDEXED_TRIANGLES", flag(spec.indexed_triangles)),
         ("HAS_AREA_LIGHTS", flag(spec.has_area_lights)),
+        ("COUNTERS", flag(spec.counters)),
         ("HEAP_SHIFT", spec.shift as f64),
         ("HEAP_CHUNKS", spec.chunks as f64),
         ("STAGE", spec.stage as f64),

@@ -15,6 +15,9 @@ pub struct GpuReport {
     pub gpu_backend: String,
     /// Scene upload plus pipeline compilation, ms.
     pub upload_ms: f64,
+    /// The part of `upload_ms` spent compiling the kernels (pipeline creation and the warm-up
+    /// dispatch, where lavapipe compiles), ms.
+    pub compile_ms: f64,
     /// Mapping and copying results back, ms.
     pub readback_ms: f64,
     /// Advance dispatches of the render that had a live pixel (each runs every live pixel for
@@ -35,6 +38,7 @@ impl GpuReport {
             driver: format!("{} {}", info.driver, info.driver_info).trim().to_owned(),
             gpu_backend: format!("{:?}", info.backend),
             upload_ms: timings.upload_ms,
+            compile_ms: timings.compile_ms,
             readback_ms: timings.readback_ms,
             advance_dispatches: timings.advance_dispatches,
             submits: timings.submits,

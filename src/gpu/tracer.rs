@@ -84,6 +84,11 @@ pub struct GpuOptions {
     /// the bench report). Off by default: one kernel runs every sample of a pixel through, the
     /// same pixels and counters without waiting between the two halves.
     pub phase_timing: bool,
+    /// Count the work (rays, cells, triangle tests, ...: `RenderOutput::primary` and `shadow`),
+    /// as `--stats` and the bench report it. Off, the kernels are compiled without the counters
+    /// (`COUNTERS`) and those counts are zero; the image is the same either way. On by default;
+    /// the command line turns it off unless `--stats` asks.
+    pub counters: bool,
 }
 
 impl Default for GpuOptions {
@@ -101,6 +106,7 @@ impl Default for GpuOptions {
             indexed_triangles: false,
             light_samples: 0,
             phase_timing: false,
+            counters: true,
         }
     }
 }
@@ -110,6 +116,9 @@ impl Default for GpuOptions {
 pub struct GpuTimings {
     /// Building and uploading the scene buffers and compiling the pipeline, in ms.
     pub upload_ms: f64,
+    /// The part of `upload_ms` spent creating the pipelines and running the warm-up dispatch
+    /// (where lavapipe compiles them), in ms.
+    pub compile_ms: f64,
     /// Time spent copying mapped results back to the host in the last render, in ms (after
     /// the GPU finished; waiting for the GPU counts as render time).
     pub readback_ms: f64,
@@ -204,10 +213,43 @@ pub struct GpuTracer {
     area_light_triangles: usize,
     /// The embedding kernels (per output format) and their texture layouts, made on first use.
     pub(super) texture_kernels: Vec<(wgpu::TextureFormat, wgpu::BindGroupLayout, wgpu::ComputePipeline)>,
+    /// Test hook ([`GpuTracer::inject_fault_for_test`]): the next batch carries an invalid
+    /// dispatch.
+    fault: std::cell::Cell<bool>,
 }
 
 fn storage_usage() -> wgpu::BufferUsages {
     wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST
+}
+
+/// Validation and out-of-memory errors of the calls made while it lives, caught on this thread
+/// (wgpu error scopes) instead of reaching the device's uncaptured-error handler, which panics
+/// by default and belongs to the embedding application anyway.
+struct ErrorCatch {
+    out_of_memory: wgpu::ErrorScopeGuard,
+    validation: wgpu::ErrorScopeGuard,
+}
+
+impl ErrorCatch {
+    fn new(device: &wgpu::Device) -> ErrorCatch {
+        let out_of_memory = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        ErrorCatch { out_of_memory, validation: device.push_error_scope(wgpu::ErrorFilter::Validation) }
+    }
+
+    /// The first error caught, as one line naming `what` failed.
+    fn check(self, what: &str) -> Result<()> {
+        let validation = pollster::block_on(self.validation.pop());
+        let out_of_memory = pollster::block_on(self.out_of_memory.pop());
+        match validation.or(out_of_memory) {
+            None => Ok(()),
+            Some(e) => Err(Error::Gpu(format!("{what}: {}", one_line(&e.to_string())))),
+        }
+    }
+}
+
+/// wgpu's multi-line error reports (the error, then each cause indented) as one line.
+pub(super) fn one_line(text: &str) -> String {
+    text.lines().map(str::trim).filter(|l| !l.is_empty()).collect::<Vec<_>>().join(" ")
 }
 
 impl GpuTracer {
@@ -323,8 +365,10 @@ impl GpuTracer {
             shift,
             chunks,
             loop_bounding: options.loop_bounding,
+            counters: options.counters,
             stage: 0,
         };
+        let compile_start = Instant::now();
         let layouts = [&scene_layout, &frame_layout];
         let compile = |entry, stage| {
             make_pipeline(device, &layouts, &Specialisation { stage, ..spec }, shaders::render_source(), entry)
@@ -380,6 +424,7 @@ impl GpuTracer {
             frame_layout,
             texture_kernels: Vec::new(),
             area_light_triangles: area_lights.as_ref().map_or(0, |a| a.triangles.len()),
+            fault: std::cell::Cell::new(false),
         };
         // Drivers compile lazily, lavapipe at the first dispatch: one 1-pixel band here puts
         // that cost in upload_ms instead of the first render. The zeroed camera gives a
@@ -394,6 +439,7 @@ impl GpuTracer {
             tracer.drive(stage, band, i == 0, None, &mut warm_up)?;
         }
         tracer.timings.upload_ms = start.elapsed().as_secs_f64() * 1e3;
+        tracer.timings.compile_ms = compile_start.elapsed().as_secs_f64() * 1e3;
         Ok(tracer)
     }
 
@@ -410,6 +456,14 @@ impl GpuTracer {
     /// Upload and readback costs so far.
     pub fn timings(&self) -> GpuTimings {
         self.timings
+    }
+
+    /// Makes the next render's first batch carry a dispatch larger than any device allows, so
+    /// that tests can check a command the device rejects ends the render with an error (one
+    /// line) rather than a panic, and that the tracer renders normally afterwards.
+    #[doc(hidden)]
+    pub fn inject_fault_for_test(&self) {
+        self.fault.set(true);
     }
 
     /// Sets the camera (and sampling parameters) for the next dispatches; the scene stays as
@@ -451,6 +505,7 @@ impl GpuTracer {
                 mapped_at_creation: false,
             })
         };
+        let catch = ErrorCatch::new(&self.device);
         let pixels_buffer = buffer("band pixels", pixels * size_of::<GpuPixel>() as u64, storage_usage());
         let staging = buffer(
             "band readback",
@@ -461,6 +516,7 @@ impl GpuTracer {
         let frame_buffers =
             [self.camera.clone(), self.band_uniform.clone(), pixels_buffer.clone(), states, self.control.clone()];
         let frame_group = bind_all(&self.device, "frame", &self.frame_layout, &frame_buffers);
+        catch.check("cannot make the per-pixel buffers")?;
         self.band = Some(BandBuffers { pixels_capacity: pixels, pixels: pixels_buffer, staging, frame_group });
         Ok(())
     }
@@ -596,10 +652,12 @@ impl GpuTracer {
     fn read_band(&self, count: usize, costs: &mut Costs) -> Result<Vec<GpuPixel>> {
         let b = self.band.as_ref().expect("band buffers made before a render");
         let bytes = (count * size_of::<GpuPixel>()) as u64;
+        let catch = ErrorCatch::new(&self.device);
         let mut encoder =
             self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
         encoder.copy_buffer_to_buffer(&b.pixels, 0, &b.staging, 0, bytes);
         let index = self.queue.submit([encoder.finish()]);
+        catch.check("the GPU rejected the image readback")?;
         let slice = b.staging.slice(..bytes);
         self.wait_mapped(&slice, index)?;
         let copy_start = Instant::now();
@@ -655,6 +713,9 @@ impl GpuTracer {
         while !done || !pending.is_empty() {
             if !done && pending.len() < IN_FLIGHT {
                 let slot = batch % IN_FLIGHT;
+                // Checked batch by batch: a rejected batch never updates the live count, so
+                // waiting on it would never end.
+                let catch = ErrorCatch::new(&self.device);
                 let mut encoder =
                     self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("advance") });
                 {
@@ -674,6 +735,10 @@ impl GpuTracer {
                         pass.set_pipeline(&self.kernels.init);
                         pass.dispatch_workgroups(gx, gy, 1);
                     }
+                    if self.fault.take() {
+                        pass.set_pipeline(&self.kernels.init);
+                        pass.dispatch_workgroups(u32::MAX, 1, 1);
+                    }
                     for _ in 0..self.options.rounds_per_submit {
                         pass.set_pipeline(&self.kernels.args);
                         pass.set_bind_group(0, &self.args_group, &[]);
@@ -689,7 +754,9 @@ impl GpuTracer {
                     encoder.resolve_query_set(&t.queries, q..q + 2, &t.resolve, 256 * slot as u64);
                     encoder.copy_buffer_to_buffer(&t.resolve, 256 * slot as u64, &self.readback[slot], 16, 16);
                 }
-                pending.push_back((slot, self.queue.submit([encoder.finish()])));
+                let index = self.queue.submit([encoder.finish()]);
+                catch.check("the GPU rejected a batch of dispatches")?;
+                pending.push_back((slot, index));
                 costs.submits += 1;
                 batch += 1;
                 if pending.len() < IN_FLIGHT && !done {

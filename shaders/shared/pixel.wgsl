@@ -151,6 +151,33 @@ fn pixel_store(index: u32, s: PixelWork, m: MailboxSlots) {
     );
 }
 
+// A pixel parked at PH_SHADE (every pixel between the timed trace and shade kernels) needs
+// only what shading_begin reads: the camera ray's direction and its closest hit, 11 words
+// instead of GpuRayState's 80, mailbox included (llvmpipe scatters storage writes one lane at a
+// time). The mailbox is not carried: every shadow ray starts a fresh one.
+fn pixel_store_hit(index: u32, s: PixelWork) {
+    let b = s.search.best;
+    states[index].dir = vec4<f32>(s.dir, 0.0);
+    states[index].best_t = b.t;
+    states[index].best_prim = b.prim;
+    states[index].best_u = b.u;
+    states[index].best_v = b.v;
+    states[index].flags = select(0u, STATE_FOUND, b.found);
+    states[index].phase = s.phase;
+    states[index].slot = s.slot;
+}
+
+// pixel_store_hit's words back; shading_begin sets up the rest of the state anew.
+fn pixel_load_hit(index: u32) -> PixelWork {
+    var s: PixelWork;
+    s.phase = PH_SHADE;
+    s.slot = states[index].slot;
+    s.dir = states[index].dir.xyz;
+    let found = pixel_flag(states[index].flags, STATE_FOUND);
+    s.search.best = GridHit(states[index].best_t, states[index].best_prim, states[index].best_u, states[index].best_v, found);
+    return s;
+}
+
 // The camera sample of `slot`: the centre ray first when the render wants it (the AOVs, or
 // the color at spp 1), then the jittered samples 0 .. spp in order.
 fn pixel_sample(slot: u32) -> u32 {
@@ -267,6 +294,8 @@ fn pixel_advance(index: u32, x: u32, y: u32) -> u32 {
     if phase == PH_GEN {
         s.phase = PH_GEN;
         s.slot = states[index].slot;
+    } else if phase == PH_SHADE {
+        s = pixel_load_hit(index);
     } else {
         s = pixel_load(index);
     }
@@ -275,7 +304,7 @@ fn pixel_advance(index: u32, x: u32, y: u32) -> u32 {
     if MAILBOX {
         // PH_GEN starts a fresh mailbox.
         var m = array<vec4<u32>, 4>(vec4<u32>(MAILBOX_EMPTY), vec4<u32>(MAILBOX_EMPTY), vec4<u32>(MAILBOX_EMPTY), vec4<u32>(MAILBOX_EMPTY));
-        if phase != PH_GEN {
+        if phase != PH_GEN && phase != PH_SHADE {
             m = states[index].mailbox;
         }
         mailbox = MailboxSlots(
@@ -366,6 +395,8 @@ fn pixel_advance(index: u32, x: u32, y: u32) -> u32 {
     if s.phase == PH_DONE || s.phase == PH_GEN {
         states[index].phase = s.phase;
         states[index].slot = s.slot;
+    } else if s.phase == PH_SHADE {
+        pixel_store_hit(index, s);
     } else {
         pixel_store(index, s, mailbox);
     }

@@ -42,7 +42,7 @@ pub struct GpuOptions {
     /// Loop iterations (triangle tests, cell steps, lights) one invocation runs per advance
     /// dispatch before it stores its pixel's state for the next: far below llvmpipe's 65535
     /// per invocation, so no scene is cut short; a smaller budget balances the two cores
-    /// better at the end of a dispatch, a larger one needs fewer dispatches (see README).
+    /// better at the end of a dispatch, a larger one needs fewer dispatches (docs/gpu.md).
     pub budget: u32,
     /// Advance dispatches per submit; the live count is read back after each submit, with the
     /// next submit already queued.
@@ -72,8 +72,8 @@ pub struct GpuOptions {
     pub light_buffer_cache: bool,
     /// Triangles as index triples into one vertex array (about half the memory of the
     /// pre-gathered corners, 16 bytes per triangle plus 16 per vertex instead of 48 per
-    /// triangle) at the cost of a dependent read per test. Off by default (see README for
-    /// what each costs on lavapipe).
+    /// triangle) at the cost of a dependent read per test. Off by default (docs/design.md,
+    /// "The GPU path", says what each costs on lavapipe).
     pub indexed_triangles: bool,
     /// Emissive triangles as an area light with this many shadow rays per shaded point, as
     /// `CpuTracer::with_area_lights` (0: they only glow, the default; `HAS_AREA_LIGHTS`

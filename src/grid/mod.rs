@@ -21,7 +21,8 @@ use glam::Vec3;
 use crate::geometry::Aabb;
 
 /// Default `lambda` (cells per triangle) for `n_a = ceil(d_a * cbrt(lambda * N / V))`;
-/// chosen by measuring render time across lambdas on the shared models (see README).
+/// chosen by measuring render time across lambdas on the shared models (docs/design.md,
+/// "Choosing lambda").
 pub const DEFAULT_DENSITY: f32 = 4.0;
 
 /// Default cap on the number of cells (64 MiB of `cell_start`).

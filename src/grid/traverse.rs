@@ -75,7 +75,7 @@ impl TestFilter for NoMailbox {
 }
 
 /// Slots of the per-ray mailbox (a power of two): chosen by measuring tests saved on the
-/// shared models (see README).
+/// shared models (docs/design.md, "Mailbox").
 pub const MAILBOX_SLOTS: usize = 16;
 
 /// The lecture's optimised mailbox: a small per-ray hash table of triangle ids already tested,

@@ -28,7 +28,8 @@ pub struct LightBufferOptions {
     pub references_per_triangle: Option<f64>,
 }
 
-/// References per triangle and light that the automatic resolution allows (see README).
+/// References per triangle and light that the automatic resolution allows (docs/design.md,
+/// "Light buffer").
 pub const AUTO_REFERENCES_PER_TRIANGLE: f64 = 16.0;
 
 impl Default for LightBufferOptions {

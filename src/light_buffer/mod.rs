@@ -21,8 +21,8 @@ use glam::Vec3;
 use crate::geometry::{intersect_triangle, Ray};
 use crate::grid::TraversalCounters;
 
-/// Default resolution R of each face, chosen by measurement (see README): at 256 the light
-/// buffer at least halves shadow-ray time on the shared models; the automatic choice
+/// Default resolution R of each face, chosen by measurement (docs/design.md, "Light buffer"):
+/// at 256 the light buffer at least halves shadow-ray time on the shared models; the automatic choice
 /// ([`LightBufferOptions::auto`]) lowers it for scenes of large triangles.
 pub const DEFAULT_RESOLUTION: u32 = 256;
 

@@ -18,7 +18,7 @@ use crate::geometry::Aabb;
 use crate::grid::{Insertion, Lattice, DEFAULT_MAX_CELLS};
 
 /// Default top-level `lambda` (top cells per triangle); chosen by measuring render time on the
-/// shared models (README, "Two-level grid").
+/// shared models (docs/design.md, "Two-level grid").
 pub const DEFAULT_TOP_DENSITY: f32 = 1.0 / 32.0;
 
 /// Default leaf-level `lambda` (leaf cells per triangle reference of a top cell); measured with

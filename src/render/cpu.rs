@@ -101,61 +101,64 @@ impl<'a> CpuTracer<'a> {
         })
     }
 
-    /// Closest hits of `rays` (each `t` in `(0, inf)`) into `hits`: in packets of the rays of
-    /// one axis frame within each run of [`MAX_RAYS`] (the caller orders rays so a run is a
-    /// coherent block), single rays where fewer than [`MIN_PACKET`] share a frame.
+    /// Closest hits of `rays` (each `t` in `(0, inf)`) into `hits`, in packets as
+    /// [`CpuTracer::batch`] makes them.
     fn closest_hits(&self, rays: &[Ray], hits: &mut [Option<Hit>], counters: &mut TraversalCounters) {
-        let Some(accel) = self.packet_accel() else {
-            for (ray, hit) in rays.iter().zip(hits.iter_mut()) {
-                *hit = self.closest_hit(ray, counters);
-            }
-            return;
-        };
-        for (block, block_hits) in rays.chunks(MAX_RAYS).zip(hits.chunks_mut(MAX_RAYS)) {
-            for lanes in frames(block) {
-                let members: Vec<(Ray, f32, f32)> = lanes.iter().map(|&i| (block[i], 0.0, f32::MAX)).collect();
-                match RayPacket::new(&members).filter(|p| p.len() >= MIN_PACKET) {
-                    Some(packet) => {
-                        let found = accel.closest_hits(&self.triangles, &packet, counters);
-                        for (k, &i) in lanes.iter().enumerate() {
-                            block_hits[i] = found[k];
-                        }
-                    }
-                    None => {
-                        for &i in &lanes {
-                            block_hits[i] = self.closest_hit(&block[i], counters);
-                        }
-                    }
-                }
-            }
-        }
+        let rays: Vec<(Ray, f32)> = rays.iter().map(|&r| (r, f32::MAX)).collect();
+        self.batch(
+            &rays,
+            hits,
+            counters,
+            |accel, packet, counters| accel.closest_hits(&self.triangles, packet, counters),
+            |(ray, _), counters| self.closest_hit(ray, counters),
+        );
     }
 
     /// Occlusion of `rays` (each with its `t_max`, `t_min` 0) into `blocked`, in packets as
-    /// [`CpuTracer::closest_hits`] makes them.
+    /// [`CpuTracer::batch`] makes them.
     fn occluded(&self, rays: &[(Ray, f32)], blocked: &mut [bool], counters: &mut TraversalCounters) {
+        self.batch(
+            rays,
+            blocked,
+            counters,
+            |accel, packet, counters| {
+                let mask = accel.occluded(&self.triangles, packet, counters);
+                std::array::from_fn(|k| mask >> k & 1 == 1)
+            },
+            |(ray, t_max), counters| self.any_hit(ray, 0.0, *t_max, counters),
+        );
+    }
+
+    /// Answers `rays` (each with its `t_max`, `t_min` 0) into `out`: with `packet` for the
+    /// packets of the rays of one axis frame within each run of [`MAX_RAYS`] (the caller orders
+    /// rays so a run is a coherent block; lane `k` answers the packet's `k`-th ray), with
+    /// `single` where packets are off or fewer than [`MIN_PACKET`] share a frame.
+    fn batch<T: Copy>(
+        &self,
+        rays: &[(Ray, f32)],
+        out: &mut [T],
+        counters: &mut TraversalCounters,
+        packet: impl Fn(&PacketAccel, &RayPacket, &mut TraversalCounters) -> [T; MAX_RAYS],
+        single: impl Fn(&(Ray, f32), &mut TraversalCounters) -> T,
+    ) {
         let Some(accel) = self.packet_accel() else {
-            for (&(ray, t_max), b) in rays.iter().zip(blocked.iter_mut()) {
-                *b = self.any_hit(&ray, 0.0, t_max, counters);
+            for (ray, o) in rays.iter().zip(out.iter_mut()) {
+                *o = single(ray, counters);
             }
             return;
         };
-        for (block, block_blocked) in rays.chunks(MAX_RAYS).zip(blocked.chunks_mut(MAX_RAYS)) {
-            let only_rays: Vec<Ray> = block.iter().map(|r| r.0).collect();
-            for lanes in frames(&only_rays) {
+        for (block, block_out) in rays.chunks(MAX_RAYS).zip(out.chunks_mut(MAX_RAYS)) {
+            let frame = |i: usize| block[i].0.is_finite().then_some(block[i].0.axes);
+            for lanes in group_by(block.len(), frame) {
                 let members: Vec<(Ray, f32, f32)> = lanes.iter().map(|&i| (block[i].0, 0.0, block[i].1)).collect();
                 match RayPacket::new(&members).filter(|p| p.len() >= MIN_PACKET) {
-                    Some(packet) => {
-                        let mask = accel.occluded(&self.triangles, &packet, counters);
+                    Some(p) => {
+                        let answers = packet(&accel, &p, counters);
                         for (k, &i) in lanes.iter().enumerate() {
-                            block_blocked[i] = mask >> k & 1 == 1;
+                            block_out[i] = answers[k];
                         }
                     }
-                    None => {
-                        for &i in &lanes {
-                            block_blocked[i] = self.any_hit(&block[i].0, 0.0, block[i].1, counters);
-                        }
-                    }
+                    None => lanes.iter().for_each(|&i| block_out[i] = single(&block[i], counters)),
                 }
             }
         }
@@ -591,14 +594,14 @@ struct TileResult {
     shade: Duration,
 }
 
-/// The rays of `block` grouped by axis frame (indices, in order); non-finite rays alone.
-fn frames(block: &[Ray]) -> Vec<Vec<usize>> {
-    let mut groups: Vec<(Option<[usize; 3]>, Vec<usize>)> = Vec::new();
-    for (i, r) in block.iter().enumerate() {
-        let key = r.is_finite().then_some(r.axes);
-        match groups.iter_mut().find(|g| g.0.is_some() && g.0 == key) {
+/// Indices `0..n` grouped by `key` (in order); those without a key each alone.
+fn group_by<K: PartialEq>(n: usize, key: impl Fn(usize) -> Option<K>) -> Vec<Vec<usize>> {
+    let mut groups: Vec<(Option<K>, Vec<usize>)> = Vec::new();
+    for i in 0..n {
+        let k = key(i);
+        match groups.iter_mut().find(|g| g.0.is_some() && g.0 == k) {
             Some(g) => g.1.push(i),
-            None => groups.push((key, vec![i])),
+            None => groups.push((k, vec![i])),
         }
     }
     groups.into_iter().map(|g| g.1).collect()

@@ -96,42 +96,131 @@ struct Segments {
     hi: Lanes,
 }
 
+/// The eight lanes of group `g` of `mask`, as booleans (for loops the compiler vectorises).
+#[inline(always)]
+fn bits(mask: u64, g: usize) -> [bool; LANES] {
+    let b = (mask >> (g * LANES)) as u8;
+    std::array::from_fn(|i| b & (1 << i) != 0)
+}
+
+/// Eight booleans as the bits of group `g` of a lane mask.
+#[inline(always)]
+fn pack(b: [bool; LANES], g: usize) -> u64 {
+    let mut m = 0u8;
+    for (i, &x) in b.iter().enumerate() {
+        m |= (x as u8) << i;
+    }
+    (m as u64) << (g * LANES)
+}
+
+/// The lesser of two values (the second when they are unordered): one instruction, unlike
+/// [`f32::min`].
+#[inline(always)]
+fn lesser(a: f32, b: f32) -> f32 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+/// The greater of two values (the second when they are unordered).
+#[inline(always)]
+fn greater(a: f32, b: f32) -> f32 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// Eight running minima (`MIN`) or maxima, each lane's own, reduced to one at the end: the
+/// form in which a reduction over lanes stays in one register.
+#[derive(Clone, Copy)]
+struct Extreme<const MIN: bool>([f32; LANES]);
+
+impl<const MIN: bool> Extreme<MIN> {
+    #[inline(always)]
+    fn new() -> Self {
+        Extreme([if MIN { f32::INFINITY } else { f32::NEG_INFINITY }; LANES])
+    }
+
+    /// Takes `x` into lane `i` where `keep`.
+    #[inline(always)]
+    fn take(&mut self, i: usize, x: f32, keep: bool) {
+        let e = if MIN { lesser(x, self.0[i]) } else { greater(x, self.0[i]) };
+        self.0[i] = if keep { e } else { self.0[i] };
+    }
+
+    #[inline(always)]
+    fn value(&self) -> f32 {
+        self.0.iter().fold(self.0[0], |a, &b| if MIN { lesser(a, b) } else { greater(a, b) })
+    }
+}
+
 /// Clips each lane of `lanes` to the box `[min, max]` within `[t_min, reach]`, as
 /// [`ray_box`](crate::geometry::ray_box) does.
 #[inline(always)]
 fn clip(p: &RayPacket, s: &Search, lanes: u64, min: Vec3, max: Vec3) -> Segments {
     let mut out = Segments { lanes: 0, lo: [0.0; MAX_RAYS], hi: [0.0; MAX_RAYS] };
     for g in groups(lanes) {
-        for i in 0..LANES {
+        let mut inside = [false; LANES];
+        for (i, inside) in inside.iter_mut().enumerate() {
             let l = g * LANES + i;
             let (mut t0, mut t1) = (p.t_min[l], s.reach(l, p));
             for a in 0..3 {
                 let (o, inv) = (p.origin[a][l], p.inv_dir[a][l]);
                 let (n, f) = ((min[a] - o) * inv, (max[a] - o) * inv);
-                let (near, far) = if inv == 0.0 {
-                    let within = o >= min[a] && o <= max[a];
-                    (f32::NEG_INFINITY, if within { f32::INFINITY } else { f32::NEG_INFINITY })
-                } else {
-                    (n.min(f), n.max(f))
-                };
+                let within = o >= min[a] && o <= max[a];
+                let parallel = inv == 0.0;
+                let near = if parallel { f32::NEG_INFINITY } else { n.min(f) };
+                let far = if parallel { if within { f32::INFINITY } else { f32::NEG_INFINITY } } else { n.max(f) };
                 t0 = t0.max(near);
                 t1 = t1.min(far);
             }
             out.lo[l] = t0;
             out.hi[l] = t1;
-            out.lanes |= ((t0 * (1.0 - CROSSING_SLACK) <= t1) as u64) << l;
+            *inside = t0 * (1.0 - CROSSING_SLACK) <= t1;
         }
+        out.lanes |= pack(inside, g);
     }
     out.lanes &= lanes;
     out
 }
 
+/// Columns of a slice's rectangle whose lane masks are kept (wider rectangles recompute the
+/// rest per row).
+const COLUMNS: usize = 32;
+
+/// Each lane's widened extent in the two axes across a slice.
+struct LaneExtents {
+    u_lo: Lanes,
+    u_hi: Lanes,
+    v_lo: Lanes,
+    v_hi: Lanes,
+}
+
+/// The lanes of `lanes` whose extent `[lo, hi]` on `axis` reaches cell `i` of `lattice`: meets
+/// the closed interval between its planes, the outermost cells reaching on to infinity (as
+/// [`Lattice::cell_range`] clamps).
+#[inline(always)]
+fn lanes_reaching(lattice: &Lattice, axis: usize, i: u32, lo: &Lanes, hi: &Lanes, lanes: u64) -> u64 {
+    let a = if i == 0 { f32::NEG_INFINITY } else { lattice.plane(axis, i) };
+    let b = if i + 1 == lattice.dims[axis] { f32::INFINITY } else { lattice.plane(axis, i + 1) };
+    let mut out = 0u64;
+    for g in groups(lanes) {
+        let reaches: [bool; LANES] = std::array::from_fn(|k| (lo[g * LANES + k] <= b) & (hi[g * LANES + k] >= a));
+        out |= pack(reaches, g);
+    }
+    out & lanes
+}
+
 /// Walks `lattice` slice by slice along axis `K` (the packet's dominant axis) with the
-/// `segments` of the lanes inside its box, calling `visit(search, cell, in_slice)`
-/// for every cell of each slice's rectangle, `in_slice` being the lanes whose segments pass the
-/// slice. After each slice a lane whose hit lies before the slice's far plane (less the
-/// confirmation slack) leaves this walk, and above the leaf level also the search: nothing it has not
-/// met can be closer.
+/// `segments` of the lanes inside its box, calling `visit(search, cell, lanes)` for every cell of
+/// each slice's rectangle that some lane reaches, `lanes` being the active lanes whose segments
+/// in the slice (widened against rounding) reach the cell. After each slice a lane whose hit
+/// lies before the slice's far plane (less the confirmation slack) leaves this walk, and above
+/// the leaf level also the search: nothing it has not met can be closer.
 #[inline(always)]
 fn walk_lattice<const U: usize, const V: usize, const K: usize>(
     lattice: &Lattice,
@@ -146,23 +235,22 @@ fn walk_lattice<const U: usize, const V: usize, const K: usize>(
         return;
     }
     // Magnitudes of the origins, for the rounding slack of positions.
-    let mut mag = [0.0f32; 3];
-    let (mut k_lo, mut k_hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    let mut mag = [Extreme::<false>::new(); 3];
+    let (mut k_lo, mut k_hi) = (Extreme::<true>::new(), Extreme::<false>::new());
     for g in groups(lanes) {
+        let live = bits(lanes, g);
         for i in 0..LANES {
             let l = g * LANES + i;
-            if lanes >> l & 1 == 0 {
-                continue;
-            }
             for (a, m) in mag.iter_mut().enumerate() {
-                *m = m.max(p.origin[a][l].abs());
+                m.take(i, p.origin[a][l].abs(), live[i]);
             }
             let (a, b) = (p.origin[K][l] + p.dir[K][l] * lo[l], p.origin[K][l] + p.dir[K][l] * hi[l]);
-            k_lo = k_lo.min(a.min(b));
-            k_hi = k_hi.max(a.max(b));
+            k_lo.take(i, a.min(b), live[i]);
+            k_hi.take(i, a.max(b), live[i]);
         }
     }
-    let (k_lo, k_hi) = widen(k_lo, k_hi, mag[K]);
+    let mag = [mag[0].value().max(0.0), mag[1].value().max(0.0), mag[2].value().max(0.0)];
+    let (k_lo, k_hi) = widen(k_lo.value(), k_hi.value(), mag[K]);
     let (first, last) = lattice.cell_range(K, k_lo, k_hi);
     let forward = p.dir[K][lanes.trailing_zeros() as usize] > 0.0;
     let (nu, nv) = (lattice.dims[U] as usize, lattice.dims[V] as usize);
@@ -172,6 +260,8 @@ fn walk_lattice<const U: usize, const V: usize, const K: usize>(
         _ => lattice.dims[0] as usize * lattice.dims[1] as usize,
     };
     let (su, sv, sk) = (stride(U), stride(V), stride(K));
+    let mut ext = LaneExtents { u_lo: [0.0; MAX_RAYS], u_hi: [0.0; MAX_RAYS], v_lo: [0.0; MAX_RAYS], v_hi: [0.0; MAX_RAYS] };
+    let mut far_t = [0.0f32; MAX_RAYS];
     for n in 0..=(last - first) {
         let slice = if forward { first + n } else { last - n };
         lanes &= s.active;
@@ -183,11 +273,14 @@ fn walk_lattice<const U: usize, const V: usize, const K: usize>(
         } else {
             (lattice.plane(K, slice + 1), lattice.plane(K, slice))
         };
-        let (mut u_lo, mut u_hi, mut v_lo, mut v_hi) =
-            (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
+        // Each lane's own widened extent in U and V within the slice: a cell of the slice's
+        // rectangle is visited by the lanes whose extents reach it, not by the whole packet.
+        let (mut u_lo, mut u_hi) = (Extreme::<true>::new(), Extreme::<false>::new());
+        let (mut v_lo, mut v_hi) = (Extreme::<true>::new(), Extreme::<false>::new());
         let mut in_slice = 0u64;
-        let mut far_t = [0.0f32; MAX_RAYS];
         for g in groups(lanes) {
+            let live = bits(lanes, g);
+            let mut passes = [false; LANES];
             for i in 0..LANES {
                 let l = g * LANES + i;
                 let (o, inv) = (p.origin[K][l], p.inv_dir[K][l]);
@@ -195,46 +288,59 @@ fn walk_lattice<const U: usize, const V: usize, const K: usize>(
                 far_t[l] = t_far;
                 let a = lo[l].max(t_near - CROSSING_SLACK * t_near.abs());
                 let b = hi[l].min(s.reach(l, p)).min(t_far + CROSSING_SLACK * t_far.abs());
-                let passes = (a <= b) & (lanes >> l & 1 == 1);
-                in_slice |= (passes as u64) << l;
+                passes[i] = (a <= b) & live[i];
                 let (ua, ub) = (p.origin[U][l] + p.dir[U][l] * a, p.origin[U][l] + p.dir[U][l] * b);
                 let (va, vb) = (p.origin[V][l] + p.dir[V][l] * a, p.origin[V][l] + p.dir[V][l] * b);
-                if passes {
-                    u_lo = u_lo.min(ua.min(ub));
-                    u_hi = u_hi.max(ua.max(ub));
-                    v_lo = v_lo.min(va.min(vb));
-                    v_hi = v_hi.max(va.max(vb));
-                }
+                let (ul, uh) = widen(ua.min(ub), ua.max(ub), mag[U]);
+                let (vl, vh) = widen(va.min(vb), va.max(vb), mag[V]);
+                (ext.u_lo[l], ext.u_hi[l], ext.v_lo[l], ext.v_hi[l]) = (ul, uh, vl, vh);
+                u_lo.take(i, ul, passes[i]);
+                u_hi.take(i, uh, passes[i]);
+                v_lo.take(i, vl, passes[i]);
+                v_hi.take(i, vh, passes[i]);
             }
+            in_slice |= pack(passes, g);
         }
         if in_slice != 0 {
-            let (u_lo, u_hi) = widen(u_lo, u_hi, mag[U]);
-            let (v_lo, v_hi) = widen(v_lo, v_hi, mag[V]);
-            let (u0, u1) = lattice.cell_range(U, u_lo, u_hi);
-            let (v0, v1) = lattice.cell_range(V, v_lo, v_hi);
+            let (u0, u1) = lattice.cell_range(U, u_lo.value(), u_hi.value());
+            let (v0, v1) = lattice.cell_range(V, v_lo.value(), v_hi.value());
             debug_assert!(u1 < nu as u32 && v1 < nv as u32);
+            // The lanes reaching each column of the rectangle (the first COLUMNS of them kept).
+            let mut columns = [0u64; COLUMNS];
+            let column = |u: u32| lanes_reaching(lattice, U, u, &ext.u_lo, &ext.u_hi, in_slice);
+            for (u, c) in (u0..=u1).zip(columns.iter_mut()) {
+                *c = column(u);
+            }
             let base = slice as usize * sk;
             for v in v0..=v1 {
+                let row = lanes_reaching(lattice, V, v, &ext.v_lo, &ext.v_hi, in_slice);
+                if row == 0 {
+                    continue;
+                }
                 for u in u0..=u1 {
-                    s.cells += in_slice.count_ones() as u64;
-                    if level == Level::Top {
-                        s.top_cells += in_slice.count_ones() as u64;
+                    let k = (u - u0) as usize;
+                    let cell_lanes = row & if k < COLUMNS { columns[k] } else { column(u) } & s.active;
+                    if cell_lanes == 0 {
+                        continue;
                     }
-                    visit(s, base + v as usize * sv + u as usize * su, in_slice & s.active);
+                    s.cells += cell_lanes.count_ones() as u64;
+                    if level == Level::Top {
+                        s.top_cells += cell_lanes.count_ones() as u64;
+                    }
+                    visit(s, base + v as usize * sv + u as usize * su, cell_lanes);
                 }
             }
         }
         // A hit before the slice's far plane cannot be beaten by a cell beyond it.
         for g in groups(lanes) {
-            for i in 0..LANES {
+            let done: [bool; LANES] = std::array::from_fn(|i| {
                 let l = g * LANES + i;
-                let done = s.prim[l] != NONE && s.best_t[l] <= far_t[l].min(hi[l]) * (1.0 - CONFIRM_SLACK);
-                if done && lanes >> l & 1 == 1 {
-                    lanes &= !(1u64 << l);
-                    if level != Level::Leaf {
-                        s.active &= !(1u64 << l);
-                    }
-                }
+                (s.prim[l] != NONE) & (s.best_t[l] <= far_t[l].min(hi[l]) * (1.0 - CONFIRM_SLACK))
+            });
+            let done = pack(done, g) & lanes;
+            lanes &= !done;
+            if level != Level::Leaf {
+                s.active &= !done;
             }
         }
     }

@@ -305,9 +305,14 @@ impl<'a> CpuTracer<'a> {
             }
         }
         let n = r.pixels.len();
-        // The pixels block by block (8 x 8), each block a packet's worth of coherent rays.
+        // The pixels block by block (8 x 8), each block a packet's worth of coherent rays, and
+        // within a block 4 x 2 at a time: the eight rays a triangle test takes at once lie as
+        // close together as they can.
         let mut order: Vec<usize> = (0..n).collect();
-        order.sort_by_key(|&i| (r.pixels[i].1 / 8, r.pixels[i].0 / 8));
+        order.sort_by_key(|&i| {
+            let (x, y) = r.pixels[i];
+            (y / 8, x / 8, y % 8 / 2, x % 8 / 4)
+        });
         let mut hits: Vec<(Ray, Option<Hit>)> = Vec::with_capacity(n);
         // The centre ray gives the AOVs, and the color too when spp is 1 (not when refining
         // masked pixels, which only add samples).

@@ -18,6 +18,10 @@ type Lanes = [f32; MAX_RAYS];
 struct Search {
     /// Closest hit so far per lane (`t_max` while none), or the any-hit search's `t_max`.
     best_t: Lanes,
+    /// How far along each lane a closer hit can still lie (the single-ray walk's reach):
+    /// `t_max` while there is no hit, else the hit's distance widened by the confirmation
+    /// slack (kept, not recomputed: it changes only with the hit).
+    reach: Lanes,
     prim: [u32; MAX_RAYS],
     u: Lanes,
     v: Lanes,
@@ -35,6 +39,7 @@ impl Search {
     fn new(p: &RayPacket) -> Search {
         Search {
             best_t: p.t_max,
+            reach: p.t_max,
             prim: [NONE; MAX_RAYS],
             u: [0.0; MAX_RAYS],
             v: [0.0; MAX_RAYS],
@@ -44,17 +49,6 @@ impl Search {
             cells: 0,
             top_cells: 0,
             skips: 0,
-        }
-    }
-
-    /// How far along lane `l` a closer hit can still lie (the single-ray walk's reach).
-    #[inline(always)]
-    fn reach(&self, l: usize, p: &RayPacket) -> f32 {
-        let widened = (self.best_t[l] / (1.0 - CONFIRM_SLACK)).min(p.t_max[l]);
-        if self.prim[l] == NONE {
-            p.t_max[l]
-        } else {
-            widened
         }
     }
 
@@ -114,7 +108,7 @@ fn pack(b: [bool; LANES], g: usize) -> u64 {
 }
 
 /// The lesser of two values (the second when they are unordered): one instruction, unlike
-/// [`f32::min`].
+/// [`f32::min`]. Every value the walk compares is finite, so the two agree.
 #[inline(always)]
 fn lesser(a: f32, b: f32) -> f32 {
     if a < b {
@@ -167,16 +161,16 @@ fn clip(p: &RayPacket, s: &Search, lanes: u64, min: Vec3, max: Vec3) -> Segments
         let mut inside = [false; LANES];
         for (i, inside) in inside.iter_mut().enumerate() {
             let l = g * LANES + i;
-            let (mut t0, mut t1) = (p.t_min[l], s.reach(l, p));
+            let (mut t0, mut t1) = (p.t_min[l], s.reach[l]);
             for a in 0..3 {
                 let (o, inv) = (p.origin[a][l], p.inv_dir[a][l]);
                 let (n, f) = ((min[a] - o) * inv, (max[a] - o) * inv);
                 let within = o >= min[a] && o <= max[a];
                 let parallel = inv == 0.0;
-                let near = if parallel { f32::NEG_INFINITY } else { n.min(f) };
-                let far = if parallel { if within { f32::INFINITY } else { f32::NEG_INFINITY } } else { n.max(f) };
-                t0 = t0.max(near);
-                t1 = t1.min(far);
+                let near = if parallel { f32::NEG_INFINITY } else { lesser(n, f) };
+                let far = if parallel { if within { f32::INFINITY } else { f32::NEG_INFINITY } } else { greater(n, f) };
+                t0 = greater(t0, near);
+                t1 = lesser(t1, far);
             }
             out.lo[l] = t0;
             out.hi[l] = t1;
@@ -245,8 +239,8 @@ fn walk_lattice<const U: usize, const V: usize, const K: usize>(
                 m.take(i, p.origin[a][l].abs(), live[i]);
             }
             let (a, b) = (p.origin[K][l] + p.dir[K][l] * lo[l], p.origin[K][l] + p.dir[K][l] * hi[l]);
-            k_lo.take(i, a.min(b), live[i]);
-            k_hi.take(i, a.max(b), live[i]);
+            k_lo.take(i, lesser(a, b), live[i]);
+            k_hi.take(i, greater(a, b), live[i]);
         }
     }
     let mag = [mag[0].value().max(0.0), mag[1].value().max(0.0), mag[2].value().max(0.0)];
@@ -286,13 +280,13 @@ fn walk_lattice<const U: usize, const V: usize, const K: usize>(
                 let (o, inv) = (p.origin[K][l], p.inv_dir[K][l]);
                 let (t_near, t_far) = ((near_plane - o) * inv, (far_plane - o) * inv);
                 far_t[l] = t_far;
-                let a = lo[l].max(t_near - CROSSING_SLACK * t_near.abs());
-                let b = hi[l].min(s.reach(l, p)).min(t_far + CROSSING_SLACK * t_far.abs());
+                let a = greater(lo[l], t_near - CROSSING_SLACK * t_near.abs());
+                let b = lesser(lesser(hi[l], s.reach[l]), t_far + CROSSING_SLACK * t_far.abs());
                 passes[i] = (a <= b) & live[i];
                 let (ua, ub) = (p.origin[U][l] + p.dir[U][l] * a, p.origin[U][l] + p.dir[U][l] * b);
                 let (va, vb) = (p.origin[V][l] + p.dir[V][l] * a, p.origin[V][l] + p.dir[V][l] * b);
-                let (ul, uh) = widen(ua.min(ub), ua.max(ub), mag[U]);
-                let (vl, vh) = widen(va.min(vb), va.max(vb), mag[V]);
+                let (ul, uh) = widen(lesser(ua, ub), greater(ua, ub), mag[U]);
+                let (vl, vh) = widen(lesser(va, vb), greater(va, vb), mag[V]);
                 (ext.u_lo[l], ext.u_hi[l], ext.v_lo[l], ext.v_hi[l]) = (ul, uh, vl, vh);
                 u_lo.take(i, ul, passes[i]);
                 u_hi.take(i, uh, passes[i]);
@@ -335,7 +329,7 @@ fn walk_lattice<const U: usize, const V: usize, const K: usize>(
         for g in groups(lanes) {
             let done: [bool; LANES] = std::array::from_fn(|i| {
                 let l = g * LANES + i;
-                (s.prim[l] != NONE) & (s.best_t[l] <= far_t[l].min(hi[l]) * (1.0 - CONFIRM_SLACK))
+                (s.prim[l] != NONE) & (s.best_t[l] <= lesser(far_t[l], hi[l]) * (1.0 - CONFIRM_SLACK))
             });
             let done = pack(done, g) & lanes;
             lanes &= !done;
@@ -386,6 +380,7 @@ fn test_ids<const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
                 let better = hits >> i & 1 == 1 && (t[i] < s.best_t[l] || id < s.prim[l]);
                 if better {
                     s.best_t[l] = t[i];
+                    s.reach[l] = (t[i] / (1.0 - CONFIRM_SLACK)).min(p.t_max[l]);
                     s.prim[l] = id;
                     s.u[l] = u[i];
                     s.v[l] = v[i];

@@ -383,7 +383,7 @@ impl<'a> CpuTracer<'a> {
     /// Direct lighting at a hit: emission plus, per light, Lambertian reflection of the light's
     /// irradiance, if an any-hit shadow ray reaches the light; then the area light's samples
     /// (random numbers from the camera sample's stream `key`).
-    /// `answered`: the occlusion of this hit's point-light shadow rays, in the order
+    /// `answered`: the hit's surface and the occlusion of its point-light shadow rays, in the order
     /// [`CpuTracer::shadow_queries`] lists them, when they were traced beforehand (as packets).
     fn shade(
         &self,
@@ -391,17 +391,19 @@ impl<'a> CpuTracer<'a> {
         hit: Option<&Hit>,
         key: u32,
         shadow: &mut TraversalCounters,
-        answered: Option<&[bool]>,
+        answered: Option<(&SurfacePoint, &[bool])>,
     ) -> Shaded {
         let Some(hit) = hit else {
             return Shaded::default();
         };
-        let (p, ng, n) = self.surface(ray, hit);
+        let (at, answered) = match answered {
+            Some((at, answers)) => (*at, Some(answers)),
+            None => (self.surface_point(ray, hit), None),
+        };
+        let SurfacePoint { p, ng, n, origin } = at;
         let material = &self.scene.materials[self.scene.triangle_materials[hit.prim as usize] as usize];
         let mut color = material.emissive;
         let (mut reaching, mut possible) = (0.0, 0.0);
-        // Off the surface on the side facing the viewer, robustly at any scale.
-        let origin = offset_ray_origin(p, ng);
         let mut asked = 0;
         for (index, light) in self.scene.lights.iter().enumerate() {
             let Some(inc) = incident_light(light, p) else { continue };
@@ -467,6 +469,13 @@ impl<'a> CpuTracer<'a> {
         Shaded { color, visibility }
     }
 
+    /// [`CpuTracer::surface`] and the origin of the hit's shadow rays.
+    fn surface_point(&self, ray: &Ray, hit: &Hit) -> SurfacePoint {
+        let (p, ng, n) = self.surface(ray, hit);
+        // Off the surface on the side facing the viewer, robustly at any scale.
+        SurfacePoint { p, ng, n, origin: offset_ray_origin(p, ng) }
+    }
+
     /// The hit point, the geometric normal facing the ray's origin and the shading normal.
     fn surface(&self, ray: &Ray, hit: &Hit) -> (Vec3, Vec3, Vec3) {
         let tri = &self.triangles[hit.prim as usize];
@@ -489,14 +498,13 @@ impl<'a> CpuTracer<'a> {
     /// [`CpuTracer::point_light_shadow_rays`] with each ray's light index.
     fn shadow_queries(&self, ray: &Ray, hit: &Hit) -> Vec<(usize, Ray, f32)> {
         let mut rays = Vec::new();
-        self.shadow_queries_into(ray, hit, &mut rays);
+        self.shadow_queries_into(&self.surface_point(ray, hit), &mut rays);
         rays
     }
 
-    /// [`CpuTracer::shadow_queries`], appended to `rays`.
-    fn shadow_queries_into(&self, ray: &Ray, hit: &Hit, rays: &mut Vec<(usize, Ray, f32)>) {
-        let (p, ng, n) = self.surface(ray, hit);
-        let origin = offset_ray_origin(p, ng);
+    /// [`CpuTracer::shadow_queries`] of the hit at `at`, appended to `rays`.
+    fn shadow_queries_into(&self, at: &SurfacePoint, rays: &mut Vec<(usize, Ray, f32)>) {
+        let SurfacePoint { p, ng, n, origin } = *at;
         for (index, light) in self.scene.lights.iter().enumerate() {
             let Some(inc) = incident_light(light, p) else { continue };
             if n.dot(inc.to_light) <= 0.0 || ng.dot(inc.to_light) <= 0.0 {
@@ -531,10 +539,14 @@ impl<'a> CpuTracer<'a> {
         let mut queries: Vec<(usize, Ray, f32)> = Vec::with_capacity(hits.len() * self.scene.lights.len());
         let mut start = Vec::with_capacity(hits.len() + 1);
         start.push(0);
+        // Each hit's surface, computed once for its queries and its shading.
+        let mut points = Vec::with_capacity(hits.len());
         for (ray, hit) in hits {
-            if let Some(h) = hit {
-                self.shadow_queries_into(ray, h, &mut queries);
+            let at = hit.as_ref().map(|h| self.surface_point(ray, h));
+            if let Some(at) = &at {
+                self.shadow_queries_into(at, &mut queries);
             }
+            points.push(at);
             start.push(queries.len());
         }
         let mut answers = vec![false; queries.len()];
@@ -561,7 +573,8 @@ impl<'a> CpuTracer<'a> {
         hits.iter()
             .enumerate()
             .map(|(i, (ray, hit))| {
-                self.shade(ray, hit.as_ref(), keys(i), shadow, Some(&answers[start[i]..start[i + 1]]))
+                let answered = points[i].as_ref().map(|at| (at, &answers[start[i]..start[i + 1]]));
+                self.shade(ray, hit.as_ref(), keys(i), shadow, answered)
             })
             .collect()
     }
@@ -582,6 +595,16 @@ impl<'a> CpuTracer<'a> {
             n
         }
     }
+}
+
+/// A hit's surface as shading needs it: the point, the geometric normal facing the ray's
+/// origin, the shading normal, and the origin of its shadow rays.
+#[derive(Clone, Copy)]
+struct SurfacePoint {
+    p: Vec3,
+    ng: Vec3,
+    n: Vec3,
+    origin: Vec3,
 }
 
 #[derive(Default)]

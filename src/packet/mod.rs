@@ -58,12 +58,18 @@ impl RayPacket {
     /// A packet of `rays` (each with its `(t_min, t_max)`), or `None` when they do not share
     /// one axis frame, are not finite, number more than [`MAX_RAYS`], or none at all.
     pub fn new(rays: &[(Ray, f32, f32)]) -> Option<RayPacket> {
-        let first = rays.first()?;
-        if rays.len() > MAX_RAYS || rays.iter().any(|(r, _, _)| r.axes != first.0.axes || !r.is_finite()) {
+        RayPacket::gather(rays.len(), |k| rays[k])
+    }
+
+    /// [`RayPacket::new`] of the `len` rays `ray(0)`, ..., `ray(len - 1)`, gathered without
+    /// an intermediate list.
+    pub fn gather(len: usize, ray: impl Fn(usize) -> (Ray, f32, f32)) -> Option<RayPacket> {
+        if len == 0 || len > MAX_RAYS {
             return None;
         }
+        let first = ray(0);
         let mut p = RayPacket {
-            len: rays.len(),
+            len,
             axes: first.0.axes,
             origin: [[0.0; MAX_RAYS]; 3],
             dir: [[0.0; MAX_RAYS]; 3],
@@ -73,15 +79,18 @@ impl RayPacket {
             t_max: [0.0; MAX_RAYS],
         };
         for l in 0..MAX_RAYS {
-            let (ray, t_min, t_max) = rays.get(l).unwrap_or(first);
-            for a in 0..3 {
-                p.origin[a][l] = ray.origin[a];
-                p.dir[a][l] = ray.dir[a];
-                p.inv_dir[a][l] = ray.inv_dir[a];
-                p.shear[a][l] = ray.shear[a];
+            let (r, t_min, t_max) = if l == 0 { first } else { ray(if l < len { l } else { 0 }) };
+            if l < len && (r.axes != first.0.axes || !r.is_finite()) {
+                return None;
             }
-            p.t_min[l] = *t_min;
-            p.t_max[l] = *t_max;
+            for a in 0..3 {
+                p.origin[a][l] = r.origin[a];
+                p.dir[a][l] = r.dir[a];
+                p.inv_dir[a][l] = r.inv_dir[a];
+                p.shear[a][l] = r.shear[a];
+            }
+            p.t_min[l] = t_min;
+            p.t_max[l] = t_max;
         }
         Some(p)
     }

@@ -148,17 +148,33 @@ impl<'a> CpuTracer<'a> {
             return;
         };
         for (block, block_out) in rays.chunks(MAX_RAYS).zip(out.chunks_mut(MAX_RAYS)) {
-            let frame = |i: usize| block[i].0.is_finite().then_some(block[i].0.axes);
-            for lanes in group_by(block.len(), frame) {
-                let members: Vec<(Ray, f32, f32)> = lanes.iter().map(|&i| (block[i].0, 0.0, block[i].1)).collect();
-                match RayPacket::new(&members).filter(|p| p.len() >= MIN_PACKET) {
+            // The block's rays by axis frame (in order), without allocating: `members[f]`
+            // lists the rays of frame `f`; non-finite rays go one at a time.
+            let mut members = [[0u8; MAX_RAYS]; FRAMES];
+            let mut counts = [0usize; FRAMES];
+            for (i, (ray, _)) in block.iter().enumerate() {
+                match frame_index(ray) {
+                    Some(f) => {
+                        members[f][counts[f]] = i as u8;
+                        counts[f] += 1;
+                    }
+                    None => block_out[i] = single(&block[i], counters),
+                }
+            }
+            for (lanes, &count) in members.iter().zip(&counts) {
+                let lanes = &lanes[..count];
+                let gathered = RayPacket::gather(count, |k| {
+                    let (ray, t_max) = block[lanes[k] as usize];
+                    (ray, 0.0, t_max)
+                });
+                match gathered.filter(|p| p.len() >= MIN_PACKET) {
                     Some(p) => {
                         let answers = packet(&accel, &p, counters);
                         for (k, &i) in lanes.iter().enumerate() {
-                            block_out[i] = answers[k];
+                            block_out[i as usize] = answers[k];
                         }
                     }
-                    None => lanes.iter().for_each(|&i| block_out[i] = single(&block[i], counters)),
+                    None => lanes.iter().for_each(|&i| block_out[i as usize] = single(&block[i as usize], counters)),
                 }
             }
         }
@@ -622,15 +638,13 @@ struct TileResult {
     shade: Duration,
 }
 
-/// Indices `0..n` grouped by `key` (in order); those without a key each alone.
-fn group_by<K: PartialEq>(n: usize, key: impl Fn(usize) -> Option<K>) -> Vec<Vec<usize>> {
-    let mut groups: Vec<(Option<K>, Vec<usize>)> = Vec::new();
-    for i in 0..n {
-        let k = key(i);
-        match groups.iter_mut().find(|g| g.0.is_some() && g.0 == k) {
-            Some(g) => g.1.push(i),
-            None => groups.push((k, vec![i])),
-        }
-    }
-    groups.into_iter().map(|g| g.1).collect()
+/// Axis frames of the watertight test (the dominant axis and its sign).
+const FRAMES: usize = 6;
+
+/// Which of the [`FRAMES`] a finite ray's axis frame is (the dominant axis `axes[2]`, and
+/// whether the other two are in cyclic order, which the sign of its direction decides);
+/// `None` for a non-finite ray.
+fn frame_index(ray: &Ray) -> Option<usize> {
+    let [x, _, z] = ray.axes;
+    ray.is_finite().then_some(z * 2 + usize::from(x != (z + 1) % 3))
 }

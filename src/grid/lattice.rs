@@ -66,6 +66,7 @@ impl Lattice {
     /// Cells overlapped by the closed interval `[lo, hi]` on `axis`, clamped to the lattice:
     /// cell i spans `[plane(i), plane(i+1)]`, and touching a plane counts as overlapping both
     /// neighbours.
+    #[inline]
     pub fn cell_range(&self, axis: usize, lo: f32, hi: f32) -> (u32, u32) {
         let n = self.dims[axis];
         let first = |x: f32| -> u32 {

@@ -301,13 +301,22 @@ fn walk_lattice<const U: usize, const V: usize, const K: usize>(
             debug_assert!(u1 < nu as u32 && v1 < nv as u32);
             // The lanes reaching each column of the rectangle (the first COLUMNS of them kept).
             let mut columns = [0u64; COLUMNS];
-            let column = |u: u32| lanes_reaching(lattice, U, u, &ext.u_lo, &ext.u_hi, in_slice);
+            // (A rectangle one cell wide or high needs no masks on that axis: every lane in
+            // the slice reaches its one column or row.)
+            let column = |u: u32| {
+                if u0 == u1 {
+                    in_slice
+                } else {
+                    lanes_reaching(lattice, U, u, &ext.u_lo, &ext.u_hi, in_slice)
+                }
+            };
             for (u, c) in (u0..=u1).zip(columns.iter_mut()) {
                 *c = column(u);
             }
             let base = slice as usize * sk;
             for v in v0..=v1 {
-                let row = lanes_reaching(lattice, V, v, &ext.v_lo, &ext.v_hi, in_slice);
+                let row =
+                    if v0 == v1 { in_slice } else { lanes_reaching(lattice, V, v, &ext.v_lo, &ext.v_hi, in_slice) };
                 if row == 0 {
                     continue;
                 }

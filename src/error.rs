@@ -31,6 +31,18 @@ pub enum Error {
         /// What went wrong.
         message: String,
     },
+    /// An image a texture uses could not be read or decoded (corrupt, truncated, not PNG/JPEG).
+    #[error("glTF {path}: cannot load image {index}{name}: {message}")]
+    GltfImage {
+        /// The glTF file.
+        path: PathBuf,
+        /// Index of the image in the glTF `images` array.
+        index: usize,
+        /// ` (its uri or name)`, or empty.
+        name: String,
+        /// What went wrong.
+        message: String,
+    },
     /// The glTF requires an extension gridtrace does not implement.
     #[error("glTF {path} requires unsupported extension {name} (pass --ignore-extension {name} to load it anyway)")]
     UnsupportedExtension {

@@ -204,6 +204,10 @@ struct RenderArgs {
     /// Read buffers only from inside the scene file's folder (for files you did not write).
     #[arg(long)]
     confine_reads: bool,
+    /// Base color, emissive and metallic-roughness textures (PNG, JPEG); off: no image is read
+    /// and materials keep their factors only.
+    #[arg(long, value_enum, default_value_t = Switch::On)]
+    textures: Switch,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -726,8 +730,11 @@ fn render(args: RenderArgs) -> Result<(), Error> {
 
     let show_stats = args.stats || args.stats_format.is_some();
     let load_start = Instant::now();
-    let load_options =
-        LoadOptions { ignore_extensions: args.ignore_extension.clone(), confine_reads: args.confine_reads };
+    let load_options = LoadOptions {
+        ignore_extensions: args.ignore_extension.clone(),
+        confine_reads: args.confine_reads,
+        textures: args.textures == Switch::On,
+    };
     let mut scene = scene::load(&args.scene, &load_options)?;
     let load_ms = load_start.elapsed().as_secs_f64() * 1e3;
     for w in &scene.warnings {
@@ -843,6 +850,8 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     let mut gpu_report = None;
     let mut adaptive_report = None;
     let mut area_light_triangles = 0;
+    // Whether the tracer looked textures up (the GPU: compiled them into its kernel).
+    let mut textured = scene.has_textures();
     let image = if args.gpu {
         // Exactly what an embedding application does: its own device, then a tracer on it.
         let ctx = GpuContext::new(args.adapter.as_deref())?;
@@ -881,6 +890,7 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         }
         gpu_report = Some(GpuReport::new(&ctx, tracer.timings()));
         area_light_triangles = tracer.area_light_triangles();
+        textured = tracer.textured();
         image
     } else if args.reference {
         let tracer =
@@ -942,6 +952,14 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         stats.adaptive = adaptive_report;
         stats.light_samples = args.light_samples;
         stats.area_light_triangles = area_light_triangles;
+        stats.textures = if textured { gridtrace::stats::TextureStats::new(&scene) } else { None };
+        let paid = [
+            ("textures", textured),
+            ("area_lights", area_light_triangles > 0),
+            ("light_buffer", light_buffer.is_some()),
+            ("adaptive", stats.adaptive.is_some()),
+        ];
+        stats.factors = paid.iter().filter(|(_, on)| *on).map(|(name, _)| *name).collect();
         stats.phases = Phases {
             load_ms,
             grid_build_ms: accel.build_ms(),

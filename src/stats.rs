@@ -76,6 +76,36 @@ impl LightBufferStats {
     }
 }
 
+/// The textures a render looked up at its hits (`--stats` `textures`, absent without any).
+#[derive(Clone, Debug, Serialize)]
+pub struct TextureStats {
+    /// glTF textures in use (an image and its wrap modes).
+    pub textures: usize,
+    /// Decoded images.
+    pub images: usize,
+    /// Texels over all images.
+    pub texels: u64,
+    /// Bytes of texels held (4 per texel; on the GPU, in the scene heap).
+    pub bytes: u64,
+    /// Materials with a base color, emissive or metallic-roughness texture.
+    pub textured_materials: usize,
+}
+
+impl TextureStats {
+    /// The figures of `scene`'s textures, or None when it has none.
+    pub fn new(scene: &crate::scene::Scene) -> Option<TextureStats> {
+        scene.has_textures().then(|| TextureStats {
+            textures: scene.textures.len(),
+            images: scene.images.len(),
+            texels: scene.images.iter().map(|i| i.texels.len() as u64).sum(),
+            bytes: scene.texel_bytes(),
+            textured_materials: (scene.material_textures.iter())
+                .filter(|t| t.base_color.is_some() || t.emissive.is_some() || t.metallic_roughness.is_some())
+                .count(),
+        })
+    }
+}
+
 /// Everything `--stats` prints.
 #[derive(Clone, Debug, Serialize)]
 pub struct RenderStats {
@@ -160,6 +190,12 @@ pub struct RenderStats {
     pub light_samples: u32,
     /// Emissive triangles sampled as the area light (0 when none or `--light-samples 0`).
     pub area_light_triangles: usize,
+    /// The textures the render looked up, when the scene has any (and `--textures` is on).
+    pub textures: Option<TextureStats>,
+    /// The optional cost factors this render paid for, of `textures`, `area_lights`,
+    /// `light_buffer`, `adaptive`: what a scene or flag switched on beyond the plain direct
+    /// lighting of untextured surfaces (on the GPU: what the kernel was compiled with).
+    pub factors: Vec<&'static str>,
 }
 
 /// Milliseconds per phase of a render, in the order they run. The render itself is split into
@@ -269,6 +305,8 @@ impl RenderStats {
             adaptive: None,
             light_samples: 0,
             area_light_triangles: 0,
+            textures: None,
+            factors: Vec::new(),
         };
         match accel {
             Accel::Grid(grid) => {

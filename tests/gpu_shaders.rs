@@ -56,7 +56,7 @@ fn shared_structs_match_their_rust_twins() {
 #[test]
 fn every_specialisation_writes_spirv() {
     let switches = ["HAS_LIGHTS", "HAS_NORMALS", "HASHED", "MAILBOX", "LIGHT_BUFFER", "LIGHT_BUFFER_CACHE"];
-    let more = ["INDEXED_TRIANGLES", "HAS_AREA_LIGHTS", "COUNTERS"];
+    let more = ["INDEXED_TRIANGLES", "HAS_AREA_LIGHTS", "COUNTERS", "HAS_TEXTURES"];
     for (name, source) in shaders::modules() {
         if !name.starts_with("render") {
             continue;

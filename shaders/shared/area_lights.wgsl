@@ -27,6 +27,10 @@ struct AreaSample {
     point: vec3<f32>,
     normal: vec3<f32>,
     pdf_area: f32,
+    // Barycentric weights of corners 0, 1, 2 (textured emission).
+    b0: f32,
+    b1: f32,
+    b2: f32,
 }
 
 // AreaLights::sample. The search loop runs at most 32 times, added to `spent` (pixel.wgsl); a
@@ -60,8 +64,9 @@ fn area_sample(u0: f32, u1: f32, u2: f32, spent: ptr<function, u32>, c: ptr<func
     let su = sqrt(u1);
     let b0 = 1.0 - su;
     let b1 = u2 * su;
-    let point = t.v0.xyz * b0 + t.v1.xyz * b1 + t.v2.xyz * (1.0 - b0 - b1);
+    let b2 = 1.0 - b0 - b1;
+    let point = t.v0.xyz * b0 + t.v1.xyz * b1 + t.v2.xyz * b2;
     let normal = vec_normalize(vec_cross(t.v1.xyz - t.v0.xyz, t.v2.xyz - t.v0.xyz));
     let area = bitcast<f32>(scene_word(grid.area_areas_base + k));
-    return AreaSample(id, point, normal, probability / area);
+    return AreaSample(id, point, normal, probability / area, b0, b1, b2);
 }

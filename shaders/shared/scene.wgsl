@@ -103,10 +103,23 @@ fn scene_normals(id: u32) -> GpuTriangle {
     return GpuTriangle(scene_vec4f(w), scene_vec4f(w + 4u), scene_vec4f(w + 8u));
 }
 
-// Twin of layout::GpuMaterial: 8 words.
+// Twin of layout::GpuMaterial: 16 words.
 fn scene_material_of(prim: u32) -> GpuMaterial {
-    let w = grid.materials_base + 8u * scene_word(grid.triangle_materials_base + prim);
-    return GpuMaterial(scene_vec4f(w), scene_vec4f(w + 4u));
+    let w = grid.materials_base + 16u * scene_word(grid.triangle_materials_base + prim);
+    let t = scene_vec4(w + 8u);
+    let pad = scene_vec4(w + 12u);
+    return GpuMaterial(
+        scene_vec4f(w),
+        scene_vec4f(w + 4u),
+        bitcast<f32>(t.x),
+        bitcast<f32>(t.y),
+        t.z,
+        t.w,
+        pad.x,
+        pad.y,
+        pad.z,
+        pad.w,
+    );
 }
 
 // Twin of layout::GpuLight: 16 words.

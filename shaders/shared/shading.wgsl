@@ -76,7 +76,7 @@ fn shading_begin(s: ptr<function, PixelWork>) {
         if vec_dot(ng, (*s).dir) > 0.0 {
             ng = -ng;
         }
-        let material = scene_material_of(hit.prim);
+        let material = texture_material_at(hit.prim, w, hit.u, hit.v);
         (*s).color = material.emissive.xyz;
         (*s).base_color = material.base_color.xyz;
         (*s).p = p;
@@ -167,7 +167,7 @@ fn shading_next(
             let cos = vec_dot(n, to_light);
             let cos_light = abs(vec_dot(sample.normal, to_light));
             if cos > 0.0 && vec_dot(ng, to_light) > 0.0 && cos_light > 0.0 {
-                let emitted = scene_material_of(sample.triangle).emissive.xyz;
+                let emitted = texture_material_at(sample.triangle, sample.b0, sample.b1, sample.b2).emissive.xyz;
                 let e = emitted * (cos * cos_light / (dist2 * sample.pdf_area * f32(samples)));
                 let weight = shading_luminance(e);
                 (*s).possible += weight;

@@ -58,6 +58,12 @@ struct GridUniform {
     area_ids_base: u32,
     area_power_base: u32,
     area_areas_base: u32,
+    // Textures (HAS_TEXTURES): per-triangle texture coordinates (8 words each), the GpuTexture
+    // array, and the 512-entry texel decode table (texture::decode_table).
+    texcoords_base: u32,
+    textures_base: u32,
+    texel_table_base: u32,
+    _pad1: u32,
     _pad2: u32,
     _pad3: u32,
 }
@@ -112,10 +118,31 @@ struct GpuTriangle {
     v2: vec4<f32>,
 }
 
-// Twin: layout::GpuMaterial.
+// Twin: layout::GpuMaterial. Factors, and each texture's GpuTexture index (NO_TEXTURE: none).
 struct GpuMaterial {
     base_color: vec4<f32>,
     emissive: vec4<f32>,
+    metallic: f32,
+    roughness: f32,
+    base_color_texture: u32,
+    emissive_texture: u32,
+    metallic_roughness_texture: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+}
+
+// Twin: layout::GpuTexture. Where an image's packed RGBA8 texels start in the heap, its size,
+// and the sampler's wrap modes (WRAP_* in texture.wgsl).
+struct GpuTexture {
+    texels_base: u32,
+    width: u32,
+    height: u32,
+    wrap_s: u32,
+    wrap_t: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 // Twin: layout::GpuLightFrame. One light's light_buffer::LightFrame: kind 0 a direction cube
@@ -258,6 +285,8 @@ override HEAP_CHUNKS: u32 = 1u;
 override HASHED: bool = false;
 // A scene with emissive triangles lit as an area light (--light-samples > 0).
 override HAS_AREA_LIGHTS: bool = false;
+// A scene some of whose materials sample textures (texture.wgsl); off, no texture code runs.
+override HAS_TEXTURES: bool = false;
 // The work counters of GpuPixel (rays, cells, tests, ...; GpuOptions::counters): off, they
 // are never stored, so the compiler drops their arithmetic; `truncated` is kept either way.
 override COUNTERS: bool = true;

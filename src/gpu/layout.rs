@@ -11,7 +11,7 @@ use crate::camera::CameraFrame;
 use crate::grid::Grid;
 use crate::light_buffer::LightFrame;
 use crate::render::RenderSettings;
-use crate::scene::{Light, LightKind, Material};
+use crate::scene::{Light, LightKind, Material, MaterialTextures, Texture};
 
 fn vec4(v: Vec3, w: f32) -> [f32; 4] {
     [v.x, v.y, v.z, w]
@@ -57,6 +57,10 @@ pub struct GridUniform {
     pub area_ids_base: u32,
     pub area_power_base: u32,
     pub area_areas_base: u32,
+    pub texcoords_base: u32,
+    pub textures_base: u32,
+    pub texel_table_base: u32,
+    pub _pad1: u32,
     pub _pad2: u32,
     pub _pad3: u32,
 }
@@ -81,6 +85,9 @@ pub struct HeapBases {
     pub area_ids: u32,
     pub area_power: u32,
     pub area_areas: u32,
+    pub texcoords: u32,
+    pub textures: u32,
+    pub texel_table: u32,
 }
 
 impl GridUniform {
@@ -118,6 +125,10 @@ impl GridUniform {
             area_ids_base: bases.area_ids,
             area_power_base: bases.area_power,
             area_areas_base: bases.area_areas,
+            texcoords_base: bases.texcoords,
+            textures_base: bases.textures,
+            texel_table_base: bases.texel_table,
+            _pad1: 0,
             _pad2: 0,
             _pad3: 0,
         }
@@ -250,18 +261,76 @@ impl GpuTriangle {
     }
 }
 
-/// WGSL twin: `GpuMaterial`.
+/// WGSL twin: `GpuMaterial`. The factors, and each texture's index into the heap's
+/// `GpuTexture` array ([`NO_TEXTURE`]: none).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]
 #[allow(missing_docs)]
 pub struct GpuMaterial {
     pub base_color: [f32; 4],
     pub emissive: [f32; 4],
+    pub metallic: f32,
+    pub roughness: f32,
+    pub base_color_texture: u32,
+    pub emissive_texture: u32,
+    pub metallic_roughness_texture: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
 }
 
-impl From<&Material> for GpuMaterial {
-    fn from(m: &Material) -> GpuMaterial {
-        GpuMaterial { base_color: vec4(m.base_color, 1.0), emissive: vec4(m.emissive, 0.0) }
+/// "No texture" in a [`GpuMaterial`] (WGSL `NO_TEXTURE`).
+pub const NO_TEXTURE: u32 = u32::MAX;
+
+impl GpuMaterial {
+    /// A material and its textures (`None` in a scene without textures).
+    pub fn new(m: &Material, textures: Option<&MaterialTextures>) -> GpuMaterial {
+        let t = textures.copied().unwrap_or_default();
+        let index = |i: Option<u32>| i.unwrap_or(NO_TEXTURE);
+        GpuMaterial {
+            base_color: vec4(m.base_color, 1.0),
+            emissive: vec4(m.emissive, 0.0),
+            metallic: t.metallic_roughness_factor[0],
+            roughness: t.metallic_roughness_factor[1],
+            base_color_texture: index(t.base_color),
+            emissive_texture: index(t.emissive),
+            metallic_roughness_texture: index(t.metallic_roughness),
+            _pad0: 0,
+            _pad1: 0,
+            _pad2: 0,
+        }
+    }
+}
+
+/// WGSL twin: `GpuTexture`. One texture: where its image's packed RGBA8 texels start in the
+/// heap, the image's size, and the sampler's wrap modes (`Wrap::code`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+#[allow(missing_docs)]
+pub struct GpuTexture {
+    pub texels_base: u32,
+    pub width: u32,
+    pub height: u32,
+    pub wrap_s: u32,
+    pub wrap_t: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
+}
+
+impl GpuTexture {
+    /// A texture whose image has `width` x `height` texels from heap word `texels_base` on.
+    pub fn new(t: &Texture, texels_base: u32, width: u32, height: u32) -> GpuTexture {
+        GpuTexture {
+            texels_base,
+            width,
+            height,
+            wrap_s: t.wrap_s.code(),
+            wrap_t: t.wrap_t.code(),
+            _pad0: 0,
+            _pad1: 0,
+            _pad2: 0,
+        }
     }
 }
 
@@ -425,6 +494,10 @@ pub fn reflection() -> Vec<StructLayout> {
             area_ids_base,
             area_power_base,
             area_areas_base,
+            texcoords_base,
+            textures_base,
+            texel_table_base,
+            _pad1,
             _pad2,
             _pad3
         }),
@@ -448,7 +521,19 @@ pub fn reflection() -> Vec<StructLayout> {
         }),
         describe!(BandUniform { x0, y0, width, height, budget, samples, first, _pad0 }),
         describe!(GpuTriangle { v0, v1, v2 }),
-        describe!(GpuMaterial { base_color, emissive }),
+        describe!(GpuMaterial {
+            base_color,
+            emissive,
+            metallic,
+            roughness,
+            base_color_texture,
+            emissive_texture,
+            metallic_roughness_texture,
+            _pad0,
+            _pad1,
+            _pad2
+        }),
+        describe!(GpuTexture { texels_base, width, height, wrap_s, wrap_t, _pad0, _pad1, _pad2 }),
         describe!(GpuLight { position, direction, radiant, kind, spot_scale, spot_offset, _pad0 }),
         describe!(GpuLightFrame { origin, e1, e2, kind, base, scale0, scale1 }),
         describe!(GpuPixel {

@@ -14,6 +14,8 @@ pub(crate) struct Specialisation {
     pub light_buffer_cache: bool,
     pub indexed_triangles: bool,
     pub has_area_lights: bool,
+    /// Texture lookups at every hit (`HAS_TEXTURES`); off, none of texture.wgsl is compiled.
+    pub has_textures: bool,
     pub shift: u32,
     pub chunks: u32,
     pub loop_bounding: bool,
@@ -70,6 +72,7 @@ pub(crate) fn make_pipelines<const N: usize>(
         ("LIGHT_BUFFER_CACHE", flag(spec.light_buffer_cache)),
         ("INDEXED_TRIANGLES", flag(spec.indexed_triangles)),
         ("HAS_AREA_LIGHTS", flag(spec.has_area_lights)),
+        ("HAS_TEXTURES", flag(spec.has_textures)),
         ("COUNTERS", flag(spec.counters)),
         ("HEAP_SHIFT", spec.shift as f64),
         ("HEAP_CHUNKS", spec.chunks as f64),

@@ -21,6 +21,7 @@ macro_rules! shader_file {
 pub const SHARED_FILES: &[ShaderFile] = &[
     shader_file!("shared/types.wgsl"),
     shader_file!("shared/scene.wgsl"),
+    shader_file!("shared/texture.wgsl"),
     shader_file!("shared/intersect.wgsl"),
     shader_file!("shared/camera.wgsl"),
     shader_file!("shared/walk.wgsl"),
@@ -144,6 +145,8 @@ mod tests {
         assert_eq!(wgsl_f32_const(walk, "CROSSING_SLACK"), crate::grid::CROSSING_SLACK);
         assert_eq!(wgsl_f32_const(walk, "CONFIRM_SLACK"), crate::grid::CONFIRM_SLACK);
         assert_eq!(wgsl_f32_const(walk, "NO_CONFIRM"), f32::MIN);
+        let texture = SHARED_FILES.iter().find(|f| f.path == "shared/texture.wgsl").unwrap().source;
+        assert_eq!(wgsl_f32_const(texture, "COORD_LIMIT"), crate::scene::texture::COORD_LIMIT);
     }
 
     #[test]

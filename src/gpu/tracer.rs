@@ -362,6 +362,7 @@ impl GpuTracer {
             light_buffer_cache: options.light_buffer_cache,
             indexed_triangles: heap.indexed_triangles,
             has_area_lights: heap.has_area_lights,
+            has_textures: heap.has_textures,
             shift,
             chunks,
             loop_bounding: options.loop_bounding,
@@ -446,6 +447,12 @@ impl GpuTracer {
     /// Emissive triangles sampled as the area light (`GpuOptions::light_samples`).
     pub fn area_light_triangles(&self) -> usize {
         self.area_light_triangles
+    }
+
+    /// Whether the kernel was compiled with texture lookups (`HAS_TEXTURES`): only for a scene
+    /// with textures.
+    pub fn textured(&self) -> bool {
+        self.spec.has_textures
     }
 
     /// Bytes of scene data uploaded and how many storage bindings they were split over.

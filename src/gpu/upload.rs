@@ -8,7 +8,7 @@ use std::num::NonZeroU64;
 use bytemuck::Pod;
 use wgpu::util::DeviceExt;
 
-use super::layout::{GpuLight, GpuLightFrame, GpuMaterial, GpuTriangle, GridUniform, HeapBases};
+use super::layout::{GpuLight, GpuLightFrame, GpuMaterial, GpuTexture, GpuTriangle, GridUniform, HeapBases};
 use crate::error::{Error, Result};
 use crate::grid::Grid;
 use crate::light_buffer::LightBuffer;
@@ -27,6 +27,9 @@ pub(crate) struct SceneHeap {
     pub hashed: bool,
     pub indexed_triangles: bool,
     pub has_area_lights: bool,
+    /// Some material samples a texture (`HAS_TEXTURES`): texture coordinates, textures, the
+    /// decode table and the texels are in the heap.
+    pub has_textures: bool,
     /// Cells of the light buffer, when one was packed (its on-demand cache has one word each).
     pub light_buffer_cells: Option<usize>,
 }
@@ -84,8 +87,34 @@ impl SceneHeap {
             bases.normals = push(&mut words, &normals)?;
         }
         bases.triangle_materials = push(&mut words, &scene.triangle_materials)?;
-        let materials: Vec<GpuMaterial> = scene.materials.iter().map(GpuMaterial::from).collect();
+        let materials: Vec<GpuMaterial> = (scene.materials.iter().enumerate())
+            .map(|(i, m)| GpuMaterial::new(m, scene.material_textures.get(i)))
+            .collect();
         bases.materials = push(&mut words, &materials)?;
+        let has_textures = scene.has_textures();
+        if has_textures {
+            // Per triangle its corners' texture coordinates (u0 v0 u1 v1, u2 v2 0 0).
+            let uv = &scene.texcoords;
+            let texcoords: Vec<[f32; 8]> = (scene.triangles.iter())
+                .map(|t| {
+                    let [a, b, c] = t.map(|v| uv[v as usize]);
+                    [a.x, a.y, b.x, b.y, c.x, c.y, 0.0, 0.0]
+                })
+                .collect();
+            bases.texcoords = push(&mut words, &texcoords)?;
+            bases.texel_table = push(&mut words, &scene.texel_table)?;
+            let mut image_bases = Vec::with_capacity(scene.images.len());
+            for image in &scene.images {
+                image_bases.push(push(&mut words, &image.texels)?);
+            }
+            let textures: Vec<GpuTexture> = (scene.textures.iter())
+                .map(|t| {
+                    let image = &scene.images[t.image as usize];
+                    GpuTexture::new(t, image_bases[t.image as usize], image.width, image.height)
+                })
+                .collect();
+            bases.textures = push(&mut words, &textures)?;
+        }
         let lights: Vec<GpuLight> = scene.lights.iter().map(GpuLight::from).collect();
         bases.lights = push(&mut words, &lights)?;
         if let Some(lb) = light_buffer {
@@ -122,6 +151,7 @@ impl SceneHeap {
             hashed: grid.hashed.is_some(),
             indexed_triangles,
             has_area_lights: area_lights.is_some(),
+            has_textures,
             light_buffer_cells: light_buffer.map(|b| b.cell_count()),
         })
     }

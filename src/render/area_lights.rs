@@ -1,7 +1,9 @@
 //! Emissive triangles as area lights (`--light-samples N`): all emissive triangles of a scene
 //! form one area light, sampled N times per shaded point, each sample choosing a triangle in
 //! proportion to its power (area x luminance of its emission) and a point uniformly on it.
-//! A scene without emissive triangles builds nothing and pays nothing.
+//! A scene without emissive triangles builds nothing and pays nothing. A triangle whose emission
+//! is textured is chosen by its factor's power (a bound of the texture's), and a sample adds the
+//! factor times the texture at its point, so the estimate stays unbiased.
 
 use glam::Vec3;
 
@@ -30,6 +32,13 @@ pub struct LightSample {
     pub normal: Vec3,
     /// Density of the point per unit area: P(triangle) / area.
     pub pdf_area: f32,
+    /// The point's barycentric weight of the triangle's corner 0 (for its texture coordinates,
+    /// where the emission is textured).
+    pub b0: f32,
+    /// Its weight of corner 1.
+    pub b1: f32,
+    /// Its weight of corner 2 (`1 - b0 - b1`).
+    pub b2: f32,
 }
 
 impl AreaLights {
@@ -68,9 +77,10 @@ impl AreaLights {
         // Uniform on the triangle: sqrt-warped barycentrics.
         let su = u[1].sqrt();
         let (b0, b1) = (1.0 - su, u[2] * su);
-        let point = t[0] * b0 + t[1] * b1 + t[2] * (1.0 - b0 - b1);
+        let b2 = 1.0 - b0 - b1;
+        let point = t[0] * b0 + t[1] * b1 + t[2] * b2;
         let normal = (t[1] - t[0]).cross(t[2] - t[0]).normalize();
-        LightSample { triangle: id, point, normal, pdf_area: probability / self.areas[k] }
+        LightSample { triangle: id, point, normal, pdf_area: probability / self.areas[k], b0, b1, b2 }
     }
 }
 

@@ -392,7 +392,8 @@ impl<'a> CpuTracer<'a> {
             return Shaded::default();
         };
         let (p, ng, n) = self.surface(ray, hit);
-        let material = &self.scene.materials[self.scene.triangle_materials[hit.prim as usize] as usize];
+        // The factors, times the textures at the hit where the material has any.
+        let material = &self.scene.material_at(hit.prim, 1.0 - hit.u - hit.v, hit.u, hit.v);
         let mut color = material.emissive;
         let (mut reaching, mut possible) = (0.0, 0.0);
         // Off the surface on the side facing the viewer, robustly at any scale.
@@ -445,8 +446,7 @@ impl<'a> CpuTracer<'a> {
                     continue;
                 }
                 // Irradiance of this sample: L cos_light / d^2 / pdf, averaged over the samples.
-                let emitted =
-                    self.scene.materials[self.scene.triangle_materials[sample.triangle as usize] as usize].emissive;
+                let emitted = self.scene.material_at(sample.triangle, sample.b0, sample.b1, sample.b2).emissive;
                 let e = emitted * (cos * cos_light / (dist2 * sample.pdf_area * *samples as f32));
                 let weight = luminance(e);
                 possible += weight;

@@ -179,7 +179,9 @@ impl<'a> ReferenceTracer<'a> {
                 n
             }
         };
-        let material = &self.scene.materials[self.scene.triangle_materials[hit.prim as usize] as usize];
+        // Textures are 8-bit data: looked up at the f64 barycentrics rounded to f32, the f32
+        // filter's error (about 1e-7) lies far below a texel step.
+        let material = &self.scene.material_at(hit.prim, w as f32, hit.u as f32, hit.v as f32);
         let mut color = material.emissive.as_dvec3();
         let (mut reaching, mut possible) = (0.0, 0.0);
         let origin = p + ng * (self.offset + 1e-12 * p.abs().max_element());
@@ -236,7 +238,7 @@ impl<'a> ReferenceTracer<'a> {
                 }
                 let pdf_area = probability / (0.5 * cross.length());
                 let emitted =
-                    self.scene.materials[self.scene.triangle_materials[id as usize] as usize].emissive.as_dvec3();
+                    self.scene.material_at(id, b0 as f32, b1 as f32, (1.0 - b0 - b1) as f32).emissive.as_dvec3();
                 let e = emitted * (cos * cos_light / (dist2 * pdf_area * *samples as f64));
                 let weight = 0.2126 * e.x + 0.7152 * e.y + 0.0722 * e.z;
                 possible += weight;

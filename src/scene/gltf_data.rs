@@ -48,42 +48,94 @@ pub fn read_buffer(
                 .map_err(|e| format!("has a data URI that is not valid base64: {e}"))?
         }
         Some(uri) => {
-            // A scheme (`file:`, `http:`): only relative references and data URIs are read.
-            if let Some((scheme, _)) = uri.split_once(':') {
-                if !scheme.is_empty() && !scheme.contains('/') && scheme.len() > 1 {
-                    return Err(format!("has a {scheme}: uri; gridtrace reads relative paths and data: URIs"));
-                }
-            }
-            let relative = percent_decode(uri)?;
-            let path = base.join(&relative);
-            if confine {
-                let inside = match (std::fs::canonicalize(&path), std::fs::canonicalize(base)) {
-                    (Ok(p), Ok(b)) => p.starts_with(b),
-                    _ => !Path::new(&relative).is_absolute() && !relative.split(['/', '\\']).any(|c| c == ".."),
-                };
-                if !inside {
-                    return Err(format!("names {relative}, outside the scene's folder (reads are confined to it)"));
-                }
-            }
+            let path = relative_file(uri, base, confine)?;
             let meta = std::fs::metadata(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-            if !meta.is_file() {
-                return Err(format!("names {}, which is not a regular file", path.display()));
-            }
             if meta.len() < declared {
                 return Err(format!("{} holds {} bytes but the glTF declares {declared}", path.display(), meta.len()));
             }
-            let mut data = Vec::new();
-            data.try_reserve_exact(declared as usize).map_err(|_| format!("cannot allocate {declared} bytes"))?;
-            std::fs::File::open(&path)
-                .and_then(|f| f.take(declared).read_to_end(&mut data))
-                .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-            data
+            read_file(&path, declared)?
         }
     };
     if (data.len() as u64) < declared {
         return Err(format!("holds {} bytes but the glTF declares {declared}", data.len()));
     }
     Ok(data)
+}
+
+/// The file a relative URI names beside the scene (`base`): a regular file, inside `base` with
+/// `confine`. Schemes other than `data:` (handled by the callers) are refused.
+fn relative_file(uri: &str, base: &Path, confine: bool) -> Result<std::path::PathBuf, String> {
+    // A scheme (`file:`, `http:`): only relative references and data URIs are read.
+    if let Some((scheme, _)) = uri.split_once(':') {
+        if !scheme.is_empty() && !scheme.contains('/') && scheme.len() > 1 {
+            return Err(format!("has a {scheme}: uri; gridtrace reads relative paths and data: URIs"));
+        }
+    }
+    let relative = percent_decode(uri)?;
+    let path = base.join(&relative);
+    if confine {
+        let inside = match (std::fs::canonicalize(&path), std::fs::canonicalize(base)) {
+            (Ok(p), Ok(b)) => p.starts_with(b),
+            _ => !Path::new(&relative).is_absolute() && !relative.split(['/', '\\']).any(|c| c == ".."),
+        };
+        if !inside {
+            return Err(format!("names {relative}, outside the scene's folder (reads are confined to it)"));
+        }
+    }
+    if let Ok(meta) = std::fs::metadata(&path) {
+        if !meta.is_file() {
+            return Err(format!("names {}, which is not a regular file", path.display()));
+        }
+    }
+    Ok(path)
+}
+
+/// At most `limit` bytes of the file at `path`.
+fn read_file(path: &Path, limit: u64) -> Result<Vec<u8>, String> {
+    let len = std::fs::metadata(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?.len().min(limit);
+    let mut data = Vec::new();
+    data.try_reserve_exact(len as usize).map_err(|_| format!("cannot allocate {len} bytes"))?;
+    std::fs::File::open(path)
+        .and_then(|f| f.take(limit).read_to_end(&mut data))
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    Ok(data)
+}
+
+/// Most bytes of one encoded image file gridtrace reads.
+pub const MAX_IMAGE_FILE_BYTES: u64 = 1 << 28;
+
+/// The encoded bytes of image `index` of `root`: a buffer view, a `data:` URI or a file beside
+/// the scene (checked as [`read_buffer`] checks buffer files). `Ok(None)`: the file does not
+/// exist (a model whose images were left out; the caller warns and uses the factors).
+pub fn read_image(
+    root: &Root,
+    buffers: &[Vec<u8>],
+    index: usize,
+    base: &Path,
+    confine: bool,
+) -> Result<Option<Vec<u8>>, String> {
+    let image = &root.images[index];
+    if let Some(view) = image.buffer_view {
+        let e = elements(root, buffers, view.value(), 0, 1, 0, 1, true)?;
+        return Ok(Some(e.bytes.to_vec()));
+    }
+    let uri = image.uri.as_deref().ok_or("has neither a uri nor a bufferView")?;
+    if uri.starts_with("data:") {
+        let (_, payload) = uri.split_once(";base64,").ok_or("is a data URI without ;base64,")?;
+        let decoded = base64::engine::general_purpose::STANDARD
+            .decode(payload)
+            .map_err(|e| format!("has a data URI that is not valid base64: {e}"))?;
+        return Ok(Some(decoded));
+    }
+    let path = relative_file(uri, base, confine)?;
+    if !path.exists() {
+        return Ok(None);
+    }
+    let data = read_file(&path, MAX_IMAGE_FILE_BYTES + 1)?;
+    if data.len() as u64 > MAX_IMAGE_FILE_BYTES {
+        return Err(format!("{} is larger than {MAX_IMAGE_FILE_BYTES} bytes", path.display()));
+    }
+    Ok(Some(data))
 }
 
 /// A URI reference's percent-escapes decoded (RFC 3986), as UTF-8.
@@ -112,6 +164,8 @@ pub enum Expect {
     Vec3Float,
     /// `SCALAR` of `UNSIGNED_BYTE`, `UNSIGNED_SHORT` or `UNSIGNED_INT` (indices).
     Indices,
+    /// `VEC2` of `FLOAT`, or of normalized `UNSIGNED_BYTE` / `UNSIGNED_SHORT` (TEXCOORD_n).
+    Vec2Texcoord,
 }
 
 fn component_size(c: ComponentType) -> usize {
@@ -222,6 +276,20 @@ pub fn read_accessor(root: &Root, buffers: &[Vec<u8>], index: usize, expect: Exp
         Expect::Vec3Float if kind != Type::Vec3 || component != ComponentType::F32 || a.normalized => {
             return Err(format!("accessor {index} is {}, where gridtrace reads VEC3 of FLOAT", describe()));
         }
+        Expect::Vec2Texcoord
+            if kind != Type::Vec2
+                || !matches!(
+                    (component, a.normalized),
+                    (ComponentType::F32, false) | (ComponentType::U8, true) | (ComponentType::U16, true)
+                ) =>
+        {
+            return Err(format!(
+                "accessor {index} is {}{}; glTF texture coordinates are VEC2 of FLOAT or of normalized \
+                 UNSIGNED_BYTE or UNSIGNED_SHORT",
+                describe(),
+                if a.normalized { " (normalized)" } else { "" }
+            ));
+        }
         Expect::Indices
             if kind != Type::Scalar
                 || !matches!(component, ComponentType::U8 | ComponentType::U16 | ComponentType::U32)
@@ -238,6 +306,7 @@ pub fn read_accessor(root: &Root, buffers: &[Vec<u8>], index: usize, expect: Exp
     let element = match expect {
         Expect::Vec3Float => 12,
         Expect::Indices => size,
+        Expect::Vec2Texcoord => 2 * size,
     };
     let read_u32 = |e: &Elements, i: usize| -> u32 {
         let b = e.get(i, 0, size);
@@ -250,15 +319,26 @@ pub fn read_accessor(root: &Root, buffers: &[Vec<u8>], index: usize, expect: Exp
     let read_vec3 = |e: &Elements, i: usize| -> [f32; 3] {
         std::array::from_fn(|c| f32::from_le_bytes(e.get(i, 4 * c, 4).try_into().expect("4 bytes")))
     };
+    let read_vec2 = |e: &Elements, i: usize| -> [f32; 2] {
+        std::array::from_fn(|c| {
+            let b = e.get(i, size * c, size);
+            match size {
+                1 => b[0] as f32 / 255.0,
+                2 => u16::from_le_bytes([b[0], b[1]]) as f32 / 65535.0,
+                _ => f32::from_le_bytes([b[0], b[1], b[2], b[3]]),
+            }
+        })
+    };
     let mut out = match a.buffer_view {
         Some(view) => {
-            let strided = matches!(expect, Expect::Vec3Float);
+            let strided = matches!(expect, Expect::Vec3Float | Expect::Vec2Texcoord);
             let e =
                 elements(root, buffers, view.value(), a.byte_offset.map_or(0, |o| o.0), count, element, size, strided)
                     .map_err(|m| format!("accessor {index}: {m}"))?;
             match expect {
                 Expect::Vec3Float => Accessed::Vec3((0..count as usize).map(|i| read_vec3(&e, i)).collect()),
                 Expect::Indices => Accessed::U32((0..count as usize).map(|i| read_u32(&e, i)).collect()),
+                Expect::Vec2Texcoord => Accessed::Vec2((0..count as usize).map(|i| read_vec2(&e, i)).collect()),
             }
         }
         None if a.sparse.is_none() => {
@@ -273,6 +353,7 @@ pub fn read_accessor(root: &Root, buffers: &[Vec<u8>], index: usize, expect: Exp
             match expect {
                 Expect::Vec3Float => Accessed::Vec3(vec![[0.0; 3]; count as usize]),
                 Expect::Indices => Accessed::U32(vec![0; count as usize]),
+                Expect::Vec2Texcoord => Accessed::Vec2(vec![[0.0; 2]; count as usize]),
             }
         }
     };
@@ -333,6 +414,7 @@ pub fn read_accessor(root: &Root, buffers: &[Vec<u8>], index: usize, expect: Exp
             match &mut out {
                 Accessed::Vec3(v) => v[target as usize] = read_vec3(&ve, k),
                 Accessed::U32(v) => v[target as usize] = read_u32(&ve, k),
+                Accessed::Vec2(v) => v[target as usize] = read_vec2(&ve, k),
             }
         }
     }
@@ -358,6 +440,8 @@ pub enum Accessed {
     Vec3(Vec<[f32; 3]>),
     /// One unsigned integer per element.
     U32(Vec<u32>),
+    /// Two floats per element (normalized integers already divided out).
+    Vec2(Vec<[f32; 2]>),
 }
 
 #[cfg(test)]

@@ -1,15 +1,16 @@
 //! glTF 2.0 import: `.gltf` (external or data-URI buffers) and `.glb`. The node hierarchy is
 //! flattened to world space; only what gridtrace models is kept (triangles, normals, material
-//! factors, perspective cameras, punctual lights). Images are never read.
+//! factors and textures, texture coordinates, perspective cameras, punctual lights).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use glam::{DMat3, DMat4, DVec3, Vec3};
+use glam::{DMat3, DMat4, DVec3, Vec2, Vec3};
 use gltf::mesh::Mode;
 
 use super::gltf_data::{self, Accessed, Expect};
-use super::{Light, LightKind, Material, Scene};
+use super::gltf_images::TextureLoader;
+use super::{Light, LightKind, Material, MaterialTextures, Scene};
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 
@@ -27,11 +28,14 @@ pub struct LoadOptions {
     /// The CLI turns it off unless `--confine-reads` is given, since there the user names
     /// their own files, and asset packs do share buffers across folders.
     pub confine_reads: bool,
+    /// Read the base color, emissive and metallic-roughness textures (on by default). Off, no
+    /// image is read and materials keep their factors only (`--textures off`).
+    pub textures: bool,
 }
 
 impl Default for LoadOptions {
     fn default() -> Self {
-        LoadOptions { ignore_extensions: Vec::new(), confine_reads: true }
+        LoadOptions { ignore_extensions: Vec::new(), confine_reads: true, textures: true }
     }
 }
 
@@ -71,7 +75,9 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene> {
             .map_err(|message| Error::GltfBuffer { path: path.to_owned(), index, message })?;
         buffers.push(data);
     }
-    note_images(&document, base, &mut warnings);
+    if !options.textures {
+        note_images(&document, base, &mut warnings);
+    }
 
     let mut loader = Loader {
         path: path.to_owned(),
@@ -80,30 +86,81 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene> {
         scene: Scene { warnings, ..Default::default() },
         skipped_modes: BTreeMap::new(),
         has_normals: false,
+        textured_materials: Vec::new(),
         positions: Vec::new(),
         camera_eyes: Vec::new(),
         light_positions: Vec::new(),
     };
     loader.scene.materials.push(Material::default());
+    let mut textures = TextureLoader::new(path, &document, &buffers, base, options.confine_reads);
+    let mut material_textures = vec![MaterialTextures::default()];
     let mut textured_emission = 0;
     for m in document.materials() {
         let pbr = m.pbr_metallic_roughness();
         let [r, g, b, _] = pbr.base_color_factor();
         let strength = m.emissive_strength().unwrap_or(1.0);
-        // Emission is factor x texture. Without the texture (never read) the factor alone would
-        // make the whole surface glow (DamagedHelmet's factor is 1): such emission is left out.
-        let emissive = if m.emissive_texture().is_some() {
+        let mut own = MaterialTextures {
+            metallic_roughness_factor: [pbr.metallic_factor(), pbr.roughness_factor()],
+            ..MaterialTextures::default()
+        };
+        if options.textures {
+            if let Some(info) = pbr.base_color_texture() {
+                own.base_color = textures.texture(info.texture(), info.tex_coord())?;
+            }
+            if let Some(info) = pbr.metallic_roughness_texture() {
+                own.metallic_roughness = textures.texture(info.texture(), info.tex_coord())?;
+            }
+            if let Some(info) = m.emissive_texture() {
+                own.emissive = textures.texture(info.texture(), info.tex_coord())?;
+            }
+        }
+        // Emission is factor x texture. Without the texture (not read, or its image missing)
+        // the factor alone would make the whole surface glow (DamagedHelmet's factor is 1):
+        // such emission is left out.
+        let emissive = if m.emissive_texture().is_some() && own.emissive.is_none() {
             textured_emission += 1;
             Vec3::ZERO
         } else {
             Vec3::from(m.emissive_factor()) * strength
         };
         loader.scene.materials.push(Material { base_color: Vec3::new(r, g, b), emissive });
+        material_textures.push(own);
     }
     if textured_emission > 0 {
+        let why = if options.textures { "whose image is missing" } else { "and textures are off" };
+        loader
+            .scene
+            .warnings
+            .push(format!("{textured_emission} material(s) emit through a texture {why}: their emission is left out"));
+    }
+    if textures.missing > 0 {
         loader.scene.warnings.push(format!(
-            "{textured_emission} material(s) emit through a texture, which gridtrace does not read: their emission is left out"
+            "{} texture reference(s) name a missing image file: those materials use their factors only",
+            textures.missing
         ));
+    }
+    if textures.other_texcoord > 0 {
+        loader.scene.warnings.push(format!(
+            "{} texture reference(s) read a TEXCOORD other than TEXCOORD_0, which gridtrace does not: left out",
+            textures.other_texcoord
+        ));
+    }
+    let halvings = textures.fit_budget();
+    if halvings > 0 {
+        loader.scene.warnings.push(format!(
+            "the scene's images hold more than {} texels (the texture memory bound): halved {halvings} time(s)",
+            super::texture::MAX_TEXELS
+        ));
+    }
+    if !textures.made.is_empty() {
+        loader.textured_materials = material_textures
+            .iter()
+            .map(|t| t.base_color.is_some() || t.emissive.is_some() || t.metallic_roughness.is_some())
+            .collect();
+        loader.scene.textures = std::mem::take(&mut textures.made);
+        loader.scene.images = std::mem::take(&mut textures.decoded);
+        loader.scene.material_textures = material_textures;
+        loader.scene.texel_table = super::texture::decode_table();
     }
     let roots: Vec<gltf::Node> = match document.default_scene().or_else(|| document.scenes().next()) {
         Some(s) => s.nodes().collect(),
@@ -307,7 +364,7 @@ fn check_required_extensions(
     Ok(())
 }
 
-/// gridtrace samples no texture, so images are never loaded; say so once, counting missing files.
+/// With `--textures off` images are never loaded; say so once, counting missing files.
 fn note_images(document: &gltf::Document, base: &Path, warnings: &mut Vec<String>) {
     let images = document.images().len();
     if images == 0 {
@@ -321,7 +378,7 @@ fn note_images(document: &gltf::Document, base: &Path, warnings: &mut Vec<String
         })
         .count();
     warnings.push(format!(
-        "{images} image(s) not read (gridtrace uses no textures){}",
+        "{images} image(s) not read (textures are off){}",
         if missing > 0 { format!("; {missing} of them missing on disk") } else { String::new() }
     ));
 }
@@ -333,6 +390,8 @@ struct Loader<'a> {
     scene: Scene,
     skipped_modes: BTreeMap<&'static str, usize>,
     has_normals: bool,
+    /// Per material (ours: 0 is the default), whether it samples a texture; empty when none does.
+    textured_materials: Vec<bool>,
     /// World-space positions, camera eyes and light positions in f64: node transforms are
     /// composed and applied in f64, and the scene is recentred before rounding to f32.
     positions: Vec<DVec3>,
@@ -470,6 +529,37 @@ impl Loader<'_> {
             self.scene.normals.extend(world_normals);
         }
         let material = primitive.material().index().map_or(0, |i| i as u32 + 1);
+        if !self.textured_materials.is_empty() {
+            // Texture coordinates are kept for every vertex once any material is textured;
+            // a primitive without TEXCOORD_0, or whose material has no texture, gets (0, 0).
+            let mut uv = vec![Vec2::ZERO; positions.len()];
+            if self.textured_materials.get(material as usize).copied().unwrap_or(false) {
+                if let Some(a) = attribute(gltf::Semantic::TexCoords(0)) {
+                    match read(a.value(), Expect::Vec2Texcoord) {
+                        Ok(Accessed::Vec2(v)) if v.len() == positions.len() => {
+                            // Within 1e18 the interpolated coordinate times an image side stays
+                            // finite on both paths (no inf - inf), whatever the weights.
+                            if let Some(i) = v.iter().position(|t| !(t[0].abs() <= 1e18 && t[1].abs() <= 1e18)) {
+                                return Err(bad(format!(
+                                    "vertex {i} has a TEXCOORD_0 that is non-finite or beyond 1e18"
+                                )));
+                            }
+                            uv = v.into_iter().map(Vec2::from).collect();
+                        }
+                        Ok(Accessed::Vec2(v)) => {
+                            return Err(bad(format!(
+                                "TEXCOORD_0 has {} elements for {} vertices",
+                                v.len(),
+                                positions.len()
+                            )))
+                        }
+                        Ok(_) => unreachable!("Vec2Texcoord reads Vec2"),
+                        Err(e) => return Err(bad(format!("TEXCOORD_0: {e}"))),
+                    }
+                }
+            }
+            self.scene.texcoords.extend(uv);
+        }
         for t in corners.chunks_exact(3) {
             self.scene.triangles.push([base + t[0], base + t[1], base + t[2]]);
             self.scene.triangle_materials.push(material);

@@ -2,12 +2,15 @@
 //! cameras. Tracers only ever see this type, never `gltf` types (the loader converts).
 
 mod gltf_data;
+mod gltf_images;
 mod gltf_load;
 pub mod procedural;
+pub mod texture;
 
 pub use gltf_load::{load, LoadOptions};
+pub use texture::{Image, MaterialTextures, Texture, Wrap};
 
-use glam::Vec3;
+use glam::{Vec2, Vec3};
 
 use crate::camera::Camera;
 use crate::geometry::Aabb;
@@ -88,6 +91,17 @@ pub struct Scene {
     /// World position of this scene's origin: the loader recentres a scene that lies far from
     /// the world origin (positions, cameras and lights are then relative to this point).
     pub origin: glam::DVec3,
+    /// Per-vertex `TEXCOORD_0`, parallel to `positions`; empty when no material has a texture
+    /// (a vertex of a primitive without texture coordinates has (0, 0)).
+    pub texcoords: Vec<Vec2>,
+    /// Decoded images, only those some material's texture uses.
+    pub images: Vec<Image>,
+    /// Textures (an image and its wrap modes); empty in a scene without textures.
+    pub textures: Vec<Texture>,
+    /// Each material's textures, parallel to `materials`; empty when no material has one.
+    pub material_textures: Vec<MaterialTextures>,
+    /// [`texture::decode_table`] when the scene has textures, else empty.
+    pub texel_table: Vec<f32>,
 }
 
 impl Scene {
@@ -122,6 +136,66 @@ impl Scene {
             }
         }
         b
+    }
+
+    /// True when some material samples a texture: the tracers then look texels up per hit
+    /// (`HAS_TEXTURES` on the GPU); otherwise no texture code runs at all.
+    pub fn has_textures(&self) -> bool {
+        !self.textures.is_empty()
+    }
+
+    /// Triangle `prim`'s texture coordinates at barycentric weights `w`, `u`, `v` of its three
+    /// corners (the weights the hit point is interpolated with, in the same order).
+    pub fn texcoord_at(&self, prim: u32, w: f32, u: f32, v: f32) -> Vec2 {
+        let [a, b, c] = self.triangles[prim as usize];
+        let t = &self.texcoords;
+        t[a as usize] * w + t[b as usize] * u + t[c as usize] * v
+    }
+
+    /// The material of triangle `prim` at barycentric weights `w`, `u`, `v`: its base color and
+    /// emission multiplied by their textures there (sRGB-decoded, bilinear), or the material's
+    /// factors unchanged where it has no texture. Twin: shading.wgsl `shading_begin`.
+    #[inline]
+    pub fn material_at(&self, prim: u32, w: f32, u: f32, v: f32) -> Material {
+        let index = self.triangle_materials[prim as usize] as usize;
+        let mut material = self.materials[index];
+        if let Some(textures) = self.material_textures.get(index) {
+            if textures.base_color.is_some() || textures.emissive.is_some() {
+                let uv = self.texcoord_at(prim, w, u, v);
+                if let Some(t) = textures.base_color {
+                    let texel = self.textures[t as usize].sample(&self.images, &self.texel_table, uv, true);
+                    material.base_color *= texel.truncate();
+                }
+                if let Some(t) = textures.emissive {
+                    let texel = self.textures[t as usize].sample(&self.images, &self.texel_table, uv, true);
+                    material.emissive *= texel.truncate();
+                }
+            }
+        }
+        material
+    }
+
+    /// Metallic (x) and roughness (y) of triangle `prim` at barycentric weights `w`, `u`, `v`:
+    /// the factors times the texture's B and G channels where the material has one. Loaded and
+    /// looked up for the glossy work to come; no shading uses it yet. Twin: texture.wgsl
+    /// `texture_metallic_roughness`.
+    pub fn metallic_roughness_at(&self, prim: u32, w: f32, u: f32, v: f32) -> Vec2 {
+        let index = self.triangle_materials[prim as usize] as usize;
+        let Some(textures) = self.material_textures.get(index) else { return Vec2::new(1.0, 1.0) };
+        let [metallic, roughness] = textures.metallic_roughness_factor;
+        match textures.metallic_roughness {
+            Some(t) => {
+                let uv = self.texcoord_at(prim, w, u, v);
+                let texel = self.textures[t as usize].sample(&self.images, &self.texel_table, uv, false);
+                Vec2::new(metallic * texel.z, roughness * texel.y)
+            }
+            None => Vec2::new(metallic, roughness),
+        }
+    }
+
+    /// Bytes of texels the scene holds (4 per texel).
+    pub fn texel_bytes(&self) -> u64 {
+        self.images.iter().map(|i| i.texels.len() as u64 * 4).sum()
     }
 
     /// A triangle soup with the default material: handy for tests and generated scenes.

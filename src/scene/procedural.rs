@@ -69,6 +69,7 @@ pub fn height_field(triangles: usize) -> Scene {
         camera_aspect_ratios: vec![None],
         warnings: Vec::new(),
         origin: glam::DVec3::ZERO,
+        ..Scene::default()
     }
 }
 

@@ -105,8 +105,88 @@ fn glb_json() -> Vec<u8> {
     serde_json::to_vec(&v).unwrap()
 }
 
-fn corpus() -> Vec<Case> {
+/// A tiny valid PNG (2 x 2 RGBA) and JPEG (8 x 8 gray), for the image cases.
+fn png_bytes() -> Vec<u8> {
+    let mut out = Vec::new();
+    image::RgbaImage::from_pixel(2, 2, image::Rgba([200, 100, 50, 255]))
+        .write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::Png)
+        .unwrap();
+    out
+}
+
+fn jpeg_bytes() -> Vec<u8> {
+    let mut out = Vec::new();
+    image::GrayImage::from_pixel(8, 8, image::Luma([90]))
+        .write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::Jpeg)
+        .unwrap();
+    out
+}
+
+/// The base file with a base color texture whose image is `image` (a glTF image object).
+fn with_texture(v: &mut Value, image: Value) {
+    v["materials"] = json!([{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}]);
+    v["meshes"][0]["primitives"][0]["material"] = json!(0);
+    v["textures"] = json!([{"source": 0}]);
+    v["images"] = json!([image]);
+}
+
+fn data_uri(mime: &str, bytes: &[u8]) -> String {
+    format!("data:{mime};base64,{}", base64::engine::general_purpose::STANDARD.encode(bytes))
+}
+
+/// Images a texture uses that cannot be read: each one line naming the image.
+fn image_cases() -> Vec<Case> {
+    let png = png_bytes();
+    let jpeg = jpeg_bytes();
+    let mut flipped = png.clone();
+    let mid = flipped.len() / 2;
+    flipped[mid..mid + 8].iter_mut().for_each(|b| *b ^= 0x5a);
     let mut cases = Vec::new();
+    for (name, bytes, expect) in [
+        ("image that is text", b"hello, not an image".to_vec(), "neither a PNG nor a JPEG"),
+        ("image that is empty", Vec::new(), "image 0"),
+        ("PNG truncated", png[..png.len() / 2].to_vec(), "cannot decode"),
+        ("PNG with flipped bytes", flipped, "cannot decode"),
+        ("PNG header only", png[..8].to_vec(), "cannot decode"),
+        ("JPEG truncated", jpeg[..jpeg.len() / 3].to_vec(), "cannot decode"),
+        ("JPEG header only", jpeg[..4].to_vec(), "image 0"),
+    ] {
+        let uri = data_uri("image/png", &bytes);
+        cases.push(gltf_case(format!("{name} (data URI)"), expect, move |v| with_texture(v, json!({"uri": uri}))));
+        let mut case = gltf_case(format!("{name} (file)"), expect, |v| with_texture(v, json!({"uri": "tex.png"})));
+        case.files.push(("tex.png", bytes));
+        cases.push(case);
+    }
+    cases.push(gltf_case("image data URI not base64", "base64", |v| {
+        with_texture(v, json!({"uri": "data:image/png;base64,@@@@"}))
+    }));
+    cases.push(gltf_case("image data URI without ;base64,", "without ;base64", |v| {
+        with_texture(v, json!({"uri": "data:image/png,abc"}))
+    }));
+    cases.push(gltf_case("image with an http: uri", "http: uri", |v| {
+        with_texture(v, json!({"uri": "http://example.com/t.png"}))
+    }));
+    cases.push(gltf_case("image in a view past its buffer", "bufferView", |v| {
+        v["bufferViews"].as_array_mut().unwrap().push(json!({"buffer": 0, "byteOffset": 60, "byteLength": 40}));
+        with_texture(v, json!({"bufferView": 3, "mimeType": "image/png"}))
+    }));
+    cases.push(gltf_case("image in a view of 80 bytes of vertices", "neither a PNG nor a JPEG", |v| {
+        v["bufferViews"].as_array_mut().unwrap().push(json!({"buffer": 0, "byteOffset": 0, "byteLength": 80}));
+        with_texture(v, json!({"bufferView": 3, "mimeType": "image/png"}))
+    }));
+    cases.push(gltf_case("texture source out of range", "", |v| {
+        with_texture(v, json!({"uri": "tex.png"}));
+        v["textures"][0]["source"] = json!(7);
+    }));
+    cases.push(gltf_case("TEXCOORD_0 as VEC3", "TEXCOORD_0", |v| {
+        with_texture(v, json!({"uri": data_uri("image/png", &png_bytes())}));
+        v["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_0"] = json!(0);
+    }));
+    cases
+}
+
+fn corpus() -> Vec<Case> {
+    let mut cases = image_cases();
     // Accessor type and component type: POSITION and NORMAL must be VEC3 of FLOAT; indices
     // SCALAR of an unsigned type. Every other pairing is refused by name.
     let types = ["SCALAR", "VEC2", "VEC3", "VEC4", "MAT2", "MAT3", "MAT4"];
@@ -486,6 +566,19 @@ fn legal_oddities_keep_rendering() {
         scene: "scene.glb",
         expect: String::new(),
     });
+    // Textures: a PNG and a JPEG (data URI, file), an image file that is missing (a warning:
+    // the factors only), a texture on TEXCOORD_1 (a warning: left out).
+    let (png, jpeg) = (data_uri("image/png", &png_bytes()), data_uri("image/jpeg", &jpeg_bytes()));
+    cases.push(gltf_case("a PNG base color texture", "", |v| with_texture(v, json!({"uri": png}))));
+    cases.push(gltf_case("a JPEG base color texture", "", |v| with_texture(v, json!({"uri": jpeg}))));
+    let mut file = gltf_case("a PNG file texture", "", |v| with_texture(v, json!({"uri": "t%20x.png"})));
+    file.files.push(("t x.png", png_bytes()));
+    cases.push(file);
+    cases.push(gltf_case("a missing image file", "", |v| with_texture(v, json!({"uri": "missing.png"}))));
+    cases.push(gltf_case("a texture on TEXCOORD_1", "", |v| {
+        with_texture(v, json!({"uri": "missing.png"}));
+        v["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"]["texCoord"] = json!(1);
+    }));
     // The sparse case needs bytes 78..80 to be the indices [1, 2].
     let mut sparse_bin = base_bin();
     sparse_bin[78] = 1;

@@ -50,8 +50,19 @@ fn unmodified_models_load_despite_missing_images_and_vendor_extensions() {
             LoadOptions { ignore_extensions: ignore.iter().map(|s| s.to_string()).collect(), ..Default::default() };
         let s = scene::load(&dir.join(file), &options).unwrap_or_else(|e| panic!("{file}: {e}"));
         assert_eq!(s.triangle_count(), expected, "{file}");
-        let image_warnings = s.warnings.iter().filter(|w| w.contains("image(s) not read")).count();
-        assert_eq!(image_warnings, images, "{file}: {:?}", s.warnings);
+        // Textures on: the images present are decoded, the missing ones are named in a warning.
+        let missing = s.warnings.iter().filter(|w| w.contains("name a missing image file")).count();
+        let present = dir.join(file).parent().unwrap().read_dir().unwrap().any(|e| {
+            let name = e.unwrap().file_name().to_string_lossy().to_lowercase();
+            name.ends_with(".png") || name.ends_with(".jpg")
+        });
+        assert_eq!(s.has_textures(), present, "{file}: {:?}", s.warnings);
+        assert_eq!(missing, images * (!present) as usize, "{file}: {:?}", s.warnings);
+        // Textures off: no image is read, as before textures existed.
+        let off = scene::load(&dir.join(file), &LoadOptions { textures: false, ..options }).unwrap();
+        assert!(!off.has_textures() && off.texcoords.is_empty());
+        let image_warnings = off.warnings.iter().filter(|w| w.contains("image(s) not read")).count();
+        assert_eq!(image_warnings, images, "{file}: {:?}", off.warnings);
     }
 }
 
@@ -224,10 +235,16 @@ fn bad_meshes_are_errors_naming_the_mesh() {
 #[test]
 fn emission_through_an_unread_texture_is_left_out() {
     let Some(dir) = models_dir() else { return };
-    // The unmodified helmet emits factor (1,1,1) times an emissive texture that is never read.
-    let s = scene::load(&dir.join("DamagedHelmet/DamagedHelmet.gltf"), &LoadOptions::default()).unwrap();
-    assert!(s.materials.iter().all(|m| m.emissive == Vec3::ZERO));
-    assert_eq!(s.warnings.iter().filter(|w| w.contains("emit through a texture")).count(), 1, "{:?}", s.warnings);
+    // The unmodified helmet emits factor (1,1,1) times an emissive texture whose image the
+    // shared copy lacks: the emission is left out, textures on or off.
+    for textures in [true, false] {
+        let options = LoadOptions { textures, ..Default::default() };
+        let s = scene::load(&dir.join("DamagedHelmet/DamagedHelmet.gltf"), &options).unwrap();
+        assert!(s.materials.iter().all(|m| m.emissive == Vec3::ZERO));
+        assert!(!s.has_textures());
+        let warned = s.warnings.iter().filter(|w| w.contains("emit through a texture")).count();
+        assert_eq!(warned, 1, "{:?}", s.warnings);
+    }
     // The geometry-only copy has lost the texture reference: its factor is plain emission.
     let g = scene::load(&dir.join("DamagedHelmet/DamagedHelmet.geom.gltf"), &LoadOptions::default()).unwrap();
     assert!(g.materials.iter().any(|m| m.emissive == Vec3::ONE));

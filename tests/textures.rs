@@ -1,0 +1,414 @@
+//! Textures (docs/design.md, "Textures"): a checker's texels land where the UVs say, through
+//! every wrap mode, as base color and as emission, on the CPU and the GPU; the textured shared
+//! models agree on both paths; and a scene without textures pays for none: the committed
+//! scenes trace exactly the rays and give exactly the images they gave before textures existed.
+
+mod gpu_common;
+
+use std::path::Path;
+use std::process::Command;
+
+use base64::Engine;
+use glam::{DVec3, Vec3};
+use gpu_common::{assert_parity, context};
+use gridtrace::camera::Camera;
+use gridtrace::gpu::{GpuOptions, GpuTracer};
+use gridtrace::grid::{Grid, GridOptions};
+use gridtrace::render::{AovSet, CpuTracer, RenderOutput, RenderSettings};
+use gridtrace::scene::{self, LightKind, LoadOptions, Scene};
+use serde_json::json;
+
+/// Texels per side of the checker.
+const N: u32 = 8;
+/// The checker's two colors (sRGB bytes): texel (i, j) is `A` when i + j is even.
+const A: [u8; 3] = [255, 128, 0];
+const B: [u8; 3] = [0, 64, 255];
+/// The quad's UVs: u runs from U0 to U0 + S left to right, v from V0 to V0 + S top to bottom,
+/// so the image is seen four times over and every wrap mode matters.
+const U0: f64 = -0.5;
+const V0: f64 = -0.25;
+const S: f64 = 2.0;
+
+fn checker_png() -> Vec<u8> {
+    let img = image::RgbaImage::from_fn(N, N, |x, y| {
+        let [r, g, b] = if (x + y) % 2 == 0 { A } else { B };
+        image::Rgba([r, g, b, 255])
+    });
+    let mut png = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png).unwrap();
+    png
+}
+
+fn srgb_to_linear(byte: u8) -> f64 {
+    let c = byte as f64 / 255.0;
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+fn wrap(i: i64, n: i64, mode: u32) -> i64 {
+    match mode {
+        33071 => i.clamp(0, n - 1),
+        33648 => {
+            let m = i.rem_euclid(2 * n);
+            if m >= n {
+                2 * n - 1 - m
+            } else {
+                m
+            }
+        }
+        _ => i.rem_euclid(n),
+    }
+}
+
+/// The checker filtered bilinearly at (u, v), in f64: OpenGL's rule (texel centres at
+/// half-integers), the wrap mode's folding, sRGB decoded before filtering.
+fn expected(u: f64, v: f64, mode: u32) -> DVec3 {
+    let texel = |i: i64, j: i64| {
+        let (i, j) = (wrap(i, N as i64, mode), wrap(j, N as i64, mode));
+        let c = if (i + j) % 2 == 0 { A } else { B };
+        DVec3::new(srgb_to_linear(c[0]), srgb_to_linear(c[1]), srgb_to_linear(c[2]))
+    };
+    let (x, y) = (u * N as f64 - 0.5, v * N as f64 - 0.5);
+    let (x0, y0) = (x.floor(), y.floor());
+    let (fx, fy) = (x - x0, y - y0);
+    let (i, j) = (x0 as i64, y0 as i64);
+    (texel(i, j) * (1.0 - fx) + texel(i + 1, j) * fx) * (1.0 - fy)
+        + (texel(i, j + 1) * (1.0 - fx) + texel(i + 1, j + 1) * fx) * fy
+}
+
+/// A glTF quad over [-1, 1]^2 at z = 0 facing +Z, its UVs as the constants say, the checker
+/// as its base color texture (`emissive` false: black emission, lit by a directional light of
+/// pi lux along -Z, so its radiance is the albedo) or as its emissive texture (black base
+/// color, no light). The image is a data URI, or with `in_view` a buffer view.
+fn checker_gltf(dir: &Path, mode: u32, emissive: bool, in_view: bool) -> std::path::PathBuf {
+    let mut bin = Vec::new();
+    let corners = [[-1.0f32, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]];
+    for [x, y] in corners {
+        [x, y, 0.0].iter().for_each(|c| bin.extend_from_slice(&c.to_le_bytes()));
+    }
+    for [x, y] in corners {
+        let u = (U0 + S * (x as f64 + 1.0) / 2.0) as f32;
+        let v = (V0 + S * (1.0 - y as f64) / 2.0) as f32;
+        [u, v].iter().for_each(|c| bin.extend_from_slice(&c.to_le_bytes()));
+    }
+    for i in [0u16, 1, 2, 0, 2, 3] {
+        bin.extend_from_slice(&i.to_le_bytes());
+    }
+    let png = checker_png();
+    let image = if in_view {
+        bin.extend_from_slice(&png);
+        json!({"bufferView": 3, "mimeType": "image/png"})
+    } else {
+        json!({"uri": format!("data:image/png;base64,{}", base64::engine::general_purpose::STANDARD.encode(&png))})
+    };
+    let texture = json!({"index": 0});
+    let material = if emissive {
+        json!({"pbrMetallicRoughness": {"baseColorFactor": [0.0, 0.0, 0.0, 1.0]},
+               "emissiveFactor": [1.0, 1.0, 1.0], "emissiveTexture": texture})
+    } else {
+        json!({"pbrMetallicRoughness": {"baseColorTexture": texture}})
+    };
+    let mut nodes = vec![json!({"mesh": 0})];
+    let mut lights = json!([]);
+    if !emissive {
+        nodes.push(json!({"extensions": {"KHR_lights_punctual": {"light": 0}}}));
+        lights = json!([{"type": "directional", "intensity": std::f32::consts::PI}]);
+    }
+    let gltf = json!({
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": (0..nodes.len()).collect::<Vec<_>>()}],
+        "nodes": nodes,
+        "extensionsUsed": ["KHR_lights_punctual"],
+        "extensions": {"KHR_lights_punctual": {"lights": lights}},
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1}, "indices": 2, "material": 0}]}],
+        "materials": [material],
+        "textures": [{"source": 0, "sampler": 0}],
+        "samplers": [{"wrapS": mode, "wrapT": mode}],
+        "images": [image],
+        "buffers": [{"uri": format!("data:application/octet-stream;base64,{}",
+                                    base64::engine::general_purpose::STANDARD.encode(&bin)),
+                     "byteLength": bin.len()}],
+        "bufferViews": [
+            {"buffer": 0, "byteOffset": 0, "byteLength": 48},
+            {"buffer": 0, "byteOffset": 48, "byteLength": 32},
+            {"buffer": 0, "byteOffset": 80, "byteLength": 12},
+            {"buffer": 0, "byteOffset": 92, "byteLength": png.len()}
+        ],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3",
+             "min": [-1.0, -1.0, 0.0], "max": [1.0, 1.0, 0.0]},
+            {"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC2"},
+            {"bufferView": 2, "componentType": 5123, "count": 6, "type": "SCALAR"}
+        ]
+    });
+    let path = dir.join(format!("checker-{mode}-{emissive}-{in_view}.gltf"));
+    std::fs::write(&path, serde_json::to_vec(&gltf).unwrap()).unwrap();
+    path
+}
+
+const CAMERA: Camera = Camera { eye: Vec3::new(0.0, 0.0, 3.0), target: Vec3::ZERO, up: Vec3::Y, yfov: 0.6 };
+const SIZE: u32 = 64;
+
+/// Every pixel that sees the quad shows the checker as the analytic UV of its hit point (the
+/// camera ray met with the plane z = 0, in f64) says. Returns the pixels checked.
+fn check_checker(name: &str, image: &RenderOutput, mode: u32) -> usize {
+    let frame = CAMERA.frame(SIZE, SIZE).unwrap();
+    let prim = image.prim.as_ref().unwrap();
+    let (mut checked, mut worst) = (0, 0.0f64);
+    for y in 0..SIZE {
+        for x in 0..SIZE {
+            let i = (y * SIZE + x) as usize;
+            if prim[i] < 0.0 {
+                continue;
+            }
+            let ray = frame.ray(x as f32 + 0.5, y as f32 + 0.5);
+            let (o, d) = (ray.origin.as_dvec3(), ray.dir.as_dvec3());
+            let p = o + d * (-o.z / d.z);
+            let (u, v) = (U0 + S * (p.x + 1.0) / 2.0, V0 + S * (1.0 - p.y) / 2.0);
+            let want = expected(u, v, mode);
+            let err = (image.color[i].as_dvec3() - want).abs().max_element();
+            worst = worst.max(err);
+            assert!(
+                err < 1e-4,
+                "{name}: pixel ({x}, {y}) at uv ({u:.5}, {v:.5}) is {} where the checker gives {want}",
+                image.color[i]
+            );
+            checked += 1;
+        }
+    }
+    println!("{name}: {checked} pixels on the checker, worst error {worst:.2e}");
+    assert!(checked > SIZE as usize * SIZE as usize / 2, "{name}: the quad fills too little of the view");
+    checked
+}
+
+fn load(path: &Path) -> (Scene, Grid) {
+    let scene = scene::load(path, &LoadOptions::default()).unwrap();
+    let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+    (scene, grid)
+}
+
+fn settings() -> RenderSettings {
+    RenderSettings {
+        width: SIZE,
+        height: SIZE,
+        aovs: AovSet { depth: true, prim: true, visibility: true },
+        ..Default::default()
+    }
+}
+
+const WRAPS: [(u32, &str); 3] = [(10497, "repeat"), (33071, "clamp-to-edge"), (33648, "mirrored-repeat")];
+
+#[test]
+fn checker_texels_land_where_the_uvs_say_on_the_cpu() {
+    let dir = tempfile::tempdir().unwrap();
+    for (mode, wrap_name) in WRAPS {
+        for emissive in [false, true] {
+            for in_view in [false, true] {
+                let (scene, grid) = load(&checker_gltf(dir.path(), mode, emissive, in_view));
+                assert!(scene.has_textures() && scene.images.len() == 1);
+                assert_eq!(scene.lights.is_empty(), emissive);
+                if !emissive {
+                    assert_eq!(scene.lights[0].kind, LightKind::Directional);
+                }
+                let image =
+                    CpuTracer::new(&scene, &grid).render(&CAMERA.frame(SIZE, SIZE).unwrap(), &settings(), &|_| {});
+                let what = if emissive { "emissive" } else { "base color" };
+                check_checker(&format!("cpu {wrap_name} {what} (image in a view: {in_view})"), &image, mode);
+            }
+        }
+    }
+}
+
+#[test]
+fn checker_texels_land_where_the_uvs_say_on_the_gpu() {
+    let Some(ctx) = context() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    for (mode, wrap_name) in WRAPS {
+        for emissive in [false, true] {
+            let (scene, grid) = load(&checker_gltf(dir.path(), mode, emissive, mode == 10497));
+            let frame = CAMERA.frame(SIZE, SIZE).unwrap();
+            let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+            assert!(tracer.textured(), "a textured scene compiles the texture lookups");
+            let gpu = tracer.render(&frame, &settings(), &|_| {}).unwrap();
+            let what = if emissive { "emissive" } else { "base color" };
+            check_checker(&format!("gpu {wrap_name} {what}"), &gpu, mode);
+            let cpu = CpuTracer::new(&scene, &grid).render(&frame, &settings(), &|_| {});
+            assert_parity(&format!("checker {wrap_name} {what}"), &cpu, &gpu);
+        }
+    }
+}
+
+/// The shared models with textures, as the README of `../shared/models` lists them.
+const TEXTURED_MODELS: &[&str] = &[
+    "BoxTextured/BoxTextured.gltf",
+    "TextureCoordinateTest/TextureCoordinateTest.gltf",
+    "Avocado/Avocado.gltf",
+    "Duck/Duck.gltf",
+    "CesiumMilkTruck/CesiumMilkTruck.gltf",
+];
+
+#[test]
+fn textured_shared_models_match_on_cpu_and_gpu() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/models");
+    if !root.is_dir() {
+        println!("../shared/models not present: skipping the textured models");
+        return;
+    }
+    let Some(ctx) = context() else { return };
+    for model in TEXTURED_MODELS {
+        let path = root.join(model);
+        let (scene, camera) = gpu_common::prepare(&path);
+        assert!(scene.has_textures(), "{model}: no texture loaded ({:?})", scene.warnings);
+        let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+        let (w, h) = (160, 120);
+        let frame = camera.frame(w, h).unwrap();
+        let settings = RenderSettings { width: w, height: h, ..settings() };
+        let cpu = CpuTracer::new(&scene, &grid).render(&frame, &settings, &|_| {});
+        let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+        assert!(tracer.textured());
+        let gpu = tracer.render(&frame, &settings, &|_| {}).unwrap();
+        let p = assert_parity(model, &cpu, &gpu);
+        println!("  {model}: {} of {} px bit-identical", p.identical, p.pixels);
+        // The textures change the image: against the factors alone, some hit pixels differ
+        // (TextureCoordinateTest's image is white but for its labels: 4.6% of them there).
+        let plain = scene::load(&path, &LoadOptions { textures: false, ..Default::default() }).unwrap();
+        assert!(!plain.has_textures());
+        let untextured = Scene { lights: scene.lights.clone(), ..plain };
+        let flat = CpuTracer::new(&untextured, &grid).render(&frame, &settings, &|_| {});
+        let hits: Vec<usize> = (0..cpu.color.len()).filter(|&i| cpu.prim.as_ref().unwrap()[i] >= 0.0).collect();
+        let changed = hits.iter().filter(|&&i| (cpu.color[i] - flat.color[i]).abs().max_element() > 1e-3).count();
+        assert!(
+            changed * 100 > hits.len(),
+            "{model}: only {changed} of {} hit pixels change with textures",
+            hits.len()
+        );
+        println!("  {model}: {changed} of {} hit pixels differ from the factors alone", hits.len());
+    }
+}
+
+/// What one committed scene's render gave before textures existed (commit 7256822, the
+/// branch's base): FNV-1a of the PFM file, camera and shadow rays, and triangle tests of each
+/// kind, on the CPU and on lavapipe (the GPU's hash as recorded on the project's machine with
+/// the driver below; the GPU traces the uniform grid, the CPU the two-level grid in packets, so
+/// their tests differ).
+struct Before {
+    scene: &'static str,
+    args: &'static [&'static str],
+    rays: (u64, u64),
+    cpu: (u64, u64, u64),
+    gpu: (u64, u64, u64),
+}
+
+const BEFORE: &[Before] = &[
+    Before {
+        scene: "cornell-box.gltf",
+        args: &[],
+        rays: (9216, 66848),
+        cpu: (0xb13c6608a5f0d31a, 73776, 817918),
+        gpu: (0xb13c6608a5f0d31a, 99801, 1217990),
+    },
+    Before {
+        scene: "cornell-box.gltf",
+        args: &["--light-samples", "2", "--spp", "2"],
+        rays: (18432, 163710),
+        cpu: (0x606df23abbd47d04, 155648, 1952474),
+        gpu: (0x7c9c92af144d453d, 198041, 2963538),
+    },
+    Before {
+        scene: "many-nodes.gltf",
+        args: &[],
+        rays: (6144, 4766),
+        cpu: (0xcc1a84c54d24f587, 253959, 428129),
+        gpu: (0xcc1a84c54d24f587, 81502, 117505),
+    },
+    Before {
+        scene: "teapot-stadium.glb",
+        args: &[],
+        rays: (5184, 8813),
+        cpu: (0x295eedb4d128bade, 1110766, 2268744),
+        gpu: (0x295eedb4d128bade, 84373108, 122584165),
+    },
+];
+
+/// The lavapipe the GPU hashes were recorded with; elsewhere (lavapipe's division and sqrt
+/// code depend on the host CPU) the GPU image is held to parity with the CPU's instead.
+const RECORDED_DRIVER: &str = "llvmpipe Mesa 25.0.7-2~bpo12+1 (LLVM 15.0.6)";
+const RECORDED_ADAPTER: &str = "llvmpipe (LLVM 15.0.6, 256 bits)";
+
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
+}
+
+/// Renders `before`'s command to a PFM with `--stats`; returns the file's bytes and the JSON.
+fn render(dir: &Path, before: &Before, backend: &str) -> (Vec<u8>, serde_json::Value) {
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(before.scene);
+    let out = dir.join(format!("{}-{backend}.pfm", before.scene));
+    let mut args = vec!["render", scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "--width", "96", "-q"];
+    args.extend_from_slice(&[backend, "--stats"]);
+    args.extend_from_slice(before.args);
+    let r = Command::new(env!("CARGO_BIN_EXE_gridtrace")).args(&args).output().unwrap();
+    assert!(r.status.success(), "{args:?}: {}", String::from_utf8_lossy(&r.stderr));
+    (std::fs::read(&out).unwrap(), serde_json::from_slice(&r.stdout).unwrap())
+}
+
+fn counts(stats: &serde_json::Value) -> (u64, u64, u64, u64) {
+    let rays = |k: &str| stats[k]["rays"].as_u64().unwrap();
+    let tests = |k: &str| (stats[k]["tests_per_ray"].as_f64().unwrap() * rays(k) as f64).round() as u64;
+    (rays("primary"), rays("shadow"), tests("primary"), tests("shadow"))
+}
+
+fn assert_untextured(name: &str, stats: &serde_json::Value) {
+    assert!(stats["textures"].is_null(), "{name}: {}", stats["textures"]);
+    let factors = stats["factors"].as_array().unwrap();
+    assert!(!factors.iter().any(|f| f == "textures"), "{name}: paid for textures: {factors:?}");
+}
+
+#[test]
+fn texture_free_scenes_trace_todays_rays_and_images_on_the_cpu() {
+    let dir = tempfile::tempdir().unwrap();
+    for before in BEFORE {
+        let name = format!("cpu {} {:?}", before.scene, before.args);
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(before.scene);
+        assert!(!scene::load(&path, &LoadOptions::default()).unwrap().has_textures(), "{name}");
+        let (pfm, stats) = render(dir.path(), before, "--cpu");
+        assert_untextured(&name, &stats);
+        let (p, s, pt, st) = counts(&stats);
+        assert_eq!((p, s), before.rays, "{name}: rays");
+        assert_eq!((pt, st), (before.cpu.1, before.cpu.2), "{name}: triangle tests");
+        assert_eq!(fnv1a(&pfm), before.cpu.0, "{name}: the image is not the one rendered before textures");
+    }
+}
+
+#[test]
+fn texture_free_scenes_trace_todays_rays_and_images_on_the_gpu() {
+    let Some(_ctx) = context() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    for before in BEFORE {
+        let name = format!("gpu {} {:?}", before.scene, before.args);
+        let (pfm, stats) = render(dir.path(), before, "--gpu");
+        assert_untextured(&name, &stats);
+        let (p, s, pt, st) = counts(&stats);
+        assert_eq!((p, s), before.rays, "{name}: rays");
+        assert_eq!((pt, st), (before.gpu.1, before.gpu.2), "{name}: triangle tests");
+        let recorded = stats["driver"] == RECORDED_DRIVER && stats["adapter"] == RECORDED_ADAPTER;
+        if recorded {
+            assert_eq!(fnv1a(&pfm), before.gpu.0, "{name}: the image is not the one rendered before textures");
+        } else {
+            println!("{name}: driver {} is not the recorded one: parity with the CPU instead", stats["driver"]);
+            let (cpu, _) = render(dir.path(), before, "--cpu");
+            let read = |bytes: &[u8], tag: &str| {
+                let path = dir.path().join(tag);
+                std::fs::write(&path, bytes).unwrap();
+                gridtrace::metrics::read_linear(&path).unwrap().2
+            };
+            let (a, b) = (read(&cpu, "a.pfm"), read(&pfm, "b.pfm"));
+            let (a, b) = (gridtrace::output::to_srgb8(&a), gridtrace::output::to_srgb8(&b));
+            let bad = a.chunks(3).zip(b.chunks(3)).filter(|(x, y)| x.iter().zip(*y).any(|(p, q)| p.abs_diff(*q) > 2));
+            assert!(bad.count() * 1000 <= a.len() / 3, "{name}: the GPU image is not within parity of the CPU's");
+        }
+    }
+}

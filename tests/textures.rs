@@ -66,10 +66,15 @@ fn wrap(i: i64, n: i64, mode: u32) -> i64 {
 /// The checker filtered bilinearly at (u, v), in f64: OpenGL's rule (texel centres at
 /// half-integers), the wrap mode's folding, sRGB decoded before filtering.
 fn expected(u: f64, v: f64, mode: u32) -> DVec3 {
+    filtered(u, v, mode, srgb_to_linear)
+}
+
+/// The checker filtered bilinearly, its bytes decoded by `decode` first.
+fn filtered(u: f64, v: f64, mode: u32, decode: fn(u8) -> f64) -> DVec3 {
     let texel = |i: i64, j: i64| {
         let (i, j) = (wrap(i, N as i64, mode), wrap(j, N as i64, mode));
         let c = if (i + j) % 2 == 0 { A } else { B };
-        DVec3::new(srgb_to_linear(c[0]), srgb_to_linear(c[1]), srgb_to_linear(c[2]))
+        DVec3::new(decode(c[0]), decode(c[1]), decode(c[2]))
     };
     let (x, y) = (u * N as f64 - 0.5, v * N as f64 - 0.5);
     let (x0, y0) = (x.floor(), y.floor());
@@ -109,7 +114,9 @@ fn checker_gltf(dir: &Path, mode: u32, emissive: bool, in_view: bool) -> std::pa
         json!({"pbrMetallicRoughness": {"baseColorFactor": [0.0, 0.0, 0.0, 1.0]},
                "emissiveFactor": [1.0, 1.0, 1.0], "emissiveTexture": texture})
     } else {
-        json!({"pbrMetallicRoughness": {"baseColorTexture": texture}})
+        // The checker is the metallic-roughness texture too (linear: B metallic, G roughness).
+        json!({"pbrMetallicRoughness": {"baseColorTexture": texture, "metallicRoughnessTexture": texture,
+                                        "metallicFactor": 0.5, "roughnessFactor": 0.25}})
     };
     let mut nodes = vec![json!({"mesh": 0})];
     let mut lights = json!([]);
@@ -185,6 +192,26 @@ fn check_checker(name: &str, image: &RenderOutput, mode: u32) -> usize {
     checked
 }
 
+/// Metallic and roughness, looked up at points spread over both triangles, are the factors
+/// times the checker's B and G, decoded linearly (not sRGB) and filtered bilinearly.
+fn check_metallic_roughness(scene: &Scene, mode: u32) {
+    for prim in 0..2 {
+        for k in 0..50 {
+            let (u, v) = ((k % 7) as f32 / 7.0, (k / 7) as f32 / 8.0);
+            let (u, v) = if u + v > 1.0 { (1.0 - u, 1.0 - v) } else { (u, v) };
+            let w = 1.0 - u - v;
+            let uv = scene.texcoord_at(prim, w, u, v).as_dvec2();
+            let want = filtered(uv.x, uv.y, mode, |b| b as f64 / 255.0);
+            let got = scene.metallic_roughness_at(prim, w, u, v).as_dvec2();
+            let (metallic, roughness) = (0.5 * want.z, 0.25 * want.y);
+            assert!(
+                (got.x - metallic).abs() < 1e-5 && (got.y - roughness).abs() < 1e-5,
+                "{uv}: {got} vs {metallic}, {roughness}"
+            );
+        }
+    }
+}
+
 fn load(path: &Path) -> (Scene, Grid) {
     let scene = scene::load(path, &LoadOptions::default()).unwrap();
     let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
@@ -218,6 +245,9 @@ fn checker_texels_land_where_the_uvs_say_on_the_cpu() {
                     CpuTracer::new(&scene, &grid).render(&CAMERA.frame(SIZE, SIZE).unwrap(), &settings(), &|_| {});
                 let what = if emissive { "emissive" } else { "base color" };
                 check_checker(&format!("cpu {wrap_name} {what} (image in a view: {in_view})"), &image, mode);
+                if !emissive {
+                    check_metallic_roughness(&scene, mode);
+                }
             }
         }
     }

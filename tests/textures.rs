@@ -442,3 +442,67 @@ fn texture_free_scenes_trace_todays_rays_and_images_on_the_gpu() {
         }
     }
 }
+
+/// The emissive checker quad over a floor (y = -1.2), lit only by it as an area light: the
+/// floor's light comes from the texture at each sample's point, so it is dimmer than under the
+/// untextured factor (the checker's mean is below 1 in every channel), and the GPU agrees.
+fn area_lit_checker(dir: &Path, textured: bool) -> (Scene, Grid) {
+    let path = checker_gltf(dir, 10497, true, false);
+    let mut scene = scene::load(&path, &LoadOptions { textures: textured, ..Default::default() }).unwrap();
+    if !textured {
+        // Without the texture the loader leaves the emission out; put the factor back.
+        scene.materials[1].emissive = Vec3::ONE;
+    }
+    let base = scene.positions.len() as u32;
+    for [x, z] in [[-3.0, -3.0], [3.0, -3.0], [3.0, 3.0], [-3.0, 3.0]] {
+        scene.positions.push(Vec3::new(x, -1.2, z));
+    }
+    if textured {
+        scene.texcoords.resize(scene.positions.len(), glam::Vec2::ZERO);
+    }
+    for t in [[0, 2, 1], [0, 3, 2]] {
+        scene.triangles.push(t.map(|i| base + i));
+        scene.triangle_materials.push(0);
+    }
+    let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+    (scene, grid)
+}
+
+const FLOOR_CAMERA: Camera =
+    Camera { eye: Vec3::new(0.0, 1.5, 5.0), target: Vec3::new(0.0, -1.0, 0.0), up: Vec3::Y, yfov: 0.9 };
+
+#[test]
+fn textured_emitters_light_by_their_texture_as_area_lights() {
+    let dir = tempfile::tempdir().unwrap();
+    let frame = FLOOR_CAMERA.frame(SIZE, SIZE).unwrap();
+    let settings = RenderSettings { spp: 2, ..settings() };
+    let floor_light = |scene: &Scene, image: &RenderOutput| {
+        let prim = image.prim.as_ref().unwrap();
+        let floor: Vec<usize> = (0..prim.len()).filter(|&i| prim[i] >= 2.0).collect();
+        assert!(floor.len() > 500, "the floor fills too little of the view");
+        assert_eq!(scene.triangle_count(), 4);
+        floor.iter().map(|&i| image.color[i]).sum::<Vec3>() / floor.len() as f32
+    };
+    let (scene, grid) = area_lit_checker(dir.path(), true);
+    assert!(scene.lights.is_empty() && scene.has_textures());
+    let cpu = CpuTracer::new(&scene, &grid).with_area_lights(8);
+    assert_eq!(cpu.area_light_triangles(), 2);
+    let textured = cpu.render(&frame, &settings, &|_| {});
+    let (plain_scene, plain_grid) = area_lit_checker(dir.path(), false);
+    let plain = CpuTracer::new(&plain_scene, &plain_grid).with_area_lights(8).render(&frame, &settings, &|_| {});
+    let (lit, full) = (floor_light(&scene, &textured), floor_light(&plain_scene, &plain));
+    println!("floor light: textured {lit}, factor only {full}");
+    // The checker's mean texel, per channel, of the factor's light (16 x 16 cells over the quad
+    // mix evenly as the floor sees them; measured: within 1%).
+    let mean = |c: usize| (srgb_to_linear(A[c]) + srgb_to_linear(B[c])) / 2.0;
+    let ratio = (lit / full).as_dvec3();
+    for (c, r) in ratio.to_array().iter().enumerate() {
+        assert!((r / mean(c) - 1.0).abs() < 0.05, "channel {c}: {r} of the factor's light, the mean texel {}", mean(c));
+    }
+    let Some(ctx) = context() else { return };
+    let options = GpuOptions { light_samples: 8, ..GpuOptions::default() };
+    let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options).unwrap();
+    assert!(tracer.textured() && tracer.area_light_triangles() == 2);
+    let gpu = tracer.render(&frame, &settings, &|_| {}).unwrap();
+    assert_parity("area-lit checker floor", &textured, &gpu);
+}

@@ -176,9 +176,10 @@ impl Scene {
     }
 
     /// Metallic (x) and roughness (y) of triangle `prim` at barycentric weights `w`, `u`, `v`:
-    /// the factors times the texture's B and G channels where the material has one. Loaded and
-    /// looked up for the glossy work to come; no shading uses it yet. Twin: texture.wgsl
-    /// `texture_metallic_roughness`.
+    /// the factors times the texture's B and G channels where the material has one; (1, 1),
+    /// glTF's default factors, in a scene without textures, which keeps no factors (the glossy
+    /// work to come will keep them for every material). Loaded and looked up for that work; no
+    /// shading uses it yet. Twin: texture.wgsl `texture_metallic_roughness`.
     pub fn metallic_roughness_at(&self, prim: u32, w: f32, u: f32, v: f32) -> Vec2 {
         let index = self.triangle_materials[prim as usize] as usize;
         let Some(textures) = self.material_textures.get(index) else { return Vec2::new(1.0, 1.0) };

@@ -165,10 +165,11 @@ fn clip(p: &RayPacket, s: &Search, lanes: u64, min: Vec3, max: Vec3) -> Segments
             for a in 0..3 {
                 let (o, inv) = (p.origin[a][l], p.inv_dir[a][l]);
                 let (n, f) = ((min[a] - o) * inv, (max[a] - o) * inv);
-                let within = o >= min[a] && o <= max[a];
+                // A ray parallel to the slab is inside it everywhere or nowhere.
                 let parallel = inv == 0.0;
+                let inside_slab = if o >= min[a] && o <= max[a] { f32::INFINITY } else { f32::NEG_INFINITY };
                 let near = if parallel { f32::NEG_INFINITY } else { lesser(n, f) };
-                let far = if parallel { if within { f32::INFINITY } else { f32::NEG_INFINITY } } else { greater(n, f) };
+                let far = if parallel { inside_slab } else { greater(n, f) };
                 t0 = greater(t0, near);
                 t1 = lesser(t1, far);
             }
@@ -254,7 +255,8 @@ fn walk_lattice<const U: usize, const V: usize, const K: usize>(
         _ => lattice.dims[0] as usize * lattice.dims[1] as usize,
     };
     let (su, sv, sk) = (stride(U), stride(V), stride(K));
-    let mut ext = LaneExtents { u_lo: [0.0; MAX_RAYS], u_hi: [0.0; MAX_RAYS], v_lo: [0.0; MAX_RAYS], v_hi: [0.0; MAX_RAYS] };
+    let mut ext =
+        LaneExtents { u_lo: [0.0; MAX_RAYS], u_hi: [0.0; MAX_RAYS], v_lo: [0.0; MAX_RAYS], v_hi: [0.0; MAX_RAYS] };
     let mut far_t = [0.0f32; MAX_RAYS];
     for n in 0..=(last - first) {
         let slice = if forward { first + n } else { last - n };

@@ -320,16 +320,17 @@ fn textured_shared_models_match_on_cpu_and_gpu() {
     }
 }
 
-/// What one committed scene's render gave before textures existed (commit 7256822, the
-/// branch's base): FNV-1a of the PFM file, camera and shadow rays, and triangle tests of each
-/// kind, on the CPU and on lavapipe (the GPU's hash as recorded on the project's machine with
-/// the driver below; the GPU traces the uniform grid, the CPU the two-level grid in packets, so
-/// their tests differ).
+/// What one committed scene's render gave before textures existed (commit 7256822): camera
+/// and shadow rays, the CPU image's FNV-1a hash, and on lavapipe the image's hash (as recorded
+/// on the project's machine with the driver below) and its triangle tests of each kind (the
+/// CPU's tests follow its traversal, which has changed since; they are checked against the
+/// same binary with textures off instead).
 struct Before {
     scene: &'static str,
     args: &'static [&'static str],
     rays: (u64, u64),
-    cpu: (u64, u64, u64),
+    /// The CPU image's FNV-1a hash.
+    cpu: u64,
     gpu: (u64, u64, u64),
 }
 
@@ -338,28 +339,28 @@ const BEFORE: &[Before] = &[
         scene: "cornell-box.gltf",
         args: &[],
         rays: (9216, 66848),
-        cpu: (0xb13c6608a5f0d31a, 73776, 817918),
+        cpu: 0xb13c6608a5f0d31a,
         gpu: (0xb13c6608a5f0d31a, 99801, 1217990),
     },
     Before {
         scene: "cornell-box.gltf",
         args: &["--light-samples", "2", "--spp", "2"],
         rays: (18432, 163710),
-        cpu: (0x606df23abbd47d04, 155648, 1952474),
+        cpu: 0x606df23abbd47d04,
         gpu: (0x7c9c92af144d453d, 198041, 2963538),
     },
     Before {
         scene: "many-nodes.gltf",
         args: &[],
         rays: (6144, 4766),
-        cpu: (0xcc1a84c54d24f587, 253959, 428129),
+        cpu: 0xcc1a84c54d24f587,
         gpu: (0xcc1a84c54d24f587, 81502, 117505),
     },
     Before {
         scene: "teapot-stadium.glb",
         args: &[],
         rays: (5184, 8813),
-        cpu: (0x295eedb4d128bade, 1110766, 2268744),
+        cpu: 0x295eedb4d128bade,
         gpu: (0x295eedb4d128bade, 84373108, 122584165),
     },
 ];
@@ -375,11 +376,17 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 
 /// Renders `before`'s command to a PFM with `--stats`; returns the file's bytes and the JSON.
 fn render(dir: &Path, before: &Before, backend: &str) -> (Vec<u8>, serde_json::Value) {
+    render_with(dir, before, backend, &[])
+}
+
+/// [`render`] with `extra` arguments.
+fn render_with(dir: &Path, before: &Before, backend: &str, extra: &[&str]) -> (Vec<u8>, serde_json::Value) {
     let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(before.scene);
     let out = dir.join(format!("{}-{backend}.pfm", before.scene));
     let mut args = vec!["render", scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "--width", "96", "-q"];
     args.extend_from_slice(&[backend, "--stats"]);
     args.extend_from_slice(before.args);
+    args.extend_from_slice(extra);
     let r = Command::new(env!("CARGO_BIN_EXE_gridtrace")).args(&args).output().unwrap();
     assert!(r.status.success(), "{args:?}: {}", String::from_utf8_lossy(&r.stderr));
     (std::fs::read(&out).unwrap(), serde_json::from_slice(&r.stdout).unwrap())
@@ -408,8 +415,12 @@ fn texture_free_scenes_trace_todays_rays_and_images_on_the_cpu() {
         assert_untextured(&name, &stats);
         let (p, s, pt, st) = counts(&stats);
         assert_eq!((p, s), before.rays, "{name}: rays");
-        assert_eq!((pt, st), (before.cpu.1, before.cpu.2), "{name}: triangle tests");
-        assert_eq!(fnv1a(&pfm), before.cpu.0, "{name}: the image is not the one rendered before textures");
+        // The CPU's triangle tests follow its traversal, which keeps getting faster: they are
+        // held to the same binary's render with textures switched off.
+        let (_, off) = render_with(dir.path(), before, "--cpu", &["--textures", "off"]);
+        let (_, _, off_pt, off_st) = counts(&off);
+        assert_eq!((pt, st), (off_pt, off_st), "{name}: triangle tests with textures on and off");
+        assert_eq!(fnv1a(&pfm), before.cpu, "{name}: the image is not the one rendered before textures");
     }
 }
 

@@ -18,6 +18,7 @@
 //! lies before the current leaf slice's far plane.
 
 mod lanes;
+mod simd;
 mod walk;
 
 use glam::Vec3;

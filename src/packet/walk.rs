@@ -4,6 +4,9 @@
 use glam::Vec3;
 
 use super::lanes::{test_group, SimdLevel};
+#[cfg(target_arch = "x86_64")]
+use super::simd::Avx2;
+use super::simd::{Portable, Simd};
 use super::{PacketAccel, RayPacket, GROUPS, LANES, MAX_RAYS};
 use crate::geometry::CROSSING_SLACK;
 use crate::grid::{Hit, Lattice, TraversalCounters, CONFIRM_SLACK};
@@ -25,6 +28,8 @@ struct Search {
     prim: [u32; MAX_RAYS],
     u: Lanes,
     v: Lanes,
+    /// Lanes with a hit so far (closest-hit search).
+    hit: u64,
     /// Rays still searching: not yet confirmed (closest hit) or not yet occluded (any hit).
     active: u64,
     /// Which groups of lanes have tested which triangles.
@@ -43,6 +48,7 @@ impl Search {
             prim: [NONE; MAX_RAYS],
             u: [0.0; MAX_RAYS],
             v: [0.0; MAX_RAYS],
+            hit: 0,
             active: p.all_lanes(),
             mailbox: PacketMailbox::new(),
             tests: 0,
@@ -68,12 +74,6 @@ fn groups(mask: u64) -> impl Iterator<Item = usize> {
     (0..GROUPS).filter(move |g| (mask >> (g * LANES)) & 0xff != 0)
 }
 
-/// Widens `[lo, hi]` by the crossing slack of values of magnitude up to `mag`.
-#[inline(always)]
-fn widen(lo: f32, hi: f32, mag: f32) -> (f32, f32) {
-    (lo - CROSSING_SLACK * (lo.abs() + mag), hi + CROSSING_SLACK * (hi.abs() + mag))
-}
-
 /// Which lattice a walk is over: where hits are confirmed (a uniform grid's cells, a two-level
 /// grid's top cells; in a sub-grid a lane only stops walking it) and which cells count as top.
 #[derive(Clone, Copy, PartialEq)]
@@ -90,94 +90,66 @@ struct Segments {
     hi: Lanes,
 }
 
-/// The eight lanes of group `g` of `mask`, as booleans (for loops the compiler vectorises).
+/// Group `g`'s eight bits of the lane mask `mask`.
 #[inline(always)]
-fn bits(mask: u64, g: usize) -> [bool; LANES] {
-    let b = (mask >> (g * LANES)) as u8;
-    std::array::from_fn(|i| b & (1 << i) != 0)
+fn group_bits(mask: u64, g: usize) -> u8 {
+    (mask >> (g * LANES)) as u8
 }
 
-/// Eight booleans as the bits of group `g` of a lane mask.
+/// Group `g`'s eight bits placed in a lane mask.
 #[inline(always)]
-fn pack(b: [bool; LANES], g: usize) -> u64 {
-    let mut m = 0u8;
-    for (i, &x) in b.iter().enumerate() {
-        m |= (x as u8) << i;
-    }
-    (m as u64) << (g * LANES)
+fn lane_bits(bits: u8, g: usize) -> u64 {
+    (bits as u64) << (g * LANES)
 }
 
-/// The lesser of two values (the second when they are unordered): one instruction, unlike
-/// [`f32::min`]. Every value the walk compares is finite, so the two agree.
+/// The least of eight lanes (`min` semantics: the second operand unless the first is less).
 #[inline(always)]
-fn lesser(a: f32, b: f32) -> f32 {
-    if a < b {
-        a
-    } else {
-        b
-    }
+fn least<S: Simd>(x: S::F) -> f32 {
+    let mut a = [0.0f32; LANES];
+    S::store(x, &mut a);
+    a.iter().fold(a[0], |m, &v| if m < v { m } else { v })
 }
 
-/// The greater of two values (the second when they are unordered).
+/// The greatest of eight lanes.
 #[inline(always)]
-fn greater(a: f32, b: f32) -> f32 {
-    if a > b {
-        a
-    } else {
-        b
-    }
+fn greatest<S: Simd>(x: S::F) -> f32 {
+    let mut a = [0.0f32; LANES];
+    S::store(x, &mut a);
+    a.iter().fold(a[0], |m, &v| if m > v { m } else { v })
 }
 
-/// Eight running minima (`MIN`) or maxima, each lane's own, reduced to one at the end: the
-/// form in which a reduction over lanes stays in one register.
-#[derive(Clone, Copy)]
-struct Extreme<const MIN: bool>([f32; LANES]);
-
-impl<const MIN: bool> Extreme<MIN> {
-    #[inline(always)]
-    fn new() -> Self {
-        Extreme([if MIN { f32::INFINITY } else { f32::NEG_INFINITY }; LANES])
-    }
-
-    /// Takes `x` into lane `i` where `keep`.
-    #[inline(always)]
-    fn take(&mut self, i: usize, x: f32, keep: bool) {
-        let e = if MIN { lesser(x, self.0[i]) } else { greater(x, self.0[i]) };
-        self.0[i] = if keep { e } else { self.0[i] };
-    }
-
-    #[inline(always)]
-    fn value(&self) -> f32 {
-        self.0.iter().fold(self.0[0], |a, &b| if MIN { lesser(a, b) } else { greater(a, b) })
-    }
+/// `[lo, hi]` widened by the crossing slack of values of magnitude up to `mag`, per lane.
+#[inline(always)]
+fn widen<S: Simd>(lo: S::F, hi: S::F, mag: S::F) -> (S::F, S::F) {
+    let slack = S::splat(CROSSING_SLACK);
+    (S::sub(lo, S::mul(slack, S::add(S::abs(lo), mag))), S::add(hi, S::mul(slack, S::add(S::abs(hi), mag))))
 }
 
 /// Clips each lane of `lanes` to the box `[min, max]` within `[t_min, reach]`, as
 /// [`ray_box`](crate::geometry::ray_box) does.
 #[inline(always)]
-fn clip(p: &RayPacket, s: &Search, lanes: u64, min: Vec3, max: Vec3) -> Segments {
+fn clip<S: Simd>(p: &RayPacket, s: &Search, lanes: u64, min: Vec3, max: Vec3) -> Segments {
     let mut out = Segments { lanes: 0, lo: [0.0; MAX_RAYS], hi: [0.0; MAX_RAYS] };
+    let (inf, neg_inf, zero) = (S::splat(f32::INFINITY), S::splat(f32::NEG_INFINITY), S::splat(0.0));
     for g in groups(lanes) {
-        let mut inside = [false; LANES];
-        for (i, inside) in inside.iter_mut().enumerate() {
-            let l = g * LANES + i;
-            let (mut t0, mut t1) = (p.t_min[l], s.reach[l]);
-            for a in 0..3 {
-                let (o, inv) = (p.origin[a][l], p.inv_dir[a][l]);
-                let (n, f) = ((min[a] - o) * inv, (max[a] - o) * inv);
-                // A ray parallel to the slab is inside it everywhere or nowhere.
-                let parallel = inv == 0.0;
-                let inside_slab = if o >= min[a] && o <= max[a] { f32::INFINITY } else { f32::NEG_INFINITY };
-                let near = if parallel { f32::NEG_INFINITY } else { lesser(n, f) };
-                let far = if parallel { inside_slab } else { greater(n, f) };
-                t0 = greater(t0, near);
-                t1 = lesser(t1, far);
-            }
-            out.lo[l] = t0;
-            out.hi[l] = t1;
-            *inside = t0 * (1.0 - CROSSING_SLACK) <= t1;
+        let base = g * LANES;
+        let (mut t0, mut t1) = (S::load(&p.t_min[base..]), S::load(&s.reach[base..]));
+        for a in 0..3 {
+            let (o, inv) = (S::load(&p.origin[a][base..]), S::load(&p.inv_dir[a][base..]));
+            let (lo, hi) = (S::splat(min[a]), S::splat(max[a]));
+            let (n, f) = (S::mul(S::sub(lo, o), inv), S::mul(S::sub(hi, o), inv));
+            // A ray parallel to the slab is inside it everywhere or nowhere.
+            let parallel = S::eq(inv, zero);
+            let inside_slab = S::select(S::and(S::le(lo, o), S::le(o, hi)), inf, neg_inf);
+            let near = S::select(parallel, neg_inf, S::min(n, f));
+            let far = S::select(parallel, inside_slab, S::max(n, f));
+            t0 = S::max(t0, near);
+            t1 = S::min(t1, far);
         }
-        out.lanes |= pack(inside, g);
+        S::store(t0, &mut out.lo[base..]);
+        S::store(t1, &mut out.hi[base..]);
+        let inside = S::le(S::mul(t0, S::splat(1.0 - CROSSING_SLACK)), t1);
+        out.lanes |= lane_bits(S::bits(inside), g);
     }
     out.lanes &= lanes;
     out
@@ -199,13 +171,14 @@ struct LaneExtents {
 /// the closed interval between its planes, the outermost cells reaching on to infinity (as
 /// [`Lattice::cell_range`] clamps).
 #[inline(always)]
-fn lanes_reaching(lattice: &Lattice, axis: usize, i: u32, lo: &Lanes, hi: &Lanes, lanes: u64) -> u64 {
-    let a = if i == 0 { f32::NEG_INFINITY } else { lattice.plane(axis, i) };
-    let b = if i + 1 == lattice.dims[axis] { f32::INFINITY } else { lattice.plane(axis, i + 1) };
+fn lanes_reaching<S: Simd>(lattice: &Lattice, axis: usize, i: u32, lo: &Lanes, hi: &Lanes, lanes: u64) -> u64 {
+    let a = S::splat(if i == 0 { f32::NEG_INFINITY } else { lattice.plane(axis, i) });
+    let b = S::splat(if i + 1 == lattice.dims[axis] { f32::INFINITY } else { lattice.plane(axis, i + 1) });
     let mut out = 0u64;
     for g in groups(lanes) {
-        let reaches: [bool; LANES] = std::array::from_fn(|k| (lo[g * LANES + k] <= b) & (hi[g * LANES + k] >= a));
-        out |= pack(reaches, g);
+        let base = g * LANES;
+        let reaches = S::and(S::le(S::load(&lo[base..]), b), S::le(a, S::load(&hi[base..])));
+        out |= lane_bits(S::bits(reaches), g);
     }
     out & lanes
 }
@@ -217,7 +190,7 @@ fn lanes_reaching(lattice: &Lattice, axis: usize, i: u32, lo: &Lanes, hi: &Lanes
 /// lies before the slice's far plane (less the confirmation slack) leaves this walk, and above
 /// the leaf level also the search: nothing it has not met can be closer.
 #[inline(always)]
-fn walk_lattice<const U: usize, const V: usize, const K: usize>(
+fn walk_lattice<S: Simd, const U: usize, const V: usize, const K: usize>(
     lattice: &Lattice,
     p: &RayPacket,
     s: &mut Search,
@@ -229,23 +202,25 @@ fn walk_lattice<const U: usize, const V: usize, const K: usize>(
     if lanes == 0 {
         return;
     }
-    // Magnitudes of the origins, for the rounding slack of positions.
-    let mut mag = [Extreme::<false>::new(); 3];
-    let (mut k_lo, mut k_hi) = (Extreme::<true>::new(), Extreme::<false>::new());
+    // Magnitudes of the origins, for the rounding slack of positions; the segments' extent
+    // along K.
+    let mut mag = [S::splat(0.0); 3];
+    let (mut k_lo, mut k_hi) = (S::splat(f32::INFINITY), S::splat(f32::NEG_INFINITY));
     for g in groups(lanes) {
-        let live = bits(lanes, g);
-        for i in 0..LANES {
-            let l = g * LANES + i;
-            for (a, m) in mag.iter_mut().enumerate() {
-                m.take(i, p.origin[a][l].abs(), live[i]);
-            }
-            let (a, b) = (p.origin[K][l] + p.dir[K][l] * lo[l], p.origin[K][l] + p.dir[K][l] * hi[l]);
-            k_lo.take(i, lesser(a, b), live[i]);
-            k_hi.take(i, greater(a, b), live[i]);
+        let base = g * LANES;
+        let live = S::from_bits(group_bits(lanes, g));
+        for (a, m) in mag.iter_mut().enumerate() {
+            *m = S::select(live, S::max(S::abs(S::load(&p.origin[a][base..])), *m), *m);
         }
+        let (o, d) = (S::load(&p.origin[K][base..]), S::load(&p.dir[K][base..]));
+        let a = S::add(o, S::mul(d, S::load(&lo[base..])));
+        let b = S::add(o, S::mul(d, S::load(&hi[base..])));
+        k_lo = S::select(live, S::min(S::min(a, b), k_lo), k_lo);
+        k_hi = S::select(live, S::max(S::max(a, b), k_hi), k_hi);
     }
-    let mag = [mag[0].value().max(0.0), mag[1].value().max(0.0), mag[2].value().max(0.0)];
-    let (k_lo, k_hi) = widen(k_lo.value(), k_hi.value(), mag[K]);
+    let mag = [greatest::<S>(mag[0]), greatest::<S>(mag[1]), greatest::<S>(mag[2])];
+    let (k_lo, k_hi) = (least::<S>(k_lo), greatest::<S>(k_hi));
+    let (k_lo, k_hi) = (k_lo - CROSSING_SLACK * (k_lo.abs() + mag[K]), k_hi + CROSSING_SLACK * (k_hi.abs() + mag[K]));
     let (first, last) = lattice.cell_range(K, k_lo, k_hi);
     let forward = p.dir[K][lanes.trailing_zeros() as usize] > 0.0;
     let (nu, nv) = (lattice.dims[U] as usize, lattice.dims[V] as usize);
@@ -258,6 +233,8 @@ fn walk_lattice<const U: usize, const V: usize, const K: usize>(
     let mut ext =
         LaneExtents { u_lo: [0.0; MAX_RAYS], u_hi: [0.0; MAX_RAYS], v_lo: [0.0; MAX_RAYS], v_hi: [0.0; MAX_RAYS] };
     let mut far_t = [0.0f32; MAX_RAYS];
+    let slack = S::splat(CROSSING_SLACK);
+    let (mag_u, mag_v) = (S::splat(mag[U]), S::splat(mag[V]));
     for n in 0..=(last - first) {
         let slice = if forward { first + n } else { last - n };
         lanes &= s.active;
@@ -269,56 +246,65 @@ fn walk_lattice<const U: usize, const V: usize, const K: usize>(
         } else {
             (lattice.plane(K, slice + 1), lattice.plane(K, slice))
         };
+        let (near_plane, far_plane) = (S::splat(near_plane), S::splat(far_plane));
         // Each lane's own widened extent in U and V within the slice: a cell of the slice's
         // rectangle is visited by the lanes whose extents reach it, not by the whole packet.
-        let (mut u_lo, mut u_hi) = (Extreme::<true>::new(), Extreme::<false>::new());
-        let (mut v_lo, mut v_hi) = (Extreme::<true>::new(), Extreme::<false>::new());
+        let (mut u_lo, mut u_hi) = (S::splat(f32::INFINITY), S::splat(f32::NEG_INFINITY));
+        let (mut v_lo, mut v_hi) = (S::splat(f32::INFINITY), S::splat(f32::NEG_INFINITY));
         let mut in_slice = 0u64;
         for g in groups(lanes) {
-            let live = bits(lanes, g);
-            let mut passes = [false; LANES];
-            for i in 0..LANES {
-                let l = g * LANES + i;
-                let (o, inv) = (p.origin[K][l], p.inv_dir[K][l]);
-                let (t_near, t_far) = ((near_plane - o) * inv, (far_plane - o) * inv);
-                far_t[l] = t_far;
-                let a = greater(lo[l], t_near - CROSSING_SLACK * t_near.abs());
-                let b = lesser(lesser(hi[l], s.reach[l]), t_far + CROSSING_SLACK * t_far.abs());
-                passes[i] = (a <= b) & live[i];
-                let (ua, ub) = (p.origin[U][l] + p.dir[U][l] * a, p.origin[U][l] + p.dir[U][l] * b);
-                let (va, vb) = (p.origin[V][l] + p.dir[V][l] * a, p.origin[V][l] + p.dir[V][l] * b);
-                let (ul, uh) = widen(lesser(ua, ub), greater(ua, ub), mag[U]);
-                let (vl, vh) = widen(lesser(va, vb), greater(va, vb), mag[V]);
-                (ext.u_lo[l], ext.u_hi[l], ext.v_lo[l], ext.v_hi[l]) = (ul, uh, vl, vh);
-                u_lo.take(i, ul, passes[i]);
-                u_hi.take(i, uh, passes[i]);
-                v_lo.take(i, vl, passes[i]);
-                v_hi.take(i, vh, passes[i]);
-            }
-            in_slice |= pack(passes, g);
+            let base = g * LANES;
+            let (o, inv) = (S::load(&p.origin[K][base..]), S::load(&p.inv_dir[K][base..]));
+            let t_near = S::mul(S::sub(near_plane, o), inv);
+            let t_far = S::mul(S::sub(far_plane, o), inv);
+            S::store(t_far, &mut far_t[base..]);
+            let a = S::max(S::load(&lo[base..]), S::sub(t_near, S::mul(slack, S::abs(t_near))));
+            let b = S::min(
+                S::min(S::load(&hi[base..]), S::load(&s.reach[base..])),
+                S::add(t_far, S::mul(slack, S::abs(t_far))),
+            );
+            let passes = S::and(S::le(a, b), S::from_bits(group_bits(lanes, g)));
+            let (ou, du) = (S::load(&p.origin[U][base..]), S::load(&p.dir[U][base..]));
+            let (ov, dv) = (S::load(&p.origin[V][base..]), S::load(&p.dir[V][base..]));
+            let (ua, ub) = (S::add(ou, S::mul(du, a)), S::add(ou, S::mul(du, b)));
+            let (va, vb) = (S::add(ov, S::mul(dv, a)), S::add(ov, S::mul(dv, b)));
+            let (ul, uh) = widen::<S>(S::min(ua, ub), S::max(ua, ub), mag_u);
+            let (vl, vh) = widen::<S>(S::min(va, vb), S::max(va, vb), mag_v);
+            S::store(ul, &mut ext.u_lo[base..]);
+            S::store(uh, &mut ext.u_hi[base..]);
+            S::store(vl, &mut ext.v_lo[base..]);
+            S::store(vh, &mut ext.v_hi[base..]);
+            u_lo = S::select(passes, S::min(ul, u_lo), u_lo);
+            u_hi = S::select(passes, S::max(uh, u_hi), u_hi);
+            v_lo = S::select(passes, S::min(vl, v_lo), v_lo);
+            v_hi = S::select(passes, S::max(vh, v_hi), v_hi);
+            in_slice |= lane_bits(S::bits(passes), g);
         }
         if in_slice != 0 {
-            let (u0, u1) = lattice.cell_range(U, u_lo.value(), u_hi.value());
-            let (v0, v1) = lattice.cell_range(V, v_lo.value(), v_hi.value());
+            let (u0, u1) = lattice.cell_range(U, least::<S>(u_lo), greatest::<S>(u_hi));
+            let (v0, v1) = lattice.cell_range(V, least::<S>(v_lo), greatest::<S>(v_hi));
             debug_assert!(u1 < nu as u32 && v1 < nv as u32);
             // The lanes reaching each column of the rectangle (the first COLUMNS of them kept).
-            let mut columns = [0u64; COLUMNS];
             // (A rectangle one cell wide or high needs no masks on that axis: every lane in
             // the slice reaches its one column or row.)
             let column = |u: u32| {
                 if u0 == u1 {
                     in_slice
                 } else {
-                    lanes_reaching(lattice, U, u, &ext.u_lo, &ext.u_hi, in_slice)
+                    lanes_reaching::<S>(lattice, U, u, &ext.u_lo, &ext.u_hi, in_slice)
                 }
             };
+            let mut columns = [0u64; COLUMNS];
             for (u, c) in (u0..=u1).zip(columns.iter_mut()) {
                 *c = column(u);
             }
             let base = slice as usize * sk;
             for v in v0..=v1 {
-                let row =
-                    if v0 == v1 { in_slice } else { lanes_reaching(lattice, V, v, &ext.v_lo, &ext.v_hi, in_slice) };
+                let row = if v0 == v1 {
+                    in_slice
+                } else {
+                    lanes_reaching::<S>(lattice, V, v, &ext.v_lo, &ext.v_hi, in_slice)
+                };
                 if row == 0 {
                     continue;
                 }
@@ -337,12 +323,11 @@ fn walk_lattice<const U: usize, const V: usize, const K: usize>(
             }
         }
         // A hit before the slice's far plane cannot be beaten by a cell beyond it.
-        for g in groups(lanes) {
-            let done: [bool; LANES] = std::array::from_fn(|i| {
-                let l = g * LANES + i;
-                (s.prim[l] != NONE) & (s.best_t[l] <= lesser(far_t[l], hi[l]) * (1.0 - CONFIRM_SLACK))
-            });
-            let done = pack(done, g) & lanes;
+        let keep = S::splat(1.0 - CONFIRM_SLACK);
+        for g in groups(lanes & s.hit) {
+            let base = g * LANES;
+            let bound = S::mul(S::min(S::load(&far_t[base..]), S::load(&hi[base..])), keep);
+            let done = lane_bits(S::bits(S::le(S::load(&s.best_t[base..]), bound)), g) & lanes & s.hit;
             lanes &= !done;
             if level != Level::Leaf {
                 s.active &= !done;
@@ -354,7 +339,7 @@ fn walk_lattice<const U: usize, const V: usize, const K: usize>(
 /// Tests the triangles `ids` against the lanes of `lanes`: each group of lanes that has one
 /// tests all its active lanes (eight at once), unless the mailbox says it already has.
 #[inline(always)]
-fn test_ids<const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
+fn test_ids<S: Simd, const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
     triangles: &[[Vec3; 3]],
     ids: &[u32],
     p: &RayPacket,
@@ -378,7 +363,7 @@ fn test_ids<const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
             let group = ((s.active >> shift) & 0xff) as u8;
             s.tests += group.count_ones() as u64;
             let hits =
-                test_group::<KX, KY, KZ>(p, g, tri, &s.best_t[shift..shift + LANES], &mut t, &mut u, &mut v) & group;
+                test_group::<S, KX, KY, KZ>(p, g, tri, &s.best_t[shift..shift + LANES], &mut t, &mut u, &mut v) & group;
             if hits == 0 {
                 continue;
             }
@@ -391,6 +376,7 @@ fn test_ids<const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
                 let better = hits >> i & 1 == 1 && (t[i] < s.best_t[l] || id < s.prim[l]);
                 if better {
                     s.best_t[l] = t[i];
+                    s.hit |= 1u64 << l;
                     s.reach[l] = (t[i] / (1.0 - CONFIRM_SLACK)).min(p.t_max[l]);
                     s.prim[l] = id;
                     s.u[l] = u[i];
@@ -457,7 +443,7 @@ impl PacketMailbox {
 
 /// The search over either structure, for one axis frame.
 #[inline(always)]
-fn search<const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
+fn search<S: Simd, const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
     accel: &PacketAccel,
     triangles: &[[Vec3; 3]],
     p: &RayPacket,
@@ -466,8 +452,8 @@ fn search<const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
     match accel {
         PacketAccel::Grid(grid) => {
             let lattice = grid.lattice();
-            let segments = clip(p, &s, s.active, lattice.bounds.min, lattice.bounds.max);
-            walk_lattice::<KX, KY, KZ>(
+            let segments = clip::<S>(p, &s, s.active, lattice.bounds.min, lattice.bounds.max);
+            walk_lattice::<S, KX, KY, KZ>(
                 &lattice,
                 p,
                 &mut s,
@@ -475,14 +461,14 @@ fn search<const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
                 Level::Uniform,
                 #[inline(always)]
                 |s, cell, lanes| {
-                    test_ids::<KX, KY, KZ, ANY>(triangles, grid.cell(cell), p, s, lanes);
+                    test_ids::<S, KX, KY, KZ, ANY>(triangles, grid.cell(cell), p, s, lanes);
                 },
             );
         }
         PacketAccel::TwoLevel(grid) => {
             let top = &grid.top;
-            let segments = clip(p, &s, s.active, top.bounds.min, top.bounds.max);
-            walk_lattice::<KX, KY, KZ>(
+            let segments = clip::<S>(p, &s, s.active, top.bounds.min, top.bounds.max);
+            walk_lattice::<S, KX, KY, KZ>(
                 top,
                 p,
                 &mut s,
@@ -494,13 +480,13 @@ fn search<const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
                     if sub.is_empty() {
                         return;
                     }
-                    // The top cell's own triangles, for every ray in the slice (they need not lie
-                    // in the sub-grid's box); then the sub-grid, for the rays through its box.
-                    test_ids::<KX, KY, KZ, ANY>(triangles, grid.big(sub), p, s, lanes);
+                    // The top cell's own triangles, for every ray reaching the cell (they need not
+                    // lie in the sub-grid's box); then the sub-grid, for the rays through its box.
+                    test_ids::<S, KX, KY, KZ, ANY>(triangles, grid.big(sub), p, s, lanes);
                     if sub.has_leaves() {
-                        let segments = clip(p, s, lanes & s.active, Vec3::from(sub.min), Vec3::from(sub.max));
+                        let segments = clip::<S>(p, s, lanes & s.active, Vec3::from(sub.min), Vec3::from(sub.max));
                         let first = sub.first_cell as usize;
-                        walk_lattice::<KX, KY, KZ>(
+                        walk_lattice::<S, KX, KY, KZ>(
                             &sub.lattice(),
                             p,
                             s,
@@ -508,7 +494,7 @@ fn search<const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
                             Level::Leaf,
                             #[inline(always)]
                             |s, cell, lanes| {
-                                test_ids::<KX, KY, KZ, ANY>(triangles, grid.leaf(first + cell), p, s, lanes);
+                                test_ids::<S, KX, KY, KZ, ANY>(triangles, grid.leaf(first + cell), p, s, lanes);
                             },
                         );
                     }
@@ -521,25 +507,26 @@ fn search<const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
 
 /// [`search`] for the packet's axis frame.
 #[inline(always)]
-fn search_frame<const ANY: bool>(accel: &PacketAccel, triangles: &[[Vec3; 3]], p: &RayPacket) -> Search {
+fn search_frame<S: Simd, const ANY: bool>(accel: &PacketAccel, triangles: &[[Vec3; 3]], p: &RayPacket) -> Search {
     match p.axes {
-        [1, 2, 0] => search::<1, 2, 0, ANY>(accel, triangles, p),
-        [2, 1, 0] => search::<2, 1, 0, ANY>(accel, triangles, p),
-        [2, 0, 1] => search::<2, 0, 1, ANY>(accel, triangles, p),
-        [0, 2, 1] => search::<0, 2, 1, ANY>(accel, triangles, p),
-        [0, 1, 2] => search::<0, 1, 2, ANY>(accel, triangles, p),
-        _ => search::<1, 0, 2, ANY>(accel, triangles, p),
+        [1, 2, 0] => search::<S, 1, 2, 0, ANY>(accel, triangles, p),
+        [2, 1, 0] => search::<S, 2, 1, 0, ANY>(accel, triangles, p),
+        [2, 0, 1] => search::<S, 2, 0, 1, ANY>(accel, triangles, p),
+        [0, 2, 1] => search::<S, 0, 2, 1, ANY>(accel, triangles, p),
+        [0, 1, 2] => search::<S, 0, 1, 2, ANY>(accel, triangles, p),
+        _ => search::<S, 1, 0, 2, ANY>(accel, triangles, p),
     }
 }
 
-/// [`search_frame`] compiled for AVX2: every loop inlined into it runs eight lanes a register.
+/// [`search_frame`] on AVX2 registers, compiled for AVX2: every loop inlined into it runs
+/// eight lanes a register.
 ///
 /// # Safety
 /// The CPU must support AVX2 ([`simd_level`](super::simd_level) says so).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn search_avx2<const ANY: bool>(accel: &PacketAccel, triangles: &[[Vec3; 3]], p: &RayPacket) -> Search {
-    search_frame::<ANY>(accel, triangles, p)
+    search_frame::<Avx2, ANY>(accel, triangles, p)
 }
 
 /// [`search_frame`] on `level` (AVX2 only where the CPU has it; else the portable build).
@@ -550,7 +537,7 @@ fn run<const ANY: bool>(level: SimdLevel, accel: &PacketAccel, triangles: &[[Vec
         return unsafe { search_avx2::<ANY>(accel, triangles, p) };
     }
     let _ = level;
-    search_frame::<ANY>(accel, triangles, p)
+    search_frame::<Portable, ANY>(accel, triangles, p)
 }
 
 /// Closest hits of a packet (see [`PacketAccel::closest_hits`]).

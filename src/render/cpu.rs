@@ -101,16 +101,15 @@ impl<'a> CpuTracer<'a> {
         })
     }
 
-    /// Closest hits of `rays` (each `t` in `(0, inf)`) into `hits`, in packets as
+    /// Closest hits of `rays` (each `t` in `(0, t_max]`) into `hits`, in packets as
     /// [`CpuTracer::batch`] makes them.
-    fn closest_hits(&self, rays: &[Ray], hits: &mut [Option<Hit>], counters: &mut TraversalCounters) {
-        let rays: Vec<(Ray, f32)> = rays.iter().map(|&r| (r, f32::MAX)).collect();
+    fn closest_hits(&self, rays: &[(Ray, f32)], hits: &mut [Option<Hit>], counters: &mut TraversalCounters) {
         self.batch(
-            &rays,
+            rays,
             hits,
             counters,
             |accel, packet, counters| accel.closest_hits(&self.triangles, packet, counters),
-            |(ray, _), counters| self.closest_hit(ray, counters),
+            |(ray, t_max), counters| self.closest_hit_within(ray, *t_max, counters),
         );
     }
 
@@ -194,13 +193,18 @@ impl<'a> CpuTracer<'a> {
 
     /// Closest hit of a ray (t in `(0, inf)`).
     pub fn closest_hit(&self, ray: &Ray, counters: &mut TraversalCounters) -> Option<Hit> {
+        self.closest_hit_within(ray, f32::MAX, counters)
+    }
+
+    /// Closest hit of a ray with `t` in `(0, t_max]`.
+    fn closest_hit_within(&self, ray: &Ray, t_max: f32, counters: &mut TraversalCounters) -> Option<Hit> {
         if self.mailbox {
             let mut mailbox = Mailbox::default();
-            let hit = self.accel.closest_hit_filtered(&self.triangles, ray, 0.0, f32::MAX, counters, &mut mailbox);
+            let hit = self.accel.closest_hit_filtered(&self.triangles, ray, 0.0, t_max, counters, &mut mailbox);
             counters.mailbox_skips += mailbox.skipped;
             hit
         } else {
-            self.accel.closest_hit(&self.triangles, ray, 0.0, f32::MAX, counters)
+            self.accel.closest_hit(&self.triangles, ray, 0.0, t_max, counters)
         }
     }
 
@@ -325,7 +329,8 @@ impl<'a> CpuTracer<'a> {
         // within a block 4 x 2 at a time: the eight rays a triangle test takes at once lie as
         // close together as they can.
         let mut order: Vec<usize> = (0..n).collect();
-        order.sort_by_key(|&i| {
+        // (The keys are distinct, so an unstable sort gives the one order.)
+        order.sort_unstable_by_key(|&i| {
             let (x, y) = r.pixels[i];
             (y / 8, x / 8, y % 8 / 2, x % 8 / 4)
         });
@@ -386,11 +391,11 @@ impl<'a> CpuTracer<'a> {
     ) -> Duration {
         let started = Instant::now();
         hits.clear();
-        let rays: Vec<Ray> = order.iter().map(|&i| ray_of(pixels[i].0, pixels[i].1)).collect();
+        let rays: Vec<(Ray, f32)> = order.iter().map(|&i| (ray_of(pixels[i].0, pixels[i].1), f32::MAX)).collect();
         let mut found = vec![None; rays.len()];
         self.closest_hits(&rays, &mut found, primary);
         hits.resize(pixels.len(), (Ray::new(glam::Vec3::ZERO, glam::Vec3::Z), None));
-        for ((&i, ray), hit) in order.iter().zip(rays).zip(found) {
+        for ((&i, (ray, _)), hit) in order.iter().zip(rays).zip(found) {
             hits[i] = (ray, hit);
         }
         started.elapsed()

@@ -403,31 +403,42 @@ impl<'a> CpuTracer<'a> {
 
     /// Direct lighting at a hit: emission plus, per light, Lambertian reflection of the light's
     /// irradiance, if an any-hit shadow ray reaches the light; then the area light's samples
-    /// (random numbers from the camera sample's stream `key`).
-    /// `answered`: the hit's surface and the occlusion of its point-light shadow rays, in the order
-    /// [`CpuTracer::shadow_queries`] lists them, when they were traced beforehand (as packets).
+    /// (random numbers from the camera sample's stream `key`). `answered`: the hit's surface and
+    /// its point-light shadow queries with their answers, when they were traced beforehand (as
+    /// packets).
     fn shade(
         &self,
         ray: &Ray,
         hit: Option<&Hit>,
         key: u32,
         shadow: &mut TraversalCounters,
-        answered: Option<(&SurfacePoint, &[bool])>,
+        answered: Option<Answered>,
     ) -> Shaded {
         let Some(hit) = hit else {
             return Shaded::default();
         };
-        let (at, answered) = match answered {
-            Some((at, answers)) => (*at, Some(answers)),
-            None => (self.surface_point(ray, hit), None),
+        let at = match &answered {
+            Some(a) => *a.at,
+            None => self.surface_point(ray, hit),
         };
         let SurfacePoint { p, ng, n, origin } = at;
         // The factors, times the textures at the hit where the material has any.
         let material = &self.scene.material_at(hit.prim, 1.0 - hit.u - hit.v, hit.u, hit.v);
         let mut color = material.emissive;
         let (mut reaching, mut possible) = (0.0, 0.0);
-        let mut asked = 0;
-        for (index, light) in self.scene.lights.iter().enumerate() {
+        if let Some(a) = &answered {
+            // The queries hold the lights that pass the culling below, in light order, each with
+            // the irradiance `e` computed as below: the same sums in the same order.
+            for (e, &blocked) in a.irradiance.iter().zip(a.blocked) {
+                let weight = luminance(*e);
+                possible += weight;
+                if !blocked {
+                    color += material.base_color * (1.0 / PI) * *e;
+                    reaching += weight;
+                }
+            }
+        }
+        for (index, light) in self.scene.lights.iter().enumerate().filter(|_| answered.is_none()) {
             let Some(inc) = incident_light(light, p) else { continue };
             let cos = n.dot(inc.to_light);
             if cos <= 0.0 || ng.dot(inc.to_light) <= 0.0 {
@@ -440,16 +451,9 @@ impl<'a> CpuTracer<'a> {
             // Stop just short of the light: a surface at the light itself does not shadow it.
             let t_max =
                 if inc.distance == f32::MAX { f32::MAX } else { (light.position - origin).length() * SHADOW_REACH };
-            let blocked = match (answered, self.light_buffer) {
-                (Some(answers), _) => {
-                    let blocked = answers[asked];
-                    asked += 1;
-                    blocked
-                }
-                (None, Some((buffer, cache))) => {
-                    buffer.occluded(index, &self.triangles, &shadow_ray, t_max, cache, shadow)
-                }
-                (None, None) => self.any_hit(&shadow_ray, 0.0, t_max, shadow),
+            let blocked = match self.light_buffer {
+                Some((buffer, cache)) => buffer.occluded(index, &self.triangles, &shadow_ray, t_max, cache, shadow),
+                None => self.any_hit(&shadow_ray, 0.0, t_max, shadow),
             };
             if !blocked {
                 color += material.base_color * (1.0 / PI) * e;
@@ -513,27 +517,26 @@ impl<'a> CpuTracer<'a> {
     /// `t_max`, in light order (the same origin offset, direction, reach and culling as the
     /// shade loop): what `bench` hands Embree, so both trace exactly the same rays.
     pub fn point_light_shadow_rays(&self, ray: &Ray, hit: &Hit) -> Vec<(Ray, f32)> {
-        self.shadow_queries(ray, hit).into_iter().map(|(_, r, t)| (r, t)).collect()
+        let mut queries = ShadowQueries::default();
+        self.shadow_queries_into(&self.surface_point(ray, hit), &mut queries);
+        queries.rays
     }
 
-    /// [`CpuTracer::point_light_shadow_rays`] with each ray's light index.
-    fn shadow_queries(&self, ray: &Ray, hit: &Hit) -> Vec<(usize, Ray, f32)> {
-        let mut rays = Vec::new();
-        self.shadow_queries_into(&self.surface_point(ray, hit), &mut rays);
-        rays
-    }
-
-    /// [`CpuTracer::shadow_queries`] of the hit at `at`, appended to `rays`.
-    fn shadow_queries_into(&self, at: &SurfacePoint, rays: &mut Vec<(usize, Ray, f32)>) {
+    /// The point-light shadow queries of the hit at `at` (see
+    /// [`CpuTracer::point_light_shadow_rays`]), appended to `queries`.
+    fn shadow_queries_into(&self, at: &SurfacePoint, queries: &mut ShadowQueries) {
         let SurfacePoint { p, ng, n, origin } = *at;
         for (index, light) in self.scene.lights.iter().enumerate() {
             let Some(inc) = incident_light(light, p) else { continue };
-            if n.dot(inc.to_light) <= 0.0 || ng.dot(inc.to_light) <= 0.0 {
+            let cos = n.dot(inc.to_light);
+            if cos <= 0.0 || ng.dot(inc.to_light) <= 0.0 {
                 continue;
             }
             let t_max =
                 if inc.distance == f32::MAX { f32::MAX } else { (light.position - origin).length() * SHADOW_REACH };
-            rays.push((index, Ray::new(origin, inc.to_light), t_max));
+            queries.rays.push((Ray::new(origin, inc.to_light), t_max));
+            queries.lights.push(index as u32);
+            queries.irradiance.push(inc.irradiance * cos);
         }
     }
 
@@ -555,46 +558,51 @@ impl<'a> CpuTracer<'a> {
                 .map(|(i, (ray, hit))| self.shade(ray, hit.as_ref(), keys(i), shadow, None))
                 .collect();
         }
-        // Each pixel's queries, back to back in pixel order: pixel i's are
-        // queries[start[i]..start[i + 1]].
-        let mut queries: Vec<(usize, Ray, f32)> = Vec::with_capacity(hits.len() * self.scene.lights.len());
-        let mut start = Vec::with_capacity(hits.len() + 1);
-        start.push(0);
-        // Each hit's surface, computed once for its queries and its shading.
-        let mut points = Vec::with_capacity(hits.len());
-        for (ray, hit) in hits {
-            let at = hit.as_ref().map(|h| self.surface_point(ray, h));
-            if let Some(at) = &at {
-                self.shadow_queries_into(at, &mut queries);
+        // Each hit's surface and shadow queries, in block order: pixel i's queries are
+        // `range[i]` of `queries`.
+        let mut queries = ShadowQueries::with_capacity(hits.len() * self.scene.lights.len());
+        let mut points = vec![None; hits.len()];
+        let mut range = vec![0..0; hits.len()];
+        for &i in order {
+            if let (ray, Some(h)) = &hits[i] {
+                let at = self.surface_point(ray, h);
+                let first = queries.rays.len();
+                self.shadow_queries_into(&at, &mut queries);
+                range[i] = first..queries.rays.len();
+                points[i] = Some(at);
             }
-            points.push(at);
-            start.push(queries.len());
         }
-        let mut answers = vec![false; queries.len()];
-        let (mut rays, mut slots, mut blocked) = (Vec::new(), Vec::new(), Vec::new());
-        for light in 0..self.scene.lights.len() {
-            // This light's rays in block order, and where each answer goes.
-            rays.clear();
-            slots.clear();
-            for &i in order {
-                for (q, &(l, ray, t_max)) in queries.iter().enumerate().take(start[i + 1]).skip(start[i]) {
+        let mut blocked = vec![false; queries.rays.len()];
+        if self.scene.lights.len() == 1 {
+            self.occluded(&queries.rays, &mut blocked, shadow);
+        } else {
+            let (mut rays, mut slots, mut answers) = (Vec::new(), Vec::new(), Vec::new());
+            for light in 0..self.scene.lights.len() as u32 {
+                // This light's rays in block order, and where each answer goes.
+                rays.clear();
+                slots.clear();
+                for (q, (&l, ray)) in queries.lights.iter().zip(&queries.rays).enumerate() {
                     if l == light {
-                        rays.push((ray, t_max));
+                        rays.push(*ray);
                         slots.push(q);
                     }
                 }
-            }
-            blocked.clear();
-            blocked.resize(rays.len(), false);
-            self.occluded(&rays, &mut blocked, shadow);
-            for (&slot, &b) in slots.iter().zip(&blocked) {
-                answers[slot] = b;
+                answers.clear();
+                answers.resize(rays.len(), false);
+                self.occluded(&rays, &mut answers, shadow);
+                for (&slot, &b) in slots.iter().zip(&answers) {
+                    blocked[slot] = b;
+                }
             }
         }
         hits.iter()
             .enumerate()
             .map(|(i, (ray, hit))| {
-                let answered = points[i].as_ref().map(|at| (at, &answers[start[i]..start[i + 1]]));
+                let answered = points[i].as_ref().map(|at| Answered {
+                    at,
+                    irradiance: &queries.irradiance[range[i].clone()],
+                    blocked: &blocked[range[i].clone()],
+                });
                 self.shade(ray, hit.as_ref(), keys(i), shadow, answered)
             })
             .collect()
@@ -626,6 +634,29 @@ struct SurfacePoint {
     ng: Vec3,
     n: Vec3,
     origin: Vec3,
+}
+
+/// Point-light shadow queries, by query: the ray with its `t_max`, the light, and the
+/// irradiance the light brings if the ray reaches it.
+#[derive(Default)]
+struct ShadowQueries {
+    rays: Vec<(Ray, f32)>,
+    lights: Vec<u32>,
+    irradiance: Vec<Vec3>,
+}
+
+impl ShadowQueries {
+    fn with_capacity(n: usize) -> ShadowQueries {
+        ShadowQueries { rays: Vec::with_capacity(n), lights: Vec::with_capacity(n), irradiance: Vec::with_capacity(n) }
+    }
+}
+
+/// A hit's shadow queries, answered: its surface, each query's irradiance and whether the
+/// query's ray was blocked.
+struct Answered<'q> {
+    at: &'q SurfacePoint,
+    irradiance: &'q [Vec3],
+    blocked: &'q [bool],
 }
 
 #[derive(Default)]

@@ -328,12 +328,7 @@ impl<'a> CpuTracer<'a> {
         // The pixels block by block (8 x 8), each block a packet's worth of coherent rays, and
         // within a block 4 x 2 at a time: the eight rays a triangle test takes at once lie as
         // close together as they can.
-        let mut order: Vec<usize> = (0..n).collect();
-        // (The keys are distinct, so an unstable sort gives the one order.)
-        order.sort_unstable_by_key(|&i| {
-            let (x, y) = r.pixels[i];
-            (y / 8, x / 8, y % 8 / 2, x % 8 / 4)
-        });
+        let order = block_order(&r.pixels, x0, y0);
         let mut hits: Vec<(Ray, Option<Hit>)> = Vec::with_capacity(n);
         // The centre ray gives the AOVs, and the color too when spp is 1 (not when refining
         // masked pixels, which only add samples).
@@ -672,6 +667,35 @@ struct TileResult {
     trace: Duration,
     /// Thread time of the tile's shade loops.
     shade: Duration,
+}
+
+/// The indices of a tile's `pixels` (in row order, the tile's corner at `x0, y0`, a multiple of
+/// 8) in packet order: 8 x 8 blocks in row order, within a block 4 x 2 groups (two rows of
+/// four) in row order, within a group row by row. Generated, not sorted.
+fn block_order(pixels: &[(u32, u32)], x0: u32, y0: u32) -> Vec<usize> {
+    let side = TILE as usize;
+    let mut at = vec![usize::MAX; side * side];
+    for (i, &(x, y)) in pixels.iter().enumerate() {
+        at[(y - y0) as usize * side + (x - x0) as usize] = i;
+    }
+    let mut order = Vec::with_capacity(pixels.len());
+    for block_y in (0..side).step_by(8) {
+        for block_x in (0..side).step_by(8) {
+            for group_y in (block_y..block_y + 8).step_by(2) {
+                for group_x in (block_x..block_x + 8).step_by(4) {
+                    for y in group_y..group_y + 2 {
+                        for x in group_x..group_x + 4 {
+                            let i = at[y * side + x];
+                            if i != usize::MAX {
+                                order.push(i);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    order
 }
 
 /// Axis frames of the watertight test (the dominant axis and its sign).

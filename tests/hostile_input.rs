@@ -632,6 +632,29 @@ fn flags_out_of_range_are_refused() {
     }
 }
 
+/// Flags each within its cap whose product asks for more rays than one render may cast are
+/// refused before any work; one ray fewer a sample than the cap allows renders.
+#[test]
+fn combined_work_is_bounded() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x.png");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    // 1024 x 1024 x 1024 spp x (1 + its lights + 4096 area samples) > 4.3e12 rays > 2^40.
+    let r = Command::new(env!("CARGO_BIN_EXE_gridtrace"))
+        .args(["render", scene.to_str().unwrap(), "-o", out.to_str().unwrap()])
+        .args(["--width", "1024", "--height", "1024", "--spp", "1024", "--light-samples", "4096"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(1), "{stderr}");
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("1024x1024 pixels x 1024 spp x ") && stderr.contains("rays, more than the 1099511627776"), "{stderr}");
+    assert!(!out.exists());
+    // At the cap exactly it is accepted (checked without rendering it).
+    gridtrace::render::check_work(1 << 10, 1 << 10, 1 << 10, 1 << 10).unwrap();
+    assert!(gridtrace::render::check_work(1 << 10, 1 << 10, 1 << 10, (1 << 10) + 1).is_err());
+}
+
 /// `compare --diff` never overwrites one of the images it compares.
 #[test]
 fn compare_refuses_a_diff_path_that_is_an_input() {

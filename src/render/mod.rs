@@ -25,6 +25,24 @@ pub const MAX_LIGHT_SAMPLES: u32 = 4096;
 /// Most samples per pixel.
 pub const MAX_SPP: u32 = 1 << 16;
 
+/// Most rays one render may cast, camera and shadow rays over all samples: 2^40, about 30 hours
+/// at 10 M rays/s. Each flag has its own cap, but their product could still ask for months; such a
+/// render is refused before any work instead of found out days later.
+pub const MAX_RAYS_PER_RENDER: u64 = 1 << 40;
+
+/// Refuses a render whose `width x height x spp x rays_per_sample` (the camera ray and the shadow
+/// rays of one sample) exceeds [`MAX_RAYS_PER_RENDER`].
+pub fn check_work(width: u32, height: u32, spp: u32, rays_per_sample: u64) -> Result<()> {
+    let rays = (width as u64 * height as u64 * spp as u64).saturating_mul(rays_per_sample);
+    if rays > MAX_RAYS_PER_RENDER {
+        return Err(Error::InvalidSetting(format!(
+            "{width}x{height} pixels x {spp} spp x {rays_per_sample} rays a sample = {rays} rays, more than the \
+             {MAX_RAYS_PER_RENDER} one render may cast: lower the resolution, --spp or --light-samples"
+        )));
+    }
+    Ok(())
+}
+
 /// Which arbitrary output variables to produce besides color.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct AovSet {

@@ -132,6 +132,10 @@ struct RenderArgs {
     /// (chosen by power, uniform on each triangle); 0 (the default): they only glow.
     #[arg(long, value_name = "N", default_value_t = 0, allow_negative_numbers = true)]
     light_samples: u32,
+    /// The recursive ray tree: at most N secondary rays (mirror reflection, refraction) per
+    /// camera sample below hits on perfectly smooth materials; 0: direct light only.
+    #[arg(long, value_name = "N", default_value_t = gridtrace::render::ray_tree::DEFAULT_MAX_DEPTH, allow_negative_numbers = true)]
+    max_depth: u32,
     /// Seed of the sample jitter.
     #[arg(long, default_value_t = 0x5eed, allow_negative_numbers = true)]
     seed: u64,
@@ -719,6 +723,13 @@ fn render(args: RenderArgs) -> Result<(), Error> {
             gridtrace::render::MAX_LIGHT_SAMPLES
         )));
     }
+    if args.max_depth > gridtrace::render::ray_tree::MAX_DEPTH {
+        return Err(Error::InvalidSetting(format!(
+            "--max-depth {} must be at most {}",
+            args.max_depth,
+            gridtrace::render::ray_tree::MAX_DEPTH
+        )));
+    }
     // Everything that can be checked before the work starts is checked here.
     output::Format::from_path(&args.output, &[output::Format::Png, output::Format::Exr, output::Format::Pfm])?;
     output::check_writable(&args.output)?;
@@ -852,6 +863,8 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     let mut area_light_triangles = 0;
     // Whether the tracer looked textures up (the GPU: compiled them into its kernel).
     let mut textured = scene.has_textures();
+    // Whether the tracer followed the ray tree (the GPU: compiled it into its kernel).
+    let tree;
     let image = if args.gpu {
         // Exactly what an embedding application does: its own device, then a tracer on it.
         let ctx = GpuContext::new(args.adapter.as_deref())?;
@@ -863,6 +876,7 @@ fn render(args: RenderArgs) -> Result<(), Error> {
             mailbox,
             light_buffer_cache: cache,
             light_samples: args.light_samples,
+            max_depth: args.max_depth,
             // The trace/shade split only where it is reported: two timed kernels cost more.
             phase_timing: show_stats,
             // Counters cost a read and write of the pixel's counter words per dispatch.
@@ -891,18 +905,23 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         gpu_report = Some(GpuReport::new(&ctx, tracer.timings()));
         area_light_triangles = tracer.area_light_triangles();
         textured = tracer.textured();
+        tree = tracer.follows_ray_tree();
         image
     } else if args.reference {
-        let tracer =
-            ReferenceTracer::new(&scene, structure.uniform_grid("--reference")?).with_area_lights(args.light_samples);
+        let tracer = ReferenceTracer::new(&scene, structure.uniform_grid("--reference")?)
+            .with_area_lights(args.light_samples)
+            .with_max_depth(args.max_depth);
+        tree = tracer.follows_ray_tree();
         tracer.render(&frame, &settings, &|pixels| bar.inc(pixels))
     } else {
         let tracer = CpuTracer::new(&scene, accel)
             .with_mailbox(mailbox)
             .with_packets(args.packets == Switch::On)
             .with_light_buffer(light_buffer.as_ref(), args.light_buffer_cache == Switch::On)
-            .with_area_lights(args.light_samples);
+            .with_area_lights(args.light_samples)
+            .with_max_depth(args.max_depth);
         area_light_triangles = tracer.area_light_triangles();
+        tree = tracer.follows_ray_tree();
         match args.adaptive {
             Some(threshold) => {
                 let (image, report) =
@@ -953,8 +972,10 @@ fn render(args: RenderArgs) -> Result<(), Error> {
         stats.light_samples = args.light_samples;
         stats.area_light_triangles = area_light_triangles;
         stats.textures = if textured { gridtrace::stats::TextureStats::new(&scene) } else { None };
+        stats.ray_tree = tree.then(|| gridtrace::stats::RayTreeStats::new(&image, args.max_depth));
         let paid = [
             ("textures", textured),
+            ("ray_tree", tree),
             ("area_lights", area_light_triangles > 0),
             ("light_buffer", light_buffer.is_some()),
             ("adaptive", stats.adaptive.is_some()),

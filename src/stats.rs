@@ -45,6 +45,38 @@ impl RayStats {
     }
 }
 
+/// The recursive ray tree's size, when the render followed it (mirrors or glass, and
+/// `--max-depth` above 0).
+#[derive(Clone, Debug, Serialize)]
+pub struct RayTreeStats {
+    /// Most secondary rays per camera sample.
+    pub max_depth: u32,
+    /// Reflection rays (mirror and total internal reflection).
+    pub reflection: RayStats,
+    /// Refraction rays (transmission into, out of or through a surface).
+    pub refraction: RayStats,
+    /// Rays of every kind (primary, shadow, reflection, refraction) per pixel: the size of a
+    /// pixel's ray tree, summed over its samples.
+    pub rays_per_pixel: f64,
+    /// Reflection and refraction rays per pixel.
+    pub secondary_rays_per_pixel: f64,
+}
+
+impl RayTreeStats {
+    /// From a finished render that followed the ray tree up to `max_depth`.
+    pub fn new(out: &RenderOutput, max_depth: u32) -> RayTreeStats {
+        let pixels = (out.width as u64 * out.height as u64).max(1) as f64;
+        let secondary = out.reflection.rays + out.refraction.rays;
+        RayTreeStats {
+            max_depth,
+            reflection: RayStats::of(&out.reflection),
+            refraction: RayStats::of(&out.refraction),
+            rays_per_pixel: (out.primary.rays + out.shadow.rays + secondary) as f64 / pixels,
+            secondary_rays_per_pixel: secondary as f64 / pixels,
+        }
+    }
+}
+
 /// The light buffer's size and build cost.
 #[derive(Clone, Debug, Serialize)]
 pub struct LightBufferStats {
@@ -192,9 +224,12 @@ pub struct RenderStats {
     pub area_light_triangles: usize,
     /// The textures the render looked up, when the scene has any (and `--textures` is on).
     pub textures: Option<TextureStats>,
-    /// The optional cost factors this render paid for, of `textures`, `area_lights`,
-    /// `light_buffer`, `adaptive`: what a scene or flag switched on beyond the plain direct
-    /// lighting of untextured surfaces (on the GPU: what the kernel was compiled with).
+    /// The ray tree (reflection and refraction rays), when the render followed it.
+    pub ray_tree: Option<RayTreeStats>,
+    /// The optional cost factors this render paid for, of `textures`, `ray_tree`,
+    /// `area_lights`, `light_buffer`, `adaptive`: what a scene or flag switched on beyond the
+    /// plain direct lighting of untextured, rough surfaces (on the GPU: what the kernel was
+    /// compiled with).
     pub factors: Vec<&'static str>,
 }
 
@@ -258,6 +293,8 @@ impl RenderStats {
         let accel = accel.into();
         let mut all = out.primary;
         all.add(&out.shadow);
+        all.add(&out.reflection);
+        all.add(&out.refraction);
         let total = RayStats::of(&all);
         let bytes = accel.memory_bytes();
         let mut stats = RenderStats {
@@ -306,6 +343,7 @@ impl RenderStats {
             light_samples: 0,
             area_light_triangles: 0,
             textures: None,
+            ray_tree: None,
             factors: Vec::new(),
         };
         match accel {
@@ -430,8 +468,12 @@ pub fn text_report(v: &serde_json::Value) -> String {
         "{:<8} {:>12} {:>10} {:>10} {:>10} {:>14}",
         "rays", "count", "cells/ray", "top cells", "tests/ray", "mailbox skips"
     );
-    for kind in ["primary", "shadow"] {
-        let f = |k: &str| num(&[kind, k]).unwrap_or(0.0);
+    let tree = v.get("ray_tree").is_some_and(|t| !t.is_null());
+    let kinds: &[&str] = if tree { &["primary", "shadow", "reflection", "refraction"] } else { &["primary", "shadow"] };
+    for &kind in kinds {
+        let path: &[&str] =
+            if tree && (kind == "reflection" || kind == "refraction") { &["ray_tree", kind] } else { &[kind] };
+        let f = |k: &str| num(&[path, &[k]].concat()).unwrap_or(0.0);
         let _ = writeln!(
             out,
             "{kind:<8} {:>12} {:>10.2} {:>10.2} {:>10.2} {:>14.2}",
@@ -442,13 +484,25 @@ pub fn text_report(v: &serde_json::Value) -> String {
             f("mailbox_skips_per_ray")
         );
     }
-    let rays = num(&["primary", "rays"]).unwrap_or(0.0) + num(&["shadow", "rays"]).unwrap_or(0.0);
+    let secondary = num(&["ray_tree", "reflection", "rays"]).unwrap_or(0.0)
+        + num(&["ray_tree", "refraction", "rays"]).unwrap_or(0.0);
+    let rays = num(&["primary", "rays"]).unwrap_or(0.0) + num(&["shadow", "rays"]).unwrap_or(0.0) + secondary;
     let tests = rays * num(&["mean_tests_per_ray"]).unwrap_or(0.0);
+    if tree {
+        let _ = writeln!(
+            out,
+            "ray tree: max depth {}, {:.2} rays per pixel ({:.2} reflection and refraction)",
+            num(&["ray_tree", "max_depth"]).unwrap_or(0.0),
+            num(&["ray_tree", "rays_per_pixel"]).unwrap_or(0.0),
+            num(&["ray_tree", "secondary_rays_per_pixel"]).unwrap_or(0.0)
+        );
+    }
     let _ = writeln!(
         out,
-        "cost: {} camera rays + {} shadow rays = {:.3} M rays, {:.3} M triangle tests, {:.2} Mrays/s",
+        "cost: {} camera rays + {} shadow rays{} = {:.3} M rays, {:.3} M triangle tests, {:.2} Mrays/s",
         num(&["primary", "rays"]).unwrap_or(0.0),
         num(&["shadow", "rays"]).unwrap_or(0.0),
+        if tree { format!(" + {secondary} reflection and refraction rays") } else { String::new() },
         rays / 1e6,
         tests / 1e6,
         num(&["mrays_per_s"]).unwrap_or(0.0),

@@ -204,7 +204,7 @@ fn pixel_parked(phase: u32) -> bool {
 // The state every pixel of the band starts from, and the pixel it accumulates onto: cleared,
 // or (band.first = 0) the host's, whose SKIP_PIXEL ones are done already.
 fn pixel_init(index: u32) {
-    var px = GpuPixel(vec4<f32>(0.0), NEVER, NO_PRIM, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u);
+    var px = GpuPixel(vec4<f32>(0.0), NEVER, NO_PRIM, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u);
     if band.first == 0u {
         px = pixels[index];
     }
@@ -242,8 +242,23 @@ fn pixel_generate(
 }
 
 // Adds the finished sample to the pixel, as render_tile does: the centre ray gives the AOVs
-// (and the color at spp 1); a jittered sample adds to the sum the host divides by spp.
-fn pixel_finish(s: ptr<function, PixelWork>, px: ptr<function, GpuPixel>) {
+// (and the color at spp 1); a jittered sample adds to the sum the host divides by spp. With
+// HAS_RAY_TREE the color is the path's radiance, the AOVs came from its first hit
+// (tree_vertex_done).
+fn pixel_finish(s: ptr<function, PixelWork>, px: ptr<function, GpuPixel>, tree: GpuTreeState) {
+    if HAS_RAY_TREE {
+        let c = tree.radiance.xyz;
+        if pixel_sample((*s).slot) == CENTRE {
+            if camera.spp == 1u {
+                (*px).color = vec4<f32>(c, (*px).color.w);
+            }
+        } else {
+            (*px).color = vec4<f32>((*px).color.xyz + c, (*px).color.w);
+        }
+        (*s).slot += 1u;
+        (*s).phase = select(PH_DONE, PH_GEN, (*s).slot < band.samples);
+        return;
+    }
     let shaded = shading_result(*s);
     let hit = (*s).search.best;
     if pixel_sample((*s).slot) == CENTRE {
@@ -314,6 +329,12 @@ fn pixel_advance(index: u32, x: u32, y: u32) -> u32 {
     }
     var primary = Counters(0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u);
     var shadow = Counters(0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u);
+    // The ray tree's secondary rays (added to the pixel by kind: tree_count), and the path.
+    var secondary = Counters(0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u);
+    var tree: GpuTreeState;
+    if HAS_RAY_TREE {
+        tree = tree_load(index);
+    }
     var spent = 0u;
     let budget = band.budget;
     var cut = false;
@@ -321,29 +342,45 @@ fn pixel_advance(index: u32, x: u32, y: u32) -> u32 {
         if pixel_parked(s.phase) || spent >= budget {
             break;
         }
-        if STAGE != 2u {
+        // A secondary ray's closest hit belongs to the shading (the timed shade kernel).
+        var secondary_ray = HAS_RAY_TREE && tree.info.x > 0u;
+        if STAGE != 2u || secondary_ray {
             if s.phase == PH_GEN {
                 pixel_generate(&s, x, y, &mailbox, &spent, &primary);
+                if HAS_RAY_TREE {
+                    tree = tree_start();
+                    secondary_ray = false;
+                }
             }
             if s.phase == PH_CLOSEST {
                 var search = s.search;
-                grid_closest_resume(intersect_make_ray(s.origin, s.dir), &search, &mailbox, &spent, &primary);
+                var c = primary;
+                if secondary_ray {
+                    c = secondary;
+                }
+                grid_closest_resume(intersect_make_ray(s.origin, s.dir), &search, &mailbox, &spent, &c);
+                if secondary_ray {
+                    secondary = c;
+                } else {
+                    primary = c;
+                }
                 s.search = search;
                 if !search.searching {
                     s.phase = PH_SHADE;
+                    if secondary_ray {
+                        tree_count(&px, &secondary, tree.info.y & 0xffu);
+                    }
                 }
             }
         }
         if STAGE != 1u {
+            var key = 0u;
+            if HAS_AREA_LIGHTS || HAS_RAY_TREE {
+                key = area_stream_key(x, y, pixel_sample(s.slot));
+            }
             if s.phase == PH_SHADE {
                 spent += 1u;
-                shading_begin(&s);
-            }
-        }
-        if STAGE != 1u {
-            var key = 0u;
-            if HAS_AREA_LIGHTS {
-                key = area_stream_key(x, y, pixel_sample(s.slot));
+                shading_begin(&s, &tree, key);
             }
             loop {
                 let shading = s.phase == PH_LIGHTS || s.phase == PH_SHADOW || s.phase == PH_LB;
@@ -376,12 +413,22 @@ fn pixel_advance(index: u32, x: u32, y: u32) -> u32 {
             let shading = s.phase == PH_LIGHTS || s.phase == PH_SHADOW || s.phase == PH_LB;
             cut = cut || (shading && spent < budget);
             if s.phase == PH_FINISH {
-                pixel_finish(&s, &px);
+                if HAS_RAY_TREE {
+                    tree_vertex_done(&s, &tree, &px, &mailbox, &spent, &secondary);
+                }
+                if s.phase == PH_FINISH {
+                    pixel_finish(&s, &px, tree);
+                }
             }
         }
     }
     cut = cut || !(pixel_parked(s.phase) || spent >= budget);
     primary.truncated |= u32(cut);
+    if HAS_RAY_TREE {
+        // A secondary ray still searching: what it has cost so far.
+        tree_count(&px, &secondary, tree.info.y & 0xffu);
+        tree_store(index, tree);
+    }
     if COUNTERS {
         pixel_count(&px, primary, shadow);
         pixels[index] = px;

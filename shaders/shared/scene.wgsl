@@ -103,9 +103,9 @@ fn scene_normals(id: u32) -> GpuTriangle {
     return GpuTriangle(scene_vec4f(w), scene_vec4f(w + 4u), scene_vec4f(w + 8u));
 }
 
-// Twin of layout::GpuMaterial: 16 words.
-fn scene_material_of(prim: u32) -> GpuMaterial {
-    let w = grid.materials_base + 16u * scene_word(grid.triangle_materials_base + prim);
+// Twin of layout::GpuMaterial: 24 words.
+fn scene_material(index: u32) -> GpuMaterial {
+    let w = grid.materials_base + 24u * index;
     let t = scene_vec4(w + 8u);
     let pad = scene_vec4(w + 12u);
     return GpuMaterial(
@@ -119,7 +119,18 @@ fn scene_material_of(prim: u32) -> GpuMaterial {
         pad.y,
         pad.z,
         pad.w,
+        scene_vec4f(w + 16u),
+        scene_vec4f(w + 20u),
     );
+}
+
+// The material of triangle `prim`, and its index.
+fn scene_material_index(prim: u32) -> u32 {
+    return scene_word(grid.triangle_materials_base + prim);
+}
+
+fn scene_material_of(prim: u32) -> GpuMaterial {
+    return scene_material(scene_material_index(prim));
 }
 
 // Twin of layout::GpuLight: 16 words.

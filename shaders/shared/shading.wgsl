@@ -59,9 +59,11 @@ fn shading_normal(hit: GridHit, w: f32, ng: vec3<f32>) -> vec3<f32> {
     return n;
 }
 
-// CpuTracer::shade up to its light loop, at the camera ray's closest hit (s.search.best): the
-// shading frame, and the emission as the color so far; a miss goes straight to PH_FINISH.
-fn shading_begin(s: ptr<function, PixelWork>) {
+// CpuTracer::shade up to its light loop, at the ray's closest hit (s.search.best): the shading
+// frame, and the emission as the color so far; a miss goes straight to PH_FINISH. With
+// HAS_RAY_TREE a smooth material's Lambertian lobe is the albedo, and tree_at_hit chooses the
+// path's next ray (`key`: the camera sample's stream).
+fn shading_begin(s: ptr<function, PixelWork>, tree: ptr<function, GpuTreeState>, key: u32) {
     (*s).color = vec3<f32>(0.0);
     (*s).reaching = 0.0;
     (*s).possible = 0.0;
@@ -73,15 +75,22 @@ fn shading_begin(s: ptr<function, PixelWork>) {
         let w = 1.0 - hit.u - hit.v;
         let p = tri.v0.xyz * w + tri.v1.xyz * hit.u + tri.v2.xyz * hit.v;
         var ng = vec_normalize(vec_cross(tri.v1.xyz - tri.v0.xyz, tri.v2.xyz - tri.v0.xyz));
-        if vec_dot(ng, (*s).dir) > 0.0 {
+        let entering = !(vec_dot(ng, (*s).dir) > 0.0);
+        if !entering {
             ng = -ng;
         }
         let material = texture_material_at(hit.prim, w, hit.u, hit.v);
+        let n = shading_normal(hit, w, ng);
+        var albedo = material.base_color.xyz;
+        if HAS_RAY_TREE {
+            let index = scene_material_index(hit.prim);
+            albedo = tree_at_hit(tree, material, index, albedo, hit.t, (*s).dir, ng, n, entering, key);
+        }
         (*s).color = material.emissive.xyz;
-        (*s).base_color = material.base_color.xyz;
+        (*s).base_color = albedo;
         (*s).p = p;
         (*s).ng = ng;
-        (*s).n = shading_normal(hit, w, ng);
+        (*s).n = n;
         // Every shadow ray of this point starts here.
         (*s).origin = intersect_offset_origin(p, ng);
         (*s).phase = PH_LIGHTS;

@@ -63,7 +63,8 @@ struct GridUniform {
     texcoords_base: u32,
     textures_base: u32,
     texel_table_base: u32,
-    _pad1: u32,
+    // Most secondary rays per camera sample (HAS_RAY_TREE).
+    max_depth: u32,
     _pad2: u32,
     _pad3: u32,
 }
@@ -127,9 +128,14 @@ struct GpuMaterial {
     base_color_texture: u32,
     emissive_texture: u32,
     metallic_roughness_texture: u32,
-    _pad0: u32,
+    // TREE_* bits (ray_tree.wgsl): smooth, thin wall.
+    tree_flags: u32,
     _pad1: u32,
     _pad2: u32,
+    // The ray tree's metallic, transmission and ior; w unused.
+    specular: vec4<f32>,
+    // A volume's absorption coefficient (xyz).
+    attenuation: vec4<f32>,
 }
 
 // Twin: layout::GpuTexture. Where an image's packed RGBA8 texels start in the heap, its size,
@@ -195,7 +201,27 @@ struct GpuPixel {
     // Shadow rays the light buffer answered from an empty cell, and by its cache.
     light_buffer_empty: u32,
     light_buffer_cache_hits: u32,
+    // The ray tree's reflection rays, cells and tests, then its refraction rays'.
+    reflection_rays: u32,
+    reflection_cells: u32,
+    reflection_tests: u32,
+    refraction_rays: u32,
+    refraction_cells: u32,
+    refraction_tests: u32,
     _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+}
+
+// One pixel's ray-tree path (ray_tree.wgsl): throughput and radiance so far, the next ray
+// chosen at the hit being shaded. Kept between dispatches in the `states` binding (tree_slot).
+struct GpuTreeState {
+    throughput: vec4<f32>,
+    radiance: vec4<f32>,
+    next_dir: vec4<f32>,
+    next_throughput: vec4<f32>,
+    // Secondary rays traced, current kind | next kind << 8, current medium, next medium.
+    info: vec4<u32>,
 }
 
 // Twin: layout::GpuRayState. One pixel's work between two advance dispatches (pixel.wgsl):
@@ -287,6 +313,8 @@ override HASHED: bool = false;
 override HAS_AREA_LIGHTS: bool = false;
 // A scene some of whose materials sample textures (texture.wgsl); off, no texture code runs.
 override HAS_TEXTURES: bool = false;
+// A scene with mirrors or glass and --max-depth above 0 (ray_tree.wgsl); off, no secondary ray.
+override HAS_RAY_TREE: bool = false;
 // The work counters of GpuPixel (rays, cells, tests, ...; GpuOptions::counters): off, they
 // are never stored, so the compiler drops their arithmetic; `truncated` is kept either way.
 override COUNTERS: bool = true;
@@ -305,7 +333,8 @@ override COUNTERS: bool = true;
 @group(1) @binding(0) var<uniform> camera: CameraUniform;
 @group(1) @binding(1) var<uniform> band: BandUniform;
 @group(1) @binding(2) var<storage, read_write> pixels: array<GpuPixel>;
-// One state per pixel of the band, carried from one advance dispatch to the next.
+// One state per pixel of the band, carried from one advance dispatch to the next; with
+// HAS_RAY_TREE, after them one more per pixel holding its ray-tree path (ray_tree.wgsl).
 @group(1) @binding(3) var<storage, read_write> states: array<GpuRayState>;
 // [0]: pixels still live after the last advance dispatch (band_args.wgsl reads and clears it).
 @group(1) @binding(4) var<storage, read_write> control: array<atomic<u32>>;

@@ -11,7 +11,7 @@ use crate::camera::CameraFrame;
 use crate::grid::Grid;
 use crate::light_buffer::LightFrame;
 use crate::render::RenderSettings;
-use crate::scene::{Light, LightKind, Material, MaterialTextures, Texture};
+use crate::scene::{Light, LightKind, Material, MaterialTextures, Specular, Texture};
 
 fn vec4(v: Vec3, w: f32) -> [f32; 4] {
     [v.x, v.y, v.z, w]
@@ -60,7 +60,8 @@ pub struct GridUniform {
     pub texcoords_base: u32,
     pub textures_base: u32,
     pub texel_table_base: u32,
-    pub _pad1: u32,
+    /// Most secondary rays per camera sample (`GpuOptions::max_depth`; read with HAS_RAY_TREE).
+    pub max_depth: u32,
     pub _pad2: u32,
     pub _pad3: u32,
 }
@@ -128,7 +129,7 @@ impl GridUniform {
             texcoords_base: bases.texcoords,
             textures_base: bases.textures,
             texel_table_base: bases.texel_table,
-            _pad1: 0,
+            max_depth: 0,
             _pad2: 0,
             _pad3: 0,
         }
@@ -274,18 +275,31 @@ pub struct GpuMaterial {
     pub base_color_texture: u32,
     pub emissive_texture: u32,
     pub metallic_roughness_texture: u32,
-    pub _pad0: u32,
+    /// `TREE_*` bits: the material is smooth (a [`Specular`]), a thin wall.
+    pub tree_flags: u32,
     pub _pad1: u32,
     pub _pad2: u32,
+    /// The ray tree's metallic, transmission and ior (`Specular`); w unused.
+    pub specular: [f32; 4],
+    /// The volume's absorption coefficient (`Specular::attenuation`); w unused.
+    pub attenuation: [f32; 4],
 }
+
+/// [`GpuMaterial::tree_flags`]: the material is perfectly smooth (WGSL `TREE_SMOOTH`).
+pub const TREE_SMOOTH: u32 = 1;
+/// [`GpuMaterial::tree_flags`]: a thin wall (WGSL `TREE_THIN`).
+pub const TREE_THIN: u32 = 2;
 
 /// "No texture" in a [`GpuMaterial`] (WGSL `NO_TEXTURE`).
 pub const NO_TEXTURE: u32 = u32::MAX;
 
 impl GpuMaterial {
-    /// A material and its textures (`None` in a scene without textures).
-    pub fn new(m: &Material, textures: Option<&MaterialTextures>) -> GpuMaterial {
+    /// A material, its textures (`None` in a scene without textures) and its ray-tree part.
+    pub fn new(m: &Material, textures: Option<&MaterialTextures>, specular: Option<&Specular>) -> GpuMaterial {
         let t = textures.copied().unwrap_or_default();
+        let tree_flags = specular.map_or(0, |s| TREE_SMOOTH | if s.thin { TREE_THIN } else { 0 });
+        let (specular, attenuation) = specular
+            .map_or(([0.0; 4], [0.0; 4]), |s| ([s.metallic, s.transmission, s.ior, 0.0], vec4(s.attenuation, 0.0)));
         let index = |i: Option<u32>| i.unwrap_or(NO_TEXTURE);
         GpuMaterial {
             base_color: vec4(m.base_color, 1.0),
@@ -295,9 +309,11 @@ impl GpuMaterial {
             base_color_texture: index(t.base_color),
             emissive_texture: index(t.emissive),
             metallic_roughness_texture: index(t.metallic_roughness),
-            _pad0: 0,
+            tree_flags,
             _pad1: 0,
             _pad2: 0,
+            specular,
+            attenuation,
         }
     }
 }
@@ -449,7 +465,16 @@ pub struct GpuPixel {
     pub shadow_mailbox_skips: u32,
     pub light_buffer_empty: u32,
     pub light_buffer_cache_hits: u32,
+    /// The ray tree's reflection rays, their cells and tests; then its refraction rays'.
+    pub reflection_rays: u32,
+    pub reflection_cells: u32,
+    pub reflection_tests: u32,
+    pub refraction_rays: u32,
+    pub refraction_cells: u32,
+    pub refraction_tests: u32,
     pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
 }
 
 /// One shared struct as Rust lays it out: (WGSL name, size, [(member, offset)]).
@@ -497,7 +522,7 @@ pub fn reflection() -> Vec<StructLayout> {
             texcoords_base,
             textures_base,
             texel_table_base,
-            _pad1,
+            max_depth,
             _pad2,
             _pad3
         }),
@@ -529,9 +554,11 @@ pub fn reflection() -> Vec<StructLayout> {
             base_color_texture,
             emissive_texture,
             metallic_roughness_texture,
-            _pad0,
+            tree_flags,
             _pad1,
-            _pad2
+            _pad2,
+            specular,
+            attenuation
         }),
         describe!(GpuTexture { texels_base, width, height, wrap_s, wrap_t, _pad0, _pad1, _pad2 }),
         describe!(GpuLight { position, direction, radiant, kind, spot_scale, spot_offset, _pad0 }),
@@ -553,7 +580,15 @@ pub fn reflection() -> Vec<StructLayout> {
             shadow_mailbox_skips,
             light_buffer_empty,
             light_buffer_cache_hits,
-            _pad0
+            reflection_rays,
+            reflection_cells,
+            reflection_tests,
+            refraction_rays,
+            refraction_cells,
+            refraction_tests,
+            _pad0,
+            _pad1,
+            _pad2
         }),
         describe!(GpuRayState {
             origin,

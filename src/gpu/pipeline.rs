@@ -16,6 +16,9 @@ pub(crate) struct Specialisation {
     pub has_area_lights: bool,
     /// Texture lookups at every hit (`HAS_TEXTURES`); off, none of texture.wgsl is compiled.
     pub has_textures: bool,
+    /// The recursive ray tree (`HAS_RAY_TREE`): a scene with mirrors or glass and a depth
+    /// above 0; off, none of ray_tree.wgsl is compiled and the tree state is a dummy binding.
+    pub has_ray_tree: bool,
     pub shift: u32,
     pub chunks: u32,
     pub loop_bounding: bool,
@@ -73,6 +76,7 @@ pub(crate) fn make_pipelines<const N: usize>(
         ("INDEXED_TRIANGLES", flag(spec.indexed_triangles)),
         ("HAS_AREA_LIGHTS", flag(spec.has_area_lights)),
         ("HAS_TEXTURES", flag(spec.has_textures)),
+        ("HAS_RAY_TREE", flag(spec.has_ray_tree)),
         ("COUNTERS", flag(spec.counters)),
         ("HEAP_SHIFT", spec.shift as f64),
         ("HEAP_CHUNKS", spec.chunks as f64),

@@ -28,6 +28,7 @@ pub const SHARED_FILES: &[ShaderFile] = &[
     shader_file!("shared/grid.wgsl"),
     shader_file!("shared/light_buffer.wgsl"),
     shader_file!("shared/area_lights.wgsl"),
+    shader_file!("shared/ray_tree.wgsl"),
     shader_file!("shared/shading.wgsl"),
     shader_file!("shared/pixel.wgsl"),
 ];

@@ -89,6 +89,10 @@ pub struct GpuOptions {
     /// (`COUNTERS`) and those counts are zero; the image is the same either way. On by default;
     /// the command line turns it off unless `--stats` asks.
     pub counters: bool,
+    /// Most secondary rays per camera sample below mirrors and glass, as
+    /// `CpuTracer::with_max_depth` (`HAS_RAY_TREE`: 0, or a scene without them, compiles the
+    /// ray tree away).
+    pub max_depth: u32,
 }
 
 impl Default for GpuOptions {
@@ -107,6 +111,7 @@ impl Default for GpuOptions {
             light_samples: 0,
             phase_timing: false,
             counters: true,
+            max_depth: crate::render::ray_tree::DEFAULT_MAX_DEPTH,
         }
     }
 }
@@ -290,7 +295,8 @@ impl GpuTracer {
         }
         let area_lights = (options.light_samples > 0).then(|| AreaLights::from_scene(scene)).flatten();
         let area = area_lights.as_ref().map(|a| (a, options.light_samples));
-        let heap = SceneHeap::new(scene, grid, light_buffer, options.indexed_triangles, area)?;
+        let mut heap = SceneHeap::new(scene, grid, light_buffer, options.indexed_triangles, area)?;
+        heap.grid.max_depth = options.max_depth;
         let shift = SceneHeap::chunk_shift(&device.limits(), options.max_chunk_bytes);
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let (buffers, chunks) = heap.upload(device, shift)?;
@@ -363,6 +369,7 @@ impl GpuTracer {
             indexed_triangles: heap.indexed_triangles,
             has_area_lights: heap.has_area_lights,
             has_textures: heap.has_textures,
+            has_ray_tree: heap.has_ray_tree && options.max_depth > 0,
             shift,
             chunks,
             loop_bounding: options.loop_bounding,
@@ -455,6 +462,12 @@ impl GpuTracer {
         self.spec.has_textures
     }
 
+    /// Whether the kernel was compiled with the ray tree (`HAS_RAY_TREE`): a scene with
+    /// mirrors or glass, and `GpuOptions::max_depth` above 0.
+    pub fn follows_ray_tree(&self) -> bool {
+        self.spec.has_ray_tree
+    }
+
     /// Bytes of scene data uploaded and how many storage bindings they were split over.
     pub fn heap_layout(&self) -> (u64, u32) {
         self.heap
@@ -479,12 +492,19 @@ impl GpuTracer {
         self.queue.write_buffer(&self.camera, 0, bytemuck::bytes_of(&CameraUniform::new(frame, settings)));
     }
 
+    /// Bytes of state per pixel in the `states` binding: one `GpuRayState`, and with
+    /// `HAS_RAY_TREE` a second one after the band's states that holds the pixel's path
+    /// (ray_tree.wgsl `tree_slot`), so the ray tree needs no binding of its own.
+    fn state_bytes(&self) -> u64 {
+        size_of::<GpuRayState>() as u64 * if self.spec.has_ray_tree { 2 } else { 1 }
+    }
+
     /// Pixels in the largest band: what one storage binding holds the state of (or the
     /// option's cap).
     pub(super) fn band_capacity(&self) -> u64 {
         let limits = self.device.limits();
         let binding = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
-        let fits = binding / size_of::<GpuRayState>() as u64;
+        let fits = binding / self.state_bytes();
         self.options.max_band_pixels.map_or(fits, |cap| fits.min(cap as u64)).max(1)
     }
 
@@ -501,7 +521,7 @@ impl GpuTracer {
             return Ok(());
         }
         let limit = self.device.limits().max_storage_buffer_binding_size;
-        if pixels * size_of::<GpuRayState>() as u64 > limit {
+        if pixels * self.state_bytes() > limit {
             return Err(Error::InvalidSetting("GPU band is larger than one storage binding".into()));
         }
         let buffer = |label, size: u64, usage| {
@@ -519,7 +539,7 @@ impl GpuTracer {
             pixels * size_of::<GpuPixel>() as u64,
             wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
         );
-        let states = buffer("ray states", pixels * size_of::<GpuRayState>() as u64, wgpu::BufferUsages::STORAGE);
+        let states = buffer("ray states", pixels * self.state_bytes(), wgpu::BufferUsages::STORAGE);
         let frame_buffers =
             [self.camera.clone(), self.band_uniform.clone(), pixels_buffer.clone(), states, self.control.clone()];
         let frame_group = bind_all(&self.device, "frame", &self.frame_layout, &frame_buffers);

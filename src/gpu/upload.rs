@@ -30,6 +30,8 @@ pub(crate) struct SceneHeap {
     /// Some material samples a texture (`HAS_TEXTURES`): texture coordinates, textures, the
     /// decode table and the texels are in the heap.
     pub has_textures: bool,
+    /// Some material is a mirror or glass (`HAS_RAY_TREE` where the depth allows it).
+    pub has_ray_tree: bool,
     /// Cells of the light buffer, when one was packed (its on-demand cache has one word each).
     pub light_buffer_cells: Option<usize>,
 }
@@ -88,7 +90,7 @@ impl SceneHeap {
         }
         bases.triangle_materials = push(&mut words, &scene.triangle_materials)?;
         let materials: Vec<GpuMaterial> = (scene.materials.iter().enumerate())
-            .map(|(i, m)| GpuMaterial::new(m, scene.material_textures.get(i)))
+            .map(|(i, m)| GpuMaterial::new(m, scene.material_textures.get(i), scene.specular_of(i as u32)))
             .collect();
         bases.materials = push(&mut words, &materials)?;
         let has_textures = scene.has_textures();
@@ -152,6 +154,7 @@ impl SceneHeap {
             indexed_triangles,
             has_area_lights: area_lights.is_some(),
             has_textures,
+            has_ray_tree: scene.has_ray_tree(),
             light_buffer_cells: light_buffer.map(|b| b.cell_count()),
         })
     }

@@ -161,6 +161,8 @@ pub fn render_with_progress(
         }
         out.primary.add(&more.primary);
         out.shadow.add(&more.shadow);
+        out.reflection.add(&more.reflection);
+        out.refraction.add(&more.refraction);
         out.render_ms += more.render_ms;
         out.split = super::TraceShadeSplit::add(out.split, more.split);
     }

@@ -10,6 +10,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::area_lights::{stream_key, uniform, AreaLights};
+use super::ray_tree::{self, Branch, RayKind, TreeHit, NO_MEDIUM};
 use super::{incident_light, luminance, sample_offset, AovSet, RenderOutput, RenderSettings, TraceShadeSplit};
 use crate::accel::{Accel, Traversal};
 use crate::camera::CameraFrame;
@@ -44,6 +45,8 @@ pub struct CpuTracer<'a> {
     area_lights: Option<(AreaLights, u32)>,
     /// Trace coherent rays as packets ([`crate::packet`]).
     packets: bool,
+    /// Most secondary rays per camera sample ([`ray_tree`]; 0: none).
+    max_depth: u32,
 }
 
 impl<'a> CpuTracer<'a> {
@@ -59,7 +62,22 @@ impl<'a> CpuTracer<'a> {
             light_buffer: None,
             area_lights: None,
             packets: true,
+            max_depth: ray_tree::DEFAULT_MAX_DEPTH,
         }
+    }
+
+    /// Follows at most `depth` secondary rays (mirror reflection, refraction) per camera sample
+    /// below hits on perfectly smooth materials ([`ray_tree`]; default
+    /// [`ray_tree::DEFAULT_MAX_DEPTH`]). 0, or a scene without mirrors or glass, traces exactly
+    /// the rays of direct lighting alone.
+    pub fn with_max_depth(mut self, depth: u32) -> Self {
+        self.max_depth = depth;
+        self
+    }
+
+    /// Whether renders follow the ray tree: some material is smooth and the depth allows it.
+    pub fn follows_ray_tree(&self) -> bool {
+        self.max_depth > 0 && self.scene.has_ray_tree()
     }
 
     /// Lights every shaded point also by the scene's emissive triangles, with `samples` shadow
@@ -277,6 +295,8 @@ impl<'a> CpuTracer<'a> {
         for r in results {
             out.primary.add(&r.primary);
             out.shadow.add(&r.shadow);
+            out.reflection.add(&r.reflection);
+            out.refraction.add(&r.refraction);
             trace += r.trace;
             shade += r.shade;
             for (i, &(x, y)) in r.pixels.iter().enumerate() {
@@ -338,7 +358,8 @@ impl<'a> CpuTracer<'a> {
             let started = Instant::now();
             let pixels = &r.pixels;
             let key = |i: usize| stream_key(pixels[i].0, pixels[i].1, u32::MAX, settings.seed);
-            let shaded = self.shade_pass(&hits, &order, key, &mut r.shadow);
+            let mut shaded = self.shade_pass(&hits, &order, key, &mut r.shadow);
+            self.follow_tree(&hits, &mut shaded, key, &mut r.shadow, &mut r.reflection, &mut r.refraction);
             for (shaded, (_, hit)) in shaded.into_iter().zip(&hits) {
                 if spp == 1 {
                     r.color.push(shaded.color);
@@ -360,7 +381,9 @@ impl<'a> CpuTracer<'a> {
                 let started = Instant::now();
                 let pixels = &r.pixels;
                 let key = |i: usize| stream_key(pixels[i].0, pixels[i].1, s, settings.seed);
-                for (shaded, sum) in self.shade_pass(&hits, &order, key, &mut r.shadow).into_iter().zip(&mut sums) {
+                let mut shaded = self.shade_pass(&hits, &order, key, &mut r.shadow);
+                self.follow_tree(&hits, &mut shaded, key, &mut r.shadow, &mut r.reflection, &mut r.refraction);
+                for (shaded, sum) in shaded.into_iter().zip(&mut sums) {
                     *sum += shaded.color;
                 }
                 r.shade += started.elapsed();
@@ -419,6 +442,8 @@ impl<'a> CpuTracer<'a> {
         let SurfacePoint { p, ng, n, origin } = at;
         // The factors, times the textures at the hit where the material has any.
         let material = &self.scene.material_at(hit.prim, 1.0 - hit.u - hit.v, hit.u, hit.v);
+        // A smooth material's Lambertian part (the rest goes to the ray tree).
+        let albedo = self.albedo(ray, hit, n, material.base_color);
         let mut color = material.emissive;
         let (mut reaching, mut possible) = (0.0, 0.0);
         let mut asked = 0;
@@ -447,7 +472,7 @@ impl<'a> CpuTracer<'a> {
                 (None, None) => self.any_hit(&shadow_ray, 0.0, t_max, shadow),
             };
             if !blocked {
-                color += material.base_color * (1.0 / PI) * e;
+                color += albedo * (1.0 / PI) * e;
                 reaching += weight;
             }
         }
@@ -476,13 +501,109 @@ impl<'a> CpuTracer<'a> {
                 let shadow_ray = Ray::new(origin, to_light);
                 let t_max = (sample.point - origin).length() * SHADOW_REACH;
                 if !self.any_hit(&shadow_ray, 0.0, t_max, shadow) {
-                    color += material.base_color * (1.0 / PI) * e;
+                    color += albedo * (1.0 / PI) * e;
                     reaching += weight;
                 }
             }
         }
         let visibility = if possible > 0.0 { reaching / possible } else { 0.0 };
         Shaded { color, visibility }
+    }
+
+    /// The albedo the lights see at `hit` (shading normal `n`, base color `base`): `base`, or
+    /// a smooth material's Lambertian lobe when the ray tree is followed.
+    fn albedo(&self, ray: &Ray, hit: &Hit, n: Vec3, base: Vec3) -> Vec3 {
+        if !self.follows_ray_tree() {
+            return base;
+        }
+        match self.scene.specular_of(self.scene.triangle_materials[hit.prim as usize]) {
+            Some(spec) => ray_tree::lobes(spec, base, ray.dir, n, self.entering(ray, hit)).albedo,
+            None => base,
+        }
+    }
+
+    /// Whether `ray` meets `hit`'s triangle on its front face (by winding): the test
+    /// [`CpuTracer::surface`] flips the normal by.
+    fn entering(&self, ray: &Ray, hit: &Hit) -> bool {
+        let tri = &self.triangles[hit.prim as usize];
+        let ng = (tri[1] - tri[0]).cross(tri[2] - tri[0]).normalize();
+        !(ng.dot(ray.dir) > 0.0)
+    }
+
+    /// The ray tree's next ray from `hit` of `ray`, for a path of `throughput` in `medium`
+    /// that has traced `depth` secondary rays (`key`: its camera sample's stream).
+    fn branch_at(&self, ray: &Ray, hit: &Hit, throughput: Vec3, medium: u32, key: u32, depth: u32) -> Option<Branch> {
+        let material = self.scene.triangle_materials[hit.prim as usize];
+        let spec = self.scene.specular_of(material)?;
+        let SurfacePoint { p, ng, n, .. } = self.surface_point(ray, hit);
+        let entering = self.entering(ray, hit);
+        let base = self.scene.material_at(hit.prim, 1.0 - hit.u - hit.v, hit.u, hit.v).base_color;
+        let lobes = ray_tree::lobes(spec, base, ray.dir, n, entering);
+        let at = TreeHit { dir: ray.dir, p, ng, n, entering, material };
+        ray_tree::next_branch(&at, spec, &lobes, throughput, medium, key, depth)
+    }
+
+    /// The ray tree below every hit of a pass (`shaded`, the hits' direct light, becomes each
+    /// path's radiance): generation by generation, every path's next ray is traced (reflection
+    /// and refraction rays apart, for their counters), shaded like a camera ray's hit (its
+    /// shadow rays into `shadow`) and weighted by the path's throughput, in the order
+    /// `ray_tree.wgsl` adds them. Nothing happens unless [`CpuTracer::follows_ray_tree`].
+    fn follow_tree(
+        &self,
+        hits: &[(Ray, Option<Hit>)],
+        shaded: &mut [Shaded],
+        keys: impl Fn(usize) -> u32,
+        shadow: &mut TraversalCounters,
+        reflection: &mut TraversalCounters,
+        refraction: &mut TraversalCounters,
+    ) {
+        if !self.follows_ray_tree() {
+            return;
+        }
+        let mut radiance: Vec<Vec3> = shaded.iter().map(|s| Vec3::ZERO + Vec3::ONE * s.color).collect();
+        let mut paths: Vec<(usize, Branch)> = Vec::new();
+        for (i, (ray, hit)) in hits.iter().enumerate() {
+            if let Some(b) = hit.as_ref().and_then(|h| self.branch_at(ray, h, Vec3::ONE, NO_MEDIUM, keys(i), 0)) {
+                paths.push((i, b));
+            }
+        }
+        let mut depth = 1;
+        while !paths.is_empty() {
+            let mut found = vec![None; paths.len()];
+            for (kind, counters) in [(RayKind::Reflection, &mut *reflection), (RayKind::Refraction, &mut *refraction)] {
+                let members: Vec<usize> = (0..paths.len()).filter(|&j| paths[j].1.kind == kind).collect();
+                let rays: Vec<Ray> = members.iter().map(|&j| Ray::new(paths[j].1.origin, paths[j].1.dir)).collect();
+                let mut answers = vec![None; rays.len()];
+                self.closest_hits(&rays, &mut answers, counters);
+                for (&j, hit) in members.iter().zip(answers) {
+                    found[j] = hit;
+                }
+            }
+            let secondary: Vec<(Ray, Option<Hit>)> =
+                paths.iter().zip(found).map(|((_, b), hit)| (Ray::new(b.origin, b.dir), hit)).collect();
+            let order: Vec<usize> = (0..secondary.len()).collect();
+            let colors = self.shade_pass(&secondary, &order, |j| keys(paths[j].0), shadow);
+            let mut next = Vec::new();
+            for (((i, b), (ray, hit)), color) in paths.iter().zip(&secondary).zip(colors) {
+                let mut throughput = b.throughput;
+                if let (Some(h), Some(spec)) = (hit, self.scene.specular_of(b.medium)) {
+                    throughput = throughput * ray_tree::attenuation(spec.attenuation, h.t);
+                }
+                radiance[*i] = radiance[*i] + throughput * color.color;
+                if depth < self.max_depth {
+                    if let Some(b) =
+                        hit.as_ref().and_then(|h| self.branch_at(ray, h, throughput, b.medium, keys(*i), depth))
+                    {
+                        next.push((*i, b));
+                    }
+                }
+            }
+            paths = next;
+            depth += 1;
+        }
+        for (s, r) in shaded.iter_mut().zip(radiance) {
+            s.color = r;
+        }
     }
 
     /// [`CpuTracer::surface`] and the origin of the hit's shadow rays.
@@ -632,6 +753,8 @@ struct TileResult {
     visibility: Vec<f32>,
     primary: TraversalCounters,
     shadow: TraversalCounters,
+    reflection: TraversalCounters,
+    refraction: TraversalCounters,
     /// Thread time of the tile's trace loops.
     trace: Duration,
     /// Thread time of the tile's shade loops.

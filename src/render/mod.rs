@@ -5,6 +5,7 @@ pub mod adaptive;
 pub mod area_lights;
 mod cpu;
 mod lighting;
+pub mod ray_tree;
 mod reference;
 
 pub use cpu::CpuTracer;
@@ -121,6 +122,10 @@ pub struct RenderOutput {
     pub primary: TraversalCounters,
     /// Counters of shadow rays.
     pub shadow: TraversalCounters,
+    /// Counters of the ray tree's reflection rays (zero without mirrors or glass).
+    pub reflection: TraversalCounters,
+    /// Counters of the ray tree's refraction (transmission) rays.
+    pub refraction: TraversalCounters,
     /// Wall time of the render in milliseconds.
     pub render_ms: f64,
     /// How `render_ms` divides between tracing primary rays and shading their hits; `None`
@@ -195,6 +200,8 @@ impl RenderOutput {
             visibility: aovs.visibility.then(|| vec![0.0; n]),
             primary: TraversalCounters::default(),
             shadow: TraversalCounters::default(),
+            reflection: TraversalCounters::default(),
+            refraction: TraversalCounters::default(),
             render_ms: 0.0,
             split: None,
         }

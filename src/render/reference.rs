@@ -13,12 +13,13 @@ use std::time::Instant;
 use glam::DVec3;
 use rayon::prelude::*;
 
-use super::area_lights::{stream_key, uniform, AreaLights};
+use super::area_lights::{hash32, stream_key, uniform, AreaLights};
+use super::ray_tree::{self, NO_MEDIUM};
 use super::{sample_offset, RenderOutput, RenderSettings};
 use crate::camera::CameraFrame;
 use crate::geometry::Ray;
 use crate::grid::{Grid, TraversalCounters};
-use crate::scene::{Light, LightKind, Scene};
+use crate::scene::{Light, LightKind, Scene, Specular};
 
 /// Samples per pixel `--reference` uses unless `--spp` asks for more than one.
 pub const REFERENCE_SPP: u32 = 64;
@@ -36,6 +37,36 @@ pub struct ReferenceTracer<'a> {
     offset: f64,
     /// Emissive triangles as an area light, and the shadow rays per shaded point.
     area_lights: Option<(AreaLights, u32)>,
+    /// Most secondary rays per camera sample (`CpuTracer::with_max_depth`).
+    max_depth: u32,
+}
+
+/// f64 twin of `ray_tree::lobes`: (albedo, reflection, transmission, eta, cos_i, cos_t).
+fn lobes64(spec: &Specular, c: DVec3, d: DVec3, n: DVec3, entering: bool) -> (DVec3, DVec3, DVec3, f64, f64, f64) {
+    let cos_i = (-d.dot(n)).clamp(0.0, 1.0);
+    let inside = !entering && !spec.thin && spec.transmission > 0.0;
+    let eta = if inside { spec.ior as f64 } else { 1.0 / spec.ior as f64 };
+    let sin2_t = eta * eta * (1.0 - cos_i * cos_i);
+    let (f, cos_t) = if sin2_t >= 1.0 {
+        (1.0, 0.0)
+    } else {
+        let cos_t = (1.0 - sin2_t).sqrt();
+        let rs = (eta * cos_i - cos_t) / (eta * cos_i + cos_t);
+        let rp = (cos_i - eta * cos_t) / (cos_i + eta * cos_t);
+        (0.5 * (rs * rs + rp * rp), cos_t)
+    };
+    let (m, tr) = (spec.metallic as f64, spec.transmission as f64);
+    let metal = c + (DVec3::ONE - c) * (1.0 - cos_i).powi(5);
+    let dielectric = (1.0 - m) * (1.0 - f);
+    (c * (dielectric * (1.0 - tr)), metal * m + DVec3::splat((1.0 - m) * f), c * (dielectric * tr), eta, cos_i, cos_t)
+}
+
+/// An f64 hit's surface: point, geometric normal facing the ray, shading normal, front face.
+struct Surface64 {
+    p: DVec3,
+    ng: DVec3,
+    n: DVec3,
+    entering: bool,
 }
 
 /// An f64 hit: distance along the unit ray, barycentrics, triangle id.
@@ -102,7 +133,103 @@ impl<'a> ReferenceTracer<'a> {
     pub fn new(scene: &'a Scene, grid: &'a Grid) -> ReferenceTracer<'a> {
         let triangles = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i).map(|p| p.as_dvec3())).collect();
         let size = (grid.bounds.max - grid.bounds.min).as_dvec3().max_element().max(f64::MIN_POSITIVE);
-        ReferenceTracer { scene, grid, triangles, offset: 1e-9 * size, area_lights: None }
+        ReferenceTracer {
+            scene,
+            grid,
+            triangles,
+            offset: 1e-9 * size,
+            area_lights: None,
+            max_depth: ray_tree::DEFAULT_MAX_DEPTH,
+        }
+    }
+
+    /// Follows at most `depth` secondary rays per camera sample, as the CPU tracer does (the
+    /// same branch choices from the same hashes; directions, Fresnel and weights in f64).
+    pub fn with_max_depth(mut self, depth: u32) -> Self {
+        self.max_depth = depth;
+        self
+    }
+
+    /// Whether renders follow the ray tree (some material is smooth, the depth allows it).
+    pub fn follows_ray_tree(&self) -> bool {
+        self.max_depth > 0 && self.scene.has_ray_tree()
+    }
+
+    /// The radiance of camera sample `key`'s ray `o + t d`: its first hit's direct light, then
+    /// the ray tree's secondary rays as `CpuTracer::follow_tree` follows them. Returns the first
+    /// hit, its direct light and visibility, and the path's radiance.
+    fn trace_path(
+        &self,
+        o: DVec3,
+        d: DVec3,
+        key: u32,
+        c: &mut [TraversalCounters; 4],
+    ) -> (Option<Hit64>, DVec3, f64, DVec3) {
+        let [primary, shadow, reflection, refraction] = c;
+        let Some(hit) = self.closest_hit(o, d, 0.0, f64::MAX, primary) else {
+            return (None, DVec3::ZERO, 0.0, DVec3::ZERO);
+        };
+        let (color, visibility) = self.shade(d, &hit, o, key, shadow);
+        let mut radiance = color;
+        if !self.follows_ray_tree() {
+            return (Some(hit), color, visibility, radiance);
+        }
+        let first = hit;
+        let (mut o, mut d, mut hit, mut throughput, mut medium) = (o, d, hit, DVec3::ONE, NO_MEDIUM);
+        for depth in 0..self.max_depth {
+            let material = self.scene.triangle_materials[hit.prim as usize];
+            let Some(spec) = self.scene.specular_of(material) else { break };
+            let at = self.surface(d, &hit, o);
+            let w = 1.0 - hit.u - hit.v;
+            let base = self.scene.material_at(hit.prim, w as f32, hit.u as f32, hit.v as f32).base_color.as_dvec3();
+            let (_, kr, kt, eta, cos_i, cos_t) = lobes64(spec, base, d, at.n, at.entering);
+            let lum = |c: DVec3| 0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z;
+            let (pr, pt) = (lum(kr), lum(kt));
+            let sum = pr + pt;
+            if !(sum > 0.0) {
+                break;
+            }
+            let choice = uniform(hash32(key ^ 0x7472_6565), depth, 0) as f64;
+            let reflect = pt <= 0.0 || (pr > 0.0 && choice * sum < pr);
+            let off = self.offset + 1e-12 * at.p.abs().max_element();
+            let (next_o, next_d, weight, counters) = if reflect {
+                let r = (d + at.n * (2.0 * cos_i)).normalize();
+                let r = if r.dot(at.ng) > 0.0 { r } else { (d + at.ng * (2.0 * -d.dot(at.ng))).normalize() };
+                (at.p + at.ng * off, r, if pt <= 0.0 { kr } else { kr * (sum / pr) }, &mut *reflection)
+            } else {
+                let t = if spec.thin {
+                    d
+                } else {
+                    medium = if at.entering { material } else { NO_MEDIUM };
+                    let t = (d * eta + at.n * (eta * cos_i - cos_t)).normalize();
+                    if t.dot(at.ng) < 0.0 {
+                        t
+                    } else {
+                        let cos_g = (-d.dot(at.ng)).clamp(0.0, 1.0);
+                        let sin2 = eta * eta * (1.0 - cos_g * cos_g);
+                        if sin2 >= 1.0 {
+                            d
+                        } else {
+                            (d * eta + at.ng * (eta * cos_g - (1.0 - sin2).sqrt())).normalize()
+                        }
+                    }
+                };
+                (at.p - at.ng * off, t, if pr <= 0.0 { kt } else { kt * (sum / pt) }, &mut *refraction)
+            };
+            throughput *= weight;
+            if throughput.max_element() < ray_tree::MIN_THROUGHPUT as f64 {
+                break;
+            }
+            (o, d) = (next_o, next_d);
+            let Some(next) = self.closest_hit(o, d, 0.0, f64::MAX, counters) else { break };
+            hit = next;
+            if let Some(volume) = self.scene.specular_of(medium) {
+                let a = volume.attenuation.as_dvec3() * hit.t;
+                throughput *= DVec3::new((-a.x).exp(), (-a.y).exp(), (-a.z).exp());
+            }
+            radiance += throughput * self.shade(d, &hit, o, key, shadow).0;
+        }
+        (Some(first), color, visibility, radiance)
     }
 
     /// Samples the scene's emissive triangles as an area light, `samples` shadow rays per
@@ -153,16 +280,15 @@ impl<'a> ReferenceTracer<'a> {
         blocked.is_some()
     }
 
-    /// Emission plus each light's Lambertian reflection when its f64 shadow ray is clear;
-    /// returns (color, visibility) like the CPU tracer's shading.
-    fn shade(&self, d: DVec3, hit: &Hit64, o: DVec3, key: u32, shadow: &mut TraversalCounters) -> (DVec3, f64) {
+    /// The hit point, the geometric normal facing the ray's origin, the shading normal on its
+    /// side, and whether the ray meets the triangle's front face (by winding).
+    fn surface(&self, d: DVec3, hit: &Hit64, o: DVec3) -> Surface64 {
         let tri = &self.triangles[hit.prim as usize];
         let w = 1.0 - hit.u - hit.v;
         let p = o + d * hit.t;
-        let mut ng = (tri[1] - tri[0]).cross(tri[2] - tri[0]).normalize();
-        if ng.dot(d) > 0.0 {
-            ng = -ng;
-        }
+        let ng_raw = (tri[1] - tri[0]).cross(tri[2] - tri[0]).normalize();
+        let entering = !(ng_raw.dot(d) > 0.0);
+        let ng = if entering { ng_raw } else { -ng_raw };
         let n = if self.scene.normals.is_empty() {
             ng
         } else {
@@ -179,9 +305,23 @@ impl<'a> ReferenceTracer<'a> {
                 n
             }
         };
+        Surface64 { p, ng, n, entering }
+    }
+
+    /// Emission plus each light's Lambertian reflection when its f64 shadow ray is clear;
+    /// returns (color, visibility) like the CPU tracer's shading.
+    fn shade(&self, d: DVec3, hit: &Hit64, o: DVec3, key: u32, shadow: &mut TraversalCounters) -> (DVec3, f64) {
+        let Surface64 { p, ng, n, entering } = self.surface(d, hit, o);
+        let w = 1.0 - hit.u - hit.v;
         // Textures are 8-bit data: looked up at the f64 barycentrics rounded to f32, the f32
         // filter's error (about 1e-7) lies far below a texel step.
         let material = &self.scene.material_at(hit.prim, w as f32, hit.u as f32, hit.v as f32);
+        let mut albedo = material.base_color.as_dvec3();
+        if self.follows_ray_tree() {
+            if let Some(spec) = self.scene.specular_of(self.scene.triangle_materials[hit.prim as usize]) {
+                albedo = lobes64(spec, albedo, d, n, entering).0;
+            }
+        }
         let mut color = material.emissive.as_dvec3();
         let (mut reaching, mut possible) = (0.0, 0.0);
         let origin = p + ng * (self.offset + 1e-12 * p.abs().max_element());
@@ -203,7 +343,7 @@ impl<'a> ReferenceTracer<'a> {
                 (to.normalize(), to.length() * (1.0 - 1e-9))
             };
             if !self.occluded(origin, shadow_dir, t_max, shadow) {
-                color += material.base_color.as_dvec3() * std::f64::consts::FRAC_1_PI * e;
+                color += albedo * std::f64::consts::FRAC_1_PI * e;
                 reaching += weight;
             }
         }
@@ -244,7 +384,7 @@ impl<'a> ReferenceTracer<'a> {
                 possible += weight;
                 let to_q = q - origin;
                 if !self.occluded(origin, to_q.normalize(), to_q.length() * (1.0 - 1e-9), shadow) {
-                    color += material.base_color.as_dvec3() * std::f64::consts::FRAC_1_PI * e;
+                    color += albedo * std::f64::consts::FRAC_1_PI * e;
                     reaching += weight;
                 }
             }
@@ -273,15 +413,14 @@ impl<'a> ReferenceTracer<'a> {
         let rows: Vec<_> = (0..settings.height)
             .into_par_iter()
             .map(|y| {
-                let (mut primary, mut shadow) = (TraversalCounters::default(), TraversalCounters::default());
+                let mut counters = [TraversalCounters::default(); 4];
                 let mut pixels = Vec::with_capacity(w as usize);
                 for x in 0..w {
                     let mut trace = |px: f64, py: f64, s: u32| {
                         let (o, d) = Self::camera_ray(frame, px, py);
-                        let hit = self.closest_hit(o, d, 0.0, f64::MAX, &mut primary);
                         let key = stream_key(x, y, s, settings.seed);
-                        let shaded = hit.map(|h| self.shade(d, &h, o, key, &mut shadow));
-                        (hit, shaded.unwrap_or((DVec3::ZERO, 0.0)))
+                        let (hit, _, visibility, radiance) = self.trace_path(o, d, key, &mut counters);
+                        (hit, (radiance, visibility))
                     };
                     // The centre ray gives the AOVs, and the color too when spp is 1.
                     let want_centre = spp == 1 || settings.aovs.any();
@@ -303,13 +442,15 @@ impl<'a> ReferenceTracer<'a> {
                     pixels.push((color.as_vec3(), centre.map_or(f32::INFINITY, |h| h.t as f32), centre, visibility));
                 }
                 on_row(w as u64);
-                (pixels, primary, shadow)
+                (pixels, counters)
             })
             .collect();
         let mut out = RenderOutput::blank(settings);
-        for (y, (pixels, primary, shadow)) in rows.into_iter().enumerate() {
+        for (y, (pixels, [primary, shadow, reflection, refraction])) in rows.into_iter().enumerate() {
             out.primary.add(&primary);
             out.shadow.add(&shadow);
+            out.reflection.add(&reflection);
+            out.refraction.add(&refraction);
             for (x, (color, depth, hit, visibility)) in pixels.into_iter().enumerate() {
                 let i = y * w as usize + x;
                 out.color[i] = color;

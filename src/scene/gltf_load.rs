@@ -10,12 +10,18 @@ use gltf::mesh::Mode;
 
 use super::gltf_data::{self, Accessed, Expect};
 use super::gltf_images::TextureLoader;
-use super::{Light, LightKind, Material, MaterialTextures, Scene};
+use super::{Light, LightKind, Material, MaterialTextures, Scene, Specular, SMOOTH_ROUGHNESS};
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 
 /// Extensions gridtrace implements; any other in `extensionsRequired` is refused.
-pub const SUPPORTED_EXTENSIONS: &[&str] = &["KHR_lights_punctual", "KHR_materials_emissive_strength"];
+pub const SUPPORTED_EXTENSIONS: &[&str] = &[
+    "KHR_lights_punctual",
+    "KHR_materials_emissive_strength",
+    "KHR_materials_transmission",
+    "KHR_materials_ior",
+    "KHR_materials_volume",
+];
 
 /// Options for [`load`].
 #[derive(Clone, Debug)]
@@ -95,7 +101,12 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene> {
     let mut textures = TextureLoader::new(path, &document, &buffers, base, options.confine_reads);
     let mut material_textures = vec![MaterialTextures::default()];
     let mut textured_emission = 0;
+    let mut specular = vec![None];
     for m in document.materials() {
+        specular.push(specular_of(&m).map_err(|message| Error::GltfInvalid {
+            path: path.to_path_buf(),
+            message: format!("material {}: {message}", m.index().unwrap_or(0)),
+        })?);
         let pbr = m.pbr_metallic_roughness();
         let [r, g, b, _] = pbr.base_color_factor();
         let strength = m.emissive_strength().unwrap_or(1.0);
@@ -125,6 +136,9 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene> {
         };
         loader.scene.materials.push(Material { base_color: Vec3::new(r, g, b), emissive });
         material_textures.push(own);
+    }
+    if specular.iter().any(Option::is_some) {
+        loader.scene.specular = specular;
     }
     if textured_emission > 0 {
         let why = if options.textures { "whose image is missing" } else { "and textures are off" };
@@ -688,4 +702,46 @@ fn light_from_node(world: &DMat4, light: &gltf::khr_lights_punctual::Light) -> (
         range: light.range(),
     };
     (position, light)
+}
+
+/// The ray-tree part of a glTF material: `None` unless it is perfectly smooth
+/// ([`SMOOTH_ROUGHNESS`]). Out-of-range factors are an error (the message, without the file).
+fn specular_of(m: &gltf::Material) -> std::result::Result<Option<Specular>, String> {
+    let pbr = m.pbr_metallic_roughness();
+    let transmission = m.transmission().map_or(0.0, |t| t.transmission_factor());
+    let ior = m.ior().unwrap_or(1.5);
+    let metallic = pbr.metallic_factor();
+    for (what, v) in [("metallicFactor", metallic), ("transmissionFactor", transmission)] {
+        if !(0.0..=1.0).contains(&v) {
+            return Err(format!("{what} {v} must be between 0 and 1"));
+        }
+    }
+    if !(ior.is_finite() && ior >= 1.0) {
+        return Err(format!("KHR_materials_ior ior {ior} must be a number of at least 1"));
+    }
+    let volume = m.volume();
+    let thickness = volume.as_ref().map_or(0.0, |v| v.thickness_factor());
+    let mut attenuation = Vec3::ZERO;
+    if let Some(v) = &volume {
+        let (color, distance) = (v.attenuation_color(), v.attenuation_distance());
+        if !(thickness.is_finite() && thickness >= 0.0) {
+            return Err(format!("KHR_materials_volume thicknessFactor {thickness} must be at least 0"));
+        }
+        if !(distance > 0.0) || color.iter().any(|c| !(0.0..=1.0).contains(c)) {
+            return Err(format!(
+                "KHR_materials_volume attenuation (distance {distance}, color {color:?}) needs a positive distance and a color in [0, 1]"
+            ));
+        }
+        if distance.is_finite() {
+            // Beer-Lambert: color^(d / distance) = exp(-sigma d); a black channel absorbs all
+            // but 1e-6 per attenuation distance (a finite coefficient, as the GPU wants).
+            let sigma = |c: f32| (-(c.max(1e-6) as f64).ln() / distance as f64) as f32;
+            attenuation = Vec3::new(sigma(color[0]), sigma(color[1]), sigma(color[2]));
+        }
+    }
+    if pbr.roughness_factor() > SMOOTH_ROUGHNESS {
+        return Ok(None);
+    }
+    let thin = thickness == 0.0;
+    Ok(Some(Specular { metallic, transmission, ior, thin, attenuation: if thin { Vec3::ZERO } else { attenuation } }))
 }

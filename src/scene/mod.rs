@@ -31,6 +31,34 @@ impl Default for Material {
     }
 }
 
+/// The ray-tree part of a perfectly smooth material (`roughnessFactor` 0): the glTF
+/// metallic-roughness model's mirror and dielectric layers, and `KHR_materials_transmission`,
+/// `KHR_materials_ior` and `KHR_materials_volume`. Materials with roughness above 0 have none
+/// and stay Lambertian (the glossy factor of issue 14 will take them). See
+/// `render::ray_tree` for how a hit splits its light between the lobes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Specular {
+    /// `metallicFactor`: the weight of the metal (mirror tinted by the base color, F0 = base
+    /// color, Schlick's Fresnel).
+    pub metallic: f32,
+    /// `transmissionFactor`: of the dielectric's light not reflected, the part transmitted
+    /// (tinted by the base color) rather than diffusely reflected.
+    pub transmission: f32,
+    /// Index of refraction (`KHR_materials_ior`, default 1.5).
+    pub ior: f32,
+    /// No `KHR_materials_volume` (or `thicknessFactor` 0): a thin wall, whose transmitted rays
+    /// go straight on; otherwise the boundary of a volume, which refracts them.
+    pub thin: bool,
+    /// Absorption coefficient per unit length inside the volume, `-ln(attenuationColor) /
+    /// attenuationDistance` (zero without attenuation or for thin walls).
+    pub attenuation: Vec3,
+}
+
+/// Roughness at or below which a material is perfectly smooth (mirror and glass rays): only
+/// exactly 0. Any roughness above it blurs a reflection by a visible angle, which perfect
+/// rays cannot show, so such materials keep the Lambertian shading.
+pub const SMOOTH_ROUGHNESS: f32 = 0.0;
+
 /// What kind of punctual light, with the parameters that kind needs.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum LightKind {
@@ -102,6 +130,9 @@ pub struct Scene {
     pub material_textures: Vec<MaterialTextures>,
     /// [`texture::decode_table`] when the scene has textures, else empty.
     pub texel_table: Vec<f32>,
+    /// Each material's ray-tree part, parallel to `materials` (`None`: Lambertian); empty
+    /// when no material is perfectly smooth, and then no secondary ray is ever traced.
+    pub specular: Vec<Option<Specular>>,
 }
 
 impl Scene {
@@ -142,6 +173,18 @@ impl Scene {
     /// (`HAS_TEXTURES` on the GPU); otherwise no texture code runs at all.
     pub fn has_textures(&self) -> bool {
         !self.textures.is_empty()
+    }
+
+    /// True when some material is a mirror or glass ([`Specular`]): the tracers then follow
+    /// the recursive ray tree (`HAS_RAY_TREE` on the GPU); otherwise no ray-tree code runs.
+    pub fn has_ray_tree(&self) -> bool {
+        self.specular.iter().any(Option::is_some)
+    }
+
+    /// The ray-tree part of material `index`, if it has one.
+    #[inline]
+    pub fn specular_of(&self, index: u32) -> Option<&Specular> {
+        self.specular.get(index as usize).and_then(Option::as_ref)
     }
 
     /// Triangle `prim`'s texture coordinates at barycentric weights `w`, `u`, `v` of its three

@@ -1,0 +1,261 @@
+// The recursive ray tree (Whitted): twin of src/render/ray_tree.rs, the same operations in the
+// same order. At a hit on a smooth material (GpuMaterial.tree_flags) shading_begin asks
+// tree_at_hit for the Lambertian albedo and chooses the path's next ray; once the hit's lights
+// are done, tree_vertex_done adds the hit's light to the path's radiance and starts that ray.
+// No recursion and no stack: one ray per hit (glass chooses reflection or transmission by a
+// hash, with Fresnel probability), its state in `states` between dispatches, every step
+// counted against the dispatch's budget like the rest of pixel.wgsl.
+
+const TREE_SMOOTH: u32 = 1u;
+const TREE_THIN: u32 = 2u;
+// ray_tree::NO_MEDIUM.
+const NO_MEDIUM: u32 = 0xffffffffu;
+// Ray kinds in GpuTreeState.info.y: the camera ray, and RayKind's two.
+const KIND_PRIMARY: u32 = 0u;
+const KIND_REFLECTION: u32 = 1u;
+const KIND_REFRACTION: u32 = 2u;
+// ray_tree::MIN_THROUGHPUT (1 / 1024) and CHOICE_SALT.
+const MIN_THROUGHPUT: f32 = 0.0009765625;
+const CHOICE_SALT: u32 = 0x74726565u;
+
+struct Lobes {
+    albedo: vec3<f32>,
+    reflect: vec3<f32>,
+    transmit: vec3<f32>,
+    eta: f32,
+    cos_i: f32,
+    cos_t: f32,
+}
+
+// Where pixel `index`'s path is kept: a GpuRayState slot after the band's own (the host sizes
+// `states` twice the band where the kernel has HAS_RAY_TREE), its vec4 fields holding the
+// GpuTreeState's.
+fn tree_slot(index: u32) -> u32 {
+    return band.width * band.height + index;
+}
+
+fn tree_load(index: u32) -> GpuTreeState {
+    let i = tree_slot(index);
+    return GpuTreeState(states[i].origin, states[i].dir, states[i].next, states[i].p, states[i].cell);
+}
+
+fn tree_store(index: u32, t: GpuTreeState) {
+    let i = tree_slot(index);
+    states[i].origin = t.throughput;
+    states[i].dir = t.radiance;
+    states[i].next = t.next_dir;
+    states[i].p = t.next_throughput;
+    states[i].cell = t.info;
+}
+
+// The state of a camera sample's path before its first hit.
+fn tree_start() -> GpuTreeState {
+    return GpuTreeState(vec4<f32>(1.0, 1.0, 1.0, 0.0), vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0), vec4<u32>(0u, KIND_PRIMARY, NO_MEDIUM, NO_MEDIUM));
+}
+
+// ray_tree::fresnel_dielectric: (reflectance, refraction cosine); (1, 0) when total.
+fn tree_fresnel(cos_i: f32, eta: f32) -> vec2<f32> {
+    let sin2_t = eta * eta * (1.0 - cos_i * cos_i);
+    if sin2_t >= 1.0 {
+        return vec2<f32>(1.0, 0.0);
+    }
+    let cos_t = sqrt(1.0 - sin2_t);
+    let rs = (eta * cos_i - cos_t) / (eta * cos_i + cos_t);
+    let rp = (cos_i - eta * cos_t) / (cos_i + eta * cos_t);
+    return vec2<f32>(0.5 * (rs * rs + rp * rp), cos_t);
+}
+
+// ray_tree::lobes.
+fn tree_lobes(m: GpuMaterial, c: vec3<f32>, dir: vec3<f32>, n: vec3<f32>, entering: bool) -> Lobes {
+    let cos_i = clamp(-vec_dot(dir, n), 0.0, 1.0);
+    let thin = (m.tree_flags & TREE_THIN) != 0u;
+    let metallic = m.specular.x;
+    let transmission = m.specular.y;
+    let ior = m.specular.z;
+    let inside = !entering && !thin && transmission > 0.0;
+    var eta = 1.0 / ior;
+    if inside {
+        eta = ior;
+    }
+    let fr = tree_fresnel(cos_i, eta);
+    let f = fr.x;
+    let x = 1.0 - cos_i;
+    let x2 = x * x;
+    let schlick = x2 * x2 * x;
+    let metal = c + (vec3<f32>(1.0) - c) * schlick;
+    let dielectric = (1.0 - metallic) * (1.0 - f);
+    return Lobes(
+        c * (dielectric * (1.0 - transmission)),
+        metal * metallic + vec3<f32>((1.0 - metallic) * f),
+        c * (dielectric * transmission),
+        eta,
+        cos_i,
+        fr.y,
+    );
+}
+
+// ray_tree::attenuation.
+fn tree_attenuation(sigma: vec3<f32>, t: f32) -> vec3<f32> {
+    let a = sigma * t;
+    return vec3<f32>(exp(-a.x), exp(-a.y), exp(-a.z));
+}
+
+// ray_tree::reflect_dir.
+fn tree_reflect_dir(dir: vec3<f32>, n: vec3<f32>, ng: vec3<f32>, cos_i: f32) -> vec3<f32> {
+    let r = vec_normalize(dir + n * (2.0 * cos_i));
+    if vec_dot(r, ng) > 0.0 {
+        return r;
+    }
+    let cos_g = clamp(-vec_dot(dir, ng), 0.0, 1.0);
+    return vec_normalize(dir + ng * (2.0 * cos_g));
+}
+
+// ray_tree::refract_dir.
+fn tree_refract_dir(dir: vec3<f32>, n: vec3<f32>, ng: vec3<f32>, eta: f32, cos_i: f32, cos_t: f32) -> vec3<f32> {
+    let t = vec_normalize(dir * eta + n * (eta * cos_i - cos_t));
+    if vec_dot(t, ng) < 0.0 {
+        return t;
+    }
+    let cos_g = clamp(-vec_dot(dir, ng), 0.0, 1.0);
+    let sin2_t = eta * eta * (1.0 - cos_g * cos_g);
+    if sin2_t >= 1.0 {
+        return dir;
+    }
+    let cos_gt = sqrt(1.0 - sin2_t);
+    return vec_normalize(dir * eta + ng * (eta * cos_g - cos_gt));
+}
+
+// CpuTracer::branch_at and ray_tree::next_branch at the hit shading_begin sets up (material
+// `m` of index `index`, base color `c`, distance `t` along `dir`): the segment's absorption
+// when the path was inside a volume, then the next ray (info.y's next kind, next_dir,
+// next_throughput, info.w) when the material is smooth and the depth allows one. Returns the
+// albedo the lights see.
+fn tree_at_hit(
+    tree: ptr<function, GpuTreeState>,
+    m: GpuMaterial,
+    index: u32,
+    c: vec3<f32>,
+    t: f32,
+    dir: vec3<f32>,
+    ng: vec3<f32>,
+    n: vec3<f32>,
+    entering: bool,
+    key: u32,
+) -> vec3<f32> {
+    let medium = (*tree).info.z;
+    var throughput = (*tree).throughput.xyz;
+    if medium != NO_MEDIUM {
+        throughput = throughput * tree_attenuation(scene_material(medium).attenuation.xyz, t);
+        (*tree).throughput = vec4<f32>(throughput, 0.0);
+    }
+    let kind = (*tree).info.y & 0xffu;
+    (*tree).info.y = kind;
+    if (m.tree_flags & TREE_SMOOTH) == 0u {
+        return c;
+    }
+    let l = tree_lobes(m, c, dir, n, entering);
+    let depth = (*tree).info.x;
+    if depth >= grid.max_depth {
+        return l.albedo;
+    }
+    let pr = shading_luminance(l.reflect);
+    let pt = shading_luminance(l.transmit);
+    let sum = pr + pt;
+    if !(sum > 0.0) {
+        return l.albedo;
+    }
+    var reflect = true;
+    if pt <= 0.0 {
+        reflect = true;
+    } else if pr <= 0.0 {
+        reflect = false;
+    } else {
+        reflect = area_uniform(area_hash32(key ^ CHOICE_SALT), depth, 0u) * sum < pr;
+    }
+    var next = KIND_REFLECTION;
+    var next_dir = dir;
+    var next_medium = medium;
+    var weight = l.reflect;
+    if reflect {
+        if pt > 0.0 {
+            weight = l.reflect * (sum / pr);
+        }
+        next_dir = tree_reflect_dir(dir, n, ng, l.cos_i);
+    } else {
+        next = KIND_REFRACTION;
+        weight = l.transmit;
+        if pr > 0.0 {
+            weight = l.transmit * (sum / pt);
+        }
+        if (m.tree_flags & TREE_THIN) == 0u {
+            next_medium = select(NO_MEDIUM, index, entering);
+            next_dir = tree_refract_dir(dir, n, ng, l.eta, l.cos_i, l.cos_t);
+        }
+    }
+    let next_throughput = throughput * weight;
+    if vec_max_element(next_throughput) >= MIN_THROUGHPUT {
+        (*tree).info.y = kind | (next << 8u);
+        (*tree).info.w = next_medium;
+        (*tree).next_dir = vec4<f32>(next_dir, 0.0);
+        (*tree).next_throughput = vec4<f32>(next_throughput, 0.0);
+    }
+    return l.albedo;
+}
+
+// The hit's lights are done (PH_FINISH): its light, times the path's throughput, joins the
+// radiance (CpuTracer::follow_tree's order); the camera ray's hit gives the AOVs; then the next
+// ray, if tree_at_hit chose one, starts its closest-hit search (counted in `c`).
+fn tree_vertex_done(
+    s: ptr<function, PixelWork>,
+    tree: ptr<function, GpuTreeState>,
+    px: ptr<function, GpuPixel>,
+    mailbox: ptr<function, MailboxSlots>,
+    spent: ptr<function, u32>,
+    c: ptr<function, Counters>,
+) {
+    *spent += 1u;
+    (*tree).radiance = vec4<f32>((*tree).radiance.xyz + (*tree).throughput.xyz * (*s).color, 0.0);
+    let hit = (*s).search.best;
+    if (*tree).info.x == 0u && pixel_sample((*s).slot) == CENTRE {
+        if hit.found {
+            (*px).depth = hit.t;
+            (*px).prim = hit.prim;
+        }
+        (*px).color.w = shading_result(*s).w;
+    }
+    let next = (*tree).info.y >> 8u;
+    if next == KIND_PRIMARY {
+        return;
+    }
+    (*tree).info = vec4<u32>((*tree).info.x + 1u, next, (*tree).info.w, (*tree).info.w);
+    (*tree).throughput = (*tree).next_throughput;
+    var side = -(*s).ng;
+    if next == KIND_REFLECTION {
+        side = (*s).ng;
+    }
+    let ray = intersect_make_ray(intersect_offset_origin((*s).p, side), (*tree).next_dir.xyz);
+    (*s).origin = ray.origin;
+    (*s).dir = ray.dir;
+    (*s).t_max = NEVER;
+    // Copied out and back: see grid_search_advance.
+    var search = (*s).search;
+    search.best = GridHit(NEVER, NO_PRIM, 0.0, 0.0, false);
+    grid_search_start(ray, NEVER, &search, mailbox, spent, c);
+    (*s).search = search;
+    (*s).phase = PH_CLOSEST;
+}
+
+// Adds a secondary ray's counters (since the last call) to the pixel's, by its kind.
+fn tree_count(px: ptr<function, GpuPixel>, c: ptr<function, Counters>, kind: u32) {
+    if kind == KIND_REFLECTION {
+        (*px).reflection_rays += (*c).rays;
+        (*px).reflection_cells += (*c).cells;
+        (*px).reflection_tests += (*c).tests;
+    } else {
+        (*px).refraction_rays += (*c).rays;
+        (*px).refraction_cells += (*c).cells;
+        (*px).refraction_tests += (*c).tests;
+    }
+    (*px).truncated |= (*c).truncated;
+    *c = Counters(0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u);
+}

@@ -60,9 +60,10 @@ fn render_cpu(scene: &Scene, camera: &Camera, s: &RenderSettings) -> RenderOutpu
 /// looking down -z; `flip` mirrors them through z = 0.
 fn targets(scene: &mut Scene, flip: bool) {
     let f = |v: Vec3| if flip { Vec3::new(v.x, v.y, -v.z) } else { v };
-    for (i, &(x, y, z, e)) in [(-1.5, -1.0, 3.0, 1.0), (0.2, -0.5, 3.5, 0.5), (-0.4, 0.6, 4.0, 0.25), (1.0, 0.8, 3.2, 0.75)]
-        .iter()
-        .enumerate()
+    for (i, &(x, y, z, e)) in
+        [(-1.5, -1.0, 3.0, 1.0), (0.2, -0.5, 3.5, 0.5), (-0.4, 0.6, 4.0, 0.25), (1.0, 0.8, 3.2, 0.75)]
+            .iter()
+            .enumerate()
     {
         let m = material(scene, glow(e), None);
         let o = f(Vec3::new(x, y, z));
@@ -171,7 +172,9 @@ fn a_glass_slab_shifts_a_line_by_the_snell_offset() {
             straight_differs += usize::from(on_line(p3.x) != on_line(straight.x));
         }
     }
-    println!("slab: {checked} pixels checked, {straight_differs} where refraction moved the line, {reflected} reflected");
+    println!(
+        "slab: {checked} pixels checked, {straight_differs} where refraction moved the line, {reflected} reflected"
+    );
     assert!(checked > w as usize * h as usize * 8 / 10);
     assert!(straight_differs >= 8 * h as usize, "the slab hardly moved the line: the test would not notice");
     // Two faces, F about 4-6% each: some samples reflect, most pass.
@@ -230,7 +233,9 @@ fn gpu_render(ctx: &gridtrace::gpu::GpuContext, scene: &Scene, camera: &Camera, 
 
 fn assert_tree_parity(name: &str, cpu: &RenderOutput, gpu: &RenderOutput) {
     assert_parity(name, cpu, gpu);
-    for (kind, c, g) in [("reflection", &cpu.reflection, &gpu.reflection), ("refraction", &cpu.refraction, &gpu.refraction)] {
+    for (kind, c, g) in
+        [("reflection", &cpu.reflection, &gpu.reflection), ("refraction", &cpu.refraction, &gpu.refraction)]
+    {
         assert_eq!(c.rays, g.rays, "{name}: {kind} rays");
     }
     assert_eq!(cpu.shadow.rays, gpu.shadow.rays, "{name}: shadow rays");
@@ -299,7 +304,8 @@ fn shared_mirror_and_glass_models_follow_the_tree_on_cpu_and_gpu() {
 
 /// `gridtrace render` with `args`; (stdout JSON of `--stats`, the image's bytes).
 fn cli(scene: &Path, out: &Path, args: &[&str]) -> (serde_json::Value, Vec<u8>) {
-    let mut all = vec!["render", scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "--width", "64", "-q", "--stats"];
+    let mut all =
+        vec!["render", scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "--width", "64", "-q", "--stats"];
     all.extend_from_slice(args);
     let r = Command::new(env!("CARGO_BIN_EXE_gridtrace")).args(&all).output().unwrap();
     assert!(r.status.success(), "{all:?}: {}", String::from_utf8_lossy(&r.stderr));

@@ -527,7 +527,8 @@ impl<'a> CpuTracer<'a> {
     fn entering(&self, ray: &Ray, hit: &Hit) -> bool {
         let tri = &self.triangles[hit.prim as usize];
         let ng = (tri[1] - tri[0]).cross(tri[2] - tri[0]).normalize();
-        !(ng.dot(ray.dir) > 0.0)
+        let d = ng.dot(ray.dir);
+        d <= 0.0 || d.is_nan()
     }
 
     /// The ray tree's next ray from `hit` of `ray`, for a path of `throughput` in `medium`
@@ -587,9 +588,9 @@ impl<'a> CpuTracer<'a> {
             for (((i, b), (ray, hit)), color) in paths.iter().zip(&secondary).zip(colors) {
                 let mut throughput = b.throughput;
                 if let (Some(h), Some(spec)) = (hit, self.scene.specular_of(b.medium)) {
-                    throughput = throughput * ray_tree::attenuation(spec.attenuation, h.t);
+                    throughput *= ray_tree::attenuation(spec.attenuation, h.t);
                 }
-                radiance[*i] = radiance[*i] + throughput * color.color;
+                radiance[*i] += throughput * color.color;
                 if depth < self.max_depth {
                     if let Some(b) =
                         hit.as_ref().and_then(|h| self.branch_at(ray, h, throughput, b.medium, keys(*i), depth))

@@ -161,7 +161,7 @@ pub fn next_branch(
     let pr = luminance(l.reflect);
     let pt = luminance(l.transmit);
     let sum = pr + pt;
-    if !(sum > 0.0) {
+    if sum.is_nan() || sum <= 0.0 {
         return None;
     }
     let reflect = if pt <= 0.0 {

@@ -186,7 +186,7 @@ impl<'a> ReferenceTracer<'a> {
             let lum = |c: DVec3| 0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z;
             let (pr, pt) = (lum(kr), lum(kt));
             let sum = pr + pt;
-            if !(sum > 0.0) {
+            if sum.is_nan() || sum <= 0.0 {
                 break;
             }
             let choice = uniform(hash32(key ^ 0x7472_6565), depth, 0) as f64;
@@ -287,7 +287,8 @@ impl<'a> ReferenceTracer<'a> {
         let w = 1.0 - hit.u - hit.v;
         let p = o + d * hit.t;
         let ng_raw = (tri[1] - tri[0]).cross(tri[2] - tri[0]).normalize();
-        let entering = !(ng_raw.dot(d) > 0.0);
+        let facing = ng_raw.dot(d);
+        let entering = facing <= 0.0 || facing.is_nan();
         let ng = if entering { ng_raw } else { -ng_raw };
         let n = if self.scene.normals.is_empty() {
             ng

@@ -727,7 +727,7 @@ fn specular_of(m: &gltf::Material) -> std::result::Result<Option<Specular>, Stri
         if !(thickness.is_finite() && thickness >= 0.0) {
             return Err(format!("KHR_materials_volume thicknessFactor {thickness} must be at least 0"));
         }
-        if !(distance > 0.0) || color.iter().any(|c| !(0.0..=1.0).contains(c)) {
+        if distance.is_nan() || distance <= 0.0 || color.iter().any(|c| !(0.0..=1.0).contains(c)) {
             return Err(format!(
                 "KHR_materials_volume attenuation (distance {distance}, color {color:?}) needs a positive distance and a color in [0, 1]"
             ));

@@ -648,7 +648,10 @@ fn combined_work_is_bounded() {
     let stderr = String::from_utf8_lossy(&r.stderr);
     assert_eq!(r.status.code(), Some(1), "{stderr}");
     assert_eq!(stderr.lines().count(), 1, "{stderr}");
-    assert!(stderr.contains("1024x1024 pixels x 1024 spp x ") && stderr.contains("rays, more than the 1099511627776"), "{stderr}");
+    assert!(
+        stderr.contains("1024x1024 pixels x 1024 spp x ") && stderr.contains("rays, more than the 1099511627776"),
+        "{stderr}"
+    );
     assert!(!out.exists());
     // At the cap exactly it is accepted (checked without rendering it).
     gridtrace::render::check_work(1 << 10, 1 << 10, 1 << 10, 1 << 10).unwrap();

@@ -770,8 +770,9 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     let settings = RenderSettings { width, height, ..settings };
     settings.validate()?;
     // Per sample: the camera ray, a shadow ray per point light (the default light if none), and
-    // the area-light samples.
-    let rays_per_sample = 1 + scene.lights.len().max(1) as u64 + args.light_samples as u64;
+    // the area-light samples; as many again at each level of a ray tree the scene follows.
+    let levels = if scene.has_ray_tree() { 1 + args.max_depth as u64 } else { 1 };
+    let rays_per_sample = (1 + scene.lights.len().max(1) as u64 + args.light_samples as u64) * levels;
     gridtrace::render::check_work(settings.width, settings.height, settings.spp, rays_per_sample)?;
     // --eye and --target are world coordinates; a recentred scene is traced relative to its origin.
     let local = |p: Vec3| (p.as_dvec3() - scene.origin).as_vec3();

@@ -370,3 +370,24 @@ fn bad_depths_and_materials_are_one_line_errors() {
         assert!(err.contains("material 0"), "{ext}: {err}");
     }
 }
+
+#[test]
+fn the_f64_reference_follows_the_same_tree() {
+    use gridtrace::render::ReferenceTracer;
+    for (name, (scene, camera)) in [("mirror", mirror_scene()), ("slab", slab_scene())] {
+        let s = RenderSettings { spp: 4, ..settings(48, 24) };
+        let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+        let frame = camera.frame(s.width, s.height).unwrap();
+        let reference = ReferenceTracer::new(&scene, &grid).render(&frame, &s, &|_| {});
+        let flat = ReferenceTracer::new(&scene, &grid).with_max_depth(0).render(&frame, &s, &|_| {});
+        let cpu = CpuTracer::new(&scene, &grid).render(&frame, &s, &|_| {});
+        let rmse = |a: &RenderOutput, b: &RenderOutput| {
+            let sum: f32 = a.color.iter().zip(&b.color).map(|(x, y)| (*x - *y).length_squared()).sum();
+            (sum / a.color.len() as f32).sqrt()
+        };
+        let (close, far) = (rmse(&reference, &cpu), rmse(&flat, &cpu));
+        println!("{name}: reference against the CPU {close:.2e}, the reference at depth 0 {far:.2e}");
+        assert!(reference.reflection.rays + reference.refraction.rays > 0, "{name}");
+        assert!(close < 1e-3 && far > 0.1, "{name}: {close} {far}");
+    }
+}

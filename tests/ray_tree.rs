@@ -302,6 +302,35 @@ fn shared_mirror_and_glass_models_follow_the_tree_on_cpu_and_gpu() {
     }
 }
 
+/// The CPU's default path (packets, shadow queries answered in bulk) shades mirrors and glass
+/// exactly as single rays do: the same colors, bit for bit, on the analytic scenes and the
+/// shared models (the parity tests above trace single rays, to compare counters).
+#[test]
+fn packets_shade_the_ray_tree_as_single_rays_do() {
+    let mut cases: Vec<(String, Scene, Camera, u32, u32)> = Vec::new();
+    for (name, (mut scene, camera), w, h) in
+        [("mirror", mirror_scene(), 64, 64), ("slab", slab_scene(), 120, 30), ("tir", tir_scene(), 100, 25)]
+    {
+        scene.lights.push(scene.point_light_at(Vec3::new(0.3, 0.2, 0.5)));
+        cases.push((name.into(), scene, camera, w, h));
+    }
+    if let Some(dir) = models() {
+        for model in TREE_MODELS {
+            let (scene, camera) = gpu_common::prepare(&dir.join(model));
+            cases.push((model.to_string(), scene, camera, 96, 72));
+        }
+    }
+    for (name, scene, camera, w, h) in &cases {
+        let s = RenderSettings { spp: 2, ..settings(*w, *h) };
+        let grid = Grid::build(scene, &GridOptions::default()).unwrap();
+        let frame = camera.frame(*w, *h).unwrap();
+        let packets = CpuTracer::new(scene, &grid).render(&frame, &s, &|_| {});
+        let single = CpuTracer::new(scene, &grid).with_packets(false).render(&frame, &s, &|_| {});
+        assert!(packets.reflection.rays + packets.refraction.rays > 0, "{name}: no secondary ray");
+        assert!(packets.color == single.color, "{name}: packets and single rays shade differently");
+    }
+}
+
 /// `gridtrace render` with `args`; (stdout JSON of `--stats`, the image's bytes).
 fn cli(scene: &Path, out: &Path, args: &[&str]) -> (serde_json::Value, Vec<u8>) {
     let mut all =

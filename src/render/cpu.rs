@@ -453,7 +453,7 @@ impl<'a> CpuTracer<'a> {
                 let weight = luminance(*e);
                 possible += weight;
                 if !blocked {
-                    color += material.base_color * (1.0 / PI) * *e;
+                    color += albedo * (1.0 / PI) * *e;
                     reaching += weight;
                 }
             }

@@ -446,39 +446,24 @@ impl<'a> CpuTracer<'a> {
         let albedo = self.albedo(ray, hit, n, material.base_color);
         let mut color = material.emissive;
         let (mut reaching, mut possible) = (0.0, 0.0);
-        if let Some(a) = &answered {
-            // The queries hold the lights that pass the culling below, in light order, each with
-            // the irradiance `e` computed as below: the same sums in the same order.
-            for (e, &blocked) in a.irradiance.iter().zip(a.blocked) {
-                let weight = luminance(*e);
-                possible += weight;
-                if !blocked {
-                    color += albedo * (1.0 / PI) * *e;
-                    reaching += weight;
-                }
-            }
-        }
-        for (index, light) in self.scene.lights.iter().enumerate().filter(|_| answered.is_none()) {
-            let Some(inc) = incident_light(light, p) else { continue };
-            let cos = n.dot(inc.to_light);
-            if cos <= 0.0 || ng.dot(inc.to_light) <= 0.0 {
-                continue;
-            }
-            let e = inc.irradiance * cos;
+        // Each point light's share, blocked or not, summed in light order either way.
+        let mut add = |e: Vec3, blocked: bool| {
             let weight = luminance(e);
             possible += weight;
-            let shadow_ray = Ray::new(origin, inc.to_light);
-            // Stop just short of the light: a surface at the light itself does not shadow it.
-            let t_max =
-                if inc.distance == f32::MAX { f32::MAX } else { (light.position - origin).length() * SHADOW_REACH };
-            let blocked = match self.light_buffer {
-                Some((buffer, cache)) => buffer.occluded(index, &self.triangles, &shadow_ray, t_max, cache, shadow),
-                None => self.any_hit(&shadow_ray, 0.0, t_max, shadow),
-            };
             if !blocked {
                 color += albedo * (1.0 / PI) * e;
                 reaching += weight;
             }
+        };
+        match &answered {
+            Some(a) => a.irradiance.iter().zip(a.blocked).for_each(|(&e, &blocked)| add(e, blocked)),
+            None => self.for_each_shadow_query(&at, |index, shadow_ray, t_max, e| {
+                let blocked = match self.light_buffer {
+                    Some((buffer, cache)) => buffer.occluded(index, &self.triangles, &shadow_ray, t_max, cache, shadow),
+                    None => self.any_hit(&shadow_ray, 0.0, t_max, shadow),
+                };
+                add(e, blocked);
+            }),
         }
         if let Some((area, samples)) = &self.area_lights {
             for k in 0..*samples {
@@ -643,6 +628,17 @@ impl<'a> CpuTracer<'a> {
     /// The point-light shadow queries of the hit at `at` (see
     /// [`CpuTracer::point_light_shadow_rays`]), appended to `queries`.
     fn shadow_queries_into(&self, at: &SurfacePoint, queries: &mut ShadowQueries) {
+        self.for_each_shadow_query(at, |index, ray, t_max, e| {
+            queries.rays.push((ray, t_max));
+            queries.lights.push(index as u32);
+            queries.irradiance.push(e);
+        });
+    }
+
+    /// Calls `query(light, shadow ray, t_max, irradiance)` for each point light that can light
+    /// the hit at `at`, in light order: the one place that decides which shadow rays shading
+    /// casts and what each brings.
+    fn for_each_shadow_query(&self, at: &SurfacePoint, mut query: impl FnMut(usize, Ray, f32, Vec3)) {
         let SurfacePoint { p, ng, n, origin } = *at;
         for (index, light) in self.scene.lights.iter().enumerate() {
             let Some(inc) = incident_light(light, p) else { continue };
@@ -650,11 +646,10 @@ impl<'a> CpuTracer<'a> {
             if cos <= 0.0 || ng.dot(inc.to_light) <= 0.0 {
                 continue;
             }
+            // Stop just short of the light: a surface at the light itself does not shadow it.
             let t_max =
                 if inc.distance == f32::MAX { f32::MAX } else { (light.position - origin).length() * SHADOW_REACH };
-            queries.rays.push((Ray::new(origin, inc.to_light), t_max));
-            queries.lights.push(index as u32);
-            queries.irradiance.push(inc.irradiance * cos);
+            query(index, Ray::new(origin, inc.to_light), t_max, inc.irradiance * cos);
         }
     }
 

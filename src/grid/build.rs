@@ -147,6 +147,31 @@ impl Prepared {
     }
 }
 
+/// The cells per axis `options` ask for over `bounds` holding `triangles` valid triangles:
+/// explicit dims (checked), else from the density.
+pub(crate) fn grid_dims(bounds: Aabb, triangles: usize, options: &GridOptions) -> Result<[u32; 3]> {
+    Ok(match options.dims {
+        Some(d) => {
+            let cells: u64 = d.iter().map(|&x| x as u64).product();
+            let cap = if options.storage == Storage::Dense { options.max_cells } else { MAX_HASHED_CELLS };
+            if d.contains(&0) || cells > cap {
+                return Err(Error::InvalidSetting(format!(
+                    "grid {}x{}x{} is invalid: each axis needs at least 1 cell and at most {cap} cells in all{}",
+                    d[0],
+                    d[1],
+                    d[2],
+                    if options.storage == Storage::Dense { " (--grid-storage hashed allows more)" } else { "" }
+                )));
+            }
+            d
+        }
+        None => {
+            check_density(options.density, "grid density")?;
+            resolution(bounds.extent(), triangles, options.density, options.max_cells)
+        }
+    })
+}
+
 /// `density` as a valid lambda, or the one-line error naming `what`.
 pub(crate) fn check_density(density: f32, what: &str) -> Result<()> {
     if density > 0.0 && density.is_finite() {
@@ -168,26 +193,7 @@ impl Grid {
     /// [`Grid::build`] from gathered triangles (`build_ms` is left 0).
     pub(crate) fn build_prepared(prepared: &Prepared, options: &GridOptions) -> Result<Grid> {
         let (triangles, valid, bounds) = (&prepared.triangles, &prepared.valid, prepared.bounds);
-        let dims = match options.dims {
-            Some(d) => {
-                let cells: u64 = d.iter().map(|&x| x as u64).product();
-                let cap = if options.storage == Storage::Dense { options.max_cells } else { MAX_HASHED_CELLS };
-                if d.contains(&0) || cells > cap {
-                    return Err(Error::InvalidSetting(format!(
-                        "grid {}x{}x{} is invalid: each axis needs at least 1 cell and at most {cap} cells in all{}",
-                        d[0],
-                        d[1],
-                        d[2],
-                        if options.storage == Storage::Dense { " (--grid-storage hashed allows more)" } else { "" }
-                    )));
-                }
-                d
-            }
-            None => {
-                check_density(options.density, "grid density")?;
-                resolution(bounds.extent(), valid.len(), options.density, options.max_cells)
-            }
-        };
+        let dims = grid_dims(bounds, valid.len(), options)?;
         let mut grid = Grid::without_cells(bounds, dims);
         let hashed = match options.storage {
             Storage::Dense => false,
@@ -265,11 +271,23 @@ impl Grid {
         Ok(())
     }
 
+    /// Refuses more cells than a dense grid can index.
+    pub(crate) fn check_dense_cells(&self) -> Result<()> {
+        let cell_count = self.cell_count();
+        if cell_count > MAX_DENSE_CELLS {
+            return Err(Error::InvalidSetting(format!(
+                "grid {}x{}x{} has {cell_count} cells, more than the {MAX_DENSE_CELLS} a dense grid can index",
+                self.dims[0], self.dims[1], self.dims[2]
+            )));
+        }
+        Ok(())
+    }
+
     /// Refuses a build that would need more memory than the machine has available now, so a
     /// huge `--grid` or `--max-cells` ends in an error instead of the allocator aborting (or the
     /// kernel's OOM killer). Where the available memory is unknown, allocation failures are
     /// still caught ([`try_filled`]).
-    fn check_memory(&self, bytes: u64, what: &str) -> Result<()> {
+    pub(crate) fn check_memory(&self, bytes: u64, what: &str) -> Result<()> {
         match crate::memory::available_bytes() {
             Some(available) if bytes > available => Err(Error::InvalidSetting(format!(
                 "grid {}x{}x{} needs {:.1} GiB for {what}, more than the {:.1} GiB of memory available: lower --grid, \
@@ -291,7 +309,7 @@ impl Grid {
         ))
     }
 
-    fn too_many_references(&self) -> Error {
+    pub(crate) fn too_many_references(&self) -> Error {
         Error::InvalidSetting(format!(
             "grid {}x{}x{} would hold more than {MAX_REFERENCES} triangle references: lower --grid-density or --grid",
             self.dims[0], self.dims[1], self.dims[2]
@@ -340,12 +358,7 @@ impl Grid {
     /// Count, prefix sum, scatter, then sort each cell's ids.
     fn fill(&mut self, triangles: &[[Vec3; 3]], valid: &[u32], insertion: Insertion) -> Result<()> {
         let cell_count = self.cell_count();
-        if cell_count > MAX_DENSE_CELLS {
-            return Err(Error::InvalidSetting(format!(
-                "grid {}x{}x{} has {cell_count} cells, more than the {MAX_DENSE_CELLS} a dense grid can index",
-                self.dims[0], self.dims[1], self.dims[2]
-            )));
-        }
+        self.check_dense_cells()?;
         // Counts, cursors and `cell_start`: 12 bytes a cell while building.
         self.check_memory(12 * cell_count, "its cells")?;
         let cells = cell_count as usize;

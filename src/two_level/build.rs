@@ -297,11 +297,12 @@ fn prefix_sums(v: &mut [u32]) {
 /// Calls `f` with the linear index of every cell of the per-axis ranges `r` of `lattice`.
 #[inline(always)]
 fn for_each_in(lattice: &Lattice, r: &[(u32, u32); 3], mut f: impl FnMut(usize)) {
-    for z in r[2].0..=r[2].1 {
-        for y in r[1].0..=r[1].1 {
+    // Half-open ranges: the inclusive kind costs a check per step.
+    for z in r[2].0..r[2].1 + 1 {
+        for y in r[1].0..r[1].1 + 1 {
             let row = lattice.cell_index([0, y, z]);
-            for x in r[0].0..=r[0].1 {
-                f(row + x as usize);
+            for x in r[0].0 as usize..r[0].1 as usize + 1 {
+                f(row + x);
             }
         }
     }

@@ -290,12 +290,23 @@ pub fn embree_row(scene: &str, e: &EmbreeRates) -> String {
 /// The header matching [`embree_row`].
 pub const EMBREE_HEADER: &str = "| scene | BVH | build ms | medium build ms | 1-ray primary / shadow Mrays/s | 8-ray packets primary / shadow Mrays/s | same hits % primary / shadow |\n| --- | --- | ---: | ---: | ---: | ---: | ---: |";
 
+/// gridtrace's shadow rate over the shadow ray searches alone (`shadow_rays /
+/// shadow_search_ms`, million rays per second): the rays-only figure Embree's shadow rate is.
+pub fn shadow_search_rate(r: &BenchResult) -> Option<f64> {
+    let ms = r.shadow_search_ms_median?;
+    Some(if ms > 0.0 { r.shadow_rays as f64 / (ms * 1e3) } else { 0.0 })
+}
+
 /// One markdown row comparing a gridtrace row with Embree on the same scene and rays.
 pub fn ratio_row(r: &BenchResult, e: &EmbreeRates) -> String {
     let ratio = |a: f64, b: f64| if b > 0.0 { a / b } else { 0.0 };
+    let search = match shadow_search_rate(r) {
+        Some(s) => format!("{s:.2} | {:.2}x / {:.2}x", ratio(s, e.shadow_1), ratio(s, e.shadow_8)),
+        None => "- | -".to_owned(),
+    };
     match phase_rates(r) {
         Some((p, s)) => format!(
-            "| {} | {} | {} | {:.2} / {:.2} | {:.2}x / {:.2}x | {:.2}x / {:.2}x | {:.1} / {:.1} ms |",
+            "| {} | {} | {} | {:.2} / {:.2} | {:.2}x / {:.2}x | {:.2}x / {:.2}x | {search} | {:.1} / {:.1} ms |",
             r.scene,
             r.config.name,
             r.config.backend,
@@ -309,13 +320,16 @@ pub fn ratio_row(r: &BenchResult, e: &EmbreeRates) -> String {
             e.medium_build_ms,
         ),
         None => {
-            format!("| {} | {} | {} | no trace/shade split | - | - | - |", r.scene, r.config.name, r.config.backend)
+            format!(
+                "| {} | {} | {} | no trace/shade split | - | - | - | - | - |",
+                r.scene, r.config.name, r.config.backend
+            )
         }
     }
 }
 
 /// The header matching [`ratio_row`].
-pub const RATIO_HEADER: &str = "| scene | config | backend | primary / shadow Mrays/s (trace, shade phases) | vs Embree 1-ray | vs Embree 8-ray | build ms, grid / Embree medium |\n| --- | --- | --- | ---: | ---: | ---: | ---: |";
+pub const RATIO_HEADER: &str = "| scene | config | backend | primary / shadow Mrays/s (trace, shade phases) | vs Embree 1-ray | vs Embree 8-ray | shadow Mrays/s (searches alone) | its ratio vs Embree 1-ray / 8-ray | build ms, grid / Embree medium |\n| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |";
 
 /// A series of generated height fields ([`procedural::height_field`]) of growing triangle
 /// count, all rendered with the same camera, light and image size.
@@ -557,6 +571,11 @@ pub struct BenchResult {
     /// Median of the shade phase (shadow rays, area-light samples, shading arithmetic), likewise.
     #[serde(default)]
     pub shade_ms_median: Option<f64>,
+    /// Median of the shade phase's point-light shadow ray searches alone
+    /// (`phases.shadow_search_ms`): what Embree's shadow rate times. `None` where the render
+    /// does not time them apart (GPU, light buffer, area lights) and in older result files.
+    #[serde(default)]
+    pub shadow_search_ms_median: Option<f64>,
     /// Camera rays of one render (one per sample, plus the centre ray when traced); absent
     /// (0) in result files written before it was recorded.
     #[serde(default)]
@@ -844,6 +863,10 @@ pub fn run_config(
         shadow_ms,
         trace_ms_median: split_median(|s| s.trace_ms),
         shade_ms_median: split_median(|s| s.shade_ms),
+        shadow_search_ms_median: {
+            let v: Option<Vec<f64>> = splits.iter().map(|s| s.as_ref().and_then(|s| s.shadow_search_ms)).collect();
+            v.filter(|v| !v.is_empty()).map(median)
+        },
         mrays_per_s: rate(out.primary.rays + out.shadow.rays, render_ms_median),
         primary_rays: out.primary.rays,
         shadow_rays: out.shadow.rays,

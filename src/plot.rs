@@ -623,6 +623,7 @@ mod tests {
             shadow_ms: 0.0,
             trace_ms_median: None,
             shade_ms_median: None,
+            shadow_search_ms_median: None,
             primary_rays: 1,
             shadow_rays: 0,
             mrays_per_s: 1.0,
@@ -648,11 +649,13 @@ mod tests {
         let mut v = serde_json::to_value(row("sweep", "cpu", 10, 10, 1.0, 1.0)).unwrap();
         let map = v.as_object_mut().unwrap();
         assert!(map.remove("trace_ms_median").is_some() && map.remove("shade_ms_median").is_some());
+        assert!(map.remove("shadow_search_ms_median").is_some());
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("old.jsonl");
         std::fs::write(&path, format!("{v}\n")).unwrap();
         let rows = crate::bench::read_results(&path).unwrap();
         assert_eq!((rows[0].trace_ms_median, rows[0].shade_ms_median), (None, None));
+        assert_eq!(rows[0].shadow_search_ms_median, None);
         assert_eq!(rows[0].render_ms_median, 1.0);
     }
 

@@ -260,6 +260,12 @@ pub struct Phases {
     pub trace_thread_ms: Option<f64>,
     /// CPU only: thread-milliseconds in the shade loops, summed over all threads.
     pub shade_thread_ms: Option<f64>,
+    /// CPU only: of `shade_ms`, the point-light shadow ray searches alone, split from
+    /// `render_ms` as `trace_ms` is (`None` with the light buffer or area lights, whose shadow
+    /// rays are not timed apart).
+    pub shadow_search_ms: Option<f64>,
+    /// CPU only: thread-milliseconds in those searches, summed over all threads.
+    pub shadow_search_thread_ms: Option<f64>,
     /// GPU only: copying results back.
     pub readback_ms: Option<f64>,
     /// Writing the image and AOV files.
@@ -275,6 +281,8 @@ impl Phases {
         self.shade_ms = split.map(|s| s.shade_ms);
         self.trace_thread_ms = split.and_then(|s| s.trace_thread_ms);
         self.shade_thread_ms = split.and_then(|s| s.shade_thread_ms);
+        self.shadow_search_ms = split.and_then(|s| s.shadow_search_ms);
+        self.shadow_search_thread_ms = split.and_then(|s| s.shadow_search_thread_ms);
     }
 }
 
@@ -450,6 +458,13 @@ pub fn text_report(v: &serde_json::Value) -> String {
                 out,
                 "trace/shade thread time: {t:.1} ms + {s:.1} ms summed over threads (render split in this proportion)"
             );
+            if let Some(search) = num(&["phases", "shadow_search_thread_ms"]) {
+                let _ = writeln!(
+                    out,
+                    "shadow ray searches: {} of the shade phase ({search:.1} ms thread time)",
+                    ms(&["phases", "shadow_search_ms"])
+                );
+            }
         }
         (_, _, Some(_)) => {
             let _ = writeln!(out, "trace/shade: GPU time of the trace and shade kernels (timestamp queries)");

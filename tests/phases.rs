@@ -81,3 +81,25 @@ fn the_reference_reports_no_split() {
     let out = ReferenceTracer::new(&scene, &grid).render(&frame, &settings, &|_| {});
     assert!(out.split.is_none(), "the reference does not time trace and shade apart");
 }
+
+#[test]
+fn shadow_searches_are_timed_within_the_shade_phase() {
+    let (scene, camera) = scene(2);
+    let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+    let settings = RenderSettings { width: 70, height: 40, ..Default::default() };
+    let frame = camera.frame(settings.width, settings.height).unwrap();
+    for packets in [true, false] {
+        let out = CpuTracer::new(&scene, &grid).with_packets(packets).render(&frame, &settings, &|_| {});
+        let s = out.split.unwrap();
+        let (search, thread) = (s.shadow_search_ms.unwrap(), s.shadow_search_thread_ms.unwrap());
+        assert!(out.shadow.rays > 0 && search > 0.0 && thread > 0.0, "packets {packets}: {s:?}");
+        assert!(search <= s.shade_ms && thread <= s.shade_thread_ms.unwrap(), "packets {packets}: {s:?}");
+        let share = s.trace_thread_ms.unwrap() + s.shade_thread_ms.unwrap();
+        assert!((search / out.render_ms - thread / share).abs() < 1e-9, "packets {packets}: {s:?}");
+    }
+    // Through the light buffer shadow rays are answered inside the shading loop: not timed apart.
+    let tracer = CpuTracer::new(&scene, &grid);
+    let buffer = gridtrace::light_buffer::LightBuffer::build(&scene, tracer.triangles(), &Default::default());
+    let out = CpuTracer::new(&scene, &grid).with_light_buffer(Some(&buffer), false).render(&frame, &settings, &|_| {});
+    assert!(out.split.unwrap().shadow_search_ms.is_none());
+}

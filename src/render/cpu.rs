@@ -295,7 +295,7 @@ impl<'a> CpuTracer<'a> {
             .collect();
 
         let mut out = RenderOutput::blank(settings);
-        let (mut trace, mut shade) = (Duration::ZERO, Duration::ZERO);
+        let (mut trace, mut shade, mut search) = (Duration::ZERO, Duration::ZERO, Duration::ZERO);
         for r in results {
             out.primary.add(&r.primary);
             out.shadow.add(&r.shadow);
@@ -303,6 +303,7 @@ impl<'a> CpuTracer<'a> {
             out.refraction.add(&r.refraction);
             trace += r.trace;
             shade += r.shade;
+            search += r.shadow_search;
             for (i, &(x, y)) in r.pixels.iter().enumerate() {
                 let p = y as usize * w as usize + x as usize;
                 out.color[p] = r.color[i];
@@ -319,7 +320,11 @@ impl<'a> CpuTracer<'a> {
         }
         out.render_ms = start.elapsed().as_secs_f64() * 1e3;
         let ms = |d: Duration| d.as_secs_f64() * 1e3;
-        out.split = Some(TraceShadeSplit::from_thread_times(out.render_ms, ms(trace), ms(shade)));
+        let split = TraceShadeSplit::from_thread_times(out.render_ms, ms(trace), ms(shade));
+        // Every shadow ray went through the timed searches only without the light buffer and
+        // area lights.
+        let timed_apart = self.light_buffer.is_none() && self.area_lights.is_none();
+        out.split = Some(if timed_apart { split.with_shadow_search(out.render_ms, ms(search)) } else { split });
         out
     }
 
@@ -337,29 +342,30 @@ impl<'a> CpuTracer<'a> {
     ) -> TileResult {
         let mut r = TileResult::default();
         let spp = settings.spp;
+        // The tile's pixels, kept apart from `r` while its counters are borrowed.
+        let mut pixels = Vec::new();
         for y in y0..(y0 + TILE).min(settings.height) {
             for x in x0..(x0 + TILE).min(settings.width) {
                 if mask.is_none_or(|m| m[(y * settings.width + x) as usize]) {
-                    r.pixels.push((x, y));
+                    pixels.push((x, y));
                 }
             }
         }
-        let n = r.pixels.len();
+        let n = pixels.len();
         // The pixels block by block (8 x 8), each block a packet's worth of coherent rays, and
         // within a block 4 x 2 at a time: the eight rays a triangle test takes at once lie as
         // close together as they can.
-        let order = block_order(&r.pixels, x0, y0);
+        let order = block_order(&pixels, x0, y0);
         let mut hits: Vec<(Ray, Option<Hit>)> = Vec::with_capacity(n);
         // The centre ray gives the AOVs, and the color too when spp is 1 (not when refining
         // masked pixels, which only add samples).
         if mask.is_none() && (spp == 1 || settings.aovs.any()) {
             let centre = |x: u32, y: u32| frame.ray(x as f32 + 0.5, y as f32 + 0.5);
-            r.trace += self.trace_pass(&r.pixels, &order, centre, &mut hits, &mut r.primary);
+            r.trace += self.trace_pass(&pixels, &order, centre, &mut hits, &mut r.primary);
             let started = Instant::now();
-            let pixels = &r.pixels;
             let key = |i: usize| stream_key(pixels[i].0, pixels[i].1, u32::MAX, settings.seed);
-            let mut shaded = self.shade_pass(&hits, &order, key, &mut r.shadow);
-            self.follow_tree(&hits, &mut shaded, key, &mut r.shadow, &mut r.reflection, &mut r.refraction);
+            let mut shaded = self.shade_pass(&hits, &order, key, &mut r.shadow, &mut r.shadow_search);
+            self.follow_tree(&hits, &mut shaded, key, &mut r);
             for (shaded, (_, hit)) in shaded.into_iter().zip(&hits) {
                 if spp == 1 {
                     r.color.push(shaded.color);
@@ -377,12 +383,11 @@ impl<'a> CpuTracer<'a> {
                     let (dx, dy) = sample_offset(x, y, s, spp, settings.seed);
                     frame.ray(x as f32 + dx, y as f32 + dy)
                 };
-                r.trace += self.trace_pass(&r.pixels, &order, ray_of, &mut hits, &mut r.primary);
+                r.trace += self.trace_pass(&pixels, &order, ray_of, &mut hits, &mut r.primary);
                 let started = Instant::now();
-                let pixels = &r.pixels;
                 let key = |i: usize| stream_key(pixels[i].0, pixels[i].1, s, settings.seed);
-                let mut shaded = self.shade_pass(&hits, &order, key, &mut r.shadow);
-                self.follow_tree(&hits, &mut shaded, key, &mut r.shadow, &mut r.reflection, &mut r.refraction);
+                let mut shaded = self.shade_pass(&hits, &order, key, &mut r.shadow, &mut r.shadow_search);
+                self.follow_tree(&hits, &mut shaded, key, &mut r);
                 for (shaded, sum) in shaded.into_iter().zip(&mut sums) {
                     *sum += shaded.color;
                 }
@@ -393,6 +398,7 @@ impl<'a> CpuTracer<'a> {
             // spp 1 without the centre ray (a masked pass): black, as nothing was traced.
             r.color = vec![Vec3::ZERO; n];
         }
+        r.pixels = pixels;
         r
     }
 
@@ -537,19 +543,19 @@ impl<'a> CpuTracer<'a> {
     /// path's radiance): generation by generation, every path's next ray is traced (reflection
     /// and refraction rays apart, for their counters), shaded like a camera ray's hit (its
     /// shadow rays into `shadow`) and weighted by the path's throughput, in the order
-    /// `ray_tree.wgsl` adds them. Nothing happens unless [`CpuTracer::follows_ray_tree`].
+    /// `ray_tree.wgsl` adds them (counters and shadow search time into the tile's `r`).
+    /// Nothing happens unless [`CpuTracer::follows_ray_tree`].
     fn follow_tree(
         &self,
         hits: &[(Ray, Option<Hit>)],
         shaded: &mut [Shaded],
         keys: impl Fn(usize) -> u32,
-        shadow: &mut TraversalCounters,
-        reflection: &mut TraversalCounters,
-        refraction: &mut TraversalCounters,
+        r: &mut TileResult,
     ) {
         if !self.follows_ray_tree() {
             return;
         }
+        let TileResult { shadow, reflection, refraction, shadow_search, .. } = r;
         let mut radiance: Vec<Vec3> = shaded.iter().map(|s| Vec3::ZERO + Vec3::ONE * s.color).collect();
         let mut paths: Vec<(usize, Branch)> = Vec::new();
         for (i, (ray, hit)) in hits.iter().enumerate() {
@@ -573,7 +579,7 @@ impl<'a> CpuTracer<'a> {
             let secondary: Vec<(Ray, Option<Hit>)> =
                 paths.iter().zip(found).map(|((_, b), hit)| (Ray::new(b.origin, b.dir), hit)).collect();
             let order: Vec<usize> = (0..secondary.len()).collect();
-            let colors = self.shade_pass(&secondary, &order, |j| keys(paths[j].0), shadow);
+            let colors = self.shade_pass(&secondary, &order, |j| keys(paths[j].0), shadow, shadow_search);
             let mut next = Vec::new();
             for (((i, b), (ray, hit)), color) in paths.iter().zip(&secondary).zip(colors) {
                 let mut throughput = b.throughput;
@@ -653,18 +659,20 @@ impl<'a> CpuTracer<'a> {
         }
     }
 
-    /// Shades every hit of a trace pass (`keys[i]` the random stream of pixel `i`). With
-    /// packets (and no light buffer), the point-light shadow rays are traced first, light by
-    /// light, in the pass's block order (`order`), as packets; the arithmetic of each pixel's
-    /// color is the same either way.
+    /// Shades every hit of a trace pass (`keys[i]` the random stream of pixel `i`). Without
+    /// the light buffer, the point-light shadow rays are traced first, light by light, in the
+    /// pass's block order (`order`), as packets where packets are on, and the time of those
+    /// searches is added to `search`; the arithmetic of each pixel's color is the same either
+    /// way.
     fn shade_pass(
         &self,
         hits: &[(Ray, Option<Hit>)],
         order: &[usize],
         keys: impl Fn(usize) -> u32,
         shadow: &mut TraversalCounters,
+        search: &mut Duration,
     ) -> Vec<Shaded> {
-        if self.packet_accel().is_none() || self.light_buffer.is_some() {
+        if self.light_buffer.is_some() {
             return hits
                 .iter()
                 .enumerate()
@@ -686,6 +694,7 @@ impl<'a> CpuTracer<'a> {
             }
         }
         let mut blocked = vec![false; queries.rays.len()];
+        let started = Instant::now();
         if self.scene.lights.len() == 1 {
             self.occluded(&queries.rays, &mut blocked, shadow);
         } else {
@@ -708,6 +717,7 @@ impl<'a> CpuTracer<'a> {
                 }
             }
         }
+        *search += started.elapsed();
         hits.iter()
             .enumerate()
             .map(|(i, (ray, hit))| {
@@ -787,6 +797,8 @@ struct TileResult {
     trace: Duration,
     /// Thread time of the tile's shade loops.
     shade: Duration,
+    /// Of `shade`, the time in point-light shadow ray searches.
+    shadow_search: Duration,
 }
 
 /// The indices of a tile's `pixels` (in row order, the tile's corner at `x0, y0`, a multiple of

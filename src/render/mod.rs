@@ -168,6 +168,13 @@ pub struct TraceShadeSplit {
     pub trace_thread_ms: Option<f64>,
     /// CPU only: thread-milliseconds spent shading, summed over the tiles.
     pub shade_thread_ms: Option<f64>,
+    /// CPU only: of `shade_ms`, the part spent in the point-light shadow ray searches
+    /// themselves (the rays packed and traced to their answers; not the surface, the queries
+    /// or the arithmetic around them), split from the wall time as `trace_ms` is. `None` where
+    /// some shadow rays are not timed apart (light buffer, area lights).
+    pub shadow_search_ms: Option<f64>,
+    /// CPU only: thread-milliseconds in those searches, summed over the tiles.
+    pub shadow_search_thread_ms: Option<f64>,
 }
 
 impl TraceShadeSplit {
@@ -186,6 +193,19 @@ impl TraceShadeSplit {
             shade_ms,
             trace_thread_ms: Some(trace_thread_ms),
             shade_thread_ms: Some(shade_thread_ms),
+            shadow_search_ms: None,
+            shadow_search_thread_ms: None,
+        }
+    }
+
+    /// The split with `search_thread_ms` of its shade thread time spent in shadow ray searches:
+    /// their share of the wall time, as [`TraceShadeSplit::from_thread_times`] splits it.
+    pub fn with_shadow_search(self, render_ms: f64, search_thread_ms: f64) -> TraceShadeSplit {
+        let total = self.trace_thread_ms.unwrap_or(0.0) + self.shade_thread_ms.unwrap_or(0.0);
+        TraceShadeSplit {
+            shadow_search_ms: Some(if total > 0.0 { render_ms * (search_thread_ms / total) } else { 0.0 }),
+            shadow_search_thread_ms: Some(search_thread_ms),
+            ..self
         }
     }
 
@@ -199,6 +219,8 @@ impl TraceShadeSplit {
             shade_ms: a.shade_ms + b.shade_ms,
             trace_thread_ms: sum(a.trace_thread_ms, b.trace_thread_ms),
             shade_thread_ms: sum(a.shade_thread_ms, b.shade_thread_ms),
+            shadow_search_ms: sum(a.shadow_search_ms, b.shadow_search_ms),
+            shadow_search_thread_ms: sum(a.shadow_search_thread_ms, b.shadow_search_thread_ms),
         })
     }
 }

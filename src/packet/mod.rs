@@ -42,10 +42,12 @@ const GROUPS: usize = MAX_RAYS / LANES;
 pub const MIN_PACKET: usize = 4;
 
 /// Up to [`MAX_RAYS`] finite rays with one axis frame, stored by component (structure of
-/// arrays), each with its own `t` range. Lanes past `len` repeat lane 0 and are never active.
+/// arrays), each with its own `t` range, in the lanes of `lanes`; the other lanes repeat the
+/// first ray and are never active.
 #[derive(Clone)]
 pub struct RayPacket {
     len: usize,
+    lanes: u64,
     axes: [usize; 3],
     origin: [[f32; MAX_RAYS]; 3],
     dir: [[f32; MAX_RAYS]; 3],
@@ -68,9 +70,21 @@ impl RayPacket {
         if len == 0 || len > MAX_RAYS {
             return None;
         }
-        let first = ray(0);
+        let lanes = if len == MAX_RAYS { u64::MAX } else { (1u64 << len) - 1 };
+        RayPacket::gather_lanes(lanes, ray)
+    }
+
+    /// A packet whose lane `l` holds the ray `ray(l)` for each bit `l` set in `lanes` (the other
+    /// lanes stay inactive), so rays keep the places their caller gives them (a block's pixels);
+    /// `None` as for [`RayPacket::new`], or when `lanes` is 0.
+    pub fn gather_lanes(lanes: u64, ray: impl Fn(usize) -> (Ray, f32, f32)) -> Option<RayPacket> {
+        if lanes == 0 {
+            return None;
+        }
+        let first = ray(lanes.trailing_zeros() as usize);
         let mut p = RayPacket {
-            len,
+            len: lanes.count_ones() as usize,
+            lanes,
             axes: first.0.axes,
             origin: [[0.0; MAX_RAYS]; 3],
             dir: [[0.0; MAX_RAYS]; 3],
@@ -80,8 +94,9 @@ impl RayPacket {
             t_max: [0.0; MAX_RAYS],
         };
         for l in 0..MAX_RAYS {
-            let (r, t_min, t_max) = if l == 0 { first } else { ray(if l < len { l } else { 0 }) };
-            if l < len && (r.axes != first.0.axes || !r.is_finite()) {
+            let active = lanes >> l & 1 == 1;
+            let (r, t_min, t_max) = if active { ray(l) } else { first };
+            if active && (r.axes != first.0.axes || !r.is_finite()) {
                 return None;
             }
             for a in 0..3 {
@@ -108,11 +123,7 @@ impl RayPacket {
 
     /// Bit `l` set for every ray `l` of the packet.
     fn all_lanes(&self) -> u64 {
-        if self.len == MAX_RAYS {
-            u64::MAX
-        } else {
-            (1u64 << self.len) - 1
-        }
+        self.lanes
     }
 
     /// Ray `l` as a single ray.

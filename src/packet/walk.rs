@@ -68,10 +68,22 @@ impl Search {
     }
 }
 
-/// The groups of lanes with a bit set in `mask`.
+/// The groups of lanes with a bit set in `mask`, in ascending order.
 #[inline(always)]
 fn groups(mask: u64) -> impl Iterator<Item = usize> {
-    (0..GROUPS).filter(move |g| (mask >> (g * LANES)) & 0xff != 0)
+    set_bits(group_mask(mask))
+}
+
+/// The set bits of `m`, lowest first.
+#[inline(always)]
+fn set_bits(mut m: u8) -> impl Iterator<Item = usize> {
+    std::iter::from_fn(move || {
+        (m != 0).then(|| {
+            let g = m.trailing_zeros() as usize;
+            m &= m - 1;
+            g
+        })
+    })
 }
 
 /// Which lattice a walk is over: where hits are confirmed (a uniform grid's cells, a two-level
@@ -358,7 +370,7 @@ fn test_ids<S: Simd, const KX: usize, const KY: usize, const KZ: usize, const AN
             s.skips += (lanes & lanes_of(wanted & !fresh)).count_ones() as u64;
         }
         let tri = &triangles[id as usize];
-        for g in (0..GROUPS).filter(|g| fresh >> g & 1 == 1) {
+        for g in set_bits(fresh) {
             let shift = g * LANES;
             let group = ((s.active >> shift) & 0xff) as u8;
             s.tests += group.count_ones() as u64;
@@ -387,14 +399,15 @@ fn test_ids<S: Simd, const KX: usize, const KY: usize, const KZ: usize, const AN
     }
 }
 
-/// Bit `g` set for every group of lanes with a lane in `lanes`.
+/// Bit `g` set for every group of lanes with a lane in `lanes`: each byte folded onto its
+/// lowest bit, then the eight bits gathered into the top byte by one multiplication.
 #[inline(always)]
 fn group_mask(lanes: u64) -> u8 {
-    let mut m = 0u8;
-    for g in 0..GROUPS {
-        m |= (((lanes >> (g * LANES)) & 0xff != 0) as u8) << g;
-    }
-    m
+    const _: () = assert!(GROUPS == 8 && LANES == 8);
+    let mut m = lanes | (lanes >> 4);
+    m |= m >> 2;
+    m |= m >> 1;
+    ((m & 0x0101_0101_0101_0101).wrapping_mul(0x0102_0408_1020_4080) >> 56) as u8
 }
 
 /// Every lane of the groups in `groups`.
@@ -550,7 +563,12 @@ pub(super) fn closest_hits(
 ) -> [Option<Hit>; MAX_RAYS] {
     let s = run::<false>(level, accel, triangles, p).finish(p, counters);
     std::array::from_fn(|l| {
-        (l < p.len && s.prim[l] != NONE).then(|| Hit { t: s.best_t[l], prim: s.prim[l], u: s.u[l], v: s.v[l] })
+        (p.lanes >> l & 1 == 1 && s.prim[l] != NONE).then(|| Hit {
+            t: s.best_t[l],
+            prim: s.prim[l],
+            u: s.u[l],
+            v: s.v[l],
+        })
     })
 }
 

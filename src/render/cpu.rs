@@ -119,9 +119,9 @@ impl<'a> CpuTracer<'a> {
         })
     }
 
-    /// Closest hits of `rays` (each `t` in `(0, t_max]`) into `hits`, in packets as
-    /// [`CpuTracer::batch`] makes them.
-    fn closest_hits(&self, rays: &[(Ray, f32)], hits: &mut [Option<Hit>], counters: &mut TraversalCounters) {
+    /// Closest hits of `rays` (each `t` in `(0, t_max]`; `None`: no ray, its hit left as
+    /// it is) into `hits`, in packets as [`CpuTracer::batch`] makes them.
+    fn closest_hits(&self, rays: &[Option<(Ray, f32)>], hits: &mut [Option<Hit>], counters: &mut TraversalCounters) {
         self.batch(
             rays,
             hits,
@@ -131,9 +131,9 @@ impl<'a> CpuTracer<'a> {
         );
     }
 
-    /// Occlusion of `rays` (each with its `t_max`, `t_min` 0) into `blocked`, in packets as
-    /// [`CpuTracer::batch`] makes them.
-    fn occluded(&self, rays: &[(Ray, f32)], blocked: &mut [bool], counters: &mut TraversalCounters) {
+    /// Occlusion of `rays` (each with its `t_max`, `t_min` 0; `None`: no ray, its answer left
+    /// as it is) into `blocked`, in packets as [`CpuTracer::batch`] makes them.
+    fn occluded(&self, rays: &[Option<(Ray, f32)>], blocked: &mut [bool], counters: &mut TraversalCounters) {
         self.batch(
             rays,
             blocked,
@@ -146,13 +146,14 @@ impl<'a> CpuTracer<'a> {
         );
     }
 
-    /// Answers `rays` (each with its `t_max`, `t_min` 0) into `out`: with `packet` for the
-    /// packets of the rays of one axis frame within each run of [`MAX_RAYS`] (the caller orders
-    /// rays so a run is a coherent block; lane `k` answers the packet's `k`-th ray), with
-    /// `single` where packets are off or fewer than [`MIN_PACKET`] share a frame.
+    /// Answers `rays` (each with its `t_max`, `t_min` 0; `None` a place without a ray) into
+    /// `out`: with `packet` for the packets of the rays of one axis frame within each run of
+    /// [`MAX_RAYS`] places, each ray in the lane of its place (the caller orders rays so a run
+    /// is a coherent block, 8 x 8 pixels, and a group of lanes 4 x 2 of them), with `single`
+    /// where packets are off or fewer than [`MIN_PACKET`] share a frame.
     fn batch<T: Copy>(
         &self,
-        rays: &[(Ray, f32)],
+        rays: &[Option<(Ray, f32)>],
         out: &mut [T],
         counters: &mut TraversalCounters,
         packet: impl Fn(&PacketAccel, &RayPacket, &mut TraversalCounters) -> [T; MAX_RAYS],
@@ -160,38 +161,49 @@ impl<'a> CpuTracer<'a> {
     ) {
         let Some(accel) = self.packet_accel() else {
             for (ray, o) in rays.iter().zip(out.iter_mut()) {
-                *o = single(ray, counters);
+                if let Some(ray) = ray {
+                    *o = single(ray, counters);
+                }
             }
             return;
         };
         for (block, block_out) in rays.chunks(MAX_RAYS).zip(out.chunks_mut(MAX_RAYS)) {
-            // The block's rays by axis frame (in order), without allocating: `members[f]`
-            // lists the rays of frame `f`; non-finite rays go one at a time.
-            let mut members = [[0u8; MAX_RAYS]; FRAMES];
-            let mut counts = [0usize; FRAMES];
-            for (i, (ray, _)) in block.iter().enumerate() {
-                match frame_index(ray) {
-                    Some(f) => {
-                        members[f][counts[f]] = i as u8;
-                        counts[f] += 1;
-                    }
-                    None => block_out[i] = single(&block[i], counters),
+            // The block's lanes by axis frame, without allocating: bit `l` of `lanes[f]` for a
+            // ray of frame `f` at place `l`; non-finite rays go one at a time.
+            let mut lanes = [0u64; FRAMES];
+            for (i, ray) in block.iter().enumerate() {
+                let Some(ray) = ray else { continue };
+                match frame_index(&ray.0) {
+                    Some(f) => lanes[f] |= 1 << i,
+                    None => block_out[i] = single(ray, counters),
                 }
             }
-            for (lanes, &count) in members.iter().zip(&counts) {
-                let lanes = &lanes[..count];
-                let gathered = RayPacket::gather(count, |k| {
-                    let (ray, t_max) = block[lanes[k] as usize];
-                    (ray, 0.0, t_max)
-                });
-                match gathered.filter(|p| p.len() >= MIN_PACKET) {
+            for &mask in lanes.iter().filter(|&&m| m != 0) {
+                // The places of the mask's rays, in order.
+                let places = || {
+                    let mut m = mask;
+                    std::iter::from_fn(move || {
+                        (m != 0).then(|| {
+                            let l = m.trailing_zeros() as usize;
+                            m &= m - 1;
+                            l
+                        })
+                    })
+                };
+                let gathered = (mask.count_ones() as usize >= MIN_PACKET)
+                    .then(|| {
+                        RayPacket::gather_lanes(mask, |l| {
+                            let (ray, t_max) = block[l].expect("a lane of the mask holds a ray");
+                            (ray, 0.0, t_max)
+                        })
+                    })
+                    .flatten();
+                match gathered {
                     Some(p) => {
                         let answers = packet(&accel, &p, counters);
-                        for (k, &i) in lanes.iter().enumerate() {
-                            block_out[i as usize] = answers[k];
-                        }
+                        places().for_each(|l| block_out[l] = answers[l]);
                     }
-                    None => lanes.iter().for_each(|&i| block_out[i as usize] = single(&block[i as usize], counters)),
+                    None => places().for_each(|l| block_out[l] = single(block[l].as_ref().expect("a ray"), counters)),
                 }
             }
         }
@@ -415,12 +427,13 @@ impl<'a> CpuTracer<'a> {
     ) -> Duration {
         let started = Instant::now();
         hits.clear();
-        let rays: Vec<(Ray, f32)> = order.iter().map(|&i| (ray_of(pixels[i].0, pixels[i].1), f32::MAX)).collect();
+        let rays: Vec<Option<(Ray, f32)>> =
+            order.iter().map(|&i| Some((ray_of(pixels[i].0, pixels[i].1), f32::MAX))).collect();
         let mut found = vec![None; rays.len()];
         self.closest_hits(&rays, &mut found, primary);
         hits.resize(pixels.len(), (Ray::new(glam::Vec3::ZERO, glam::Vec3::Z), None));
-        for ((&i, (ray, _)), hit) in order.iter().zip(rays).zip(found) {
-            hits[i] = (ray, hit);
+        for ((&i, ray), hit) in order.iter().zip(rays).zip(found) {
+            hits[i] = (ray.expect("every pixel has a ray").0, hit);
         }
         started.elapsed()
     }
@@ -568,8 +581,8 @@ impl<'a> CpuTracer<'a> {
             let mut found = vec![None; paths.len()];
             for (kind, counters) in [(RayKind::Reflection, &mut *reflection), (RayKind::Refraction, &mut *refraction)] {
                 let members: Vec<usize> = (0..paths.len()).filter(|&j| paths[j].1.kind == kind).collect();
-                let rays: Vec<(Ray, f32)> =
-                    members.iter().map(|&j| (Ray::new(paths[j].1.origin, paths[j].1.dir), f32::MAX)).collect();
+                let rays: Vec<Option<(Ray, f32)>> =
+                    members.iter().map(|&j| Some((Ray::new(paths[j].1.origin, paths[j].1.dir), f32::MAX))).collect();
                 let mut answers = vec![None; rays.len()];
                 self.closest_hits(&rays, &mut answers, counters);
                 for (&j, hit) in members.iter().zip(answers) {
@@ -695,25 +708,19 @@ impl<'a> CpuTracer<'a> {
         }
         let mut blocked = vec![false; queries.rays.len()];
         let started = Instant::now();
-        if self.scene.lights.len() == 1 {
-            self.occluded(&queries.rays, &mut blocked, shadow);
-        } else {
-            let (mut rays, mut slots, mut answers) = (Vec::new(), Vec::new(), Vec::new());
-            for light in 0..self.scene.lights.len() as u32 {
-                // This light's rays in block order, and where each answer goes.
-                rays.clear();
-                slots.clear();
-                for (q, (&l, ray)) in queries.lights.iter().zip(&queries.rays).enumerate() {
-                    if l == light {
-                        rays.push(*ray);
-                        slots.push(q);
-                    }
-                }
-                answers.clear();
-                answers.resize(rays.len(), false);
-                self.occluded(&rays, &mut answers, shadow);
-                for (&slot, &b) in slots.iter().zip(&answers) {
-                    blocked[slot] = b;
+        // Light by light, each pixel's ray at its own place in block order (none where it
+        // casts none), so a packet is one block's rays in their own lanes.
+        let query = |i: usize, light: u32| range[i].clone().find(|&q| queries.lights[q] == light);
+        let (mut rays, mut answers) = (Vec::with_capacity(order.len()), Vec::with_capacity(order.len()));
+        for light in 0..self.scene.lights.len() as u32 {
+            rays.clear();
+            rays.extend(order.iter().map(|&i| query(i, light).map(|q| queries.rays[q])));
+            answers.clear();
+            answers.resize(rays.len(), false);
+            self.occluded(&rays, &mut answers, shadow);
+            for (&i, &b) in order.iter().zip(&answers) {
+                if let Some(q) = query(i, light) {
+                    blocked[q] = b;
                 }
             }
         }

@@ -47,6 +47,8 @@ pub struct CpuTracer<'a> {
     packets: bool,
     /// Most secondary rays per camera sample ([`ray_tree`]; 0: none).
     max_depth: u32,
+    /// Whether some material is smooth (asked once, not per hit).
+    has_ray_tree: bool,
 }
 
 impl<'a> CpuTracer<'a> {
@@ -63,6 +65,7 @@ impl<'a> CpuTracer<'a> {
             area_lights: None,
             packets: true,
             max_depth: ray_tree::DEFAULT_MAX_DEPTH,
+            has_ray_tree: scene.has_ray_tree(),
         }
     }
 
@@ -77,7 +80,7 @@ impl<'a> CpuTracer<'a> {
 
     /// Whether renders follow the ray tree: some material is smooth and the depth allows it.
     pub fn follows_ray_tree(&self) -> bool {
-        self.max_depth > 0 && self.scene.has_ray_tree()
+        self.max_depth > 0 && self.has_ray_tree
     }
 
     /// Lights every shaded point also by the scene's emissive triangles, with `samples` shadow

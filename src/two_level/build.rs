@@ -117,11 +117,8 @@ impl TwoLevelGrid {
         top.check_memory(12 * top.cell_count(), "its cells")?;
         let lattice = top.lattice();
         let top_cells = lattice.cell_count() as usize;
-        let runs = top_runs(scene, &boxes, &valid, &lattice, options.insertion);
+        let runs = top_runs(scene, &boxes, &valid, &top, options.insertion)?;
         let top_references: u64 = runs.iter().map(|r| r.boxes.len() as u64).sum();
-        if top_references > MAX_REFERENCES {
-            return Err(top.too_many_references());
-        }
 
         let [nx, ny, _] = lattice.dims;
         let parts: Vec<Part> = (0..top_cells)
@@ -235,56 +232,85 @@ fn for_each_cell(scene: &Scene, lattice: &Lattice, insertion: Insertion, b: &Box
     }
 }
 
-/// The top level: the valid ids split into runs, each run's boxes counted per top cell and
-/// scattered in id order, every run in parallel.
-fn top_runs(scene: &Scene, boxes: &[Option<Aabb>], valid: &[u32], lattice: &Lattice, insertion: Insertion) -> Vec<Run> {
+/// One run of the top level between its two passes: its ids, their cell ranges (bounding-box
+/// insertion), each top cell's count at `counts[c + 1]`, and their sum.
+struct Counted<'a> {
+    ids: &'a [u32],
+    ranges: Vec<[(u32, u32); 3]>,
+    counts: Vec<u32>,
+    total: u64,
+}
+
+/// The top level: the valid ids split into runs, each run's boxes counted per top cell, then
+/// (once the references are known to fit) scattered in id order, every run in parallel.
+fn top_runs(
+    scene: &Scene,
+    boxes: &[Option<Aabb>],
+    valid: &[u32],
+    top: &Grid,
+    insertion: Insertion,
+) -> Result<Vec<Run>> {
+    let lattice = top.lattice();
     let cells = lattice.cell_count() as usize;
     let runs = (rayon::current_num_threads() as u64 * 4).min(MAX_RUN_OFFSETS / (cells as u64 + 1)).max(1) as usize;
     let run_len = valid.len().div_ceil(runs).max(1);
-    valid
+    let boxed = |id: u32| {
+        let b = boxes[id as usize].expect("a valid triangle has a box");
+        Boxed { min: b.min, max: b.max, id }
+    };
+    let counted: Vec<Counted> = valid
         .par_chunks(run_len)
         .map(|ids| {
-            let mut start = vec![0u32; cells + 1];
-            let boxed = |id: u32| {
-                let b = boxes[id as usize].expect("a valid triangle has a box");
-                Boxed { min: b.min, max: b.max, id }
-            };
-            let mut cursor;
-            let mut out;
+            let mut counts = vec![0u32; cells + 1];
+            let mut total = 0u64;
+            let mut ranges = Vec::new();
             if insertion == Insertion::Bbox {
                 // Each box's cell range, computed once for both passes.
-                let ranges: Vec<[(u32, u32); 3]> = ids.iter().map(|&id| lattice.box_cells(&boxed(id).aabb())).collect();
+                ranges = ids.iter().map(|&id| lattice.box_cells(&boxed(id).aabb())).collect();
                 for r in &ranges {
-                    for_each_in(lattice, r, |c| start[c + 1] += 1);
-                }
-                prefix_sums(&mut start);
-                cursor = start.clone();
-                out = vec![Boxed::ZERO; start[cells] as usize];
-                for (&id, r) in ids.iter().zip(&ranges) {
-                    let b = boxed(id);
-                    for_each_in(lattice, r, |c| {
-                        out[cursor[c] as usize] = b;
-                        cursor[c] += 1;
-                    });
+                    total += r.iter().map(|&(lo, hi)| (hi - lo + 1) as u64).product::<u64>();
+                    for_each_in(&lattice, r, |c| counts[c + 1] += 1);
                 }
             } else {
                 for &id in ids {
-                    for_each_cell(scene, lattice, insertion, &boxed(id), |c| start[c + 1] += 1);
+                    for_each_cell(scene, &lattice, insertion, &boxed(id), |c| {
+                        counts[c + 1] += 1;
+                        total += 1;
+                    });
                 }
-                prefix_sums(&mut start);
-                cursor = start.clone();
-                out = vec![Boxed::ZERO; start[cells] as usize];
+            }
+            Counted { ids, ranges, counts, total }
+        })
+        .collect();
+    let total: u64 = counted.iter().map(|c| c.total).sum();
+    if total > MAX_REFERENCES {
+        return Err(top.too_many_references());
+    }
+    top.check_memory(total * (std::mem::size_of::<Boxed>() as u64 + 4), "its triangle references")?;
+    Ok(counted
+        .into_par_iter()
+        .map(|Counted { ids, ranges, counts: mut start, .. }| {
+            prefix_sums(&mut start);
+            let mut cursor = start.clone();
+            let mut out = vec![Boxed::ZERO; start[cells] as usize];
+            let mut put = |b: Boxed, c: usize| {
+                out[cursor[c] as usize] = b;
+                cursor[c] += 1;
+            };
+            if insertion == Insertion::Bbox {
+                for (&id, r) in ids.iter().zip(&ranges) {
+                    let b = boxed(id);
+                    for_each_in(&lattice, r, |c| put(b, c));
+                }
+            } else {
                 for &id in ids {
                     let b = boxed(id);
-                    for_each_cell(scene, lattice, insertion, &b, |c| {
-                        out[cursor[c] as usize] = b;
-                        cursor[c] += 1;
-                    });
+                    for_each_cell(scene, &lattice, insertion, &b, |c| put(b, c));
                 }
             }
             Run { start, boxes: out }
         })
-        .collect()
+        .collect())
 }
 
 /// Turns counts at `v[1..]` (`v[0]` is 0) into running sums: `v[c]` is where cell `c` starts.

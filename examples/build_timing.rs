@@ -37,6 +37,21 @@ fn timed<T>(f: impl FnOnce() -> T) -> (T, f64, f64) {
     (out, start.elapsed().as_secs_f64() * 1e3, cpu_ms() - cpu)
 }
 
+/// Wall (Embree's own timer, without device creation) and CPU milliseconds of Embree's MEDIUM
+/// build of `scene` on rayon's threads.
+#[cfg(feature = "embree")]
+fn embree_build(scene: &gridtrace::scene::Scene) -> gridtrace::Result<Option<(f64, f64)>> {
+    use gridtrace::embree::{EmbreeScene, Quality};
+    let (built, _, cpu) = timed(|| EmbreeScene::build(scene, Quality::Medium, rayon::current_num_threads()));
+    Ok(Some((built?.build_ms, cpu)))
+}
+
+/// Without the `embree` feature there is no Embree to time.
+#[cfg(not(feature = "embree"))]
+fn embree_build(_: &gridtrace::scene::Scene) -> gridtrace::Result<Option<(f64, f64)>> {
+    Ok(None)
+}
+
 fn main() -> gridtrace::Result<()> {
     let mut args = std::env::args().skip(1);
     let reps: usize = args.next().and_then(|n| n.parse().ok()).unwrap_or(11);
@@ -61,15 +76,8 @@ fn main() -> gridtrace::Result<()> {
             grid.prim_ids.hash(&mut h);
             hashes[i] = h.finish();
             drop(grid);
-            #[cfg(feature = "embree")]
-            {
-                use gridtrace::embree::{EmbreeScene, Quality};
-                let threads = rayon::current_num_threads();
-                let (built, wall, cpu) = timed(|| EmbreeScene::build(scene, Quality::Medium, threads));
-                let built = built?;
-                // Embree's own timer leaves out device creation.
-                embree_times[i].0.push(built.build_ms);
-                let _ = wall;
+            if let Some((wall, cpu)) = embree_build(scene)? {
+                embree_times[i].0.push(wall);
                 embree_times[i].1.push(cpu);
             }
         }

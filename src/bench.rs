@@ -93,9 +93,6 @@ impl BenchConfig {
         if let Some(a) = self.accel.as_deref().filter(|a| !["grid", "two-level"].contains(a)) {
             return Err(format!("unknown accel {a} (grid or two-level)"));
         }
-        if self.backend == "gpu" && self.accel_kind() == AccelKind::TwoLevel {
-            return Err("the GPU walks only the uniform grid for now (accel grid)".into());
-        }
         if !["dense", "hashed"].contains(&self.grid_storage.as_str()) {
             return Err(format!("unknown grid_storage {} (dense or hashed)", self.grid_storage));
         }
@@ -790,15 +787,14 @@ pub fn run_config(
             (lit, dark_times, None)
         }
         ("gpu", Some(ctx)) => {
-            let grid = structure.uniform_grid("the GPU")?;
             let defaults = GpuOptions::default();
             let mailbox = config.mailbox.unwrap_or(defaults.mailbox);
             // The bench reports the trace/shade split, so it times the two kernels apart.
             let options = GpuOptions { mailbox, light_samples: config.light_samples, phase_timing: true, ..defaults };
             let lb = light_buffer.as_ref();
-            let mut t = GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, scene, grid, lb, options)?;
+            let mut t = GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, scene, accel, lb, options)?;
             let mut td =
-                GpuTracer::new(&ctx.device, &ctx.queue, &dark, grid, GpuOptions { light_samples: 0, ..options })?;
+                GpuTracer::new(&ctx.device, &ctx.queue, &dark, accel, GpuOptions { light_samples: 0, ..options })?;
             let lit = timed(&mut || match config.adaptive {
                 Some(threshold) => adaptive::render(&mut t, &frame, &settings, threshold).map(|r| r.0),
                 None => t.render(&frame, &settings, &|_| {}),
@@ -1006,11 +1002,11 @@ mod tests {
         assert!(err(&with_config(r#"{"name": "a", "light_samples": 100000}"#)).contains("light_samples 100000"));
         assert!(err(&with_config(r#"{"name": "a", "spp": 2, "adaptive": 0.1}"#)).contains("--spp 4 or more"));
         assert!(err(&with_config(r#"{"name": "a", "accel": "bvh"}"#)).contains("unknown accel bvh"));
-        assert!(err(&with_config(r#"{"name": "a", "backend": "gpu", "accel": "two-level"}"#)).contains("uniform grid"));
         let accel = |c: &str| sweep(&with_config(c)).unwrap().configs[0].accel_kind();
         assert_eq!(accel(r#"{"name": "a"}"#), AccelKind::TwoLevel);
         assert_eq!(accel(r#"{"name": "a", "accel": "grid"}"#), AccelKind::Grid);
         assert_eq!(accel(r#"{"name": "a", "backend": "gpu"}"#), AccelKind::Grid);
+        assert_eq!(accel(r#"{"name": "a", "backend": "gpu", "accel": "two-level"}"#), AccelKind::TwoLevel);
         assert!(err(r#"{"scenes": [], "width": 0, "height": 12, "repetitions": 1, "configs": [{"name": "x"}]}"#)
             .contains("zero side"));
         assert!(err(&format!(r#"{{"scenes": [], {base}, "scaling_triangles": {{"triangles": [1000000000000]}}}}"#))

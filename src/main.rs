@@ -701,11 +701,10 @@ fn render(args: RenderArgs) -> Result<(), Error> {
             return Err(Error::InvalidSetting(format!("{what} {lambda} must be a positive number")));
         }
     }
-    if args.accel == AccelArg::TwoLevel && (args.gpu || args.reference) {
-        return Err(Error::InvalidSetting(format!(
-            "--accel two-level is CPU only for now: {} walks the uniform grid (use --accel grid)",
-            if args.gpu { "--gpu" } else { "--reference" }
-        )));
+    if args.accel == AccelArg::TwoLevel && args.reference {
+        return Err(Error::InvalidSetting(
+            "--accel two-level is not for --reference: the reference walks the uniform grid (use --accel grid)".into(),
+        ));
     }
     if args.fov.is_some_and(|f| !(f > 0.0 && f < 180.0)) {
         return Err(Error::InvalidSetting(format!(
@@ -888,9 +887,8 @@ fn render(args: RenderArgs) -> Result<(), Error> {
             counters: show_stats,
             ..GpuOptions::default()
         };
-        let grid = structure.uniform_grid("--gpu")?;
         let mut tracer =
-            GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, &scene, grid, light_buffer.as_ref(), options)?;
+            GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, &scene, accel, light_buffer.as_ref(), options)?;
         // Lets the tests check that a command the device rejects ends in one line, not a panic.
         if std::env::var_os("GRIDTRACE_GPU_FAULT_FOR_TEST").is_some() {
             tracer.inject_fault_for_test();

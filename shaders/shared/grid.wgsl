@@ -17,7 +17,9 @@ struct GridHit {
 
 // One ray's search: the walk, the visited cell's triangles still to test (prim_ids[k..last]),
 // the closest hit so far (closest-hit) or whether a triangle blocks the ray (any-hit), and
-// whether the search goes on.
+// whether the search goes on. On the two-level grid (TWO_LEVEL) `walk` is the walk visiting
+// now: the top level's, or (in_leaf) the sub-grid's of the top cell `outer` is paused at;
+// `descended` says the visited top cell's sub-grid has been (or is being) walked.
 struct GridSearch {
     walk: GridWalk,
     k: u32,
@@ -25,6 +27,131 @@ struct GridSearch {
     best: GridHit,
     blocked: bool,
     searching: bool,
+    outer: GridWalk,
+    in_leaf: bool,
+    descended: bool,
+}
+
+// The two-level grid (two_level::TwoLevelGrid): the grid uniform describes its top lattice, and
+// sub_grids_base locates one layout::GpuSubGrid record per top cell; cell_start runs over the
+// leaf cells of all sub-grids back to back. Off, none of its code is compiled.
+override TWO_LEVEL: bool = false;
+
+// two_level::traverse's reach factor: 1 / (1 - CONFIRM_SLACK) rounded up, so a hit computed at
+// or below best.t lies at most best.t * CONFIRM_REACH along the exact ray (a product is exact
+// IEEE on every device; a quotient need not be).
+const CONFIRM_REACH: f32 = 1.00000774860382080078125;
+
+// One top cell's record (layout::GpuSubGrid, 20 words): its sub-grid's lattice, where its leaf
+// cells start in cell_start, and its own triangles (prim_ids[big_start .. big_start +
+// big_count]). An empty top cell has neither leaves nor triangles of its own.
+struct SubGrid {
+    lat: Lattice,
+    first_cell: u32,
+    big_start: u32,
+    big_count: u32,
+    has_leaves: bool,
+}
+
+fn tl_sub_grid(top: u32) -> SubGrid {
+    let w = grid.sub_grids_base + 20u * top;
+    let head = scene_vec4(w);
+    var sub: SubGrid;
+    sub.has_leaves = head.x != 0u;
+    sub.big_count = head.w;
+    if sub.has_leaves || sub.big_count != 0u {
+        let min = scene_vec4(w + 4u);
+        let size = scene_vec4(w + 8u);
+        sub.lat = Lattice(
+            bitcast<vec3<f32>>(min.xyz),
+            bitcast<vec3<f32>>(scene_vec4(w + 12u).xyz),
+            bitcast<vec3<f32>>(size.xyz),
+            bitcast<vec3<f32>>(scene_vec4(w + 16u).xyz),
+            vec3<i32>(head.xyz),
+            head.x + head.y + head.z + 3u,
+        );
+        sub.first_cell = min.w;
+        sub.big_start = size.w;
+    }
+    return sub;
+}
+
+fn tl_sub_is_empty(sub: SubGrid) -> bool {
+    return !sub.has_leaves && sub.big_count == 0u;
+}
+
+// The record of the top cell a two-level search visits (its top walk is `outer` while a
+// sub-grid is walked).
+fn tl_sub_of(s: GridSearch) -> SubGrid {
+    var top = s.walk;
+    if s.in_leaf {
+        top = s.outer;
+    }
+    return tl_sub_grid(grid_walk_index(top));
+}
+
+// Counts the top cell the walk now visits, reads its record, and makes its own triangles the
+// ones to test.
+fn tl_enter_top(s: ptr<function, GridSearch>, spent: ptr<function, u32>, c: ptr<function, Counters>) -> SubGrid {
+    (*c).cells += 1u;
+    *spent += 1u;
+    let sub = tl_sub_grid(grid_walk_index((*s).walk));
+    (*s).k = sub.big_start;
+    (*s).last = sub.big_start + sub.big_count;
+    (*s).descended = false;
+    return sub;
+}
+
+// Counts the leaf cell the sub-grid's walk now visits and looks up its triangles.
+fn tl_enter_leaf(s: ptr<function, GridSearch>, sub: SubGrid, spent: ptr<function, u32>, c: ptr<function, Counters>) {
+    (*c).cells += 1u;
+    *spent += 1u;
+    let i = sub.first_cell + walk_index(sub.lat, (*s).walk);
+    (*s).k = scene_cell_start(i);
+    (*s).last = scene_cell_start(i + 1u);
+}
+
+// Walks the visited top cell's sub-grid over (0, reach]: true when the ray meets it, and its
+// first leaf cell is then the one to test.
+fn tl_descend(
+    s: ptr<function, GridSearch>,
+    sub: SubGrid,
+    ray: Ray,
+    reach: f32,
+    spent: ptr<function, u32>,
+    c: ptr<function, Counters>,
+) -> bool {
+    (*s).descended = true;
+    let leaf = walk_start(sub.lat, ray, 0.0, reach);
+    if !leaf.alive {
+        return false;
+    }
+    (*s).outer = (*s).walk;
+    (*s).walk = leaf;
+    (*s).in_leaf = true;
+    tl_enter_leaf(s, sub, spent, c);
+    return true;
+}
+
+// The sub-grid's walk to its next leaf cell; false (and the top walk back in `walk`) when it is
+// over.
+fn tl_leaf_advance(
+    s: ptr<function, GridSearch>,
+    sub: SubGrid,
+    ray: Ray,
+    spent: ptr<function, u32>,
+    c: ptr<function, Counters>,
+) -> bool {
+    var walk = (*s).walk;
+    let more = walk_advance(sub.lat, &walk, ray);
+    (*s).walk = walk;
+    if more {
+        tl_enter_leaf(s, sub, spent, c);
+        return true;
+    }
+    (*s).walk = (*s).outer;
+    (*s).in_leaf = false;
+    return false;
 }
 
 // The per-ray mailbox (Mailbox in traverse.rs): a direct-mapped table of the triangle ids this
@@ -130,8 +257,13 @@ fn grid_search_start(
     (*s).last = 0u;
     (*s).blocked = false;
     (*s).searching = (*s).walk.alive;
+    (*s).in_leaf = false;
     if (*s).searching {
-        grid_enter_cell(s, spent, c);
+        if TWO_LEVEL {
+            tl_enter_top(s, spent, c);
+        } else {
+            grid_enter_cell(s, spent, c);
+        }
     }
 }
 
@@ -145,6 +277,10 @@ fn grid_closest_resume(
     spent: ptr<function, u32>,
     c: ptr<function, Counters>,
 ) {
+    if TWO_LEVEL {
+        tl_closest_resume(ray, s, mailbox, spent, c);
+        return;
+    }
     let budget = band.budget;
     var cut = false;
     loop {
@@ -183,6 +319,10 @@ fn grid_any_resume(
     spent: ptr<function, u32>,
     c: ptr<function, Counters>,
 ) {
+    if TWO_LEVEL {
+        tl_any_resume(ray, t_max, s, mailbox, spent, c);
+        return;
+    }
     let budget = band.budget;
     var cut = false;
     loop {
@@ -208,6 +348,127 @@ fn grid_any_resume(
             }
         } else {
             break;
+        }
+    }
+    (*c).truncated |= u32(cut || ((*s).searching && *spent < budget));
+}
+
+// TwoLevelGrid::closest_hit, resumed (two_level/traverse.rs): at each non-empty top cell its
+// own triangles, then its sub-grid walked up to the candidate's reach; a candidate counts once
+// it is at or below both the leaf cell's and the top cell's confirmation distance, or, after a
+// whole non-empty top cell, the top cell's. An empty top cell confirms nothing, as on the CPU.
+fn tl_closest_resume(
+    ray: Ray,
+    s: ptr<function, GridSearch>,
+    mailbox: ptr<function, MailboxSlots>,
+    spent: ptr<function, u32>,
+    c: ptr<function, Counters>,
+) {
+    let budget = band.budget;
+    let top = grid_top_lattice();
+    var sub: SubGrid;
+    if (*s).searching {
+        sub = tl_sub_of(*s);
+    }
+    var cut = false;
+    loop {
+        if !(*s).searching || *spent >= budget {
+            break;
+        }
+        var k = (*s).k;
+        let last = (*s).last;
+        var best = (*s).best;
+        for (; k < last && *spent < budget; k++) {
+            *spent += 1u;
+            grid_test_closest(ray, k, 0.0, &best, mailbox, c);
+        }
+        cut = cut || (k < last && *spent < budget);
+        (*s).best = best;
+        (*s).k = k;
+        if k < last {
+            break;
+        }
+        if (*s).in_leaf {
+            let confirm = min((*s).walk.confirm_below, (*s).outer.confirm_below);
+            if best.found && best.t <= confirm {
+                (*s).searching = false;
+                continue;
+            }
+            if tl_leaf_advance(s, sub, ray, spent, c) {
+                continue;
+            }
+        } else if !(*s).descended && sub.has_leaves {
+            // Past NEVER / CONFIRM_REACH the product would overflow: the whole ray is in reach.
+            var reach = NEVER;
+            if best.found && best.t < NEVER / CONFIRM_REACH {
+                reach = best.t * CONFIRM_REACH;
+            }
+            if tl_descend(s, sub, ray, reach, spent, c) {
+                continue;
+            }
+        }
+        // The top cell is done.
+        if !tl_sub_is_empty(sub) && best.found && best.t <= (*s).walk.confirm_below {
+            (*s).searching = false;
+            continue;
+        }
+        (*s).searching = grid_search_advance(s, ray);
+        if (*s).searching {
+            sub = tl_enter_top(s, spent, c);
+        }
+    }
+    (*c).truncated |= u32(cut || ((*s).searching && *spent < budget));
+}
+
+// TwoLevelGrid::any_hit, resumed: each non-empty top cell's own triangles, then its sub-grid
+// over the whole (0, t_max]; stops at the first triangle hit.
+fn tl_any_resume(
+    ray: Ray,
+    t_max: f32,
+    s: ptr<function, GridSearch>,
+    mailbox: ptr<function, MailboxSlots>,
+    spent: ptr<function, u32>,
+    c: ptr<function, Counters>,
+) {
+    let budget = band.budget;
+    var sub: SubGrid;
+    if (*s).searching {
+        sub = tl_sub_of(*s);
+    }
+    var cut = false;
+    loop {
+        if !(*s).searching || *spent >= budget {
+            break;
+        }
+        var k = (*s).k;
+        let last = (*s).last;
+        var blocked = false;
+        for (; k < last && !blocked && *spent < budget; k++) {
+            *spent += 1u;
+            blocked = grid_test_any(ray, k, 0.0, t_max, mailbox, c);
+        }
+        cut = cut || (k < last && !blocked && *spent < budget);
+        (*s).k = k;
+        (*s).blocked = blocked;
+        if blocked {
+            (*s).searching = false;
+            continue;
+        }
+        if k < last {
+            break;
+        }
+        if (*s).in_leaf {
+            if tl_leaf_advance(s, sub, ray, spent, c) {
+                continue;
+            }
+        } else if !(*s).descended && sub.has_leaves {
+            if tl_descend(s, sub, ray, t_max, spent, c) {
+                continue;
+            }
+        }
+        (*s).searching = grid_search_advance(s, ray);
+        if (*s).searching {
+            sub = tl_enter_top(s, spent, c);
         }
     }
     (*c).truncated |= u32(cut || ((*s).searching && *spent < budget));

@@ -36,6 +36,12 @@ const STATE_BEHIND: u32 = 2u;
 const STATE_FOUND: u32 = 4u;
 const STATE_BLOCKED: u32 = 8u;
 const STATE_SEARCHING: u32 = 16u;
+// TWO_LEVEL: the outer (top-level) walk's flags, a sub-grid being walked, the visited top
+// cell's sub-grid walked.
+const STATE_OUTER_ALIVE: u32 = 32u;
+const STATE_OUTER_BEHIND: u32 = 64u;
+const STATE_IN_LEAF: u32 = 128u;
+const STATE_DESCENDED: u32 = 256u;
 
 // GpuRayState unpacked: PH_GEN starts camera sample `slot`; PH_CLOSEST walks its ray (origin,
 // dir) to the closest hit (search.best, kept through the shading); PH_SHADE sets up the shading
@@ -81,8 +87,34 @@ fn pixel_load(index: u32) -> PixelWork {
         r.step.w,
         r.visit.w,
     );
+    var outer: GridWalk;
+    if TWO_LEVEL {
+        outer = GridWalk(
+            bitcast<vec3<i32>>(r.outer_cell.xyz),
+            bitcast<vec3<i32>>(r.outer_step.xyz),
+            r.outer_next.xyz,
+            r.outer_exit.x,
+            pixel_flag(f, STATE_OUTER_ALIVE),
+            bitcast<vec3<i32>>(r.outer_visit.xyz),
+            r.outer_cell.w,
+            pixel_flag(f, STATE_OUTER_BEHIND),
+            r.outer_next.w,
+            r.outer_step.w,
+            r.outer_visit.w,
+        );
+    }
     let best = GridHit(r.best_t, r.best_prim, r.best_u, r.best_v, pixel_flag(f, STATE_FOUND));
-    let search = GridSearch(walk, r.k, r.last, best, pixel_flag(f, STATE_BLOCKED), pixel_flag(f, STATE_SEARCHING));
+    let search = GridSearch(
+        walk,
+        r.k,
+        r.last,
+        best,
+        pixel_flag(f, STATE_BLOCKED),
+        pixel_flag(f, STATE_SEARCHING),
+        outer,
+        pixel_flag(f, STATE_IN_LEAF),
+        pixel_flag(f, STATE_DESCENDED),
+    );
     return PixelWork(
         r.phase,
         r.slot,
@@ -111,6 +143,11 @@ fn pixel_store(index: u32, s: PixelWork, m: MailboxSlots) {
     var f = select(0u, STATE_ALIVE, w.alive) | select(0u, STATE_BEHIND, w.behind);
     f |= select(0u, STATE_FOUND, b.found) | select(0u, STATE_BLOCKED, s.search.blocked);
     f |= select(0u, STATE_SEARCHING, s.search.searching);
+    let o = s.search.outer;
+    if TWO_LEVEL {
+        f |= select(0u, STATE_OUTER_ALIVE, o.alive) | select(0u, STATE_OUTER_BEHIND, o.behind);
+        f |= select(0u, STATE_IN_LEAF, s.search.in_leaf) | select(0u, STATE_DESCENDED, s.search.descended);
+    }
     var mailbox: array<vec4<u32>, 4>;
     if MAILBOX {
         mailbox[0] = vec4<u32>(m[0], m[1], m[2], m[3]);
@@ -148,6 +185,11 @@ fn pixel_store(index: u32, s: PixelWork, m: MailboxSlots) {
         vec4<f32>(s.color, 0.0),
         vec4<f32>(s.contribution, 0.0),
         mailbox,
+        vec4<f32>(o.next, o.confirm_below),
+        vec4<u32>(bitcast<vec3<u32>>(o.cell), o.pending),
+        vec4<u32>(bitcast<vec3<u32>>(o.step), o.steps),
+        vec4<u32>(bitcast<vec3<u32>>(o.visit), o.axis),
+        vec4<f32>(o.t_exit, 0.0, 0.0, 0.0),
     );
 }
 

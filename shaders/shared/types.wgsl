@@ -65,7 +65,8 @@ struct GridUniform {
     texel_table_base: u32,
     // Most secondary rays per camera sample (HAS_RAY_TREE).
     max_depth: u32,
-    _pad2: u32,
+    // TWO_LEVEL: one GpuSubGrid record (20 words) per top cell of the lattice above.
+    sub_grids_base: u32,
     _pad3: u32,
 }
 
@@ -275,6 +276,14 @@ struct GpuRayState {
     contribution: vec4<f32>,
     // MAILBOX: the ray's mailbox (16 slots).
     mailbox: array<vec4<u32>, 4>,
+    // TWO_LEVEL: the top-level walk paused while a sub-grid is walked (GridSearch.outer),
+    // packed as the walk above: next and confirm_below, cell and pending, step and steps,
+    // visit and axis, t_exit.
+    outer_next: vec4<f32>,
+    outer_cell: vec4<u32>,
+    outer_step: vec4<u32>,
+    outer_visit: vec4<u32>,
+    outer_exit: vec4<f32>,
 }
 
 struct Ray {

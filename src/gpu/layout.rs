@@ -8,10 +8,11 @@ use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 
 use crate::camera::CameraFrame;
-use crate::grid::Grid;
+use crate::grid::{HashedCells, Lattice};
 use crate::light_buffer::LightFrame;
 use crate::render::RenderSettings;
 use crate::scene::{Light, LightKind, Material, MaterialTextures, Specular, Texture};
+use crate::two_level::SubGrid;
 
 fn vec4(v: Vec3, w: f32) -> [f32; 4] {
     [v.x, v.y, v.z, w]
@@ -62,7 +63,8 @@ pub struct GridUniform {
     pub texel_table_base: u32,
     /// Most secondary rays per camera sample (`GpuOptions::max_depth`; read with HAS_RAY_TREE).
     pub max_depth: u32,
-    pub _pad2: u32,
+    /// The two-level grid's [`GpuSubGrid`] records, one per top cell (read with TWO_LEVEL).
+    pub sub_grids_base: u32,
     pub _pad3: u32,
 }
 
@@ -89,17 +91,27 @@ pub struct HeapBases {
     pub texcoords: u32,
     pub textures: u32,
     pub texel_table: u32,
+    pub sub_grids: u32,
 }
 
 impl GridUniform {
-    /// From a built grid, the number of lights the scene has and where the arrays lie in the heap.
-    pub fn new(grid: &Grid, light_count: u32, bases: HeapBases, lb_resolution: u32, area: (u32, u32)) -> GridUniform {
-        let [nx, ny, nz] = grid.dims;
+    /// From the lattice a structure's walk starts on (the uniform grid's, or the two-level
+    /// grid's top), its hash table if its cells are hashed, the number of lights the scene has
+    /// and where the arrays lie in the heap.
+    pub fn new(
+        lattice: &Lattice,
+        hashed: Option<&HashedCells>,
+        light_count: u32,
+        bases: HeapBases,
+        lb_resolution: u32,
+        area: (u32, u32),
+    ) -> GridUniform {
+        let [nx, ny, nz] = lattice.dims;
         GridUniform {
-            bounds_min: vec4(grid.bounds.min, 0.0),
-            bounds_max: vec4(grid.bounds.max, 0.0),
-            cell_size: vec4(grid.cell_size, 0.0),
-            inv_cell_size: vec4(grid.inv_cell_size, 0.0),
+            bounds_min: vec4(lattice.bounds.min, 0.0),
+            bounds_max: vec4(lattice.bounds.max, 0.0),
+            cell_size: vec4(lattice.cell_size, 0.0),
+            inv_cell_size: vec4(lattice.inv_cell_size, 0.0),
             nx,
             ny,
             nz,
@@ -114,8 +126,8 @@ impl GridUniform {
             materials_base: bases.materials,
             lights_base: bases.lights,
             hash_slots_base: bases.hash_slots,
-            hash_mask: grid.hashed.as_ref().map_or(0, |h| h.slots.len() as u32 - 1),
-            hash_max_probe: grid.hashed.as_ref().map_or(0, |h| h.max_probe),
+            hash_mask: hashed.map_or(0, |h| h.slots.len() as u32 - 1),
+            hash_max_probe: hashed.map_or(0, |h| h.max_probe),
             lb_resolution,
             lb_cell_start_base: bases.lb_cell_start,
             lb_prim_ids_base: bases.lb_prim_ids,
@@ -130,7 +142,7 @@ impl GridUniform {
             textures_base: bases.textures,
             texel_table_base: bases.texel_table,
             max_depth: 0,
-            _pad2: 0,
+            sub_grids_base: bases.sub_grids,
             _pad3: 0,
         }
     }
@@ -241,6 +253,44 @@ pub struct GpuRayState {
     pub color: [f32; 4],
     pub contribution: [f32; 4],
     pub mailbox: [[u32; 4]; 4],
+    pub outer_next: [f32; 4],
+    pub outer_cell: [u32; 4],
+    pub outer_step: [u32; 4],
+    pub outer_visit: [u32; 4],
+    pub outer_exit: [f32; 4],
+}
+
+/// One top cell of the two-level grid as `grid.wgsl` (`tl_sub_grid`) reads it: [`SubGrid`]
+/// with the reciprocal cell size the CPU's walk uses ([`SubGrid::lattice`]), so both walk the
+/// same numbers, and the words an empty-cell check needs first. Not a WGSL struct: the kernel
+/// reads its five vec4s from the heap.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+pub struct GpuSubGrid {
+    /// Leaf cells per axis (x 0: no sub-grid), and the top cell's own triangle count.
+    pub dims_big_count: [u32; 4],
+    /// The sub-grid's lowest corner (f32 bits), and its first leaf cell in `cell_start`.
+    pub min_first_cell: [u32; 4],
+    /// One leaf cell's edge lengths (f32 bits), and where the own triangles start in `prim_ids`.
+    pub cell_size_big_start: [u32; 4],
+    /// The sub-grid's last planes (f32 bits); w unused.
+    pub max: [u32; 4],
+    /// The reciprocal cell size (f32 bits); w unused.
+    pub inv_cell_size: [u32; 4],
+}
+
+impl From<&SubGrid> for GpuSubGrid {
+    fn from(s: &SubGrid) -> GpuSubGrid {
+        let bits = |v: Vec3, w: u32| [v.x.to_bits(), v.y.to_bits(), v.z.to_bits(), w];
+        let lattice = s.lattice();
+        GpuSubGrid {
+            dims_big_count: [s.nx, s.ny, s.nz, s.big_count],
+            min_first_cell: bits(lattice.bounds.min, s.first_cell),
+            cell_size_big_start: bits(lattice.cell_size, s.big_start),
+            max: bits(lattice.bounds.max, 0),
+            inv_cell_size: bits(lattice.inv_cell_size, 0),
+        }
+    }
 }
 
 /// WGSL twin: `GpuTriangle`. The three corners of one triangle (w unused), gathered by
@@ -523,7 +573,7 @@ pub fn reflection() -> Vec<StructLayout> {
             textures_base,
             texel_table_base,
             max_depth,
-            _pad2,
+            sub_grids_base,
             _pad3
         }),
         describe!(CameraUniform {
@@ -619,7 +669,12 @@ pub fn reflection() -> Vec<StructLayout> {
             base_color,
             color,
             contribution,
-            mailbox
+            mailbox,
+            outer_next,
+            outer_cell,
+            outer_step,
+            outer_visit,
+            outer_exit
         }),
     ]
 }

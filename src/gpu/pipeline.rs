@@ -9,6 +9,8 @@ pub(crate) struct Specialisation {
     pub has_lights: bool,
     pub has_normals: bool,
     pub hashed: bool,
+    /// The two-level grid's walk (`TWO_LEVEL`); off, the uniform grid's.
+    pub two_level: bool,
     pub mailbox: bool,
     pub light_buffer: bool,
     pub light_buffer_cache: bool,
@@ -70,6 +72,7 @@ pub(crate) fn make_pipelines<const N: usize>(
         ("HAS_LIGHTS", flag(spec.has_lights)),
         ("HAS_NORMALS", flag(spec.has_normals)),
         ("HASHED", flag(spec.hashed)),
+        ("TWO_LEVEL", flag(spec.two_level)),
         ("MAILBOX", flag(spec.mailbox)),
         ("LIGHT_BUFFER", flag(spec.light_buffer)),
         ("LIGHT_BUFFER_CACHE", flag(spec.light_buffer_cache)),

@@ -146,6 +146,8 @@ mod tests {
         assert_eq!(wgsl_f32_const(walk, "CROSSING_SLACK"), crate::grid::CROSSING_SLACK);
         assert_eq!(wgsl_f32_const(walk, "CONFIRM_SLACK"), crate::grid::CONFIRM_SLACK);
         assert_eq!(wgsl_f32_const(walk, "NO_CONFIRM"), f32::MIN);
+        let grid = SHARED_FILES.iter().find(|f| f.path == "shared/grid.wgsl").unwrap().source;
+        assert_eq!(wgsl_f32_const(grid, "CONFIRM_REACH"), crate::grid::CONFIRM_REACH);
         let texture = SHARED_FILES.iter().find(|f| f.path == "shared/texture.wgsl").unwrap().source;
         assert_eq!(wgsl_f32_const(texture, "COORD_LIMIT"), crate::scene::texture::COORD_LIMIT);
     }

@@ -19,9 +19,9 @@ use super::layout::{BandUniform, CameraUniform, GpuPixel, GpuRayState, SKIP_PIXE
 use super::pipeline::{make_pipeline, workgroups, Specialisation};
 use super::shaders;
 use super::upload::{buffer_entry, scene_min_sizes, SceneHeap, HEAP_BINDINGS};
+use crate::accel::Accel;
 use crate::camera::CameraFrame;
 use crate::error::{Error, Result};
-use crate::grid::Grid;
 use crate::light_buffer::LightBuffer;
 use crate::render::area_lights::AreaLights;
 use crate::render::{RenderOutput, RenderSettings, TraceShadeSplit};
@@ -258,31 +258,36 @@ pub(super) fn one_line(text: &str) -> String {
 }
 
 impl GpuTracer {
-    /// Uploads `scene` and `grid` (built from `scene`) to `device` and compiles the kernel.
-    /// The device and queue are the caller's; the tracer keeps handles to them, nothing more.
-    pub fn new(
+    /// Uploads `scene` and its acceleration structure (built from `scene`: a `&Grid`, a
+    /// `&TwoLevelGrid` or an [`Accel`]) to `device` and compiles the kernel. The device and
+    /// queue are the caller's; the tracer keeps handles to them, nothing more.
+    pub fn new<'a>(
         device: &wgpu::Device,
         queue: &wgpu::Queue,
         scene: &Scene,
-        grid: &Grid,
+        accel: impl Into<Accel<'a>>,
         options: GpuOptions,
     ) -> Result<GpuTracer> {
-        GpuTracer::with_light_buffer(device, queue, scene, grid, None, options)
+        GpuTracer::with_light_buffer(device, queue, scene, accel, None, options)
     }
 
     /// [`GpuTracer::new`] with a light buffer (built for `scene`'s lights): shadow rays then
     /// test only their direction's list, as `CpuTracer::with_light_buffer` does, and
     /// `options.light_buffer_cache` turns on the per-cell last-occluder cache.
-    pub fn with_light_buffer(
+    pub fn with_light_buffer<'a>(
         device: &wgpu::Device,
         queue: &wgpu::Queue,
         scene: &Scene,
-        grid: &Grid,
+        accel: impl Into<Accel<'a>>,
         light_buffer: Option<&LightBuffer>,
         options: GpuOptions,
     ) -> Result<GpuTracer> {
         let start = Instant::now();
-        let probe = grid.hashed.as_ref().map_or(0, |h| h.max_probe);
+        let accel = accel.into();
+        let probe = match accel {
+            Accel::Grid(grid) => grid.hashed.as_ref().map_or(0, |h| h.max_probe),
+            Accel::TwoLevel(_) => 0,
+        };
         if options.budget == 0 || options.budget + BUDGET_HEADROOM + probe >= DRIVER_LOOP_CAP {
             return Err(Error::InvalidSetting(format!(
                 "GPU budget {} (plus the hash table's longest probe, {probe}) must be between 1 and {}",
@@ -295,7 +300,7 @@ impl GpuTracer {
         }
         let area_lights = (options.light_samples > 0).then(|| AreaLights::from_scene(scene)).flatten();
         let area = area_lights.as_ref().map(|a| (a, options.light_samples));
-        let mut heap = SceneHeap::new(scene, grid, light_buffer, options.indexed_triangles, area)?;
+        let mut heap = SceneHeap::new(scene, accel, light_buffer, options.indexed_triangles, area)?;
         heap.grid.max_depth = options.max_depth;
         let shift = SceneHeap::chunk_shift(&device.limits(), options.max_chunk_bytes);
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
@@ -363,6 +368,7 @@ impl GpuTracer {
             has_lights: heap.has_lights || options.generic_lighting,
             has_normals: heap.has_normals,
             hashed: heap.hashed,
+            two_level: heap.two_level,
             mailbox: options.mailbox,
             light_buffer: heap.light_buffer_cells.is_some(),
             light_buffer_cache: options.light_buffer_cache,

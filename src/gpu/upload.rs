@@ -8,9 +8,11 @@ use std::num::NonZeroU64;
 use bytemuck::Pod;
 use wgpu::util::DeviceExt;
 
-use super::layout::{GpuLight, GpuLightFrame, GpuMaterial, GpuTexture, GpuTriangle, GridUniform, HeapBases};
+use super::layout::{
+    GpuLight, GpuLightFrame, GpuMaterial, GpuSubGrid, GpuTexture, GpuTriangle, GridUniform, HeapBases,
+};
+use crate::accel::Accel;
 use crate::error::{Error, Result};
-use crate::grid::Grid;
 use crate::light_buffer::LightBuffer;
 use crate::render::area_lights::AreaLights;
 use crate::scene::Scene;
@@ -25,6 +27,8 @@ pub(crate) struct SceneHeap {
     pub has_normals: bool,
     pub has_lights: bool,
     pub hashed: bool,
+    /// The structure is the two-level grid (`TWO_LEVEL`).
+    pub two_level: bool,
     pub indexed_triangles: bool,
     pub has_area_lights: bool,
     /// Some material samples a texture (`HAS_TEXTURES`): texture coordinates, textures, the
@@ -50,29 +54,44 @@ fn too_large(bytes: u64) -> Error {
 }
 
 impl SceneHeap {
-    /// Packs everything the kernel reads from `scene` and `grid` (which must index `scene`), and
-    /// the light buffer's arrays when one is given (built for `scene`'s lights).
+    /// Packs everything the kernel reads from `scene` and `accel` (built from `scene`: the
+    /// uniform grid or the two-level grid), and the light buffer's arrays when one is given
+    /// (built for `scene`'s lights).
     pub fn new(
         scene: &Scene,
-        grid: &Grid,
+        accel: Accel<'_>,
         light_buffer: Option<&LightBuffer>,
         indexed_triangles: bool,
         area_lights: Option<(&AreaLights, u32)>,
     ) -> Result<SceneHeap> {
         let count = scene.triangle_count();
-        if grid.hashed.is_none() && grid.cell_start.len() as u64 != grid.cell_count() + 1 {
-            return Err(Error::Gpu("grid cell_start does not match its dimensions".into()));
-        }
         let has_normals = !scene.normals.is_empty();
         let mut words = Vec::new();
-        let mut bases = HeapBases {
-            cell_start: push(&mut words, &grid.cell_start)?,
-            prim_ids: push(&mut words, &grid.prim_ids)?,
-            ..HeapBases::default()
+        let mut bases = HeapBases::default();
+        let (lattice, hashed) = match accel {
+            Accel::Grid(grid) => {
+                if grid.hashed.is_none() && grid.cell_start.len() as u64 != grid.cell_count() + 1 {
+                    return Err(Error::Gpu("grid cell_start does not match its dimensions".into()));
+                }
+                bases.cell_start = push(&mut words, &grid.cell_start)?;
+                bases.prim_ids = push(&mut words, &grid.prim_ids)?;
+                if let Some(hashed) = &grid.hashed {
+                    bases.hash_slots = push(&mut words, &hashed.slots)?;
+                }
+                (grid.lattice(), grid.hashed.as_ref())
+            }
+            Accel::TwoLevel(tl) => {
+                let leaves: u64 = tl.sub_grids.iter().map(|s| s.cell_count()).sum();
+                if tl.sub_grids.len() as u64 != tl.top.cell_count() || tl.cell_start.len() as u64 != leaves + 1 {
+                    return Err(Error::Gpu("two-level grid arrays do not match its dimensions".into()));
+                }
+                bases.cell_start = push(&mut words, &tl.cell_start)?;
+                bases.prim_ids = push(&mut words, &tl.prim_ids)?;
+                let records: Vec<GpuSubGrid> = tl.sub_grids.iter().map(GpuSubGrid::from).collect();
+                bases.sub_grids = push(&mut words, &records)?;
+                (tl.top, None)
+            }
         };
-        if let Some(hashed) = &grid.hashed {
-            bases.hash_slots = push(&mut words, &hashed.slots)?;
-        }
         if indexed_triangles {
             let indices: Vec<[u32; 4]> = scene.triangles.iter().map(|&[a, b, c]| [a, b, c, 0]).collect();
             bases.triangles = push(&mut words, &indices)?;
@@ -141,7 +160,8 @@ impl SceneHeap {
         }
         Ok(SceneHeap {
             grid: GridUniform::new(
-                grid,
+                &lattice,
+                hashed,
                 scene.lights.len() as u32,
                 bases,
                 light_buffer.map_or(0, |b| b.resolution),
@@ -150,7 +170,8 @@ impl SceneHeap {
             words,
             has_normals,
             has_lights: !scene.lights.is_empty(),
-            hashed: grid.hashed.is_some(),
+            hashed: hashed.is_some(),
+            two_level: matches!(accel, Accel::TwoLevel(_)),
             indexed_triangles,
             has_area_lights: area_lights.is_some(),
             has_textures,
@@ -214,7 +235,7 @@ pub(crate) fn buffer_entry(binding: u32, ty: wgpu::BufferBindingType, min: u64) 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::grid::GridOptions;
+    use crate::grid::{Grid, GridOptions};
     use glam::Vec3;
 
     #[test]
@@ -224,7 +245,7 @@ mod tests {
             [Vec3::Z, Vec3::new(1.0, 0.0, 1.0), Vec3::new(0.0, 1.0, 1.0)],
         ]);
         let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
-        let heap = SceneHeap::new(&scene, &grid, None, false, None).unwrap();
+        let heap = SceneHeap::new(&scene, Accel::Grid(&grid), None, false, None).unwrap();
         let g = heap.grid;
         let bases = [g.cell_start_base, g.prim_ids_base, g.triangles_base, g.triangle_materials_base, g.materials_base];
         assert!(bases.iter().all(|b| b % 4 == 0) && heap.words.len() % 4 == 0);

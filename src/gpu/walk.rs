@@ -38,7 +38,7 @@ pub fn gpu_visited_cells(
     if rays.is_empty() {
         return Ok(Vec::new());
     }
-    let uniform = GridUniform::new(grid, 0, HeapBases::default(), 0, (0, 0));
+    let uniform = GridUniform::new(&grid.lattice(), grid.hashed.as_ref(), 0, HeapBases::default(), 0, (0, 0));
     let stride = 4 * uniform.max_steps as u64 + 8 + 1;
     let words = stride * rays.len() as u64;
     if words * 4 > 64 << 20 {

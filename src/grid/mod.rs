@@ -13,7 +13,7 @@ pub use hashed::{hash_cell, HashSlot, HashedCells, EMPTY_KEY};
 pub use lattice::Lattice;
 pub use overlap::triangle_overlaps_box;
 pub use traverse::{
-    Hit, Mailbox, NoMailbox, TestFilter, TraversalCounters, CONFIRM_SLACK, CROSSING_SLACK, MAILBOX_SLOTS,
+    Hit, Mailbox, NoMailbox, TestFilter, TraversalCounters, CONFIRM_REACH, CONFIRM_SLACK, CROSSING_SLACK, MAILBOX_SLOTS,
 };
 
 use glam::Vec3;

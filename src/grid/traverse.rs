@@ -120,6 +120,12 @@ impl TestFilter for Mailbox {
 /// the ray/triangle distance's own rounding. 2^-17 is 64 ulps.
 pub const CONFIRM_SLACK: f32 = 1.0 / 131_072.0;
 
+/// `1 / (1 - CONFIRM_SLACK)` rounded up (1 + 2^-17 + 2^-23): a hit computed at or below `t`
+/// lies at most `t * CONFIRM_REACH` along the exact ray, so a walk that looks for a better hit
+/// goes that far. A product, not a quotient, so every device computes it alike (Vulkan allows
+/// division 2.5 ulps of error).
+pub const CONFIRM_REACH: f32 = 1.000_007_748_603_820_8;
+
 impl Grid {
     /// Walks every cell the ray passes through between `t_min` and `t_max`, in order, calling
     /// `visit(cell_index, confirm_below)`: [`Lattice::walk_settled`](super::Lattice::walk_settled) over this
@@ -270,4 +276,17 @@ fn any_hit_in<const KX: usize, const KY: usize, const KZ: usize>(
     });
     counters.tests += tests;
     hit.is_some()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn confirm_reach_is_the_reciprocal_of_the_confirm_slack_rounded_up() {
+        let exact = 1.0 / (1.0 - CONFIRM_SLACK as f64);
+        assert!(CONFIRM_REACH as f64 >= exact);
+        assert!((f32::from_bits(CONFIRM_REACH.to_bits() - 1) as f64) < exact);
+        assert_eq!(CONFIRM_REACH, 1.0 + 2f32.powi(-17) + 2f32.powi(-23));
+    }
 }

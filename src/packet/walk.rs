@@ -9,7 +9,7 @@ use super::simd::Avx2;
 use super::simd::{Portable, Simd};
 use super::{PacketAccel, RayPacket, GROUPS, LANES, MAX_RAYS};
 use crate::geometry::CROSSING_SLACK;
-use crate::grid::{Hit, Lattice, TraversalCounters, CONFIRM_SLACK};
+use crate::grid::{Hit, Lattice, TraversalCounters, CONFIRM_REACH, CONFIRM_SLACK};
 
 /// No hit yet.
 const NONE: u32 = u32::MAX;
@@ -377,7 +377,7 @@ fn test_ids<S: Simd, const KX: usize, const KY: usize, const KZ: usize, const AN
                 if better {
                     s.best_t[l] = t[i];
                     s.hit |= 1u64 << l;
-                    s.reach[l] = (t[i] / (1.0 - CONFIRM_SLACK)).min(p.t_max[l]);
+                    s.reach[l] = (t[i] * CONFIRM_REACH).min(p.t_max[l]);
                     s.prim[l] = id;
                     s.u[l] = u[i];
                     s.v[l] = v[i];

@@ -8,7 +8,7 @@
 //! leaf cell's and the top cell's confirmation threshold (every cell of either level the ray
 //! passes through before it has then been visited), and after a whole top cell when it is at
 //! most the top cell's. Until then it is carried on, into later leaf cells and top cells. A
-//! sub-grid is walked only up to the candidate's distance (widened by [`CONFIRM_SLACK`], so a
+//! sub-grid is walked only up to the candidate's distance (widened by [`CONFIRM_REACH`], so a
 //! tie is still met), so a sub-grid beyond the candidate, like one whose box the ray misses,
 //! costs one slab test. A top cell's own triangles (those spanning most of it) are tested
 //! before its sub-grid is walked.
@@ -19,7 +19,7 @@ use glam::Vec3;
 
 use super::TwoLevelGrid;
 use crate::geometry::{intersect_triangle_in, Ray};
-use crate::grid::{Hit, NoMailbox, TestFilter, TraversalCounters, CONFIRM_SLACK};
+use crate::grid::{Hit, NoMailbox, TestFilter, TraversalCounters, CONFIRM_REACH};
 
 impl TwoLevelGrid {
     /// The nearest hit in `(t_min, t_max]`; equal distances resolve to the lowest primitive id,
@@ -143,7 +143,7 @@ fn closest_hit_in<const KX: usize, const KY: usize, const KZ: usize>(
         test(grid.big(sub), &mut best, &mut best_t);
         if sub.has_leaves() {
             // A hit computed at or below best_t lies at most this far along the exact ray.
-            let reach = if best.is_some() { (best_t / (1.0 - CONFIRM_SLACK)).min(t_max) } else { t_max };
+            let reach = if best.is_some() { (best_t * CONFIRM_REACH).min(t_max) } else { t_max };
             let first = sub.first_cell as usize;
             let leaf = sub.lattice().walk_settled(ray, t_min, reach, &mut leaf_cells, |cell, leaf_confirm| {
                 test(grid.leaf(first + cell), &mut best, &mut best_t);

@@ -124,7 +124,7 @@ pub const CONFIRM_SLACK: f32 = 1.0 / 131_072.0;
 /// lies at most `t * CONFIRM_REACH` along the exact ray, so a walk that looks for a better hit
 /// goes that far. A product, not a quotient, so every device computes it alike (Vulkan allows
 /// division 2.5 ulps of error).
-pub const CONFIRM_REACH: f32 = 1.000_007_748_603_820_8;
+pub const CONFIRM_REACH: f32 = 1.0 + 1.0 / 131_072.0 + 1.0 / 8_388_608.0;
 
 impl Grid {
     /// Walks every cell the ray passes through between `t_min` and `t_max`, in order, calling

@@ -17,14 +17,15 @@ fn render_init(@builtin(global_invocation_id) gid: vec3<u32>) {
 }
 
 @compute @workgroup_size(8, 8, 1)
-fn render_advance(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+fn render_advance(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     if lid == 0u {
         atomicStore(&render_live, 0u);
     }
     workgroupBarrier();
-    if gid.x < band.width && gid.y < band.height {
-        let index = gid.y * band.width + gid.x;
-        if pixel_advance(index, band.x0 + gid.x, band.y0 + gid.y) == PIXEL_LIVE {
+    let at = pixel_of_invocation(wg, lid);
+    if at.x < band.width && at.y < band.height {
+        let index = at.y * band.width + at.x;
+        if pixel_advance(index, band.x0 + at.x, band.y0 + at.y) == PIXEL_LIVE {
             atomicAdd(&render_live, 1u);
         }
     }

@@ -7,15 +7,16 @@
 var<workgroup> texture_live: atomic<u32>;
 
 @compute @workgroup_size(8, 8, 1)
-fn render_texture_main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+fn render_texture_main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     if lid == 0u {
         atomicStore(&texture_live, 0u);
     }
     workgroupBarrier();
-    if gid.x < band.width && gid.y < band.height {
-        let index = gid.y * band.width + gid.x;
-        let x = band.x0 + gid.x;
-        let y = band.y0 + gid.y;
+    let at = pixel_of_invocation(wg, lid);
+    if at.x < band.width && at.y < band.height {
+        let index = at.y * band.width + at.x;
+        let x = band.x0 + at.x;
+        let y = band.y0 + at.y;
         let state = pixel_advance(index, x, y);
         if state == PIXEL_LIVE {
             atomicAdd(&texture_live, 1u);

@@ -14,10 +14,10 @@ use crate::two_level::{TwoLevelGrid, TwoLevelOptions};
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum AccelKind {
-    /// The uniform grid: the lecture's structure, and the one the GPU walks.
+    /// The uniform grid: the lecture's structure.
     #[default]
     Grid,
-    /// A coarse top grid whose non-empty cells hold their own uniform grids (CPU only for now).
+    /// A coarse top grid whose non-empty cells hold their own uniform grids (CPU and GPU).
     TwoLevel,
 }
 

@@ -74,7 +74,7 @@ pub struct BenchConfig {
     #[serde(default)]
     pub light_samples: u32,
     /// Acceleration structure, `grid` or `two-level` (`render --accel`); absent: the backend's
-    /// default (two-level on the CPU, the grid on the GPU). `grid_density` and `grid_storage`
+    /// default (two-level on either). `grid_density` and `grid_storage`
     /// apply to the uniform grid.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub accel: Option<String>,
@@ -137,7 +137,7 @@ impl BenchConfig {
     pub fn accel_kind(&self) -> AccelKind {
         match (self.accel.as_deref(), self.backend.as_str()) {
             (Some("two-level"), _) => AccelKind::TwoLevel,
-            (Some(_), _) | (None, "gpu") => AccelKind::Grid,
+            (Some(_), _) => AccelKind::Grid,
             (None, _) => AccelKind::TwoLevel,
         }
     }
@@ -1005,7 +1005,7 @@ mod tests {
         let accel = |c: &str| sweep(&with_config(c)).unwrap().configs[0].accel_kind();
         assert_eq!(accel(r#"{"name": "a"}"#), AccelKind::TwoLevel);
         assert_eq!(accel(r#"{"name": "a", "accel": "grid"}"#), AccelKind::Grid);
-        assert_eq!(accel(r#"{"name": "a", "backend": "gpu"}"#), AccelKind::Grid);
+        assert_eq!(accel(r#"{"name": "a", "backend": "gpu"}"#), AccelKind::TwoLevel);
         assert_eq!(accel(r#"{"name": "a", "backend": "gpu", "accel": "two-level"}"#), AccelKind::TwoLevel);
         assert!(err(r#"{"scenes": [], "width": 0, "height": 12, "repetitions": 1, "configs": [{"name": "x"}]}"#)
             .contains("zero side"));

@@ -140,8 +140,8 @@ struct RenderArgs {
     #[arg(long, default_value_t = 0x5eed, allow_negative_numbers = true)]
     seed: u64,
     /// Acceleration structure: the uniform grid, or a two-level grid (a coarse top grid whose
-    /// non-empty cells hold their own grids; CPU only for now). auto: two-level on the CPU
-    /// (measured faster on every shared model), the grid for --gpu and --reference.
+    /// non-empty cells hold their own grids). auto: two-level on the CPU and the GPU (measured
+    /// faster on the shared models, docs/gpu.md), the grid for --reference.
     #[arg(long, value_enum, default_value_t = AccelArg::Auto)]
     accel: AccelArg,
     /// Grid density lambda: cells per triangle.
@@ -249,7 +249,7 @@ enum MailboxArg {
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum AccelArg {
-    /// Two-level on the CPU, the uniform grid for --gpu and --reference.
+    /// Two-level on the CPU and the GPU, the uniform grid for --reference.
     Auto,
     /// The uniform grid.
     Grid,
@@ -797,7 +797,7 @@ fn render(args: RenderArgs) -> Result<(), Error> {
     };
     let accel_options = AccelOptions {
         kind: match args.accel {
-            AccelArg::Auto if args.gpu || args.reference => AccelKind::Grid,
+            AccelArg::Auto if args.reference => AccelKind::Grid,
             AccelArg::Auto | AccelArg::TwoLevel => AccelKind::TwoLevel,
             AccelArg::Grid => AccelKind::Grid,
         },

@@ -777,8 +777,7 @@ fn two_level_options_refuse_what_they_cannot_do_in_one_line() {
     let scene = some_scene(dir.path());
     let out = dir.path().join("out.png");
     let o = s(&out);
-    assert_refused(&["render", s(&scene), "-o", o, "--gpu", "--accel", "two-level"], &out, "CPU only");
-    assert_refused(&["render", s(&scene), "-o", o, "--reference", "--accel", "two-level"], &out, "CPU only");
+    assert_refused(&["render", s(&scene), "-o", o, "--reference", "--accel", "two-level"], &out, "uniform grid");
     assert_refused(&["render", s(&scene), "-o", o, "--accel", "two-level", "--top-density", "0"], &out, "density");
     assert_refused(&["render", s(&scene), "-o", o, "--accel", "two-level", "--leaf-density", "-2"], &out, "density");
     assert_refused(&["render", s(&scene), "-o", o, "--accel", "three-level"], &out, "three-level");

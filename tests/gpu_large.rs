@@ -11,6 +11,7 @@ use gridtrace::gpu::{GpuOptions, GpuTracer};
 use gridtrace::grid::{Grid, GridOptions};
 use gridtrace::render::{AovSet, CpuTracer, RenderSettings};
 use gridtrace::scene::{self, LoadOptions, Scene};
+use gridtrace::two_level::{TwoLevelGrid, TwoLevelOptions};
 
 const ALL_AOVS: AovSet = AovSet { depth: true, prim: true, visibility: true };
 
@@ -183,4 +184,11 @@ fn a_dense_teapot_in_a_stadium_renders_with_the_cpus_primitive_ids() {
     println!("{} advance dispatches", tracer.timings().advance_dispatches);
     assert_eq!(cpu.prim, gpu.prim, "primitive ids");
     assert_parity("dense teapot in a stadium", &cpu, &gpu);
+    // The two-level grid, the GPU's default, gives the teapot its own fine cells.
+    let two_level = TwoLevelGrid::build(&scene, &TwoLevelOptions::default()).unwrap();
+    let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &two_level, GpuOptions::default()).unwrap();
+    let gpu = tracer.render(&frame, &settings, &|_| {}).unwrap();
+    println!("two-level: {} advance dispatches", tracer.timings().advance_dispatches);
+    assert_eq!(cpu.prim, gpu.prim, "two-level: primitive ids");
+    assert_parity("dense teapot in a stadium, two-level", &cpu, &gpu);
 }

@@ -430,7 +430,8 @@ fn texture_free_scenes_trace_todays_rays_and_images_on_the_gpu() {
     let dir = tempfile::tempdir().unwrap();
     for before in BEFORE {
         let name = format!("gpu {} {:?}", before.scene, before.args);
-        let (pfm, stats) = render(dir.path(), before, "--gpu");
+        // The structure these figures were recorded on (the GPU's default is now two-level).
+        let (pfm, stats) = render_with(dir.path(), before, "--gpu", &["--accel", "grid"]);
         assert_untextured(&name, &stats);
         let (p, s, pt, st) = counts(&stats);
         assert_eq!((p, s), before.rays, "{name}: rays");

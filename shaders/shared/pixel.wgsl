@@ -25,6 +25,15 @@ const PH_DONE: u32 = 7u;
 // 2 (the timed shade kernel): their shading, each parked at the next PH_GEN.
 override STAGE: u32 = 0u;
 
+// The band pixel invocation `lid` of 8 x 8 workgroup `wg` advances: each run of eight
+// consecutive invocations (one SIMD group on lavapipe, whose lanes step together) covers a 4 x 2
+// tile rather than a row of 8, as the CPU's packets do, so its rays stay closer together.
+fn pixel_of_invocation(wg: vec3<u32>, lid: u32) -> vec2<u32> {
+    let x = (lid & 3u) | ((lid >> 1u) & 4u);
+    let y = ((lid >> 2u) & 1u) | ((lid >> 3u) & 6u);
+    return vec2<u32>(8u * wg.x + x, 8u * wg.y + y);
+}
+
 // pixel_advance's answers.
 const PIXEL_IDLE: u32 = 0u;
 const PIXEL_LIVE: u32 = 1u;

@@ -39,8 +39,9 @@ fn structures<'a>(grid: &'a Grid, two_level: &'a [TwoLevelGrid]) -> Vec<Accel<'a
     std::iter::once(Accel::from(grid)).chain(two_level.iter().map(Accel::from)).collect()
 }
 
-/// The same view on both tracers (GPU `None` without an adapter outside CI). The CPU render is
-/// repeated on two-level grids, which must give the same image and AOVs to the bit.
+/// The same view on both tracers (GPU `None` without an adapter outside CI; the GPU's render on
+/// the uniform grid is returned). The CPU render is repeated on two-level grids, which must give
+/// the same image and AOVs to the bit, and so must the GPU's on the first of them.
 fn render_both(
     scene: &Scene,
     grid: &Grid,
@@ -58,6 +59,16 @@ fn render_both(
         assert_eq!(cpu.color, other.color, "two-level (top {top:?}) colors differ");
     }
     let gpu = gpu_context().map(|ctx| {
+        // The GPU on the two-level grid whose top planes are the uniform grid's (where these
+        // cases put their triangles and rays) walks as the CPU does: the CPU's image, bit for bit.
+        let two_level = &two_level_grids(scene, grid)[0];
+        let mut t = GpuTracer::new(&ctx.device, &ctx.queue, scene, two_level, GpuOptions::default()).unwrap();
+        let gpu = t.render(&frame, settings, &|_| {}).unwrap();
+        let top = two_level.info.top_dims;
+        assert_eq!(cpu.prim, gpu.prim, "GPU two-level (top {top:?}) hits other triangles than the CPU");
+        assert_eq!(cpu.depth, gpu.depth, "GPU two-level (top {top:?}) depth differs from the CPU's");
+        assert_eq!(cpu.visibility, gpu.visibility, "GPU two-level (top {top:?}) shadows differ from the CPU's");
+        assert_eq!(cpu.color, gpu.color, "GPU two-level (top {top:?}) colors differ from the CPU's");
         let mut t = GpuTracer::new(&ctx.device, &ctx.queue, scene, grid, GpuOptions::default()).unwrap();
         t.render(&frame, settings, &|_| {}).unwrap()
     });

@@ -391,6 +391,11 @@ fn main() -> ExitCode {
         }
         Err(_) => {
             let what = panic_message.lock().ok().and_then(|s| s.clone()).unwrap_or_else(|| "unknown panic".into());
+            // A reader that closed our stdout (`| head`) is not a bug: end quietly, as a tool
+            // killed by SIGPIPE does (status 128 + 13).
+            if what.starts_with("failed printing to stdout") && what.contains("Broken pipe") {
+                return ExitCode::from(141);
+            }
             eprintln!("error: internal error ({what}); this is a bug in gridtrace, please report it with the input");
             ExitCode::from(70)
         }

@@ -608,6 +608,25 @@ fn a_panic_is_one_line_and_exit_70() {
     assert!(!out.exists());
 }
 
+/// A reader that closes gridtrace's stdout (`gridtrace render ... --stats | head -c 0`) is not a
+/// bug: the command ends quietly with SIGPIPE's status (141), not "internal error".
+#[test]
+fn a_closed_stdout_ends_quietly() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x.png");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let r = Command::new(env!("CARGO_BIN_EXE_gridtrace"))
+        .args(["render", scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "--width", "8", "--stats", "-q"])
+        .stdout(writer)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(141), "{stderr}");
+    assert!(!stderr.contains("internal error"), "{stderr}");
+}
+
 /// Flags whose values imply unbounded work or a meaningless image are refused up front.
 #[test]
 fn flags_out_of_range_are_refused() {

@@ -75,3 +75,37 @@ fn many_frames_into_the_callers_texture_keep_memory_flat() {
         assert!(growth < 8 << 20, "resident memory grew {:.1} MiB from frame 100 to {frames}", mib(growth));
     }
 }
+
+/// A queue that does not finish in time gives an error naming the wait, never a hang: a render
+/// of the README's Cornell box (nine lights, 640 x 640) on a tracer whose wait is 1 ms. Then a
+/// lost device (destroyed under the tracer, as a driver reset would leave it) gives an error too.
+#[test]
+fn a_queue_that_times_out_and_a_lost_device_are_errors_not_hangs() {
+    let Some(ctx) = context() else { return };
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    let scene = scene::load(&path, &LoadOptions::default()).unwrap();
+    let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+    let camera = scene.cameras.first().copied().unwrap_or_else(|| scene.default_camera());
+    let settings = gridtrace::render::RenderSettings { width: 640, height: 640, ..Default::default() };
+    let frame = camera.frame(settings.width, settings.height).unwrap();
+    let one_line = |e: gridtrace::Error| {
+        let text = e.to_string();
+        assert!(!text.contains('\n'), "{text}");
+        text
+    };
+    let options = GpuOptions { timeout: std::time::Duration::from_millis(1), ..GpuOptions::default() };
+    let started = std::time::Instant::now();
+    let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options).unwrap();
+    let err = tracer.render(&frame, &settings, &|_| {}).err().expect("a 1 ms wait cannot see this frame through");
+    let text = one_line(err);
+    assert!(text.contains("did not finish") || text.contains("never completed"), "{text}");
+    drop(tracer);
+    // A tracer on a device that is then lost.
+    let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+    ctx.device.destroy();
+    let err = tracer.render(&frame, &settings, &|_| {}).err().expect("a lost device renders nothing");
+    let text = one_line(err);
+    println!("lost device: {text}");
+    assert!(text.contains("lost") || text.contains("destroyed") || text.contains("invalid"), "{text}");
+    assert!(started.elapsed().as_secs() < 100, "the errors took {:?}", started.elapsed());
+}

@@ -843,7 +843,7 @@ impl GpuTracer {
                 self.options.rounds_per_submit,
                 self.options.timeout.as_secs_f64()
             )),
-            other => Error::Gpu(format!("waiting for the GPU failed: {other}")),
+            other => Error::Gpu(format!("waiting for the GPU failed (the device may be lost): {}", one_line(&other.to_string()))),
         })?;
         match receiver.recv_timeout(self.options.timeout) {
             Ok(Ok(())) => Ok(()),

@@ -83,6 +83,9 @@ pub struct BenchConfig {
 /// Largest generated height field of a triangle-scaling series.
 pub const MAX_SCALING_TRIANGLES: usize = 1 << 26;
 
+/// Most timed repetitions a sweep may ask for.
+pub const MAX_REPETITIONS: usize = 1000;
+
 impl BenchConfig {
     /// Refuses settings no backend can run: an unknown backend or storage, a density, sample
     /// count or light-sample count out of range, a bad adaptive threshold.
@@ -496,10 +499,28 @@ impl Sweep {
             .chain(sweep.scenes.iter().filter_map(|s| s.width.zip(s.height)))
             .chain(sweep.scaling_pixels.iter().flat_map(|p| p.sizes.iter().map(|&[w, h]| (w, h))))
             .chain(sweep.scaling_triangles.iter().filter_map(|t| t.width.zip(t.height)));
-        for (width, height) in sizes {
+        let sizes: Vec<(u32, u32)> = sizes.collect();
+        for &(width, height) in &sizes {
             let settings = RenderSettings { width, height, ..Default::default() };
             if let Err(e) = settings.validate() {
                 return invalid(e.to_string());
+            }
+        }
+        if sweep.repetitions > MAX_REPETITIONS {
+            return invalid(format!("repetitions {} must be at most {MAX_REPETITIONS}", sweep.repetitions));
+        }
+        // Each render's rays (the camera ray, the one point light's shadow ray and the area-light
+        // samples, per sample) within what one render may cast, as `render` checks its own.
+        let configs = sweep
+            .configs
+            .iter()
+            .chain(sweep.scaling_triangles.iter().flat_map(|t| &t.configs))
+            .chain(sweep.scaling_pixels.iter().flat_map(|p| &p.configs));
+        for c in configs {
+            for &(width, height) in &sizes {
+                if let Err(e) = crate::render::check_work(width, height, c.spp, 2 + c.light_samples as u64) {
+                    return invalid(format!("config \"{}\": {e}", c.name));
+                }
             }
         }
         if let Some(&n) =
@@ -1002,6 +1023,11 @@ mod tests {
         assert!(err(&with_config(r#"{"name": "a", "light_samples": 100000}"#)).contains("light_samples 100000"));
         assert!(err(&with_config(r#"{"name": "a", "spp": 2, "adaptive": 0.1}"#)).contains("--spp 4 or more"));
         assert!(err(&with_config(r#"{"name": "a", "accel": "bvh"}"#)).contains("unknown accel bvh"));
+        let huge = r#"{"scenes": [], "width": 8192, "height": 8192, "repetitions": 1, "configs": [{"name": "a", "spp": 4096, "light_samples": 64}]}"#;
+        assert!(err(huge).contains("more than the"), "{}", err(huge));
+        let forever =
+            r#"{"scenes": [], "width": 16, "height": 12, "repetitions": 1000000000, "configs": [{"name": "a"}]}"#;
+        assert!(err(forever).contains("repetitions 1000000000 must be at most 1000"));
         let accel = |c: &str| sweep(&with_config(c)).unwrap().configs[0].accel_kind();
         assert_eq!(accel(r#"{"name": "a"}"#), AccelKind::TwoLevel);
         assert_eq!(accel(r#"{"name": "a", "accel": "grid"}"#), AccelKind::Grid);

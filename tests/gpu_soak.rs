@@ -96,14 +96,14 @@ fn a_queue_that_times_out_and_a_lost_device_are_errors_not_hangs() {
     let options = GpuOptions { timeout: std::time::Duration::from_millis(1), ..GpuOptions::default() };
     let started = std::time::Instant::now();
     let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options).unwrap();
-    let err = tracer.render(&frame, &settings, &|_| {}).err().expect("a 1 ms wait cannot see this frame through");
+    let err = tracer.render(&frame, &settings, &|_| {}).expect_err("a 1 ms wait cannot see this frame through");
     let text = one_line(err);
     assert!(text.contains("did not finish") || text.contains("never completed"), "{text}");
     drop(tracer);
     // A tracer on a device that is then lost.
     let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
     ctx.device.destroy();
-    let err = tracer.render(&frame, &settings, &|_| {}).err().expect("a lost device renders nothing");
+    let err = tracer.render(&frame, &settings, &|_| {}).expect_err("a lost device renders nothing");
     let text = one_line(err);
     println!("lost device: {text}");
     assert!(text.contains("lost") || text.contains("destroyed") || text.contains("invalid"), "{text}");

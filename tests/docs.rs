@@ -1,5 +1,6 @@
 //! The docs cannot go stale unnoticed: every command they show is checked against the real CLI,
-//! every relative link against the files, and the CLI reference against the CLI's own flags.
+//! the cheap ones are run, every relative link is checked against the files, and the CLI
+//! reference against the CLI's own flags.
 //!
 //! Commands are found in fenced code blocks (line by line, `\` continuations joined) and in
 //! inline code spans (which may run over a line break) of README.md, BENCHMARKS.md and
@@ -13,6 +14,19 @@
 //!   for alternatives, each of which is parsed;
 //! - names only input files that exist: `scenes/...`, `benches/...` always, `../shared/models/...`
 //!   only where `../shared/models` exists beside the checkout (a clone without it passes).
+//!
+//! **Run, not only parsed:** every `gridtrace` (or `cargo run --release -- ...`) command in a
+//! shell block (info string `sh`, `bash`, `shell` or `console`) runs as written, environment
+//! prefixes included (a timing wrapper is left out), each alternative of `a|b` once, and must
+//! succeed and write every output it names (`-o`, `--aov`, `--out`, `--plots`, `--diff`). A
+//! document's commands run in order in one scratch directory of its own, where `scenes/` and
+//! `benches/` are the checkout's and `../shared` is the one beside the checkout, so outputs are
+//! relative paths there. A command that names `../shared/models` runs only where that exists; a
+//! `--gpu` command without an adapter is reported and passes, except under `CI=true`. A command
+//! already run for an earlier document is not run again: its outputs are copied. Measurements
+//! (full-size renders, sweeps of minutes, placeholders such as `MODEL`) go in a block whose info
+//! string is `sh measured`: those are parsed only, as are inline spans. `cargo test` commands are
+//! what `.ci/run` runs (checked for the README's below).
 //!
 //! `cargo run --example NAME`, `cargo test --test NAME`, `cargo bench --bench NAME` and
 //! `--features F` must name an example, test, bench or feature that exists.
@@ -60,17 +74,28 @@ fn read(path: &Path) -> String {
 // ---------------------------------------------------------------------------------------------
 // Extraction
 
-/// A command found in a document: its 1-based line and its text.
+/// A command found in a document: its 1-based line, its text and whether the test runs it.
 #[derive(Debug, Clone, PartialEq)]
 struct Found {
     line: usize,
     text: String,
+    /// A line of a shell block not marked `measured`.
+    run: bool,
+}
+
+/// Whether the lines of a fenced block with this info string are run: a shell block's are,
+/// unless it is marked `measured`.
+fn runs_block(info: &str) -> bool {
+    let mut words = info.split_whitespace();
+    let shell = words.next().is_some_and(|lang| matches!(lang, "sh" | "bash" | "shell" | "console"));
+    shell && !words.any(|w| w == "measured")
 }
 
 /// The command-like snippets of a Markdown text: lines of fenced blocks and inline code spans.
 fn snippets(markdown: &str) -> Vec<Found> {
     let mut out = Vec::new();
     let mut in_fence = false;
+    let mut run = false;
     let mut pending: Option<Found> = None;
     // Prose lines (outside fences) are joined per paragraph so a span may cross a line break.
     let mut para = String::new();
@@ -81,20 +106,21 @@ fn snippets(markdown: &str) -> Vec<Found> {
     };
     for (i, line) in markdown.lines().enumerate() {
         let n = i + 1;
-        if line.trim_start().starts_with("```") {
+        if let Some(info) = line.trim_start().strip_prefix("```") {
             flush_para(&mut para, para_start, &mut out);
             in_fence = !in_fence;
+            run = in_fence && runs_block(info);
             continue;
         }
         if in_fence {
             let text = line.trim();
             let text = text.strip_prefix("$ ").unwrap_or(text);
             let joined = match pending.take() {
-                Some(p) => Found { line: p.line, text: format!("{} {}", p.text, text) },
-                None => Found { line: n, text: text.to_string() },
+                Some(p) => Found { line: p.line, text: format!("{} {}", p.text, text), run },
+                None => Found { line: n, text: text.to_string(), run },
             };
             if let Some(stripped) = joined.text.strip_suffix('\\') {
-                pending = Some(Found { line: joined.line, text: stripped.trim_end().to_string() });
+                pending = Some(Found { line: joined.line, text: stripped.trim_end().to_string(), run });
             } else {
                 out.push(joined);
             }
@@ -124,7 +150,7 @@ fn inline_spans(para: &str, start: usize) -> Vec<Found> {
         let span = &after[..close];
         // Table cells escape the pipe.
         let text = span.replace("\\|", "|").replace('\n', " ");
-        out.push(Found { line, text: text.trim().to_string() });
+        out.push(Found { line, text: text.trim().to_string(), run: false });
         line += span.matches('\n').count();
         rest = &after[close + 1..];
     }
@@ -171,15 +197,23 @@ enum Invocation {
     CargoRun(Vec<String>, Vec<String>),
 }
 
+/// Environment assignments (`NAME=value`) a command starts with.
+type Env = Vec<(String, String)>;
+
 /// The invocations in one snippet (segments split at `&&`, `||` and `;`), or none when it does
 /// not start like a command.
 fn invocations(snippet: &str) -> Vec<Invocation> {
+    commands(snippet).into_iter().map(|(_, inv)| inv).collect()
+}
+
+/// The invocations in one snippet with the environment each is given.
+fn commands(snippet: &str) -> Vec<(Env, Invocation)> {
     let mut out = Vec::new();
     let mut segment = Vec::new();
     for w in words(snippet).into_iter().chain([";".to_string()]) {
         if w == "&&" || w == "||" || w == ";" {
-            if let Some(inv) = invocation(&segment) {
-                out.push(inv);
+            if let Some(command) = invocation(&segment) {
+                out.push(command);
             }
             segment.clear();
         } else {
@@ -189,10 +223,11 @@ fn invocations(snippet: &str) -> Vec<Invocation> {
     out
 }
 
-fn invocation(words: &[String]) -> Option<Invocation> {
+fn invocation(words: &[String]) -> Option<(Env, Invocation)> {
     let mut w = words;
-    // Environment assignments.
-    while w.first().is_some_and(|x| is_env_assignment(x)) {
+    let mut env = Env::new();
+    while let Some((name, value)) = w.first().filter(|x| is_env_assignment(x)).and_then(|x| x.split_once('=')) {
+        env.push((name.to_string(), value.to_string()));
         w = &w[1..];
     }
     // A timing wrapper.
@@ -210,15 +245,15 @@ fn invocation(words: &[String]) -> Option<Invocation> {
     }
     let first = w.first()?;
     if first == "gridtrace" || first.ends_with("target/release/gridtrace") {
-        return Some(Invocation::Gridtrace(w[1..].to_vec()));
+        return Some((env, Invocation::Gridtrace(w[1..].to_vec())));
     }
     if first == "cargo" && w.get(1).is_some_and(|c| c == "run" || c == "test" || c == "bench") {
         let sub = &w[1..];
         if sub[0] == "run" && !sub.iter().any(|x| x == "--example" || x == "--bin") {
             let sep = sub.iter().position(|x| x == "--")?;
-            return Some(Invocation::CargoRun(sub[..sep].to_vec(), sub[sep + 1..].to_vec()));
+            return Some((env, Invocation::CargoRun(sub[..sep].to_vec(), sub[sep + 1..].to_vec())));
         }
-        return Some(Invocation::Cargo(sub.to_vec()));
+        return Some((env, Invocation::Cargo(sub.to_vec())));
     }
     None
 }
@@ -318,12 +353,12 @@ fn variants(args: &[String]) -> Vec<Vec<String>> {
         .collect()
 }
 
-/// Checks one gridtrace command; the error says what is wrong.
-fn check_gridtrace(args: &[String]) -> Result<(), String> {
-    // A pipe or a redirection ends the command.
+/// A command's own words (a pipe or a redirection ends it), and whether it elides something
+/// (`...`, `..`, `[options]`), in which case the brackets and elisions are dropped.
+fn command_words(args: &[String]) -> (Vec<String>, bool) {
     let end = args.iter().position(|a| a == "|" || a.starts_with('>') || a.starts_with("2>")).unwrap_or(args.len());
     let elided = args.iter().any(|a| a == "..." || a == ".." || a.starts_with('['));
-    let args: Vec<String> = if elided {
+    let words = if elided {
         args.iter()
             .map(|a| a.trim_matches(|c| c == '[' || c == ']').to_string())
             .filter(|a| !a.is_empty() && a != "|" && a != "..." && a != "..")
@@ -331,6 +366,12 @@ fn check_gridtrace(args: &[String]) -> Result<(), String> {
     } else {
         args[..end].to_vec()
     };
+    (words, elided)
+}
+
+/// Checks one gridtrace command; the error says what is wrong.
+fn check_gridtrace(args: &[String]) -> Result<(), String> {
+    let (args, elided) = command_words(args);
     // The program named alone (`gridtrace`, `target/release/gridtrace`) is a mention.
     let Some(sub) = args.first() else { return Ok(()) };
     // `gridtrace --version`: a top-level flag.
@@ -482,6 +523,163 @@ fn check_markdown(markdown: &str) -> (usize, Vec<String>) {
 }
 
 // ---------------------------------------------------------------------------------------------
+// Running
+
+/// What running the commands of the shell blocks came to.
+#[derive(Default)]
+struct Runs {
+    /// Commands run (each alternative counted).
+    ran: usize,
+    /// Commands whose outputs were copied from an earlier document's identical command.
+    reused: usize,
+    /// Commands not run here, and why (no GPU adapter, no shared models).
+    skipped: Vec<String>,
+    /// The outputs of each command run so far, by environment and arguments, in the scratch
+    /// directory of the document that ran it.
+    done: HashMap<(Env, Vec<String>), (PathBuf, Vec<String>)>,
+}
+
+/// A document's scratch directory: the working directory of its commands, with the checkout's
+/// `scenes/` and `benches/` in it and `../shared` beside it where the checkout has one.
+struct Scratch {
+    _dir: tempfile::TempDir,
+    cwd: PathBuf,
+}
+
+impl Scratch {
+    fn new() -> Scratch {
+        let dir = tempfile::tempdir().expect("scratch directory");
+        let cwd = dir.path().join("gridtrace");
+        std::fs::create_dir(&cwd).unwrap();
+        for name in ["scenes", "benches"] {
+            std::os::unix::fs::symlink(root().join(name), cwd.join(name)).unwrap();
+        }
+        let shared = root().join("../shared");
+        if shared.is_dir() {
+            std::os::unix::fs::symlink(shared, dir.path().join("shared")).unwrap();
+        }
+        Scratch { _dir: dir, cwd }
+    }
+}
+
+/// The output paths a gridtrace command names (`-o`, `--output`, `--aov KIND=PATH`, `--out`,
+/// `--plots`, `--diff`).
+fn outputs(args: &[String]) -> Vec<String> {
+    let mut out = Vec::new();
+    for (i, a) in args.iter().enumerate() {
+        let (flag, inline) = match a.split_once('=') {
+            Some((f, v)) if f.starts_with("--") => (f, Some(v.to_string())),
+            _ => (a.as_str(), None),
+        };
+        if matches!(flag, "-o" | "--output" | "--out" | "--plots" | "--diff" | "--aov") {
+            let Some(value) = inline.or_else(|| args.get(i + 1).cloned()) else { continue };
+            let path = if flag == "--aov" { value.split_once('=').map(|(_, p)| p.to_string()) } else { Some(value) };
+            out.extend(path);
+        }
+    }
+    out
+}
+
+/// Copies a file, or the files of a directory, from one scratch directory to another.
+fn copy_output(from: &Path, to: &Path) -> std::io::Result<()> {
+    if from.is_dir() {
+        std::fs::create_dir_all(to)?;
+        for entry in std::fs::read_dir(from)? {
+            let entry = entry?;
+            copy_output(&entry.path(), &to.join(entry.file_name()))?;
+        }
+        Ok(())
+    } else {
+        if let Some(parent) = to.parent() {
+            std::fs::create_dir_all(parent)?;
+        }
+        std::fs::copy(from, to).map(|_| ())
+    }
+}
+
+/// Runs one gridtrace command of a shell block in `scratch`; the error says what went wrong.
+fn run_gridtrace(runs: &mut Runs, scratch: &Scratch, env: &Env, args: &[String]) -> Result<(), String> {
+    let (args, elided) = command_words(args);
+    let shown = || format!("gridtrace {}", args.join(" "));
+    if elided {
+        return Err(format!("`{}` elides arguments: a shell block's commands are run, so mark it `measured`", shown()));
+    }
+    if args.len() < 2 {
+        return Ok(());
+    }
+    if args.iter().any(|a| a.starts_with("../shared/models/")) && !root().join("../shared/models").is_dir() {
+        runs.skipped.push(format!("`{}`: no ../shared/models beside the checkout", shown()));
+        return Ok(());
+    }
+    for variant in variants(&args) {
+        let written = outputs(&variant);
+        if let Some(bad) = written.iter().find(|p| Path::new(p).is_absolute() || p.split('/').any(|c| c == "..")) {
+            return Err(format!(
+                "`{}` writes `{bad}` outside its working directory: use a relative path, or mark the block `measured`",
+                shown()
+            ));
+        }
+        let key = (env.clone(), variant.clone());
+        if let Some((dir, files)) = runs.done.get(&key) {
+            for f in files {
+                copy_output(&dir.join(f), &scratch.cwd.join(f)).map_err(|e| format!("copying {f}: {e}"))?;
+            }
+            runs.reused += 1;
+            continue;
+        }
+        let start = std::time::Instant::now();
+        let out = Command::new(env!("CARGO_BIN_EXE_gridtrace"))
+            .args(&variant)
+            .envs(env.iter().map(|(k, v)| (k, v)))
+            .current_dir(&scratch.cwd)
+            .stdin(std::process::Stdio::null())
+            .output()
+            .expect("run gridtrace");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        if !out.status.success() {
+            let no_adapter = variant.iter().any(|a| a == "--gpu") && stderr.contains("no GPU adapter");
+            if no_adapter && std::env::var("CI").as_deref() != Ok("true") {
+                runs.skipped.push(format!("`gridtrace {}`: {}", variant.join(" "), stderr.trim()));
+                continue;
+            }
+            return Err(format!("`gridtrace {}` failed ({}): {}", variant.join(" "), out.status, stderr.trim()));
+        }
+        if let Some(missing) = written.iter().find(|p| !scratch.cwd.join(p).exists()) {
+            return Err(format!("`gridtrace {}` succeeded but wrote no `{missing}`", variant.join(" ")));
+        }
+        println!("{:6.2} s  gridtrace {}", start.elapsed().as_secs_f64(), variant.join(" "));
+        runs.ran += 1;
+        runs.done.insert(key, (scratch.cwd.clone(), written));
+    }
+    Ok(())
+}
+
+/// Runs the commands of a document's shell blocks in a scratch directory of its own; returns the
+/// directory (its outputs are copied from there for later documents) and the failures.
+fn run_markdown(markdown: &str, runs: &mut Runs) -> (Scratch, Vec<String>) {
+    let scratch = Scratch::new();
+    let mut failures = Vec::new();
+    for found in snippets(markdown).into_iter().filter(|f| f.run) {
+        for (env, inv) in commands(&found.text) {
+            let result = match &inv {
+                Invocation::Gridtrace(args) => run_gridtrace(runs, &scratch, &env, args),
+                Invocation::CargoRun(cargo, _) if cargo.iter().any(|a| a.starts_with("--features")) => {
+                    Err("needs cargo features this test's binary was not built with: mark the block `measured`".into())
+                }
+                // `cargo run --release -- ARGS` runs the binary this test was built with.
+                Invocation::CargoRun(_, args) => run_gridtrace(runs, &scratch, &env, args),
+                // `cargo test` is what .ci/run runs; examples and benches are built by it.
+                Invocation::Cargo(_) => Ok(()),
+            };
+            if let Err(e) = result {
+                failures.push(format!("line {}: {e}", found.line));
+            }
+        }
+    }
+    (scratch, failures)
+}
+
+// ---------------------------------------------------------------------------------------------
 // Links
 
 /// GitHub's anchor of a heading.
@@ -556,6 +754,28 @@ fn every_command_in_the_docs_parses() {
     // The extractor must find the docs' commands, not pass on none.
     assert!(total >= 40, "only {total} commands found in the docs");
     println!("{total} commands checked");
+}
+
+#[test]
+fn every_command_in_a_shell_block_runs() {
+    let mut runs = Runs::default();
+    let mut failures = Vec::new();
+    // Scratch directories live until the end: later documents copy outputs from them.
+    let mut scratches = Vec::new();
+    for file in command_docs() {
+        let name = file.strip_prefix(root()).unwrap().display().to_string();
+        let (scratch, fails) = run_markdown(&read(&file), &mut runs);
+        scratches.push(scratch);
+        failures.extend(fails.into_iter().map(|f| format!("{name} {f}")));
+    }
+    assert!(failures.is_empty(), "{} doc command(s) fail when run:\n{}", failures.len(), failures.join("\n"));
+    for s in &runs.skipped {
+        eprintln!("not run here: {s}");
+    }
+    // Marking every block `measured` must not pass: the docs' cheap commands are run.
+    let count = runs.ran + runs.reused + runs.skipped.len();
+    assert!(count >= 20, "only {count} doc commands run");
+    println!("{} doc commands run, {} reused, {} not run here", runs.ran, runs.reused, runs.skipped.len());
 }
 
 #[test]
@@ -673,4 +893,41 @@ fn the_link_checker_refuses_a_missing_file_and_a_missing_heading() {
     assert!(broken[1].contains("no heading #no-such-heading"));
     assert_eq!(slug("`--stats`: the fields"), "--stats-the-fields");
     assert!(names("`-o, --output PATH`", "--output") && !names("`--output-dir`", "--output"));
+}
+
+#[test]
+fn the_runner_runs_shell_blocks_and_refuses_what_fails() {
+    let ok = "```sh\ngridtrace render scenes/cornell-box.gltf -o a.png --width 8 --height 8 --spp 1|4\n\
+              RAYON_NUM_THREADS=1 gridtrace compare a.png a.png --json\n```\n\n\
+              ```sh measured\ngridtrace render MODEL -o /tmp/x.png\n```\n\n\
+              ```text\ngridtrace render SCENE -o OUT\n```\n\n`gridtrace render MODEL -o m.png`\n";
+    let run: Vec<bool> = snippets(ok).iter().map(|f| f.run).collect();
+    assert_eq!(run, [true, true, false, false, false]);
+    let mut runs = Runs::default();
+    let (_scratch, failures) = run_markdown(ok, &mut runs);
+    assert!(failures.is_empty(), "{failures:?}");
+    assert_eq!(runs.ran, 3, "both alternatives and the compare");
+    // The same command for another document: its output is copied, not made again.
+    let (scratch, failures) = run_markdown(
+        "```sh\ngridtrace render scenes/cornell-box.gltf -o a.png --width 8 --height 8 --spp 4\n```\n",
+        &mut runs,
+    );
+    assert!(failures.is_empty() && runs.reused == 1 && scratch.cwd.join("a.png").exists(), "{failures:?}");
+    let bad = [
+        ("gridtrace render scenes/cornell-box.gltf -o a.png --width 8 --spp 0", "failed"),
+        ("gridtrace render MODEL -o a.png --width 8", "failed"),
+        ("gridtrace compare a.png b.png", "failed"),
+        ("gridtrace render scenes/cornell-box.gltf -o /tmp/gridtrace-docs-a.png --width 8", "outside its working"),
+        ("gridtrace render ... --width 8", "elides"),
+        ("cargo run --release --features embree -- bench benches/sweep-embree.json", "features"),
+    ];
+    for (command, why) in bad {
+        let (_scratch, failures) = run_markdown(&format!("```sh\n{command}\n```\n"), &mut Runs::default());
+        assert_eq!(failures.len(), 1, "{command} was accepted");
+        assert!(failures[0].contains(why), "{command}: {}", failures[0]);
+    }
+    assert_eq!(
+        outputs(&words("render s.gltf -o c.exr --aov depth=d.pfm --aov=prim=p.pfm --out r.jsonl --plots p")),
+        ["c.exr", "d.pfm", "p.pfm", "r.jsonl", "p"]
+    );
 }

@@ -6,8 +6,7 @@
 
 use glam::Vec3;
 use gridtrace::gpu::{GpuOptions, GpuTracer};
-use gridtrace::grid::{Grid, GridOptions};
-use gridtrace::scene::{self, LoadOptions};
+use gridtrace::job::{Backend, JobSettings, Prepared};
 
 const WIDTH: u32 = 320;
 const HEIGHT: u32 = 240;
@@ -47,15 +46,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor::default()))?;
     println!("adapter: {}", adapter.get_info().name);
 
-    let mut scene = scene::load(scene_path.as_ref(), &LoadOptions::default())?;
-    let grid = Grid::build(&scene, &GridOptions::default())?;
-    let base = scene.cameras.first().copied().unwrap_or_else(|| scene.default_camera());
-    if scene.lights.is_empty() {
-        let probe = gridtrace::render::CpuTracer::new(&scene, &grid);
-        let light = scene.default_light(&base, |a, b| probe.segment_clear(a, b));
-        scene.lights.push(light);
-    }
-    let mut tracer = GpuTracer::new(&device, &queue, &scene, &grid, GpuOptions::default())?;
+    // The scene as `gridtrace render --gpu` prepares it (its first camera or one framing it, a
+    // default light if it has none, the uniform grid); the tracer goes on our own device.
+    let job = JobSettings { backend: Backend::Gpu, width: Some(WIDTH), height: Some(HEIGHT), ..JobSettings::default() };
+    let prepared = Prepared::new(scene_path.as_ref(), &job, &|_| {})?;
+    let (scene, base) = (&prepared.scene, prepared.camera);
+    let grid = prepared.structure.uniform_grid("the GPU tracer")?;
+    let mut tracer = GpuTracer::new(&device, &queue, scene, grid, GpuOptions::default())?;
 
     let texture = |format, usage| {
         device.create_texture(&wgpu::TextureDescriptor {

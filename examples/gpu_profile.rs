@@ -11,9 +11,7 @@
 use std::time::Instant;
 
 use gridtrace::gpu::{GpuContext, GpuOptions, GpuTracer};
-use gridtrace::grid::{Grid, GridOptions};
-use gridtrace::render::{CpuTracer, RenderSettings};
-use gridtrace::scene::{self, LoadOptions};
+use gridtrace::job::{Backend, JobSettings, Prepared};
 
 /// User + system CPU time of this process (all threads) so far, in seconds, from /proc.
 fn cpu_seconds() -> f64 {
@@ -32,16 +30,11 @@ fn main() -> Result<(), gridtrace::Error> {
     let width = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(512);
     let height = args.get(3).and_then(|a| a.parse().ok()).unwrap_or(384);
     let rounds = args.get(4).and_then(|a| a.parse().ok()).unwrap_or(3);
-    let mut scene = scene::load(path.as_ref(), &LoadOptions::default())?;
-    let grid = Grid::build(&scene, &GridOptions::default())?;
-    let camera = scene.cameras.first().copied().unwrap_or_else(|| scene.default_camera());
-    if scene.lights.is_empty() {
-        let probe = CpuTracer::new(&scene, &grid);
-        let light = scene.default_light(&camera, |a, b| probe.segment_clear(a, b));
-        scene.lights.push(light);
-    }
-    let settings = RenderSettings { width, height, ..Default::default() };
-    let frame = camera.frame(width, height)?;
+    // The scene as `gridtrace render --gpu` prepares it: its first camera (or one framing it),
+    // a default light if it has none, the uniform grid.
+    let job = JobSettings { backend: Backend::Gpu, width: Some(width), height: Some(height), ..JobSettings::default() };
+    let Prepared { scene, structure, frame, settings, .. } = Prepared::new(path.as_ref(), &job, &|_| {})?;
+    let grid = structure.uniform_grid("the GPU tracer")?;
     let ctx = GpuContext::new(None)?;
     let features = ctx.adapter.features();
     println!("adapter: {}", ctx.describe());
@@ -64,7 +57,7 @@ fn main() -> Result<(), gridtrace::Error> {
     for (name, options) in variants {
         let cpu0 = cpu_seconds();
         let t0 = Instant::now();
-        let tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options)?;
+        let tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, grid, options)?;
         let (wall, cpu) = (t0.elapsed().as_secs_f64(), cpu_seconds() - cpu0);
         let t = tracer.timings();
         println!("setup {name}: {:.0} ms ({:.0} ms compiling), cpu/wall {:.2}", t.upload_ms, t.compile_ms, cpu / wall);

@@ -8,26 +8,20 @@
 //! `cargo run --release --example gpu_timing -- ../shared/models/Sponza/Sponza.geom.gltf 1024 768`
 
 use gridtrace::gpu::{GpuContext, GpuOptions, GpuTracer};
-use gridtrace::grid::{Grid, GridOptions};
-use gridtrace::render::{CpuTracer, RenderSettings};
-use gridtrace::scene::{self, LoadOptions};
+use gridtrace::job::{Backend, JobSettings, Prepared};
+use gridtrace::render::CpuTracer;
 
 fn main() -> Result<(), gridtrace::Error> {
     let args: Vec<String> = std::env::args().collect();
     let path = args.get(1).map(String::as_str).unwrap_or("scenes/cornell-box.gltf");
     let width = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(640);
     let height = args.get(3).and_then(|a| a.parse().ok()).unwrap_or(480);
-    let mut scene = scene::load(path.as_ref(), &LoadOptions::default())?;
-    let grid = Grid::build(&scene, &GridOptions::default())?;
-    let camera = scene.cameras.first().copied().unwrap_or_else(|| scene.default_camera());
-    if scene.lights.is_empty() {
-        let probe = CpuTracer::new(&scene, &grid);
-        let light = scene.default_light(&camera, |a, b| probe.segment_clear(a, b));
-        scene.lights.push(light);
-    }
-    let settings = RenderSettings { width, height, ..Default::default() };
-    let frame = camera.frame(width, height)?;
-    let cpu = CpuTracer::new(&scene, &grid).render(&frame, &settings, &|_| {});
+    // The scene as `gridtrace render --gpu` prepares it: its first camera (or one framing it),
+    // a default light if it has none, the uniform grid.
+    let job = JobSettings { backend: Backend::Gpu, width: Some(width), height: Some(height), ..JobSettings::default() };
+    let Prepared { scene, structure, frame, settings, .. } = Prepared::new(path.as_ref(), &job, &|_| {})?;
+    let grid = structure.uniform_grid("the GPU tracer")?;
+    let cpu = CpuTracer::new(&scene, grid).render(&frame, &settings, &|_| {});
     let rays = (cpu.primary.rays + cpu.shadow.rays) as f64;
     println!("cpu: {:.0} ms, {:.2} Mrays/s", cpu.render_ms, rays / (cpu.render_ms * 1e3));
     let ctx = GpuContext::new(None)?;
@@ -47,7 +41,7 @@ fn main() -> Result<(), gridtrace::Error> {
     ];
     let mut tracers = Vec::new();
     for (name, options) in variants {
-        let tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options)?;
+        let tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, grid, options)?;
         let (bytes, _) = tracer.heap_layout();
         println!(
             "gpu {name}: upload {:.0} ms, scene heap {:.1} MiB",
@@ -68,8 +62,8 @@ fn main() -> Result<(), gridtrace::Error> {
 
     let mut dark = scene.clone();
     dark.lights.clear();
-    let specialised = GpuTracer::new(&ctx.device, &ctx.queue, &dark, &grid, base)?;
-    let generic = GpuTracer::new(&ctx.device, &ctx.queue, &dark, &grid, GpuOptions { generic_lighting: true, ..base })?;
+    let specialised = GpuTracer::new(&ctx.device, &ctx.queue, &dark, grid, base)?;
+    let generic = GpuTracer::new(&ctx.device, &ctx.queue, &dark, grid, GpuOptions { generic_lighting: true, ..base })?;
     let mut pair = [
         ("no lights, specialised kernel", specialised, f64::MAX, None),
         ("no lights, generic kernel", generic, f64::MAX, None),

@@ -26,6 +26,7 @@ pub mod error;
 pub mod geometry;
 pub mod gpu;
 pub mod grid;
+pub mod job;
 pub mod light_buffer;
 pub mod memory;
 pub mod metrics;

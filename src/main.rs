@@ -4,18 +4,17 @@
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Instant;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use glam::Vec3;
-use gridtrace::accel::{AccelKind, AccelOptions, Structure};
 use gridtrace::camera::CameraOverrides;
-use gridtrace::gpu::{GpuContext, GpuOptions, GpuReport, GpuTracer};
+use gridtrace::gpu::GpuContext;
 use gridtrace::grid::{GridOptions, Insertion, Storage, DEFAULT_DENSITY, DEFAULT_MAX_CELLS};
-use gridtrace::light_buffer::{LightBuffer, LightBufferOptions};
-use gridtrace::render::{adaptive, AovSet, CpuTracer, ReferenceTracer, RenderSettings, REFERENCE_SPP};
-use gridtrace::scene::{self, LoadOptions};
-use gridtrace::stats::{self, LightBufferStats, Phases, RenderStats};
+use gridtrace::job::{AccelChoice, AovKind, Backend, Event, JobSettings, Outputs, RenderJob};
+use gridtrace::light_buffer::LightBufferOptions;
+use gridtrace::render::AovSet;
+use gridtrace::scene::LoadOptions;
+use gridtrace::stats;
 use gridtrace::{metrics, output, two_level, Error};
 
 #[derive(Parser)]
@@ -270,13 +269,6 @@ enum InsertionArg {
     Bbox,
     /// Only cells the triangle overlaps (separating-axis test).
     Exact,
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum AovKind {
-    Depth,
-    Prim,
-    Visibility,
 }
 
 fn parse_numbers<T: std::str::FromStr>(s: &str, what: &str) -> Result<[T; 3], String> {
@@ -677,130 +669,33 @@ fn progress_bar(total: u64, visible: bool) -> indicatif::ProgressBar {
     bar
 }
 
-fn render(args: RenderArgs) -> Result<(), Error> {
-    let aovs = AovSet {
-        depth: args.aov.iter().any(|a| a.0 == AovKind::Depth),
-        prim: args.aov.iter().any(|a| a.0 == AovKind::Prim),
-        visibility: args.aov.iter().any(|a| a.0 == AovKind::Visibility),
+/// The job a `render` command describes: its flags, one to one, in the library's terms.
+fn render_job(args: &RenderArgs) -> RenderJob {
+    let backend = match (args.gpu, args.reference) {
+        (true, _) => Backend::Gpu,
+        (false, true) => Backend::Reference,
+        (false, false) => Backend::Cpu,
     };
-    // Validate what can be validated before loading; the final size may depend on the camera.
-    let (w, h) = scene::image_size(args.width, args.height, None);
-    let spp = if args.reference && args.spp == 1 { REFERENCE_SPP } else { args.spp };
-    let settings = RenderSettings { width: w, height: h, spp, seed: args.seed, aovs };
-    settings.validate()?;
-    if let Some(threshold) = args.adaptive {
-        adaptive::validate(spp, threshold)?;
-    }
-    // Every density is checked, also those of the structure not chosen: bad input is an error.
-    for (what, lambda) in [
-        ("grid density", args.grid_density),
-        ("top-level density", args.top_density),
-        ("leaf-level density", args.leaf_density),
-    ] {
-        if !(lambda > 0.0 && lambda.is_finite()) {
-            return Err(Error::InvalidSetting(format!("{what} {lambda} must be a positive number")));
-        }
-    }
-    if args.accel == AccelArg::TwoLevel && (args.gpu || args.reference) {
-        return Err(Error::InvalidSetting(format!(
-            "--accel two-level is CPU only for now: {} walks the uniform grid (use --accel grid)",
-            if args.gpu { "--gpu" } else { "--reference" }
-        )));
-    }
-    if args.fov.is_some_and(|f| !(f > 0.0 && f < 180.0)) {
-        return Err(Error::InvalidSetting(format!(
-            "--fov {} must be between 0 and 180 degrees",
-            args.fov.unwrap_or(0.0)
-        )));
-    }
-    if !args.exposure.is_finite() || args.exposure.abs() > 64.0 {
-        return Err(Error::InvalidSetting(format!("--exposure {} must be between -64 and 64 stops", args.exposure)));
-    }
-    if args.light_samples > gridtrace::render::MAX_LIGHT_SAMPLES {
-        return Err(Error::InvalidSetting(format!(
-            "--light-samples {} must be at most {}",
-            args.light_samples,
-            gridtrace::render::MAX_LIGHT_SAMPLES
-        )));
-    }
-    if args.max_depth > gridtrace::render::ray_tree::MAX_DEPTH {
-        return Err(Error::InvalidSetting(format!(
-            "--max-depth {} must be at most {}",
-            args.max_depth,
-            gridtrace::render::ray_tree::MAX_DEPTH
-        )));
-    }
-    // Everything that can be checked before the work starts is checked here.
-    output::Format::from_path(&args.output, &[output::Format::Png, output::Format::Exr, output::Format::Pfm])?;
-    output::check_writable(&args.output)?;
-    for (_, path) in &args.aov {
-        output::Format::from_path(path, &[output::Format::Pfm, output::Format::Exr])?;
-        output::check_writable(path)?;
-    }
-    output::check_distinct(std::iter::once(&args.output).chain(args.aov.iter().map(|(_, p)| p)))?;
-
-    let show_stats = args.stats || args.stats_format.is_some();
-    let load_start = Instant::now();
-    let load_options = LoadOptions {
-        ignore_extensions: args.ignore_extension.clone(),
-        confine_reads: args.confine_reads,
-        textures: args.textures == Switch::On,
-    };
-    let mut scene = scene::load(&args.scene, &load_options)?;
-    let load_ms = load_start.elapsed().as_secs_f64() * 1e3;
-    for w in &scene.warnings {
-        eprintln!("warning: {w}");
-    }
-
-    let camera_index = match args.camera {
-        Some(i) if i >= scene.cameras.len() => {
-            return Err(Error::NoSuchCamera { index: i, count: scene.cameras.len() })
-        }
-        Some(i) => Some(i),
-        None => (!scene.cameras.is_empty()).then_some(0),
-    };
-    let (base_camera, aspect) = match camera_index {
-        Some(i) => (scene.cameras[i], scene.camera_aspect_ratios.get(i).copied().flatten()),
-        None => {
-            eprintln!("note: the scene has no camera: using a default camera framing its bounding box");
-            (scene.default_camera(), None)
-        }
-    };
-    let (width, height) = scene::image_size(args.width, args.height, aspect);
-    let settings = RenderSettings { width, height, ..settings };
-    settings.validate()?;
-    // Per sample: the camera ray, a shadow ray per point light (the default light if none), and
-    // the area-light samples; as many again at each level of a ray tree the scene follows.
-    let levels = if scene.has_ray_tree() { 1 + args.max_depth as u64 } else { 1 };
-    let rays_per_sample = (1 + scene.lights.len().max(1) as u64 + args.light_samples as u64) * levels;
-    gridtrace::render::check_work(settings.width, settings.height, settings.spp, rays_per_sample)?;
-    // --eye and --target are world coordinates; a recentred scene is traced relative to its origin.
-    let local = |p: Vec3| (p.as_dvec3() - scene.origin).as_vec3();
-    let overrides = CameraOverrides {
-        eye: args.eye.map(local),
-        target: args.target.map(local),
-        up: args.up,
-        fov_degrees: args.fov,
-    };
-    let camera = overrides.apply(base_camera);
-    let frame = camera.frame(settings.width, settings.height).map_err(|e| match camera_index {
-        // The default camera stands back from the scene's box by its size: beyond f32 for a
-        // scene near f32's limits. Say that, not that "the camera" (the scene has none) is bad.
-        None if !(camera.eye.is_finite() && camera.target.is_finite()) => Error::InvalidSetting(format!(
-            "the scene has no camera, and its box (size {:e}) is too large for a default one: give --eye and --target",
-            scene.bounds().extent().max_element()
-        )),
-        _ => e,
-    })?;
     let insertion = match args.insertion {
         InsertionArg::Bbox => Insertion::Bbox,
         InsertionArg::Exact => Insertion::Exact,
     };
-    let accel_options = AccelOptions {
-        kind: match args.accel {
-            AccelArg::Auto if args.gpu || args.reference => AccelKind::Grid,
-            AccelArg::Auto | AccelArg::TwoLevel => AccelKind::TwoLevel,
-            AccelArg::Grid => AccelKind::Grid,
+    let settings = JobSettings {
+        backend,
+        adapter: args.adapter.clone(),
+        width: args.width,
+        height: args.height,
+        camera: args.camera,
+        overrides: CameraOverrides { eye: args.eye, target: args.target, up: args.up, fov_degrees: args.fov },
+        spp: args.spp,
+        seed: args.seed,
+        adaptive: args.adaptive,
+        light_samples: args.light_samples,
+        max_depth: args.max_depth,
+        accel: match args.accel {
+            AccelArg::Auto => AccelChoice::Auto,
+            AccelArg::Grid => AccelChoice::Grid,
+            AccelArg::TwoLevel => AccelChoice::TwoLevel,
         },
         grid: GridOptions {
             density: args.grid_density,
@@ -820,186 +715,55 @@ fn render(args: RenderArgs) -> Result<(), Error> {
             insertion,
             max_cells: args.max_cells,
         },
-    };
-    let mut structure = Structure::build(&scene, &accel_options)?;
-    if let (true, Structure::Grid(grid)) = (show_stats, &mut structure) {
-        if grid.info.references_exact.is_none() {
-            // Report what exact insertion would store too, so the two methods can be compared.
-            grid.info.references_exact = Some(grid.count_references(&scene, Insertion::Exact));
-        }
-    }
-    let accel = structure.as_accel();
-    if scene.lights.is_empty() {
-        eprintln!("note: the scene has no lights: adding a default point light near the camera");
-        let probe = CpuTracer::new(&scene, accel);
-        let light = scene.default_light(&camera, |from, to| probe.segment_clear(from, to));
-        scene.lights.push(light);
-    }
-    let mailbox = match args.mailbox {
-        MailboxArg::Auto => {
-            if args.gpu {
-                GpuOptions::default().mailbox
-            } else {
-                true
-            }
-        }
-        other => other == MailboxArg::On,
-    };
-    let light_buffer_options = match args.light_buffer {
-        LightBufferArg::Fixed(0) => None,
-        LightBufferArg::Fixed(resolution) => Some(LightBufferOptions { resolution, ..Default::default() }),
-        LightBufferArg::Auto => Some(LightBufferOptions::auto()),
-    };
-    let light_buffer = light_buffer_options.filter(|_| !scene.lights.is_empty()).map(|options| {
-        let triangles: Vec<[Vec3; 3]> = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
-        LightBuffer::build(&scene, &triangles, &options)
-    });
-    for w in light_buffer.iter().flat_map(|b| &b.warnings) {
-        eprintln!("warning: {w}");
-    }
-
-    let total = match args.adaptive {
-        Some(_) => adaptive::progress_total(settings.width, settings.height),
-        None => settings.width as u64 * settings.height as u64,
-    };
-    let bar = progress_bar(total, !args.quiet && std::io::stderr().is_terminal());
-    let mut gpu_report = None;
-    let mut adaptive_report = None;
-    let mut area_light_triangles = 0;
-    // Whether the tracer looked textures up (the GPU: compiled them into its kernel).
-    let mut textured = scene.has_textures();
-    // Whether the tracer followed the ray tree (the GPU: compiled it into its kernel).
-    let tree;
-    let image = if args.gpu {
-        // Exactly what an embedding application does: its own device, then a tracer on it.
-        let ctx = GpuContext::new(args.adapter.as_deref())?;
-        if args.verbose {
-            eprintln!("gpu adapter: {}", ctx.describe());
-        }
-        let cache = args.light_buffer_cache == Switch::On;
-        let options = GpuOptions {
-            mailbox,
-            light_buffer_cache: cache,
-            light_samples: args.light_samples,
-            max_depth: args.max_depth,
-            // The trace/shade split only where it is reported: two timed kernels cost more.
-            phase_timing: show_stats,
-            // Counters cost a read and write of the pixel's counter words per dispatch.
-            counters: show_stats,
-            ..GpuOptions::default()
-        };
-        let grid = structure.uniform_grid("--gpu")?;
-        let mut tracer =
-            GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, &scene, grid, light_buffer.as_ref(), options)?;
+        mailbox: match args.mailbox {
+            MailboxArg::Auto => None,
+            other => Some(other == MailboxArg::On),
+        },
+        packets: args.packets == Switch::On,
+        light_buffer: match args.light_buffer {
+            LightBufferArg::Fixed(0) => None,
+            LightBufferArg::Fixed(resolution) => Some(LightBufferOptions { resolution, ..Default::default() }),
+            LightBufferArg::Auto => Some(LightBufferOptions::auto()),
+        },
+        light_buffer_cache: args.light_buffer_cache == Switch::On,
+        aovs: AovSet::default(),
+        stats: args.stats || args.stats_format.is_some(),
+        load: LoadOptions {
+            ignore_extensions: args.ignore_extension.clone(),
+            confine_reads: args.confine_reads,
+            textures: args.textures == Switch::On,
+        },
         // Lets the tests check that a command the device rejects ends in one line, not a panic.
-        if std::env::var_os("GRIDTRACE_GPU_FAULT_FOR_TEST").is_some() {
-            tracer.inject_fault_for_test();
-        }
-        let image = match args.adaptive {
-            Some(threshold) => {
-                let (image, report) =
-                    adaptive::render_with_progress(&mut tracer, &frame, &settings, threshold, &|p| bar.inc(p))?;
-                adaptive_report = Some(report);
-                image
-            }
-            None => tracer.render(&frame, &settings, &|pixels| bar.inc(pixels))?,
-        };
-        if let Some(fault) = ctx.fault() {
-            return Err(gridtrace::Error::Gpu(fault));
-        }
-        gpu_report = Some(GpuReport::new(&ctx, tracer.timings()));
-        area_light_triangles = tracer.area_light_triangles();
-        textured = tracer.textured();
-        tree = tracer.follows_ray_tree();
-        image
-    } else if args.reference {
-        let tracer = ReferenceTracer::new(&scene, structure.uniform_grid("--reference")?)
-            .with_area_lights(args.light_samples)
-            .with_max_depth(args.max_depth);
-        tree = tracer.follows_ray_tree();
-        tracer.render(&frame, &settings, &|pixels| bar.inc(pixels))
-    } else {
-        let tracer = CpuTracer::new(&scene, accel)
-            .with_mailbox(mailbox)
-            .with_packets(args.packets == Switch::On)
-            .with_light_buffer(light_buffer.as_ref(), args.light_buffer_cache == Switch::On)
-            .with_area_lights(args.light_samples)
-            .with_max_depth(args.max_depth);
-        area_light_triangles = tracer.area_light_triangles();
-        tree = tracer.follows_ray_tree();
-        match args.adaptive {
-            Some(threshold) => {
-                let (image, report) =
-                    adaptive::render_with_progress(&mut &tracer, &frame, &settings, threshold, &|p| bar.inc(p))?;
-                adaptive_report = Some(report);
-                image
-            }
-            None => tracer.render(&frame, &settings, &|pixels| bar.inc(pixels)),
-        }
+        gpu_fault_for_test: std::env::var_os("GRIDTRACE_GPU_FAULT_FOR_TEST").is_some(),
     };
-    bar.finish_and_clear();
+    let outputs = Outputs { image: args.output.clone(), aovs: args.aov.clone(), exposure: args.exposure };
+    RenderJob::new(&args.scene, settings).with_outputs(outputs)
+}
 
-    let gain = args.exposure.exp2();
-    let color: Vec<Vec3> = match output::Format::from_path(&args.output, &[output::Format::Png]) {
-        Ok(_) if gain != 1.0 => image.color.iter().map(|c| *c * gain).collect(),
-        _ => image.color.clone(),
-    };
-    let write_start = Instant::now();
-    // Every output is written in full before any is renamed into place: a failure leaves none.
-    let mut staged = vec![output::stage_rgb(&args.output, image.width, image.height, &color)?];
-    for (kind, path) in &args.aov {
-        let (values, channel) = match kind {
-            AovKind::Depth => (image.depth.as_ref(), "Z"),
-            AovKind::Prim => (image.prim.as_ref(), "prim"),
-            AovKind::Visibility => (image.visibility.as_ref(), "visibility"),
-        };
-        if let Some(v) = values {
-            staged.push(output::stage_gray(path, image.width, image.height, v, channel)?);
+fn render(args: RenderArgs) -> Result<(), Error> {
+    let job = render_job(&args);
+    let show_bar = !args.quiet && std::io::stderr().is_terminal();
+    let bar = std::sync::OnceLock::new();
+    let rendered = job.run(&|event| match event {
+        Event::Warning(w) => eprintln!("warning: {w}"),
+        Event::Note(n) => eprintln!("note: {n}"),
+        Event::Adapter(a) if args.verbose => eprintln!("gpu adapter: {a}"),
+        Event::Adapter(_) => {}
+        Event::Start { total } => {
+            let _ = bar.set(progress_bar(total, show_bar));
         }
-    }
-    for file in staged {
-        file.commit()?;
-    }
-    let write_ms = write_start.elapsed().as_secs_f64() * 1e3;
-    if show_stats {
-        let backend = if args.gpu {
-            "gpu"
-        } else if args.reference {
-            "reference"
-        } else {
-            "cpu"
-        };
-        let mailbox = mailbox && !args.reference;
-        let mut stats = RenderStats::new(backend, accel, &image, settings.spp, scene.lights.len(), load_ms, mailbox);
-        stats.light_buffer = light_buffer.as_ref().map(LightBufferStats::new);
-        stats.world_origin = scene.origin.to_array();
-        stats.adaptive = adaptive_report;
-        stats.light_samples = args.light_samples;
-        stats.area_light_triangles = area_light_triangles;
-        stats.textures = if textured { gridtrace::stats::TextureStats::new(&scene) } else { None };
-        stats.ray_tree = tree.then(|| gridtrace::stats::RayTreeStats::new(&image, args.max_depth));
-        let paid = [
-            ("textures", textured),
-            ("ray_tree", tree),
-            ("area_lights", area_light_triangles > 0),
-            ("light_buffer", light_buffer.is_some()),
-            ("adaptive", stats.adaptive.is_some()),
-        ];
-        stats.factors = paid.iter().filter(|(_, on)| *on).map(|(name, _)| *name).collect();
-        stats.phases = Phases {
-            load_ms,
-            grid_build_ms: accel.build_ms(),
-            light_buffer_build_ms: light_buffer.as_ref().map(|b| b.build_ms),
-            upload_ms: gpu_report.as_ref().map(|r| r.upload_ms),
-            readback_ms: gpu_report.as_ref().map(|r| r.readback_ms),
-            write_ms,
-            ..Phases::default()
-        };
-        stats.phases.set_render(&image);
-        let mut json = serde_json::to_value(&stats).unwrap_or_default();
-        if let Some(report) = &gpu_report {
-            report.merge_into(&mut json);
+        Event::Progress(pixels) => {
+            if let Some(bar) = bar.get() {
+                bar.inc(pixels);
+            }
         }
+        Event::Finish => {
+            if let Some(bar) = bar.get() {
+                bar.finish_and_clear();
+            }
+        }
+    })?;
+    if let Some(json) = rendered.stats {
         match args.stats_format.unwrap_or(StatsFormat::Json) {
             StatsFormat::Json => println!("{}", serde_json::to_string_pretty(&json).unwrap_or_default()),
             StatsFormat::Text => print!("{}", stats::text_report(&json)),

@@ -1,0 +1,102 @@
+//! The render itself: the chosen backend, adaptively where asked, reporting progress.
+
+use super::{Backend, Event, JobSettings, Prepared};
+use crate::error::{Error, Result};
+use crate::gpu::{GpuContext, GpuOptions, GpuReport, GpuTracer};
+use crate::render::adaptive::{self, AdaptiveReport};
+use crate::render::{CpuTracer, ReferenceTracer, RenderOutput};
+
+/// A finished render and what the stats need to know of how it ran.
+pub(super) struct Traced {
+    pub image: RenderOutput,
+    pub gpu_report: Option<GpuReport>,
+    pub adaptive: Option<AdaptiveReport>,
+    pub area_light_triangles: usize,
+    /// Whether the tracer looked textures up (the GPU: compiled them into its kernel).
+    pub textured: bool,
+    /// Whether the tracer followed the ray tree (the GPU: compiled it into its kernel).
+    pub ray_tree: bool,
+}
+
+pub(super) fn trace(p: &Prepared, job: &JobSettings, on_event: &(dyn Fn(Event<'_>) + Sync)) -> Result<Traced> {
+    let total = match job.adaptive {
+        Some(_) => adaptive::progress_total(p.settings.width, p.settings.height),
+        None => p.settings.width as u64 * p.settings.height as u64,
+    };
+    on_event(Event::Start { total });
+    let progress = |pixels: u64| on_event(Event::Progress(pixels));
+    let (scene, settings, frame) = (&p.scene, &p.settings, &p.frame);
+    let mut gpu_report = None;
+    let mut adaptive_report = None;
+    let mut area_light_triangles = 0;
+    let mut textured = scene.has_textures();
+    let ray_tree;
+    let image = match job.backend {
+        Backend::Gpu => {
+            // Exactly what an embedding application does: its own device, then a tracer on it.
+            let ctx = GpuContext::new(job.adapter.as_deref())?;
+            on_event(Event::Adapter(&ctx.describe()));
+            let options = GpuOptions {
+                mailbox: p.mailbox,
+                light_buffer_cache: job.light_buffer_cache,
+                light_samples: job.light_samples,
+                max_depth: job.max_depth,
+                // The trace/shade split only where it is reported: two timed kernels cost more.
+                phase_timing: job.stats,
+                // Counters cost a read and write of the pixel's counter words per dispatch.
+                counters: job.stats,
+                ..GpuOptions::default()
+            };
+            let grid = p.structure.uniform_grid("--gpu")?;
+            let mut tracer =
+                GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, scene, grid, p.light_buffer.as_ref(), options)?;
+            if job.gpu_fault_for_test {
+                tracer.inject_fault_for_test();
+            }
+            let image = match job.adaptive {
+                Some(threshold) => {
+                    let (image, report) =
+                        adaptive::render_with_progress(&mut tracer, frame, settings, threshold, &progress)?;
+                    adaptive_report = Some(report);
+                    image
+                }
+                None => tracer.render(frame, settings, &progress)?,
+            };
+            if let Some(fault) = ctx.fault() {
+                return Err(Error::Gpu(fault));
+            }
+            gpu_report = Some(GpuReport::new(&ctx, tracer.timings()));
+            area_light_triangles = tracer.area_light_triangles();
+            textured = tracer.textured();
+            ray_tree = tracer.follows_ray_tree();
+            image
+        }
+        Backend::Reference => {
+            let tracer = ReferenceTracer::new(scene, p.structure.uniform_grid("--reference")?)
+                .with_area_lights(job.light_samples)
+                .with_max_depth(job.max_depth);
+            ray_tree = tracer.follows_ray_tree();
+            tracer.render(frame, settings, &progress)
+        }
+        Backend::Cpu => {
+            let tracer = CpuTracer::new(scene, p.structure.as_accel())
+                .with_mailbox(p.mailbox)
+                .with_packets(job.packets)
+                .with_light_buffer(p.light_buffer.as_ref(), job.light_buffer_cache)
+                .with_area_lights(job.light_samples)
+                .with_max_depth(job.max_depth);
+            area_light_triangles = tracer.area_light_triangles();
+            ray_tree = tracer.follows_ray_tree();
+            match job.adaptive {
+                Some(threshold) => {
+                    let (image, report) =
+                        adaptive::render_with_progress(&mut &tracer, frame, settings, threshold, &progress)?;
+                    adaptive_report = Some(report);
+                    image
+                }
+                None => tracer.render(frame, settings, &progress),
+            }
+        }
+    };
+    Ok(Traced { image, gpu_report, adaptive: adaptive_report, area_light_triangles, textured, ray_tree })
+}

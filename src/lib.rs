@@ -2,7 +2,9 @@
 //! arrays (`cell_start`, `prim_ids`) that a CPU reference tracer and WGSL compute shaders share.
 //!
 //! Data flows one way: [`scene`] (glTF in) -> [`grid`] (acceleration structure) ->
-//! [`render`] (tracer) -> [`output`] (image files).
+//! [`render`] (tracer) -> [`output`] (image files). [`job::RenderJob`] does all of it for one
+//! file and a set of settings, as `gridtrace render` does; the pieces below are for callers
+//! that need their own.
 //!
 //! ```no_run
 //! use gridtrace::{grid::{Grid, GridOptions}, render::{CpuTracer, RenderSettings}, scene};

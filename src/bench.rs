@@ -74,7 +74,7 @@ pub struct BenchConfig {
     #[serde(default)]
     pub light_samples: u32,
     /// Acceleration structure, `grid` or `two-level` (`render --accel`); absent: the backend's
-    /// default (two-level on the CPU, the grid on the GPU). `grid_density` and `grid_storage`
+    /// default (two-level on either). `grid_density` and `grid_storage`
     /// apply to the uniform grid.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub accel: Option<String>,
@@ -82,6 +82,9 @@ pub struct BenchConfig {
 
 /// Largest generated height field of a triangle-scaling series.
 pub const MAX_SCALING_TRIANGLES: usize = 1 << 26;
+
+/// Most timed repetitions a sweep may ask for.
+pub const MAX_REPETITIONS: usize = 1000;
 
 impl BenchConfig {
     /// Refuses settings no backend can run: an unknown backend or storage, a density, sample
@@ -92,9 +95,6 @@ impl BenchConfig {
         }
         if let Some(a) = self.accel.as_deref().filter(|a| !["grid", "two-level"].contains(a)) {
             return Err(format!("unknown accel {a} (grid or two-level)"));
-        }
-        if self.backend == "gpu" && self.accel_kind() == AccelKind::TwoLevel {
-            return Err("the GPU walks only the uniform grid for now (accel grid)".into());
         }
         if !["dense", "hashed"].contains(&self.grid_storage.as_str()) {
             return Err(format!("unknown grid_storage {} (dense or hashed)", self.grid_storage));
@@ -140,7 +140,7 @@ impl BenchConfig {
     pub fn accel_kind(&self) -> AccelKind {
         match (self.accel.as_deref(), self.backend.as_str()) {
             (Some("two-level"), _) => AccelKind::TwoLevel,
-            (Some(_), _) | (None, "gpu") => AccelKind::Grid,
+            (Some(_), _) => AccelKind::Grid,
             (None, _) => AccelKind::TwoLevel,
         }
     }
@@ -513,10 +513,28 @@ impl Sweep {
             .chain(sweep.scenes.iter().filter_map(|s| s.width.zip(s.height)))
             .chain(sweep.scaling_pixels.iter().flat_map(|p| p.sizes.iter().map(|&[w, h]| (w, h))))
             .chain(sweep.scaling_triangles.iter().filter_map(|t| t.width.zip(t.height)));
-        for (width, height) in sizes {
+        let sizes: Vec<(u32, u32)> = sizes.collect();
+        for &(width, height) in &sizes {
             let settings = RenderSettings { width, height, ..Default::default() };
             if let Err(e) = settings.validate() {
                 return invalid(e.to_string());
+            }
+        }
+        if sweep.repetitions > MAX_REPETITIONS {
+            return invalid(format!("repetitions {} must be at most {MAX_REPETITIONS}", sweep.repetitions));
+        }
+        // Each render's rays (the camera ray, the one point light's shadow ray and the area-light
+        // samples, per sample) within what one render may cast, as `render` checks its own.
+        let configs = sweep
+            .configs
+            .iter()
+            .chain(sweep.scaling_triangles.iter().flat_map(|t| &t.configs))
+            .chain(sweep.scaling_pixels.iter().flat_map(|p| &p.configs));
+        for c in configs {
+            for &(width, height) in &sizes {
+                if let Err(e) = crate::render::check_work(width, height, c.spp, 2 + c.light_samples as u64) {
+                    return invalid(format!("config \"{}\": {e}", c.name));
+                }
             }
         }
         if let Some(&n) =
@@ -809,15 +827,14 @@ pub fn run_config(
             (lit, dark_times, None)
         }
         ("gpu", Some(ctx)) => {
-            let grid = structure.uniform_grid("the GPU")?;
             let defaults = GpuOptions::default();
             let mailbox = config.mailbox.unwrap_or(defaults.mailbox);
             // The bench reports the trace/shade split, so it times the two kernels apart.
             let options = GpuOptions { mailbox, light_samples: config.light_samples, phase_timing: true, ..defaults };
             let lb = light_buffer.as_ref();
-            let mut t = GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, scene, grid, lb, options)?;
+            let mut t = GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, scene, accel, lb, options)?;
             let mut td =
-                GpuTracer::new(&ctx.device, &ctx.queue, &dark, grid, GpuOptions { light_samples: 0, ..options })?;
+                GpuTracer::new(&ctx.device, &ctx.queue, &dark, accel, GpuOptions { light_samples: 0, ..options })?;
             let lit = timed(&mut || match config.adaptive {
                 Some(threshold) => adaptive::render(&mut t, &frame, &settings, threshold).map(|r| r.0),
                 None => t.render(&frame, &settings, &|_| {}),
@@ -1029,11 +1046,16 @@ mod tests {
         assert!(err(&with_config(r#"{"name": "a", "light_samples": 100000}"#)).contains("light_samples 100000"));
         assert!(err(&with_config(r#"{"name": "a", "spp": 2, "adaptive": 0.1}"#)).contains("--spp 4 or more"));
         assert!(err(&with_config(r#"{"name": "a", "accel": "bvh"}"#)).contains("unknown accel bvh"));
-        assert!(err(&with_config(r#"{"name": "a", "backend": "gpu", "accel": "two-level"}"#)).contains("uniform grid"));
+        let huge = r#"{"scenes": [], "width": 8192, "height": 8192, "repetitions": 1, "configs": [{"name": "a", "spp": 4096, "light_samples": 64}]}"#;
+        assert!(err(huge).contains("more than the"), "{}", err(huge));
+        let forever =
+            r#"{"scenes": [], "width": 16, "height": 12, "repetitions": 1000000000, "configs": [{"name": "a"}]}"#;
+        assert!(err(forever).contains("repetitions 1000000000 must be at most 1000"));
         let accel = |c: &str| sweep(&with_config(c)).unwrap().configs[0].accel_kind();
         assert_eq!(accel(r#"{"name": "a"}"#), AccelKind::TwoLevel);
         assert_eq!(accel(r#"{"name": "a", "accel": "grid"}"#), AccelKind::Grid);
-        assert_eq!(accel(r#"{"name": "a", "backend": "gpu"}"#), AccelKind::Grid);
+        assert_eq!(accel(r#"{"name": "a", "backend": "gpu"}"#), AccelKind::TwoLevel);
+        assert_eq!(accel(r#"{"name": "a", "backend": "gpu", "accel": "two-level"}"#), AccelKind::TwoLevel);
         assert!(err(r#"{"scenes": [], "width": 0, "height": 12, "repetitions": 1, "configs": [{"name": "x"}]}"#)
             .contains("zero side"));
         assert!(err(&format!(r#"{{"scenes": [], {base}, "scaling_triangles": {{"triangles": [1000000000000]}}}}"#))

@@ -461,7 +461,7 @@ pub fn text_report(v: &serde_json::Value) -> String {
             if let Some(search) = num(&["phases", "shadow_search_thread_ms"]) {
                 let _ = writeln!(
                     out,
-                    "shadow ray searches: {} of the shade phase ({search:.1} ms thread time)",
+                    "of the shade phase, shadow ray searches alone: {} ({search:.1} ms thread time)",
                     ms(&["phases", "shadow_search_ms"])
                 );
             }

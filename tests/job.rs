@@ -78,7 +78,7 @@ fn a_job_refuses_what_the_cli_refuses_before_reading_the_scene() {
         job.outputs = outputs;
         let (result, events) = collect(&job);
         assert!(events.is_empty(), "{events:?}");
-        result.err().expect("refused").to_string()
+        result.expect_err("refused").to_string()
     };
     let two_level_reference =
         JobSettings { backend: Backend::Reference, accel: AccelChoice::TwoLevel, ..JobSettings::default() };

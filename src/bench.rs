@@ -499,12 +499,13 @@ impl Sweep {
         if let Some(bad) = spps.into_iter().find(|s| *s == 0 || *s > MAX_SPP) {
             return invalid(format!("reference_spp {bad} must be between 1 and {MAX_SPP}"));
         }
-        let configs = sweep
+        let configs: Vec<&BenchConfig> = sweep
             .configs
             .iter()
             .chain(sweep.scaling_triangles.iter().flat_map(|t| &t.configs))
-            .chain(sweep.scaling_pixels.iter().flat_map(|p| &p.configs));
-        for c in configs {
+            .chain(sweep.scaling_pixels.iter().flat_map(|p| &p.configs))
+            .collect();
+        for c in &configs {
             if let Err(m) = c.validate() {
                 return invalid(format!("config \"{}\": {m}", c.name));
             }
@@ -525,12 +526,7 @@ impl Sweep {
         }
         // Each render's rays (the camera ray, the one point light's shadow ray and the area-light
         // samples, per sample) within what one render may cast, as `render` checks its own.
-        let configs = sweep
-            .configs
-            .iter()
-            .chain(sweep.scaling_triangles.iter().flat_map(|t| &t.configs))
-            .chain(sweep.scaling_pixels.iter().flat_map(|p| &p.configs));
-        for c in configs {
+        for c in &configs {
             for &(width, height) in &sizes {
                 if let Err(e) = crate::render::check_work(width, height, c.spp, 2 + c.light_samples as u64) {
                     return invalid(format!("config \"{}\": {e}", c.name));

@@ -219,6 +219,50 @@ fn grid_test_any(
     return blocked;
 }
 
+// The visited cell's triangles still to test, prim_ids[k..last], within the budget: the
+// closest-hit tests (best updated) or the any-hit tests (stopping at a blocker). True when a
+// loop stopped for none of its own reasons (a driver cut).
+fn grid_cell_closest(
+    ray: Ray,
+    s: ptr<function, GridSearch>,
+    mailbox: ptr<function, MailboxSlots>,
+    spent: ptr<function, u32>,
+    c: ptr<function, Counters>,
+) -> bool {
+    let budget = band.budget;
+    var k = (*s).k;
+    let last = (*s).last;
+    var best = (*s).best;
+    for (; k < last && *spent < budget; k++) {
+        *spent += 1u;
+        grid_test_closest(ray, k, 0.0, &best, mailbox, c);
+    }
+    (*s).best = best;
+    (*s).k = k;
+    return k < last && *spent < budget;
+}
+
+fn grid_cell_any(
+    ray: Ray,
+    t_max: f32,
+    s: ptr<function, GridSearch>,
+    mailbox: ptr<function, MailboxSlots>,
+    spent: ptr<function, u32>,
+    c: ptr<function, Counters>,
+) -> bool {
+    let budget = band.budget;
+    var k = (*s).k;
+    let last = (*s).last;
+    var blocked = false;
+    for (; k < last && !blocked && *spent < budget; k++) {
+        *spent += 1u;
+        blocked = grid_test_any(ray, k, 0.0, t_max, mailbox, c);
+    }
+    (*s).k = k;
+    (*s).blocked = blocked;
+    return k < last && !blocked && *spent < budget;
+}
+
 // The walk's next cell (grid_walk_advance on the search's walk). Here and below, a member is
 // copied out and back rather than passed by pointer: naga 30's SPIR-V writer drops a pointer
 // to a struct member passed as a call argument (tests/gpu_shaders.rs writes every kernel).
@@ -287,17 +331,8 @@ fn grid_closest_resume(
         if !(*s).searching || *spent >= budget {
             break;
         }
-        var k = (*s).k;
-        let last = (*s).last;
-        var best = (*s).best;
-        for (; k < last && *spent < budget; k++) {
-            *spent += 1u;
-            grid_test_closest(ray, k, 0.0, &best, mailbox, c);
-        }
-        cut = cut || (k < last && *spent < budget);
-        (*s).best = best;
-        (*s).k = k;
-        if k < last {
+        cut = grid_cell_closest(ray, s, mailbox, spent, c) || cut;
+        if (*s).k < (*s).last {
             break;
         }
         let confirmed = (*s).best.found && (*s).best.t <= (*s).walk.confirm_below;
@@ -329,16 +364,10 @@ fn grid_any_resume(
         if !(*s).searching || *spent >= budget {
             break;
         }
-        var k = (*s).k;
+        cut = grid_cell_any(ray, t_max, s, mailbox, spent, c) || cut;
+        let blocked = (*s).blocked;
+        let k = (*s).k;
         let last = (*s).last;
-        var blocked = false;
-        for (; k < last && !blocked && *spent < budget; k++) {
-            *spent += 1u;
-            blocked = grid_test_any(ray, k, 0.0, t_max, mailbox, c);
-        }
-        cut = cut || (k < last && !blocked && *spent < budget);
-        (*s).k = k;
-        (*s).blocked = blocked;
         if blocked {
             (*s).searching = false;
         } else if k >= last {
@@ -375,19 +404,11 @@ fn tl_closest_resume(
         if !(*s).searching || *spent >= budget {
             break;
         }
-        var k = (*s).k;
-        let last = (*s).last;
-        var best = (*s).best;
-        for (; k < last && *spent < budget; k++) {
-            *spent += 1u;
-            grid_test_closest(ray, k, 0.0, &best, mailbox, c);
-        }
-        cut = cut || (k < last && *spent < budget);
-        (*s).best = best;
-        (*s).k = k;
-        if k < last {
+        cut = grid_cell_closest(ray, s, mailbox, spent, c) || cut;
+        if (*s).k < (*s).last {
             break;
         }
+        let best = (*s).best;
         if (*s).in_leaf {
             let confirm = min((*s).walk.confirm_below, (*s).outer.confirm_below);
             if best.found && best.t <= confirm {
@@ -440,16 +461,10 @@ fn tl_any_resume(
         if !(*s).searching || *spent >= budget {
             break;
         }
-        var k = (*s).k;
+        cut = grid_cell_any(ray, t_max, s, mailbox, spent, c) || cut;
+        let blocked = (*s).blocked;
+        let k = (*s).k;
         let last = (*s).last;
-        var blocked = false;
-        for (; k < last && !blocked && *spent < budget; k++) {
-            *spent += 1u;
-            blocked = grid_test_any(ray, k, 0.0, t_max, mailbox, c);
-        }
-        cut = cut || (k < last && !blocked && *spent < budget);
-        (*s).k = k;
-        (*s).blocked = blocked;
         if blocked {
             (*s).searching = false;
             continue;

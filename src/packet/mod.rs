@@ -18,6 +18,7 @@
 //! lies before the current leaf slice's far plane.
 
 mod lanes;
+mod rays;
 mod simd;
 mod walk;
 
@@ -28,6 +29,7 @@ use crate::grid::{Grid, Hit, TraversalCounters};
 use crate::two_level::TwoLevelGrid;
 
 pub use lanes::{simd_level, SimdLevel};
+pub use rays::camera_rays;
 
 /// Rays tested against one triangle at once: one AVX2 register of f32.
 pub const LANES: usize = 8;

@@ -26,6 +26,8 @@ pub(super) trait Simd: Copy {
     fn sub(a: Self::F, b: Self::F) -> Self::F;
     fn mul(a: Self::F, b: Self::F) -> Self::F;
     fn div(a: Self::F, b: Self::F) -> Self::F;
+    /// Correctly rounded square root, as `f32::sqrt`.
+    fn sqrt(a: Self::F) -> Self::F;
     /// `a < b ? a : b` per lane.
     fn min(a: Self::F, b: Self::F) -> Self::F;
     /// `a > b ? a : b` per lane.
@@ -82,6 +84,10 @@ impl Simd for Portable {
     #[inline(always)]
     fn div(a: Self::F, b: Self::F) -> Self::F {
         std::array::from_fn(|i| a[i] / b[i])
+    }
+    #[inline(always)]
+    fn sqrt(a: Self::F) -> Self::F {
+        std::array::from_fn(|i| a[i].sqrt())
     }
     #[inline(always)]
     fn min(a: Self::F, b: Self::F) -> Self::F {
@@ -189,6 +195,10 @@ mod avx2 {
         #[inline(always)]
         fn div(a: __m256, b: __m256) -> __m256 {
             unsafe { _mm256_div_ps(a, b) }
+        }
+        #[inline(always)]
+        fn sqrt(a: __m256) -> __m256 {
+            unsafe { _mm256_sqrt_ps(a) }
         }
         #[inline(always)]
         fn min(a: __m256, b: __m256) -> __m256 {

@@ -11,13 +11,13 @@ use rayon::prelude::*;
 
 use super::area_lights::{stream_key, uniform, AreaLights};
 use super::ray_tree::{self, Branch, RayKind, TreeHit, NO_MEDIUM};
-use super::{incident_light, luminance, sample_offset, AovSet, RenderOutput, RenderSettings, TraceShadeSplit};
+use super::{incident_light, luminance, AovSet, RenderOutput, RenderSettings, SampleStrata, TraceShadeSplit};
 use crate::accel::{Accel, Traversal};
 use crate::camera::CameraFrame;
 use crate::geometry::{offset_ray_origin, Ray};
 use crate::grid::{Hit, Mailbox, TraversalCounters};
 use crate::light_buffer::LightBuffer;
-use crate::packet::{PacketAccel, RayPacket, MAX_RAYS, MIN_PACKET};
+use crate::packet::{self, PacketAccel, RayPacket, LANES, MAX_RAYS, MIN_PACKET};
 use crate::scene::Scene;
 
 /// Fraction of the distance to a point light a shadow ray covers.
@@ -375,8 +375,8 @@ impl<'a> CpuTracer<'a> {
         // The centre ray gives the AOVs, and the color too when spp is 1 (not when refining
         // masked pixels, which only add samples).
         if mask.is_none() && (spp == 1 || settings.aovs.any()) {
-            let centre = |x: u32, y: u32| frame.ray(x as f32 + 0.5, y as f32 + 0.5);
-            r.trace += self.trace_pass(&pixels, &order, centre, &mut hits, &mut r.primary);
+            let centre = |x: u32, y: u32| (x as f32 + 0.5, y as f32 + 0.5);
+            r.trace += self.trace_pass(frame, &pixels, &order, centre, &mut hits, &mut r.primary);
             let started = Instant::now();
             let key = |i: usize| stream_key(pixels[i].0, pixels[i].1, u32::MAX, settings.seed);
             let mut shaded = self.shade_pass(&hits, &order, key, &mut r.shadow, &mut r.shadow_search);
@@ -393,12 +393,13 @@ impl<'a> CpuTracer<'a> {
         }
         if spp > 1 {
             let mut sums = vec![Vec3::ZERO; n];
+            let strata = SampleStrata::new(spp);
             for s in 0..spp {
-                let ray_of = |x: u32, y: u32| {
-                    let (dx, dy) = sample_offset(x, y, s, spp, settings.seed);
-                    frame.ray(x as f32 + dx, y as f32 + dy)
+                let position = |x: u32, y: u32| {
+                    let (dx, dy) = strata.offset(x, y, s, settings.seed);
+                    (x as f32 + dx, y as f32 + dy)
                 };
-                r.trace += self.trace_pass(&pixels, &order, ray_of, &mut hits, &mut r.primary);
+                r.trace += self.trace_pass(frame, &pixels, &order, position, &mut hits, &mut r.primary);
                 let started = Instant::now();
                 let key = |i: usize| stream_key(pixels[i].0, pixels[i].1, s, settings.seed);
                 let mut shaded = self.shade_pass(&hits, &order, key, &mut r.shadow, &mut r.shadow_search);
@@ -417,21 +418,32 @@ impl<'a> CpuTracer<'a> {
         r
     }
 
-    /// The trace loop of one tile and sample: the primary ray `ray_of(x, y)` of every pixel
-    /// and its closest hit into `hits` (in pixel order), traced in `order` (8 x 8 blocks, for
-    /// packets). Returns the loop's time.
+    /// The trace loop of one tile and sample: the primary ray through image position
+    /// `position(x, y)` of every pixel and its closest hit into `hits` (in pixel order), traced
+    /// in `order` (8 x 8 blocks, for packets). Returns the loop's time.
     fn trace_pass(
         &self,
+        frame: &CameraFrame,
         pixels: &[(u32, u32)],
         order: &[usize],
-        ray_of: impl Fn(u32, u32) -> Ray,
+        position: impl Fn(u32, u32) -> (f32, f32),
         hits: &mut Vec<(Ray, Option<Hit>)>,
         primary: &mut TraversalCounters,
     ) -> Duration {
         let started = Instant::now();
         hits.clear();
-        let rays: Vec<Option<(Ray, f32)>> =
-            order.iter().map(|&i| Some((ray_of(pixels[i].0, pixels[i].1), f32::MAX))).collect();
+        // The rays made eight at a time: `frame.ray` of each position, bit for bit, at an
+        // eighth of the divisions' and square roots' latency (they cost a third as much as the
+        // search itself one at a time: perf, Stanford bunny).
+        let mut rays: Vec<Option<(Ray, f32)>> = Vec::with_capacity(order.len());
+        for group in order.chunks(LANES) {
+            let (mut px, mut py) = ([0.0; LANES], [0.0; LANES]);
+            for (k, &i) in group.iter().enumerate() {
+                (px[k], py[k]) = position(pixels[i].0, pixels[i].1);
+            }
+            let made = packet::camera_rays(frame, &px, &py);
+            rays.extend(made[..group.len()].iter().map(|&ray| Some((ray, f32::MAX))));
+        }
         let mut found = vec![None; rays.len()];
         self.closest_hits(&rays, &mut found, primary);
         hits.resize(pixels.len(), (Ray::new(glam::Vec3::ZERO, glam::Vec3::Z), None));

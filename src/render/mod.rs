@@ -253,15 +253,37 @@ impl RenderOutput {
 /// pixel, sample and seed (deterministic).
 #[inline]
 pub fn sample_offset(x: u32, y: u32, s: u32, spp: u32, seed: u64) -> (f32, f32) {
-    if spp == 1 {
-        return (0.5, 0.5);
+    SampleStrata::new(spp).offset(x, y, s, seed)
+}
+
+/// The strata of [`sample_offset`] for one sample count, worked out once per pass rather
+/// than once per pixel (a square root and a rounding each time).
+#[derive(Clone, Copy, Debug)]
+pub struct SampleStrata {
+    spp: u32,
+    cols: u32,
+    rows: u32,
+}
+
+impl SampleStrata {
+    /// The strata grid of `spp` samples.
+    pub fn new(spp: u32) -> SampleStrata {
+        let cols = (spp as f32).sqrt().ceil() as u32;
+        SampleStrata { spp, cols, rows: spp.div_ceil(cols.max(1)) }
     }
-    let cols = (spp as f32).sqrt().ceil() as u32;
-    let rows = spp.div_ceil(cols);
-    let h = hash64(seed ^ ((x as u64) << 40) ^ ((y as u64) << 20) ^ s as u64);
-    let jx = (h >> 40) as f32 * (1.0 / (1u64 << 24) as f32);
-    let jy = ((h >> 16) & 0xff_ffff) as f32 * (1.0 / (1u64 << 24) as f32);
-    (((s % cols) as f32 + jx) / cols as f32, ((s / cols) as f32 + jy) / rows as f32)
+
+    /// [`sample_offset`] of sample `s` in pixel (`x`, `y`).
+    #[inline]
+    pub fn offset(&self, x: u32, y: u32, s: u32, seed: u64) -> (f32, f32) {
+        if self.spp == 1 {
+            return (0.5, 0.5);
+        }
+        let (cols, rows) = (self.cols, self.rows);
+        let h = hash64(seed ^ ((x as u64) << 40) ^ ((y as u64) << 20) ^ s as u64);
+        let jx = (h >> 40) as f32 * (1.0 / (1u64 << 24) as f32);
+        let jy = ((h >> 16) & 0xff_ffff) as f32 * (1.0 / (1u64 << 24) as f32);
+        (((s % cols) as f32 + jx) / cols as f32, ((s / cols) as f32 + jy) / rows as f32)
+    }
 }
 
 /// SplitMix64 finaliser: a cheap, well-mixed hash.

@@ -1,0 +1,223 @@
+//! Rays made eight at a time. A ray's set-up (normalising its direction, three reciprocals, the
+//! watertight test's shear) is a chain of divisions and a square root; one ray at a time it cost
+//! about a third of the primary ray search (`perf`, Stanford bunny, 1024x768). Here the same
+//! IEEE operations, in the same order, run in eight lanes, so every ray is bit for bit the
+//! scalar [`CameraFrame::ray`] / [`Ray::new`] of the same input (`tests` below check it).
+
+use glam::Vec3;
+
+use super::simd::{Portable, Simd};
+use super::LANES;
+use crate::camera::CameraFrame;
+use crate::geometry::Ray;
+
+/// [`CameraFrame::ray`] of `(px[i], py[i])` for each of the eight lanes.
+pub fn camera_rays(frame: &CameraFrame, px: &[f32; LANES], py: &[f32; LANES]) -> [Ray; LANES] {
+    #[cfg(target_arch = "x86_64")]
+    if super::simd_level() == super::SimdLevel::Avx2 {
+        // SAFETY: AVX2 was detected on this CPU just above.
+        return unsafe { camera_rays_avx2(frame, px, py) };
+    }
+    camera_rays_in::<Portable>(frame, px, py)
+}
+
+/// [`Ray::new`] of `(origin[i], dir[i])` for each of the eight lanes: the set-up shared with
+/// [`camera_rays`], tested apart on the directions a camera never makes.
+#[cfg(test)]
+fn rays_along(origin: &[Vec3; LANES], dir: &[Vec3; LANES]) -> [Ray; LANES] {
+    #[cfg(target_arch = "x86_64")]
+    if super::simd_level() == super::SimdLevel::Avx2 {
+        // SAFETY: AVX2 was detected on this CPU just above.
+        return unsafe { rays_avx2(origin, dir) };
+    }
+    rays_in::<Portable>(origin, dir)
+}
+
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn camera_rays_avx2(frame: &CameraFrame, px: &[f32; LANES], py: &[f32; LANES]) -> [Ray; LANES] {
+    camera_rays_in::<super::simd::Avx2>(frame, px, py)
+}
+
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(all(test, target_arch = "x86_64"))]
+#[target_feature(enable = "avx2")]
+unsafe fn rays_avx2(origin: &[Vec3; LANES], dir: &[Vec3; LANES]) -> [Ray; LANES] {
+    rays_in::<super::simd::Avx2>(origin, dir)
+}
+
+#[inline(always)]
+fn camera_rays_in<S: Simd>(frame: &CameraFrame, px: &[f32; LANES], py: &[f32; LANES]) -> [Ray; LANES] {
+    let (two, one) = (S::splat(2.0), S::splat(1.0));
+    // sx = (2 px / width - 1) scale_x, sy = (1 - 2 py / height) scale_y, as CameraFrame::ray.
+    let sx =
+        S::mul(S::sub(S::div(S::mul(two, S::load(px)), S::splat(frame.width as f32)), one), S::splat(frame.scale_x));
+    let sy =
+        S::mul(S::sub(one, S::div(S::mul(two, S::load(py)), S::splat(frame.height as f32))), S::splat(frame.scale_y));
+    // forward + right sx + up sy, then normalised as glam does: v * (1 / sqrt(v . v)).
+    let axis = |a: usize| {
+        S::add(
+            S::add(S::splat(frame.forward[a]), S::mul(S::splat(frame.right[a]), sx)),
+            S::mul(S::splat(frame.up[a]), sy),
+        )
+    };
+    let (x, y, z) = (axis(0), axis(1), axis(2));
+    let length = S::sqrt(S::add(S::add(S::mul(x, x), S::mul(y, y)), S::mul(z, z)));
+    let recip = S::div(one, length);
+    let dir = [S::mul(x, recip), S::mul(y, recip), S::mul(z, recip)];
+    finish::<S>(&[frame.eye; LANES], dir)
+}
+
+#[cfg(test)]
+#[inline(always)]
+fn rays_in<S: Simd>(origin: &[Vec3; LANES], dir: &[Vec3; LANES]) -> [Ray; LANES] {
+    let component = |a: usize| {
+        let c: [f32; LANES] = std::array::from_fn(|l| dir[l][a]);
+        S::load(&c)
+    };
+    finish::<S>(origin, [component(0), component(1), component(2)])
+}
+
+/// The rays from `origin` along the unit directions `dir` (by component): the reciprocals
+/// and shear frame of [`Ray::new`], with its branches as selects.
+#[inline(always)]
+fn finish<S: Simd>(origin: &[Vec3; LANES], dir: [S::F; 3]) -> [Ray; LANES] {
+    let [x, y, z] = dir;
+    let (zero, one, tiny) = (S::splat(0.0), S::splat(1.0), S::splat(f32::MIN_POSITIVE));
+    // safe_recip: 0 where |d| < MIN_POSITIVE (zero or denormal), else 1 / d.
+    let recip = |d: S::F| S::select(S::lt(S::abs(d), tiny), zero, S::div(one, d));
+    let inv = [recip(x), recip(y), recip(z)];
+    // The dominant axis kz (ties: x, then y), then (kx, ky) = (kz + 1, kz + 2) mod 3, swapped
+    // where d[kz] < 0.
+    let (ax, ay, az) = (S::abs(x), S::abs(y), S::abs(z));
+    let on_x = S::and(S::le(ay, ax), S::le(az, ax));
+    let on_y = S::and(S::not(on_x), S::le(az, ay));
+    let pick = |for_x: S::F, for_y: S::F, for_z: S::F| S::select(on_x, for_x, S::select(on_y, for_y, for_z));
+    let d_kz = pick(x, y, z);
+    let (d_next, d_after) = (pick(y, z, x), pick(z, x, y));
+    let flipped = S::lt(d_kz, zero);
+    let d_kx = S::select(flipped, d_after, d_next);
+    let d_ky = S::select(flipped, d_next, d_after);
+    // A zero, denormal or NaN dominant component gets a zero shear (such rays are stopped
+    // before any test); `!(|d_kz| >= MIN_POSITIVE)` covers NaN too.
+    let usable = S::le(tiny, S::abs(d_kz));
+    let inv_kz = S::div(one, d_kz);
+    let shear = [
+        S::select(usable, S::mul(d_kx, inv_kz), zero),
+        S::select(usable, S::mul(d_ky, inv_kz), zero),
+        S::select(usable, inv_kz, zero),
+    ];
+    let lanes = |v: [S::F; 3]| {
+        let mut out = [[0.0f32; LANES]; 3];
+        for (o, c) in out.iter_mut().zip(v) {
+            S::store(c, o);
+        }
+        out
+    };
+    let (d, i, s) = (lanes([x, y, z]), lanes(inv), lanes(shear));
+    let (on_x, on_y, flipped) = (S::bits(on_x), S::bits(on_y), S::bits(flipped));
+    std::array::from_fn(|l| {
+        let kz = if on_x >> l & 1 == 1 {
+            0
+        } else if on_y >> l & 1 == 1 {
+            1
+        } else {
+            2
+        };
+        let (mut kx, mut ky) = ((kz + 1) % 3, (kz + 2) % 3);
+        if flipped >> l & 1 == 1 {
+            std::mem::swap(&mut kx, &mut ky);
+        }
+        let v = |c: &[[f32; LANES]; 3]| Vec3::new(c[0][l], c[1][l], c[2][l]);
+        Ray { origin: origin[l], dir: v(&d), inv_dir: v(&i), axes: [kx, ky, kz], shear: v(&s) }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Camera;
+
+    /// Bit patterns, so NaN lanes compare too.
+    fn bits(r: &Ray) -> ([u32; 12], [usize; 3]) {
+        let v = [r.origin, r.dir, r.inv_dir, r.shear];
+        (std::array::from_fn(|k| v[k / 3][k % 3].to_bits()), r.axes)
+    }
+
+    fn check(made: [Ray; LANES], expected: impl Fn(usize) -> Ray) {
+        for (l, r) in made.iter().enumerate() {
+            assert_eq!(bits(r), bits(&expected(l)), "lane {l}: {r:?} vs {:?}", expected(l));
+        }
+    }
+
+    /// A small xorshift, so the test needs no crate.
+    fn next(state: &mut u32) -> f32 {
+        *state ^= *state << 13;
+        *state ^= *state >> 17;
+        *state ^= *state << 5;
+        *state as f32 / u32::MAX as f32
+    }
+
+    #[test]
+    fn camera_rays_are_the_scalar_rays_bit_for_bit() {
+        let mut s = 0x9e37_79b9u32;
+        for case in 0..400 {
+            let cam = Camera {
+                eye: Vec3::new(next(&mut s) - 0.5, next(&mut s) * 1e3, -next(&mut s) * 1e-3),
+                target: Vec3::new(next(&mut s) * 4.0 - 2.0, next(&mut s) - 0.5, next(&mut s) * 3.0 - 1.0),
+                up: if case % 3 == 0 { Vec3::Y } else { Vec3::new(next(&mut s), 1.0, next(&mut s)) },
+                yfov: 0.05 + next(&mut s) * 3.0,
+            };
+            let (w, h) = (1 + (next(&mut s) * 2000.0) as u32, 1 + (next(&mut s) * 1500.0) as u32);
+            let Ok(frame) = cam.frame(w, h) else { continue };
+            let px: [f32; LANES] = std::array::from_fn(|l| match l {
+                0 => 0.0,
+                1 => w as f32,
+                2 => w as f32 * 0.5,
+                _ => next(&mut s) * w as f32,
+            });
+            let py: [f32; LANES] =
+                std::array::from_fn(|l| if l == 2 { h as f32 * 0.5 } else { next(&mut s) * h as f32 });
+            check(camera_rays(&frame, &px, &py), |l| frame.ray(px[l], py[l]));
+            check(camera_rays_in::<Portable>(&frame, &px, &py), |l| frame.ray(px[l], py[l]));
+        }
+    }
+
+    #[test]
+    fn rays_are_ray_new_bit_for_bit_on_hard_directions() {
+        let tiny = f32::MIN_POSITIVE;
+        let hard = [
+            Vec3::X,
+            -Vec3::Y,
+            Vec3::Z,
+            -Vec3::Z,
+            Vec3::ZERO,
+            Vec3::new(tiny * 0.5, -tiny * 0.25, 0.0),
+            Vec3::new(1.0, 1.0, 0.0).normalize(),
+            Vec3::new(0.0, -1.0, -1.0).normalize(),
+            Vec3::new(-1.0, 1.0, 1.0).normalize(),
+            Vec3::new(f32::NAN, 0.5, 0.5),
+            Vec3::new(0.5, f32::NAN, 0.1),
+            Vec3::new(1.0, tiny * 0.5, -tiny),
+            Vec3::new(-0.0, -0.0, -1.0),
+            Vec3::new(f32::INFINITY, 0.0, 0.0),
+            Vec3::new(1e-30, 1e-38, -1e-30),
+            Vec3::new(0.3, -0.3, 0.3),
+        ];
+        let mut s = 12345u32;
+        let mut dirs: Vec<Vec3> = hard.to_vec();
+        for _ in 0..800 {
+            let v = Vec3::new(next(&mut s) - 0.5, next(&mut s) - 0.5, next(&mut s) - 0.5);
+            dirs.push(v.normalize_or_zero());
+        }
+        for chunk in dirs.chunks(LANES).filter(|c| c.len() == LANES) {
+            let dir: [Vec3; LANES] = std::array::from_fn(|l| chunk[l]);
+            let origin: [Vec3; LANES] = std::array::from_fn(|l| Vec3::splat(l as f32 - 3.5));
+            check(rays_along(&origin, &dir), |l| Ray::new(origin[l], dir[l]));
+            check(rays_in::<Portable>(&origin, &dir), |l| Ray::new(origin[l], dir[l]));
+        }
+    }
+}

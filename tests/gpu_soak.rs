@@ -1,7 +1,8 @@
 //! A soak of the embedding API: many frames with a moving camera rendered into the caller's
 //! own texture on the caller's device (the GpuContext's here, used as an application would),
-//! with the process's resident memory sampled as it goes. Memory must stay flat: nothing the
-//! tracer allocates per frame may accumulate. `GRIDTRACE_SOAK_FRAMES` sets the frame count
+//! with the process's resident memory and the device's live buffers (wgpu's internal counters)
+//! sampled as it goes. Both must stay flat: nothing the tracer allocates per frame may
+//! accumulate. `GRIDTRACE_SOAK_FRAMES` sets the frame count
 //! (default 300; docs/robustness.md has a 1,000-frame run).
 
 mod gpu_common;
@@ -11,6 +12,12 @@ use gridtrace::camera::Camera;
 use gridtrace::gpu::{GpuOptions, GpuTracer};
 use gridtrace::grid::{Grid, GridOptions};
 use gridtrace::scene::{self, LoadOptions};
+
+/// The device's live buffers and their bytes (wgpu's `counters` feature).
+fn gpu_buffers(device: &wgpu::Device) -> (isize, isize) {
+    let hal = device.get_internal_counters().hal;
+    (hal.buffers.read(), hal.buffer_memory.read())
+}
 
 /// Resident set size of this process, bytes (Linux `/proc/self/statm`).
 fn resident_bytes() -> Option<u64> {
@@ -53,20 +60,33 @@ fn many_frames_into_the_callers_texture_keep_memory_flat() {
             );
         let camera = Camera { eye, ..base };
         tracer.render_to_texture(&camera.frame(w, h).unwrap(), &texture).unwrap();
-        if frame % 10 == 0 {
-            // Let the queue drain now and then, as a presenting application's swapchain would.
+        let sampled = [1, 10, 100, frames].contains(&frame);
+        if frame % 10 == 0 || sampled {
+            // Let the queue drain now and then, as a presenting application's swapchain would
+            // (and before each sample, so buffers a finished frame dropped are gone).
             let wait =
                 wgpu::PollType::Wait { submission_index: None, timeout: Some(std::time::Duration::from_secs(60)) };
             ctx.device.poll(wait).unwrap();
         }
-        if [1, 10, 100, frames].contains(&frame) {
-            samples.push((frame, resident_bytes().unwrap_or(0)));
+        if sampled {
+            samples.push((frame, resident_bytes().unwrap_or(0), gpu_buffers(&ctx.device)));
         }
     }
     let mib = |b: u64| b as f64 / 1048576.0;
-    let line: Vec<String> = samples.iter().map(|(f, b)| format!("frame {f}: {:.1} MiB", mib(*b))).collect();
-    println!("{frames} frames of {w}x{h} in {:.1} s; resident {}", start.elapsed().as_secs_f64(), line.join(", "));
+    let line: Vec<String> = samples
+        .iter()
+        .map(|(f, b, (n, bytes))| {
+            format!("frame {f}: {:.1} MiB resident, {n} GPU buffers of {:.2} MiB", mib(*b), mib(*bytes as u64))
+        })
+        .collect();
+    println!("{frames} frames of {w}x{h} in {:.1} s; {}", start.elapsed().as_secs_f64(), line.join("; "));
     let at = |f: u32| samples.iter().find(|s| s.0 == f).map_or(0, |s| s.1);
+    let buffers_at = |f: u32| samples.iter().find(|s| s.0 == f).map_or((0, 0), |s| s.2);
+    // The counters count: the tracer's own buffers are live from the first frame on.
+    assert!(buffers_at(1).0 > 0 && buffers_at(1).1 > 0, "wgpu's counters see no buffers: {:?}", buffers_at(1));
+    // A frame may make and drop buffers, but none may outlive it: after warm-up the device
+    // holds exactly as many buffers, of exactly as many bytes, at the last frame as at frame 100.
+    assert_eq!(buffers_at(frames), buffers_at(100), "live GPU buffers (count, bytes) at frame {frames} vs frame 100");
     if resident_bytes().is_some() {
         // After warm-up (by frame 100 pipelines are built and buffers made), growth must stay
         // within allocator noise, 8 MiB, while a leak of one 64x48 float image per frame

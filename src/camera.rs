@@ -37,6 +37,58 @@ pub struct CameraFrame {
     pub width: u32,
     /// Image height in pixels.
     pub height: u32,
+    /// The thin lens, or `None` for the pinhole (every ray from the eye).
+    pub lens: Option<ThinLens>,
+}
+
+/// A thin lens (the lecture's focal samples): a camera ray starts on a disc of diameter
+/// `aperture` around the eye, in the plane of `right` and `up`, and passes through the point
+/// where the pinhole ray of its image position meets the focus plane, `focus_distance` along
+/// `forward`. Points on that plane stay sharp; a point at distance `d` blurs into a disc of
+/// diameter `aperture * |1 / focus_distance - 1 / d|` in units of the image plane at distance 1.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ThinLens {
+    /// Lens diameter, scene units (> 0).
+    pub aperture: f32,
+    /// Distance of the plane in focus along the view direction, scene units (> 0).
+    pub focus_distance: f32,
+}
+
+impl ThinLens {
+    /// The lens of `--aperture` and `--focus-distance`: `None` (the pinhole) for aperture 0,
+    /// an error for a negative or non-finite aperture or a focus distance that is not positive
+    /// and finite.
+    pub fn new(aperture: f32, focus_distance: f32) -> Result<Option<ThinLens>> {
+        if !(aperture >= 0.0 && aperture.is_finite()) {
+            return Err(Error::InvalidSetting(format!("--aperture {aperture} must be finite and at least 0")));
+        }
+        if aperture == 0.0 {
+            return Ok(None);
+        }
+        ThinLens::check_focus_distance(focus_distance)?;
+        Ok(Some(ThinLens { aperture, focus_distance }))
+    }
+
+    /// An error unless `focus_distance` is positive and finite.
+    pub fn check_focus_distance(focus_distance: f32) -> Result<()> {
+        if !(focus_distance > 0.0 && focus_distance.is_finite()) {
+            return Err(Error::InvalidSetting(format!("--focus-distance {focus_distance} must be finite and above 0")));
+        }
+        Ok(())
+    }
+}
+
+/// Shirley and Chiu's concentric map of the unit square onto the unit disc (equal areas, and
+/// strata stay compact): `(u, v)` in [0, 1)^2 to a point of the disc of radius 1.
+#[inline]
+pub fn concentric_disc(u: f32, v: f32) -> (f32, f32) {
+    let (a, b) = (2.0 * u - 1.0, 2.0 * v - 1.0);
+    if a == 0.0 && b == 0.0 {
+        return (0.0, 0.0);
+    }
+    let quarter = std::f32::consts::FRAC_PI_4;
+    let (r, phi) = if a.abs() > b.abs() { (a, quarter * (b / a)) } else { (b, 2.0 * quarter - quarter * (a / b)) };
+    (r * phi.cos(), r * phi.sin())
 }
 
 impl Camera {
@@ -74,6 +126,7 @@ impl Camera {
             scale_y,
             width,
             height,
+            lens: None,
         })
     }
 }
@@ -87,6 +140,26 @@ impl CameraFrame {
         let sy = (1.0 - 2.0 * py / self.height as f32) * self.scale_y;
         let dir = (self.forward + self.right * sx + self.up * sy).normalize();
         Ray::new(self.eye, dir)
+    }
+
+    /// The frame with `lens` (`None`: the pinhole).
+    pub fn with_lens(self, lens: Option<ThinLens>) -> CameraFrame {
+        CameraFrame { lens, ..self }
+    }
+
+    /// The camera ray through image position (`px`, `py`) from lens position `(u, v)` in
+    /// [0, 1)^2 (mapped onto the lens disc by [`concentric_disc`]): [`CameraFrame::ray`] for
+    /// the pinhole, and for lens position (0.5, 0.5), the lens centre, up to rounding.
+    #[inline]
+    pub fn lens_ray(&self, px: f32, py: f32, u: f32, v: f32) -> Ray {
+        let Some(lens) = self.lens else { return self.ray(px, py) };
+        let pinhole = self.ray(px, py).dir;
+        // Where the pinhole ray meets the focus plane; rays from every lens point meet there.
+        let focus = self.eye + pinhole * (lens.focus_distance / pinhole.dot(self.forward));
+        let (dx, dy) = concentric_disc(u, v);
+        let radius = 0.5 * lens.aperture;
+        let origin = self.eye + self.right * (dx * radius) + self.up * (dy * radius);
+        Ray::new(origin, (focus - origin).normalize())
     }
 }
 

@@ -135,6 +135,14 @@ struct RenderArgs {
     /// camera sample below hits on perfectly smooth materials; 0: direct light only.
     #[arg(long, value_name = "N", default_value_t = gridtrace::render::ray_tree::DEFAULT_MAX_DEPTH, allow_negative_numbers = true)]
     max_depth: u32,
+    /// Depth of field: a thin lens of diameter D (scene units) instead of the pinhole; the lens
+    /// samples are stratified with the pixel samples, so it needs --spp above 1 to blur.
+    #[arg(long, value_name = "D", default_value_t = 0.0, allow_negative_numbers = true)]
+    aperture: f32,
+    /// With --aperture: the distance in focus along the view direction (scene units) [default:
+    /// where the ray through the image centre first hits the scene, else the camera's target].
+    #[arg(long, value_name = "F", allow_negative_numbers = true)]
+    focus_distance: Option<f32>,
     /// Seed of the sample jitter.
     #[arg(long, default_value_t = 0x5eed, allow_negative_numbers = true)]
     seed: u64,
@@ -697,6 +705,8 @@ fn render_job(args: &RenderArgs) -> RenderJob {
         adaptive: args.adaptive,
         light_samples: args.light_samples,
         max_depth: args.max_depth,
+        aperture: args.aperture,
+        focus_distance: args.focus_distance,
         accel: match args.accel {
             AccelArg::Auto => AccelChoice::Auto,
             AccelArg::Grid => AccelChoice::Grid,

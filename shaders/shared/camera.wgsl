@@ -8,6 +8,38 @@ fn camera_ray(px: f32, py: f32) -> Ray {
     return intersect_make_ray(camera.eye.xyz, dir);
 }
 
+// camera::concentric_disc: Shirley and Chiu's map of [0, 1)^2 onto the unit disc.
+fn camera_concentric_disc(u: f32, v: f32) -> vec2<f32> {
+    let a = 2.0 * u - 1.0;
+    let b = 2.0 * v - 1.0;
+    if a == 0.0 && b == 0.0 {
+        return vec2<f32>(0.0);
+    }
+    let quarter = 0.7853981633974483;
+    var r = b;
+    var phi = 2.0 * quarter - quarter * (a / b);
+    if abs(a) > abs(b) {
+        r = a;
+        phi = quarter * (b / a);
+    }
+    return vec2<f32>(r * cos(phi), r * sin(phi));
+}
+
+// CameraFrame::lens_ray: from lens position `lens` through where the pinhole ray meets the
+// focus plane. A uniform branch: the pinhole pays one comparison.
+fn camera_lens_ray(px: f32, py: f32, lens: vec2<f32>) -> Ray {
+    let pinhole = camera_ray(px, py);
+    if camera.lens_radius == 0.0 {
+        return pinhole;
+    }
+    let d = pinhole.dir;
+    let focus = camera.eye.xyz + d * (camera.focus_distance / vec_dot(d, camera.forward.xyz));
+    let disc = camera_concentric_disc(lens.x, lens.y);
+    let origin = camera.eye.xyz + camera.right.xyz * (disc.x * camera.lens_radius)
+        + camera.up.xyz * (disc.y * camera.lens_radius);
+    return intersect_make_ray(origin, vec_normalize(focus - origin));
+}
+
 // WGSL has no u64: SplitMix64 runs on (lo, hi) pairs of u32.
 fn camera_add64(a: vec2<u32>, b: vec2<u32>) -> vec2<u32> {
     let lo = a.x + b.x;
@@ -52,12 +84,28 @@ fn camera_hash64(key: vec2<u32>) -> vec2<u32> {
 // render::sample_offset for spp > 1: stratum (s % cols, s / cols) jittered by the hash of
 // seed ^ (x << 40) ^ (y << 20) ^ s.
 fn camera_sample_offset(x: u32, y: u32, s: u32) -> vec2<f32> {
-    let key = vec2<u32>(camera.seed_lo ^ (y << 20u) ^ s, camera.seed_hi ^ (x << 8u) ^ (y >> 12u));
-    let h = camera_hash64(key);
+    return camera_jittered(s, camera_hash64(camera_key(camera.seed_lo, camera.seed_hi, x, y, s)));
+}
+
+// SampleStrata::lens_offset for spp > 1: the pixel's rotation of the strata, jittered by the
+// hash of the salted seed.
+fn camera_lens_offset(x: u32, y: u32, s: u32) -> vec2<f32> {
+    let rotation = camera_hash64(camera_key(camera.lens_seed_lo, camera.lens_seed_hi, x, y, 0xffffffffu)).y % camera.spp;
+    let h = camera_hash64(camera_key(camera.lens_seed_lo, camera.lens_seed_hi, x, y, s));
+    return camera_jittered((s + rotation) % camera.spp, h);
+}
+
+// seed ^ (x << 40) ^ (y << 20) ^ s as (lo, hi).
+fn camera_key(seed_lo: u32, seed_hi: u32, x: u32, y: u32, s: u32) -> vec2<u32> {
+    return vec2<u32>(seed_lo ^ (y << 20u) ^ s, seed_hi ^ (x << 8u) ^ (y >> 12u));
+}
+
+// SampleStrata::jittered: stratum k, jittered by the top 48 bits of h.
+fn camera_jittered(k: u32, h: vec2<u32>) -> vec2<f32> {
     let scale = 1.0 / 16777216.0;
     let jx = f32(h.y >> 8u) * scale;
     let jy = f32((h.x >> 16u) | ((h.y & 0xffu) << 16u)) * scale;
     let cols = f32(camera.cols);
     let rows = f32(camera.rows);
-    return vec2<f32>((f32(s % camera.cols) + jx) / cols, (f32(s / camera.cols) + jy) / rows);
+    return vec2<f32>((f32(k % camera.cols) + jx) / cols, (f32(k / camera.cols) + jy) / rows);
 }

@@ -277,10 +277,14 @@ fn pixel_generate(
     *spent += 1u;
     let sample = pixel_sample((*s).slot);
     var o = vec2<f32>(0.5, 0.5);
+    var lens = vec2<f32>(0.5, 0.5);
     if sample != CENTRE {
         o = camera_sample_offset(x, y, sample);
+        if camera.lens_radius != 0.0 && camera.spp > 1u {
+            lens = camera_lens_offset(x, y, sample);
+        }
     }
-    let ray = camera_ray(f32(x) + o.x, f32(y) + o.y);
+    let ray = camera_lens_ray(f32(x) + o.x, f32(y) + o.y, lens);
     (*s).origin = ray.origin;
     (*s).dir = ray.dir;
     (*s).t_max = NEVER;

@@ -91,6 +91,12 @@ struct CameraUniform {
     rows: u32,
     seed_lo: u32,
     seed_hi: u32,
+    // The thin lens (CameraFrame::lens): half its aperture, 0 for the pinhole.
+    lens_radius: f32,
+    focus_distance: f32,
+    // The seed salted with render::LENS_SALT.
+    lens_seed_lo: u32,
+    lens_seed_hi: u32,
 }
 
 // Sample number of the centre ray (the AOVs, and the color when spp is 1).

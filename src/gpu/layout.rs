@@ -169,6 +169,12 @@ pub struct CameraUniform {
     pub rows: u32,
     pub seed_lo: u32,
     pub seed_hi: u32,
+    /// Half the thin lens's aperture; 0 for the pinhole.
+    pub lens_radius: f32,
+    pub focus_distance: f32,
+    /// The seed salted with `render::LENS_SALT`, for the lens samples' hashes.
+    pub lens_seed_lo: u32,
+    pub lens_seed_hi: u32,
 }
 
 impl CameraUniform {
@@ -193,6 +199,10 @@ impl CameraUniform {
             rows: settings.spp.div_ceil(cols),
             seed_lo: settings.seed as u32,
             seed_hi: (settings.seed >> 32) as u32,
+            lens_radius: frame.lens.map_or(0.0, |l| 0.5 * l.aperture),
+            focus_distance: frame.lens.map_or(0.0, |l| l.focus_distance),
+            lens_seed_lo: (settings.seed ^ crate::render::LENS_SALT) as u32,
+            lens_seed_hi: ((settings.seed ^ crate::render::LENS_SALT) >> 32) as u32,
         }
     }
 }
@@ -592,7 +602,11 @@ pub fn reflection() -> Vec<StructLayout> {
             cols,
             rows,
             seed_lo,
-            seed_hi
+            seed_hi,
+            lens_radius,
+            focus_distance,
+            lens_seed_lo,
+            lens_seed_hi
         }),
         describe!(BandUniform { x0, y0, width, height, budget, samples, first, _pad0 }),
         describe!(GpuTriangle { v0, v1, v2 }),

@@ -96,6 +96,11 @@ pub struct JobSettings {
     pub light_samples: u32,
     /// The ray tree's depth: secondary rays per camera sample below mirrors and glass.
     pub max_depth: u32,
+    /// The thin lens's diameter in scene units; 0: the pinhole camera.
+    pub aperture: f32,
+    /// The distance in focus along the view direction; `None`: where the ray through the image
+    /// centre first hits the scene (the distance to the camera's target if it hits nothing).
+    pub focus_distance: Option<f32>,
     /// The acceleration structure.
     pub accel: AccelChoice,
     /// The uniform grid's settings.
@@ -136,6 +141,8 @@ impl Default for JobSettings {
             seed: 0x5eed,
             adaptive: None,
             light_samples: 0,
+            aperture: 0.0,
+            focus_distance: None,
             max_depth: crate::render::ray_tree::DEFAULT_MAX_DEPTH,
             accel: AccelChoice::Auto,
             grid: GridOptions::default(),

@@ -9,13 +9,38 @@ use glam::Vec3;
 
 use super::{AccelChoice, Backend, Event, JobSettings, Outputs};
 use crate::accel::{AccelKind, AccelOptions, Structure};
-use crate::camera::{Camera, CameraFrame, CameraOverrides};
+use crate::camera::{Camera, CameraFrame, CameraOverrides, ThinLens};
 use crate::error::{Error, Result};
 use crate::grid::Insertion;
 use crate::light_buffer::LightBuffer;
 use crate::render::{adaptive, CpuTracer, RenderSettings, REFERENCE_SPP};
 use crate::scene::{self, Scene};
 use crate::{output, render};
+
+/// The thin lens of `job` for `frame`: `None` for aperture 0; focused at `job.focus_distance`,
+/// or by default where the ray through the image centre (along `forward`) first hits the
+/// scene, or at the camera's target if it hits nothing.
+fn lens_for(
+    job: &JobSettings,
+    scene: &Scene,
+    structure: &Structure,
+    camera: &Camera,
+    frame: &CameraFrame,
+) -> Result<Option<ThinLens>> {
+    if job.aperture == 0.0 {
+        return ThinLens::new(job.aperture, 1.0);
+    }
+    let focus = job.focus_distance.unwrap_or_else(|| {
+        let probe = CpuTracer::new(scene, structure.as_accel());
+        let centre = crate::geometry::Ray::new(frame.eye, frame.forward);
+        let mut counters = crate::grid::TraversalCounters::default();
+        match probe.closest_hit(&centre, &mut counters) {
+            Some(hit) => hit.t,
+            None => (camera.target - camera.eye).length(),
+        }
+    });
+    ThinLens::new(job.aperture, focus)
+}
 
 /// What [`check`] decided from the settings alone.
 #[derive(Clone, Copy, Debug)]
@@ -50,6 +75,10 @@ pub(super) fn check(job: &JobSettings, outputs: Option<&Outputs>) -> Result<Chec
     settings.validate()?;
     if let Some(threshold) = job.adaptive {
         adaptive::validate(spp, threshold)?;
+    }
+    ThinLens::new(job.aperture, 1.0)?;
+    if let Some(focus) = job.focus_distance {
+        ThinLens::check_focus_distance(focus)?;
     }
     // Every density is checked, also those of the structure not chosen: bad input is an error.
     for (what, lambda) in [
@@ -176,6 +205,7 @@ impl Prepared {
         })?;
         let options = AccelOptions { kind: checked.accel, grid: job.grid, two_level: job.two_level };
         let mut structure = Structure::build(&scene, &options)?;
+        let frame = frame.with_lens(lens_for(job, &scene, &structure, &camera, &frame)?);
         if let (true, Structure::Grid(grid)) = (job.stats, &mut structure) {
             if grid.info.references_exact.is_none() {
                 // Report what exact insertion would store too, so the two methods can be compared.

@@ -58,6 +58,7 @@ pub(super) fn stats(p: &Prepared, job: &JobSettings, traced: &Traced, write_ms: 
         ("area_lights", traced.area_light_triangles > 0),
         ("light_buffer", p.light_buffer.is_some()),
         ("adaptive", stats.adaptive.is_some()),
+        ("focal", p.frame.lens.is_some()),
     ];
     stats.factors = paid.iter().filter(|(_, on)| *on).map(|(name, _)| *name).collect();
     let gpu = traced.gpu_report.as_ref();

@@ -375,7 +375,7 @@ impl<'a> CpuTracer<'a> {
         // The centre ray gives the AOVs, and the color too when spp is 1 (not when refining
         // masked pixels, which only add samples).
         if mask.is_none() && (spp == 1 || settings.aovs.any()) {
-            let centre = |x: u32, y: u32| (x as f32 + 0.5, y as f32 + 0.5);
+            let centre = |x: u32, y: u32| ((x as f32 + 0.5, y as f32 + 0.5), (0.5, 0.5));
             r.trace += self.trace_pass(frame, &pixels, &order, centre, &mut hits, &mut r.primary);
             let started = Instant::now();
             let key = |i: usize| stream_key(pixels[i].0, pixels[i].1, u32::MAX, settings.seed);
@@ -397,7 +397,11 @@ impl<'a> CpuTracer<'a> {
             for s in 0..spp {
                 let position = |x: u32, y: u32| {
                     let (dx, dy) = strata.offset(x, y, s, settings.seed);
-                    (x as f32 + dx, y as f32 + dy)
+                    let lens = match frame.lens {
+                        Some(_) => strata.lens_offset(x, y, s, settings.seed),
+                        None => (0.5, 0.5),
+                    };
+                    ((x as f32 + dx, y as f32 + dy), lens)
                 };
                 r.trace += self.trace_pass(frame, &pixels, &order, position, &mut hits, &mut r.primary);
                 let started = Instant::now();
@@ -419,14 +423,15 @@ impl<'a> CpuTracer<'a> {
     }
 
     /// The trace loop of one tile and sample: the primary ray through image position
-    /// `position(x, y)` of every pixel and its closest hit into `hits` (in pixel order), traced
-    /// in `order` (8 x 8 blocks, for packets). Returns the loop's time.
+    /// `position(x, y).0` (from lens position `.1` when the frame has a lens) of every pixel
+    /// and its closest hit into `hits` (in pixel order), traced in `order` (8 x 8 blocks, for
+    /// packets). Returns the loop's time.
     fn trace_pass(
         &self,
         frame: &CameraFrame,
         pixels: &[(u32, u32)],
         order: &[usize],
-        position: impl Fn(u32, u32) -> (f32, f32),
+        position: impl Fn(u32, u32) -> ((f32, f32), (f32, f32)),
         hits: &mut Vec<(Ray, Option<Hit>)>,
         primary: &mut TraversalCounters,
     ) -> Duration {
@@ -436,10 +441,16 @@ impl<'a> CpuTracer<'a> {
         // eighth of the divisions' and square roots' latency (they cost a third as much as the
         // search itself one at a time: perf, Stanford bunny).
         let mut rays: Vec<Option<(Ray, f32)>> = Vec::with_capacity(order.len());
-        for group in order.chunks(LANES) {
+        if frame.lens.is_some() {
+            rays.extend(order.iter().map(|&i| {
+                let ((px, py), (u, v)) = position(pixels[i].0, pixels[i].1);
+                Some((frame.lens_ray(px, py, u, v), f32::MAX))
+            }));
+        }
+        for group in order.chunks(LANES).filter(|_| frame.lens.is_none()) {
             let (mut px, mut py) = ([0.0; LANES], [0.0; LANES]);
             for (k, &i) in group.iter().enumerate() {
-                (px[k], py[k]) = position(pixels[i].0, pixels[i].1);
+                (px[k], py[k]) = position(pixels[i].0, pixels[i].1).0;
             }
             let made = packet::camera_rays(frame, &px, &py);
             rays.extend(made[..group.len()].iter().map(|&ray| Some((ray, f32::MAX))));

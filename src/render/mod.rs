@@ -278,13 +278,36 @@ impl SampleStrata {
         if self.spp == 1 {
             return (0.5, 0.5);
         }
+        self.jittered(s, hash64(seed ^ ((x as u64) << 40) ^ ((y as u64) << 20) ^ s as u64))
+    }
+
+    /// Position on the lens, in [0, 1)^2, of sample `s` in pixel (`x`, `y`), stratified with
+    /// the pixel samples: the same strata, each pixel pairing its pixel stratum `k` with lens
+    /// stratum `(k + r) mod spp` for a rotation `r` of its own, jittered by a hash of its own
+    /// (salted with [`LENS_SALT`]). One sample is the lens centre.
+    #[inline]
+    pub fn lens_offset(&self, x: u32, y: u32, s: u32, seed: u64) -> (f32, f32) {
+        if self.spp == 1 {
+            return (0.5, 0.5);
+        }
+        let key = |s: u32| seed ^ LENS_SALT ^ ((x as u64) << 40) ^ ((y as u64) << 20) ^ s as u64;
+        let rotation = (hash64(key(u32::MAX)) >> 32) as u32 % self.spp;
+        self.jittered((s + rotation) % self.spp, hash64(key(s)))
+    }
+
+    /// Stratum `k` of the grid, jittered by the top 48 bits of `h`.
+    #[inline]
+    fn jittered(&self, k: u32, h: u64) -> (f32, f32) {
         let (cols, rows) = (self.cols, self.rows);
-        let h = hash64(seed ^ ((x as u64) << 40) ^ ((y as u64) << 20) ^ s as u64);
         let jx = (h >> 40) as f32 * (1.0 / (1u64 << 24) as f32);
         let jy = ((h >> 16) & 0xff_ffff) as f32 * (1.0 / (1u64 << 24) as f32);
-        (((s % cols) as f32 + jx) / cols as f32, ((s / cols) as f32 + jy) / rows as f32)
+        (((k % cols) as f32 + jx) / cols as f32, ((k / cols) as f32 + jy) / rows as f32)
     }
 }
+
+/// Salt of the lens samples' hashes ("lens" "salt"), so they are independent of the pixel
+/// samples' (the GPU's camera uniform carries the seed already salted).
+pub const LENS_SALT: u64 = 0x6c65_6e73_7361_6c74;
 
 /// SplitMix64 finaliser: a cheap, well-mixed hash.
 #[inline]

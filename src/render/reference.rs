@@ -15,7 +15,7 @@ use rayon::prelude::*;
 
 use super::area_lights::{hash32, stream_key, uniform, AreaLights};
 use super::ray_tree::{self, NO_MEDIUM};
-use super::{sample_offset, RenderOutput, RenderSettings};
+use super::{RenderOutput, RenderSettings, SampleStrata};
 use crate::camera::CameraFrame;
 use crate::geometry::Ray;
 use crate::grid::{Grid, TraversalCounters};
@@ -393,12 +393,29 @@ impl<'a> ReferenceTracer<'a> {
         (color, if possible > 0.0 { reaching / possible } else { 0.0 })
     }
 
-    /// The f64 camera ray through image point `(px, py)`: `CameraFrame::ray` in f64.
-    fn camera_ray(frame: &CameraFrame, px: f64, py: f64) -> (DVec3, DVec3) {
+    /// The f64 camera ray through image point `(px, py)` from lens position `lens`:
+    /// `CameraFrame::lens_ray` in f64.
+    fn camera_ray(frame: &CameraFrame, px: f64, py: f64, lens: (f32, f32)) -> (DVec3, DVec3) {
         let sx = (2.0 * px / frame.width as f64 - 1.0) * frame.scale_x as f64;
         let sy = (1.0 - 2.0 * py / frame.height as f64) * frame.scale_y as f64;
-        let d = frame.forward.as_dvec3() + frame.right.as_dvec3() * sx + frame.up.as_dvec3() * sy;
-        (frame.eye.as_dvec3(), d.normalize())
+        let (forward, right, up) = (frame.forward.as_dvec3(), frame.right.as_dvec3(), frame.up.as_dvec3());
+        let pinhole = (forward + right * sx + up * sy).normalize();
+        let eye = frame.eye.as_dvec3();
+        let Some(l) = frame.lens else { return (eye, pinhole) };
+        let focus = eye + pinhole * (l.focus_distance as f64 / pinhole.dot(forward));
+        let (u, v) = (lens.0 as f64 * 2.0 - 1.0, lens.1 as f64 * 2.0 - 1.0);
+        // The concentric map of CameraFrame::lens_ray, in f64.
+        let (dx, dy) = if u == 0.0 && v == 0.0 {
+            (0.0, 0.0)
+        } else {
+            let quarter = std::f64::consts::FRAC_PI_4;
+            let (r, phi) =
+                if u.abs() > v.abs() { (u, quarter * (v / u)) } else { (v, 2.0 * quarter - quarter * (u / v)) };
+            (r * phi.cos(), r * phi.sin())
+        };
+        let radius = 0.5 * l.aperture as f64;
+        let origin = eye + right * (dx * radius) + up * (dy * radius);
+        (origin, (focus - origin).normalize())
     }
 
     /// Renders `frame` with `settings.spp` stratified samples per pixel (the pattern the other
@@ -411,14 +428,15 @@ impl<'a> ReferenceTracer<'a> {
     ) -> RenderOutput {
         let start = Instant::now();
         let (w, spp) = (settings.width, settings.spp.max(1));
+        let strata = SampleStrata::new(spp);
         let rows: Vec<_> = (0..settings.height)
             .into_par_iter()
             .map(|y| {
                 let mut counters = [TraversalCounters::default(); 4];
                 let mut pixels = Vec::with_capacity(w as usize);
                 for x in 0..w {
-                    let mut trace = |px: f64, py: f64, s: u32| {
-                        let (o, d) = Self::camera_ray(frame, px, py);
+                    let mut trace = |px: f64, py: f64, s: u32, lens: (f32, f32)| {
+                        let (o, d) = Self::camera_ray(frame, px, py, lens);
                         let key = stream_key(x, y, s, settings.seed);
                         let (hit, _, visibility, radiance) = self.trace_path(o, d, key, &mut counters);
                         (hit, (radiance, visibility))
@@ -426,7 +444,7 @@ impl<'a> ReferenceTracer<'a> {
                     // The centre ray gives the AOVs, and the color too when spp is 1.
                     let want_centre = spp == 1 || settings.aovs.any();
                     let (centre, (centre_color, visibility)) = if want_centre {
-                        trace(x as f64 + 0.5, y as f64 + 0.5, u32::MAX)
+                        trace(x as f64 + 0.5, y as f64 + 0.5, u32::MAX, (0.5, 0.5))
                     } else {
                         (None, (DVec3::ZERO, 0.0))
                     };
@@ -435,8 +453,9 @@ impl<'a> ReferenceTracer<'a> {
                     } else {
                         let mut sum = DVec3::ZERO;
                         for s in 0..spp {
-                            let (dx, dy) = sample_offset(x, y, s, spp, settings.seed);
-                            sum += trace(x as f64 + dx as f64, y as f64 + dy as f64, s).1 .0;
+                            let (dx, dy) = strata.offset(x, y, s, settings.seed);
+                            let lens = strata.lens_offset(x, y, s, settings.seed);
+                            sum += trace(x as f64 + dx as f64, y as f64 + dy as f64, s, lens).1 .0;
                         }
                         sum / spp as f64
                     };

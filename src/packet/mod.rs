@@ -29,7 +29,7 @@ use crate::grid::{Grid, Hit, TraversalCounters};
 use crate::two_level::TwoLevelGrid;
 
 pub use lanes::{simd_level, SimdLevel};
-pub use rays::camera_rays;
+pub use rays::{camera_packet, camera_rays};
 
 /// Rays tested against one triangle at once: one AVX2 register of f32.
 pub const LANES: usize = 8;

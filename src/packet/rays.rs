@@ -7,7 +7,7 @@
 use glam::Vec3;
 
 use super::simd::{Portable, Simd};
-use super::LANES;
+use super::{RayPacket, GROUPS, LANES, MAX_RAYS};
 use crate::camera::CameraFrame;
 use crate::geometry::Ray;
 
@@ -33,6 +33,88 @@ fn rays_along(origin: &[Vec3; LANES], dir: &[Vec3; LANES]) -> [Ray; LANES] {
     rays_in::<Portable>(origin, dir)
 }
 
+/// The camera rays of positions `(px[l], py[l])` for the lanes `l` set in `lanes`, made
+/// straight into a packet's lanes (no [`Ray`] in between, and no transposing): the rays of
+/// [`camera_rays`] bit for bit, each with `t` in `(0, f32::MAX]`; `None` when they do not
+/// share one axis frame, one is not finite, or `lanes` is 0.
+pub fn camera_packet(frame: &CameraFrame, px: &[f32; MAX_RAYS], py: &[f32; MAX_RAYS], lanes: u64) -> Option<RayPacket> {
+    #[cfg(target_arch = "x86_64")]
+    if super::simd_level() == super::SimdLevel::Avx2 {
+        // SAFETY: AVX2 was detected on this CPU just above.
+        return unsafe { camera_packet_avx2(frame, px, py, lanes) };
+    }
+    camera_packet_in::<Portable>(frame, px, py, lanes)
+}
+
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn camera_packet_avx2(
+    frame: &CameraFrame,
+    px: &[f32; MAX_RAYS],
+    py: &[f32; MAX_RAYS],
+    lanes: u64,
+) -> Option<RayPacket> {
+    camera_packet_in::<super::simd::Avx2>(frame, px, py, lanes)
+}
+
+#[inline(always)]
+fn camera_packet_in<S: Simd>(
+    frame: &CameraFrame,
+    px: &[f32; MAX_RAYS],
+    py: &[f32; MAX_RAYS],
+    lanes: u64,
+) -> Option<RayPacket> {
+    if lanes == 0 {
+        return None;
+    }
+    let first = lanes.trailing_zeros() as usize;
+    let mut p = RayPacket {
+        len: lanes.count_ones() as usize,
+        lanes,
+        axes: [0; 3],
+        origin: [[frame.eye.x; MAX_RAYS], [frame.eye.y; MAX_RAYS], [frame.eye.z; MAX_RAYS]],
+        dir: [[0.0; MAX_RAYS]; 3],
+        inv_dir: [[0.0; MAX_RAYS]; 3],
+        shear: [[0.0; MAX_RAYS]; 3],
+        t_min: [0.0; MAX_RAYS],
+        t_max: [f32::MAX; MAX_RAYS],
+    };
+    let mut axes = None;
+    for g in 0..GROUPS {
+        let group = (lanes >> (g * LANES)) as u8;
+        if group == 0 {
+            continue;
+        }
+        let base = g * LANES;
+        let (pxs, pys) = (&px[base..base + LANES], &py[base..base + LANES]);
+        let dir = camera_dirs::<S>(frame, pxs, pys);
+        let parts = frame_parts::<S>(dir);
+        for (a, &d) in dir.iter().enumerate() {
+            S::store(d, &mut p.dir[a][base..]);
+            S::store(parts.inv[a], &mut p.inv_dir[a][base..]);
+            S::store(parts.shear[a], &mut p.shear[a][base..]);
+        }
+        for l in (0..LANES).filter(|l| group >> l & 1 == 1) {
+            let lane_axes = parts.axes(l);
+            if *axes.get_or_insert(lane_axes) != lane_axes || !(0..3).all(|a| p.dir[a][base + l].is_finite()) {
+                return None;
+            }
+        }
+    }
+    p.axes = axes?;
+    // Inactive lanes repeat the first ray, as RayPacket promises.
+    for l in (0..MAX_RAYS).filter(|l| lanes >> l & 1 == 0) {
+        for a in 0..3 {
+            p.dir[a][l] = p.dir[a][first];
+            p.inv_dir[a][l] = p.inv_dir[a][first];
+            p.shear[a][l] = p.shear[a][first];
+        }
+    }
+    Some(p)
+}
+
 /// # Safety
 /// The CPU must support AVX2.
 #[cfg(target_arch = "x86_64")]
@@ -51,6 +133,12 @@ unsafe fn rays_avx2(origin: &[Vec3; LANES], dir: &[Vec3; LANES]) -> [Ray; LANES]
 
 #[inline(always)]
 fn camera_rays_in<S: Simd>(frame: &CameraFrame, px: &[f32; LANES], py: &[f32; LANES]) -> [Ray; LANES] {
+    finish::<S>(&[frame.eye; LANES], camera_dirs::<S>(frame, px, py))
+}
+
+/// The unit directions of [`CameraFrame::ray`] for the eight positions `(px[i], py[i])`.
+#[inline(always)]
+fn camera_dirs<S: Simd>(frame: &CameraFrame, px: &[f32], py: &[f32]) -> [S::F; 3] {
     let (two, one) = (S::splat(2.0), S::splat(1.0));
     // sx = (2 px / width - 1) scale_x, sy = (1 - 2 py / height) scale_y, as CameraFrame::ray.
     let sx =
@@ -67,8 +155,7 @@ fn camera_rays_in<S: Simd>(frame: &CameraFrame, px: &[f32; LANES], py: &[f32; LA
     let (x, y, z) = (axis(0), axis(1), axis(2));
     let length = S::sqrt(S::add(S::add(S::mul(x, x), S::mul(y, y)), S::mul(z, z)));
     let recip = S::div(one, length);
-    let dir = [S::mul(x, recip), S::mul(y, recip), S::mul(z, recip)];
-    finish::<S>(&[frame.eye; LANES], dir)
+    [S::mul(x, recip), S::mul(y, recip), S::mul(z, recip)]
 }
 
 #[cfg(test)]
@@ -81,10 +168,58 @@ fn rays_in<S: Simd>(origin: &[Vec3; LANES], dir: &[Vec3; LANES]) -> [Ray; LANES]
     finish::<S>(origin, [component(0), component(1), component(2)])
 }
 
+/// What [`Ray::new`] derives from eight unit directions: the reciprocals, the shear, and the
+/// bits that give each lane's axis frame.
+struct FrameParts<S: Simd> {
+    inv: [S::F; 3],
+    shear: [S::F; 3],
+    on_x: u8,
+    on_y: u8,
+    flipped: u8,
+}
+
+impl<S: Simd> FrameParts<S> {
+    /// Lane `l`'s axes `[kx, ky, kz]`, as `Ray::new` orders them.
+    #[inline(always)]
+    fn axes(&self, l: usize) -> [usize; 3] {
+        let kz = if self.on_x >> l & 1 == 1 {
+            0
+        } else if self.on_y >> l & 1 == 1 {
+            1
+        } else {
+            2
+        };
+        let (kx, ky) = ((kz + 1) % 3, (kz + 2) % 3);
+        if self.flipped >> l & 1 == 1 {
+            [ky, kx, kz]
+        } else {
+            [kx, ky, kz]
+        }
+    }
+}
+
 /// The rays from `origin` along the unit directions `dir` (by component): the reciprocals
 /// and shear frame of [`Ray::new`], with its branches as selects.
 #[inline(always)]
 fn finish<S: Simd>(origin: &[Vec3; LANES], dir: [S::F; 3]) -> [Ray; LANES] {
+    let parts = frame_parts::<S>(dir);
+    let lanes = |v: [S::F; 3]| {
+        let mut out = [[0.0f32; LANES]; 3];
+        for (o, c) in out.iter_mut().zip(v) {
+            S::store(c, o);
+        }
+        out
+    };
+    let (d, i, s) = (lanes(dir), lanes(parts.inv), lanes(parts.shear));
+    std::array::from_fn(|l| {
+        let v = |c: &[[f32; LANES]; 3]| Vec3::new(c[0][l], c[1][l], c[2][l]);
+        Ray { origin: origin[l], dir: v(&d), inv_dir: v(&i), axes: parts.axes(l), shear: v(&s) }
+    })
+}
+
+/// [`FrameParts`] of the unit directions `dir` (by component).
+#[inline(always)]
+fn frame_parts<S: Simd>(dir: [S::F; 3]) -> FrameParts<S> {
     let [x, y, z] = dir;
     let (zero, one, tiny) = (S::splat(0.0), S::splat(1.0), S::splat(f32::MIN_POSITIVE));
     // safe_recip: 0 where |d| < MIN_POSITIVE (zero or denormal), else 1 / d.
@@ -110,30 +245,7 @@ fn finish<S: Simd>(origin: &[Vec3; LANES], dir: [S::F; 3]) -> [Ray; LANES] {
         S::select(usable, S::mul(d_ky, inv_kz), zero),
         S::select(usable, inv_kz, zero),
     ];
-    let lanes = |v: [S::F; 3]| {
-        let mut out = [[0.0f32; LANES]; 3];
-        for (o, c) in out.iter_mut().zip(v) {
-            S::store(c, o);
-        }
-        out
-    };
-    let (d, i, s) = (lanes([x, y, z]), lanes(inv), lanes(shear));
-    let (on_x, on_y, flipped) = (S::bits(on_x), S::bits(on_y), S::bits(flipped));
-    std::array::from_fn(|l| {
-        let kz = if on_x >> l & 1 == 1 {
-            0
-        } else if on_y >> l & 1 == 1 {
-            1
-        } else {
-            2
-        };
-        let (mut kx, mut ky) = ((kz + 1) % 3, (kz + 2) % 3);
-        if flipped >> l & 1 == 1 {
-            std::mem::swap(&mut kx, &mut ky);
-        }
-        let v = |c: &[[f32; LANES]; 3]| Vec3::new(c[0][l], c[1][l], c[2][l]);
-        Ray { origin: origin[l], dir: v(&d), inv_dir: v(&i), axes: [kx, ky, kz], shear: v(&s) }
-    })
+    FrameParts { inv, shear, on_x: S::bits(on_x), on_y: S::bits(on_y), flipped: S::bits(flipped) }
 }
 
 #[cfg(test)]
@@ -184,6 +296,55 @@ mod tests {
             check(camera_rays(&frame, &px, &py), |l| frame.ray(px[l], py[l]));
             check(camera_rays_in::<Portable>(&frame, &px, &py), |l| frame.ray(px[l], py[l]));
         }
+    }
+
+    #[test]
+    fn camera_packets_hold_the_scalar_rays_or_refuse_mixed_frames() {
+        let mut s = 0x1234_5678u32;
+        let (mut made, mut refused) = (0, 0);
+        for case in 0..300 {
+            let cam = Camera {
+                eye: Vec3::new(next(&mut s), next(&mut s), next(&mut s)),
+                target: Vec3::new(next(&mut s) * 2.0 - 1.0, next(&mut s) * 2.0 - 1.0, next(&mut s) * 2.0 - 1.0),
+                up: Vec3::Y,
+                // Wide fields of view put different dominant axes into one block.
+                yfov: 0.1 + next(&mut s) * 3.0,
+            };
+            let (w, h) = (64u32, 48u32);
+            let Ok(frame) = cam.frame(w, h) else { continue };
+            let lanes = match case % 3 {
+                0 => u64::MAX,
+                1 => (1u64 << (1 + case % 63)) - 1,
+                _ => (next(&mut s) as f64 * u64::MAX as f64) as u64 | 1 << 9,
+            };
+            let px: [f32; MAX_RAYS] = std::array::from_fn(|_| next(&mut s) * w as f32);
+            let py: [f32; MAX_RAYS] = std::array::from_fn(|_| next(&mut s) * h as f32);
+            let rays: Vec<(usize, Ray)> =
+                (0..MAX_RAYS).filter(|l| lanes >> l & 1 == 1).map(|l| (l, frame.ray(px[l], py[l]))).collect();
+            let shared = rays.iter().all(|(_, r)| r.axes == rays[0].1.axes);
+            for packet in
+                [camera_packet(&frame, &px, &py, lanes), camera_packet_in::<Portable>(&frame, &px, &py, lanes)]
+            {
+                match packet {
+                    Some(p) => {
+                        assert!(shared, "a packet of mixed frames");
+                        assert_eq!((p.lanes, p.len()), (lanes, rays.len()));
+                        for (l, r) in &rays {
+                            assert_eq!(bits(&p.ray(*l)), bits(r), "lane {l}");
+                            assert_eq!((p.t_min[*l], p.t_max[*l]), (0.0, f32::MAX));
+                        }
+                        made += 1;
+                    }
+                    None => {
+                        assert!(!shared, "refused a packet of one frame");
+                        refused += 1;
+                    }
+                }
+            }
+        }
+        assert!(made > 50 && refused > 50, "{made} packets, {refused} refused");
+        let frame = Camera { eye: Vec3::ZERO, target: -Vec3::Z, up: Vec3::Y, yfov: 1.0 }.frame(8, 8).unwrap();
+        assert!(camera_packet(&frame, &[0.0; MAX_RAYS], &[0.0; MAX_RAYS], 0).is_none());
     }
 
     #[test]

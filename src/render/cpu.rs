@@ -437,6 +437,11 @@ impl<'a> CpuTracer<'a> {
     ) -> Duration {
         let started = Instant::now();
         hits.clear();
+        hits.resize(pixels.len(), (Ray::new(glam::Vec3::ZERO, glam::Vec3::Z), None));
+        if let Some(accel) = self.packet_accel().filter(|_| frame.lens.is_none()) {
+            self.trace_blocks(&accel, frame, pixels, order, &position, hits, primary);
+            return started.elapsed();
+        }
         // The rays made eight at a time: `frame.ray` of each position, bit for bit, at an
         // eighth of the divisions' and square roots' latency (they cost a third as much as the
         // search itself one at a time: perf, Stanford bunny).
@@ -457,11 +462,51 @@ impl<'a> CpuTracer<'a> {
         }
         let mut found = vec![None; rays.len()];
         self.closest_hits(&rays, &mut found, primary);
-        hits.resize(pixels.len(), (Ray::new(glam::Vec3::ZERO, glam::Vec3::Z), None));
         for ((&i, ray), hit) in order.iter().zip(rays).zip(found) {
             hits[i] = (ray.expect("every pixel has a ray").0, hit);
         }
         started.elapsed()
+    }
+
+    /// [`CpuTracer::trace_pass`] with packets and a pinhole: each block of [`MAX_RAYS`]
+    /// pixels of `order` made straight into one packet ([`packet::camera_packet`]) where its
+    /// rays share an axis frame (nearly always), else through [`CpuTracer::closest_hits`]; the
+    /// same packets, hits and counts either way.
+    #[allow(clippy::too_many_arguments)]
+    fn trace_blocks(
+        &self,
+        accel: &PacketAccel,
+        frame: &CameraFrame,
+        pixels: &[(u32, u32)],
+        order: &[usize],
+        position: &impl Fn(u32, u32) -> ((f32, f32), (f32, f32)),
+        hits: &mut [(Ray, Option<Hit>)],
+        primary: &mut TraversalCounters,
+    ) {
+        for block in order.chunks(MAX_RAYS) {
+            let (mut px, mut py) = ([0.0; MAX_RAYS], [0.0; MAX_RAYS]);
+            for (k, &i) in block.iter().enumerate() {
+                (px[k], py[k]) = position(pixels[i].0, pixels[i].1).0;
+            }
+            let lanes = if block.len() == MAX_RAYS { u64::MAX } else { (1u64 << block.len()) - 1 };
+            match packet::camera_packet(frame, &px, &py, lanes).filter(|_| block.len() >= MIN_PACKET) {
+                Some(p) => {
+                    let found = accel.closest_hits(&self.triangles, &p, primary);
+                    for (k, &i) in block.iter().enumerate() {
+                        hits[i] = (p.ray(k), found[k]);
+                    }
+                }
+                None => {
+                    let rays: Vec<Option<(Ray, f32)>> =
+                        (0..block.len()).map(|k| Some((frame.ray(px[k], py[k]), f32::MAX))).collect();
+                    let mut found = vec![None; rays.len()];
+                    self.closest_hits(&rays, &mut found, primary);
+                    for ((&i, ray), hit) in block.iter().zip(rays).zip(found) {
+                        hits[i] = (ray.expect("every pixel has a ray").0, hit);
+                    }
+                }
+            }
+        }
     }
 
     /// Direct lighting at a hit: emission plus, per light, Lambertian reflection of the light's

@@ -135,6 +135,11 @@ struct RenderArgs {
     /// camera sample below hits on perfectly smooth materials; 0: direct light only.
     #[arg(long, value_name = "N", default_value_t = gridtrace::render::ray_tree::DEFAULT_MAX_DEPTH, allow_negative_numbers = true)]
     max_depth: u32,
+    /// Indirect light: at most N diffuse bounces per camera sample, path traced (next-event
+    /// estimation at every bounce, Russian roulette after 2); 0: direct light only. CPU and
+    /// --reference.
+    #[arg(long, value_name = "N", default_value_t = gridtrace::render::ray_tree::DEFAULT_BOUNCES, allow_negative_numbers = true)]
+    bounces: u32,
     /// Depth of field: a thin lens of diameter D (scene units) instead of the pinhole; the lens
     /// samples are stratified with the pixel samples, so it needs --spp above 1 to blur.
     #[arg(long, value_name = "D", default_value_t = 0.0, allow_negative_numbers = true)]
@@ -705,6 +710,7 @@ fn render_job(args: &RenderArgs) -> RenderJob {
         adaptive: args.adaptive,
         light_samples: args.light_samples,
         max_depth: args.max_depth,
+        bounces: args.bounces,
         aperture: args.aperture,
         focus_distance: args.focus_distance,
         accel: match args.accel {

@@ -55,10 +55,12 @@ pub struct RayTreeStats {
     pub reflection: RayStats,
     /// Refraction rays (transmission into, out of or through a surface).
     pub refraction: RayStats,
-    /// Rays of every kind (primary, shadow, reflection, refraction) per pixel: the size of a
-    /// pixel's ray tree, summed over its samples.
+    /// Diffuse bounces' rays (indirect light, `--bounces`).
+    pub indirect: RayStats,
+    /// Rays of every kind (primary, shadow, reflection, refraction, indirect) per pixel: the
+    /// size of a pixel's ray tree, summed over its samples.
     pub rays_per_pixel: f64,
-    /// Reflection and refraction rays per pixel.
+    /// Reflection, refraction and indirect rays per pixel.
     pub secondary_rays_per_pixel: f64,
 }
 
@@ -66,11 +68,12 @@ impl RayTreeStats {
     /// From a finished render that followed the ray tree up to `max_depth`.
     pub fn new(out: &RenderOutput, max_depth: u32) -> RayTreeStats {
         let pixels = (out.width as u64 * out.height as u64).max(1) as f64;
-        let secondary = out.reflection.rays + out.refraction.rays;
+        let secondary = out.reflection.rays + out.refraction.rays + out.indirect.rays;
         RayTreeStats {
             max_depth,
             reflection: RayStats::of(&out.reflection),
             refraction: RayStats::of(&out.refraction),
+            indirect: RayStats::of(&out.indirect),
             rays_per_pixel: (out.primary.rays + out.shadow.rays + secondary) as f64 / pixels,
             secondary_rays_per_pixel: secondary as f64 / pixels,
         }
@@ -484,10 +487,14 @@ pub fn text_report(v: &serde_json::Value) -> String {
         "rays", "count", "cells/ray", "top cells", "tests/ray", "mailbox skips"
     );
     let tree = v.get("ray_tree").is_some_and(|t| !t.is_null());
-    let kinds: &[&str] = if tree { &["primary", "shadow", "reflection", "refraction"] } else { &["primary", "shadow"] };
+    let kinds: &[&str] =
+        if tree { &["primary", "shadow", "reflection", "refraction", "indirect"] } else { &["primary", "shadow"] };
     for &kind in kinds {
-        let path: &[&str] =
-            if tree && (kind == "reflection" || kind == "refraction") { &["ray_tree", kind] } else { &[kind] };
+        let path: &[&str] = if tree && matches!(kind, "reflection" | "refraction" | "indirect") {
+            &["ray_tree", kind]
+        } else {
+            &[kind]
+        };
         let f = |k: &str| num(&[path, &[k]].concat()).unwrap_or(0.0);
         let _ = writeln!(
             out,
@@ -500,13 +507,14 @@ pub fn text_report(v: &serde_json::Value) -> String {
         );
     }
     let secondary = num(&["ray_tree", "reflection", "rays"]).unwrap_or(0.0)
-        + num(&["ray_tree", "refraction", "rays"]).unwrap_or(0.0);
+        + num(&["ray_tree", "refraction", "rays"]).unwrap_or(0.0)
+        + num(&["ray_tree", "indirect", "rays"]).unwrap_or(0.0);
     let rays = num(&["primary", "rays"]).unwrap_or(0.0) + num(&["shadow", "rays"]).unwrap_or(0.0) + secondary;
     let tests = rays * num(&["mean_tests_per_ray"]).unwrap_or(0.0);
     if tree {
         let _ = writeln!(
             out,
-            "ray tree: max depth {}, {:.2} rays per pixel ({:.2} reflection and refraction)",
+            "ray tree: max depth {}, {:.2} rays per pixel ({:.2} reflection, refraction and indirect)",
             num(&["ray_tree", "max_depth"]).unwrap_or(0.0),
             num(&["ray_tree", "rays_per_pixel"]).unwrap_or(0.0),
             num(&["ray_tree", "secondary_rays_per_pixel"]).unwrap_or(0.0)

@@ -96,6 +96,8 @@ pub struct JobSettings {
     pub light_samples: u32,
     /// The ray tree's depth: secondary rays per camera sample below mirrors and glass.
     pub max_depth: u32,
+    /// Indirect light: most diffuse bounces per camera sample (path tracing); 0: direct light.
+    pub bounces: u32,
     /// The thin lens's diameter in scene units; 0: the pinhole camera.
     pub aperture: f32,
     /// The distance in focus along the view direction; `None`: where the ray through the image
@@ -141,6 +143,7 @@ impl Default for JobSettings {
             seed: 0x5eed,
             adaptive: None,
             light_samples: 0,
+            bounces: crate::render::ray_tree::DEFAULT_BOUNCES,
             aperture: 0.0,
             focus_distance: None,
             max_depth: crate::render::ray_tree::DEFAULT_MAX_DEPTH,

@@ -76,6 +76,18 @@ pub(super) fn check(job: &JobSettings, outputs: Option<&Outputs>) -> Result<Chec
     if let Some(threshold) = job.adaptive {
         adaptive::validate(spp, threshold)?;
     }
+    if job.bounces > render::ray_tree::MAX_BOUNCES {
+        return Err(Error::InvalidSetting(format!(
+            "--bounces {} must be at most {}",
+            job.bounces,
+            render::ray_tree::MAX_BOUNCES
+        )));
+    }
+    if job.bounces > 0 && job.backend == Backend::Gpu {
+        return Err(Error::InvalidSetting(
+            "--bounces is not on the GPU yet: indirect light renders on the CPU and with --reference".into(),
+        ));
+    }
     ThinLens::new(job.aperture, 1.0)?;
     if let Some(focus) = job.focus_distance {
         ThinLens::check_focus_distance(focus)?;
@@ -183,7 +195,7 @@ impl Prepared {
         settings.validate()?;
         // Per sample: the camera ray, a shadow ray per point light (the default light if none),
         // and the area-light samples; as many again at each level of a ray tree the scene follows.
-        let levels = if scene.has_ray_tree() { 1 + job.max_depth as u64 } else { 1 };
+        let levels = if scene.has_ray_tree() { 1 + job.max_depth as u64 } else { 1 } + job.bounces as u64;
         let rays_per_sample = (1 + scene.lights.len().max(1) as u64 + job.light_samples as u64) * levels;
         render::check_work(settings.width, settings.height, settings.spp, rays_per_sample)?;
         // The overrides are world coordinates; a recentred scene is traced relative to its origin.

@@ -74,7 +74,8 @@ pub(super) fn trace(p: &Prepared, job: &JobSettings, on_event: &(dyn Fn(Event<'_
         Backend::Reference => {
             let tracer = ReferenceTracer::new(scene, p.structure.uniform_grid("--reference")?)
                 .with_area_lights(job.light_samples)
-                .with_max_depth(job.max_depth);
+                .with_max_depth(job.max_depth)
+                .with_bounces(job.bounces);
             ray_tree = tracer.follows_ray_tree();
             tracer.render(frame, settings, &progress)
         }
@@ -84,7 +85,8 @@ pub(super) fn trace(p: &Prepared, job: &JobSettings, on_event: &(dyn Fn(Event<'_
                 .with_packets(job.packets)
                 .with_light_buffer(p.light_buffer.as_ref(), job.light_buffer_cache)
                 .with_area_lights(job.light_samples)
-                .with_max_depth(job.max_depth);
+                .with_max_depth(job.max_depth)
+                .with_bounces(job.bounces);
             area_light_triangles = tracer.area_light_triangles();
             ray_tree = tracer.follows_ray_tree();
             match job.adaptive {

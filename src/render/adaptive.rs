@@ -163,6 +163,7 @@ pub fn render_with_progress(
         out.shadow.add(&more.shadow);
         out.reflection.add(&more.reflection);
         out.refraction.add(&more.refraction);
+        out.indirect.add(&more.indirect);
         out.render_ms += more.render_ms;
         out.split = super::TraceShadeSplit::add(out.split, more.split);
     }

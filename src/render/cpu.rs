@@ -49,6 +49,8 @@ pub struct CpuTracer<'a> {
     max_depth: u32,
     /// Whether some material is smooth (asked once, not per hit).
     has_ray_tree: bool,
+    /// Most diffuse bounces per camera sample (indirect light; 0: none).
+    bounces: u32,
 }
 
 impl<'a> CpuTracer<'a> {
@@ -66,7 +68,16 @@ impl<'a> CpuTracer<'a> {
             packets: true,
             max_depth: ray_tree::DEFAULT_MAX_DEPTH,
             has_ray_tree: scene.has_ray_tree(),
+            bounces: ray_tree::DEFAULT_BOUNCES,
         }
+    }
+
+    /// Indirect light: at most `bounces` diffuse bounces per camera sample, path traced with
+    /// the shadow rays as next-event estimation and Russian roulette ([`ray_tree`]; default
+    /// [`ray_tree::DEFAULT_BOUNCES`], direct light only).
+    pub fn with_bounces(mut self, bounces: u32) -> Self {
+        self.bounces = bounces;
+        self
     }
 
     /// Follows at most `depth` secondary rays (mirror reflection, refraction) per camera sample
@@ -78,9 +89,10 @@ impl<'a> CpuTracer<'a> {
         self
     }
 
-    /// Whether renders follow the ray tree: some material is smooth and the depth allows it.
+    /// Whether renders follow the ray tree: some material is smooth and the depth allows it,
+    /// or diffuse bounces are asked for.
     pub fn follows_ray_tree(&self) -> bool {
-        self.max_depth > 0 && self.has_ray_tree
+        (self.max_depth > 0 && self.has_ray_tree) || self.bounces > 0
     }
 
     /// Lights every shaded point also by the scene's emissive triangles, with `samples` shadow
@@ -316,6 +328,7 @@ impl<'a> CpuTracer<'a> {
             out.shadow.add(&r.shadow);
             out.reflection.add(&r.reflection);
             out.refraction.add(&r.refraction);
+            out.indirect.add(&r.indirect);
             trace += r.trace;
             shade += r.shade;
             search += r.shadow_search;
@@ -379,7 +392,7 @@ impl<'a> CpuTracer<'a> {
             r.trace += self.trace_pass(frame, &pixels, &order, centre, &mut hits, &mut r.primary);
             let started = Instant::now();
             let key = |i: usize| stream_key(pixels[i].0, pixels[i].1, u32::MAX, settings.seed);
-            let mut shaded = self.shade_pass(&hits, &order, key, &mut r.shadow, &mut r.shadow_search);
+            let mut shaded = self.shade_pass(&hits, &order, key, |_| true, &mut r.shadow, &mut r.shadow_search);
             self.follow_tree(&hits, &mut shaded, key, &mut r);
             for (shaded, (_, hit)) in shaded.into_iter().zip(&hits) {
                 if spp == 1 {
@@ -406,7 +419,7 @@ impl<'a> CpuTracer<'a> {
                 r.trace += self.trace_pass(frame, &pixels, &order, position, &mut hits, &mut r.primary);
                 let started = Instant::now();
                 let key = |i: usize| stream_key(pixels[i].0, pixels[i].1, s, settings.seed);
-                let mut shaded = self.shade_pass(&hits, &order, key, &mut r.shadow, &mut r.shadow_search);
+                let mut shaded = self.shade_pass(&hits, &order, key, |_| true, &mut r.shadow, &mut r.shadow_search);
                 self.follow_tree(&hits, &mut shaded, key, &mut r);
                 for (shaded, sum) in shaded.into_iter().zip(&mut sums) {
                     *sum += shaded.color;
@@ -521,6 +534,7 @@ impl<'a> CpuTracer<'a> {
         key: u32,
         shadow: &mut TraversalCounters,
         answered: Option<Answered>,
+        emit: bool,
     ) -> Shaded {
         let Some(hit) = hit else {
             return Shaded::default();
@@ -534,7 +548,7 @@ impl<'a> CpuTracer<'a> {
         let material = &self.scene.material_at(hit.prim, 1.0 - hit.u - hit.v, hit.u, hit.v);
         // A smooth material's Lambertian part (the rest goes to the ray tree).
         let albedo = self.albedo(ray, hit, n, material.base_color);
-        let mut color = material.emissive;
+        let mut color = if emit { material.emissive } else { Vec3::ZERO };
         let (mut reaching, mut possible) = (0.0, 0.0);
         // Each point light's share, blocked or not, summed in light order either way.
         let mut add = |e: Vec3, blocked: bool| {
@@ -612,15 +626,43 @@ impl<'a> CpuTracer<'a> {
 
     /// The ray tree's next ray from `hit` of `ray`, for a path of `throughput` in `medium`
     /// that has traced `depth` secondary rays (`key`: its camera sample's stream).
-    fn branch_at(&self, ray: &Ray, hit: &Hit, throughput: Vec3, medium: u32, key: u32, depth: u32) -> Option<Branch> {
+    /// `bounces`: the diffuse bounces the path has made; it may make another while fewer than
+    /// `--bounces`, and another specular one while its specular rays (`depth - bounces`) are
+    /// fewer than `--max-depth`.
+    #[allow(clippy::too_many_arguments)]
+    fn branch_at(
+        &self,
+        ray: &Ray,
+        hit: &Hit,
+        throughput: Vec3,
+        medium: u32,
+        bounces: u32,
+        key: u32,
+        depth: u32,
+    ) -> Option<Branch> {
         let material = self.scene.triangle_materials[hit.prim as usize];
-        let spec = self.scene.specular_of(material)?;
+        let spec = self.scene.specular_of(material);
+        let specular = depth - bounces < self.max_depth;
+        let bounce = bounces < self.bounces;
+        if (spec.is_none() || !specular) && !bounce {
+            return None;
+        }
         let SurfacePoint { p, ng, n, .. } = self.surface_point(ray, hit);
         let entering = self.entering(ray, hit);
         let base = self.scene.material_at(hit.prim, 1.0 - hit.u - hit.v, hit.u, hit.v).base_color;
-        let lobes = ray_tree::lobes(spec, base, ray.dir, n, entering);
         let at = TreeHit { dir: ray.dir, p, ng, n, entering, material };
-        ray_tree::next_branch(&at, spec, &lobes, throughput, medium, key, depth)
+        let (spec, lobes) = match spec {
+            // Past the specular depth limit only its Lambertian part may bounce on.
+            Some(spec) if !specular => {
+                let lobes = ray_tree::lobes(spec, base, ray.dir, n, entering);
+                (*spec, ray_tree::Lobes { reflect: Vec3::ZERO, transmit: Vec3::ZERO, ..lobes })
+            }
+            Some(spec) => (*spec, ray_tree::lobes(spec, base, ray.dir, n, entering)),
+            // A rough material: its Lambertian part alone, as the shadow rays light it.
+            None => (ray_tree::ROUGH, ray_tree::Lobes::lambertian(base)),
+        };
+        let diffuse = if bounce { lobes.albedo } else { Vec3::ZERO };
+        ray_tree::next_branch(&at, &spec, &lobes, diffuse, throughput, medium, bounces, key, depth)
     }
 
     /// The ray tree below every hit of a pass (`shaded`, the hits' direct light, becomes each
@@ -639,18 +681,22 @@ impl<'a> CpuTracer<'a> {
         if !self.follows_ray_tree() {
             return;
         }
-        let TileResult { shadow, reflection, refraction, shadow_search, .. } = r;
+        let TileResult { shadow, reflection, refraction, indirect, shadow_search, .. } = r;
         let mut radiance: Vec<Vec3> = shaded.iter().map(|s| Vec3::ZERO + Vec3::ONE * s.color).collect();
         let mut paths: Vec<(usize, Branch)> = Vec::new();
         for (i, (ray, hit)) in hits.iter().enumerate() {
-            if let Some(b) = hit.as_ref().and_then(|h| self.branch_at(ray, h, Vec3::ONE, NO_MEDIUM, keys(i), 0)) {
+            if let Some(b) = hit.as_ref().and_then(|h| self.branch_at(ray, h, Vec3::ONE, NO_MEDIUM, 0, keys(i), 0)) {
                 paths.push((i, b));
             }
         }
         let mut depth = 1;
         while !paths.is_empty() {
             let mut found = vec![None; paths.len()];
-            for (kind, counters) in [(RayKind::Reflection, &mut *reflection), (RayKind::Refraction, &mut *refraction)] {
+            for (kind, counters) in [
+                (RayKind::Reflection, &mut *reflection),
+                (RayKind::Refraction, &mut *refraction),
+                (RayKind::Indirect, &mut *indirect),
+            ] {
                 let members: Vec<usize> = (0..paths.len()).filter(|&j| paths[j].1.kind == kind).collect();
                 let rays: Vec<Option<(Ray, f32)>> =
                     members.iter().map(|&j| Some((Ray::new(paths[j].1.origin, paths[j].1.dir), f32::MAX))).collect();
@@ -663,7 +709,10 @@ impl<'a> CpuTracer<'a> {
             let secondary: Vec<(Ray, Option<Hit>)> =
                 paths.iter().zip(found).map(|((_, b), hit)| (Ray::new(b.origin, b.dir), hit)).collect();
             let order: Vec<usize> = (0..secondary.len()).collect();
-            let colors = self.shade_pass(&secondary, &order, |j| keys(paths[j].0), shadow, shadow_search);
+            // A diffuse bounce's hit adds no emission where the area lights' samples counted it.
+            let sampled = self.area_lights.is_some();
+            let emits = |j: usize| !(sampled && paths[j].1.kind == RayKind::Indirect);
+            let colors = self.shade_pass(&secondary, &order, |j| keys(paths[j].0), emits, shadow, shadow_search);
             let mut next = Vec::new();
             for (((i, b), (ray, hit)), color) in paths.iter().zip(&secondary).zip(colors) {
                 let mut throughput = b.throughput;
@@ -671,12 +720,10 @@ impl<'a> CpuTracer<'a> {
                     throughput *= ray_tree::attenuation(spec.attenuation, h.t);
                 }
                 radiance[*i] += throughput * color.color;
-                if depth < self.max_depth {
-                    if let Some(b) =
-                        hit.as_ref().and_then(|h| self.branch_at(ray, h, throughput, b.medium, keys(*i), depth))
-                    {
-                        next.push((*i, b));
-                    }
+                if let Some(b) =
+                    hit.as_ref().and_then(|h| self.branch_at(ray, h, throughput, b.medium, b.bounces, keys(*i), depth))
+                {
+                    next.push((*i, b));
                 }
             }
             paths = next;
@@ -748,11 +795,13 @@ impl<'a> CpuTracer<'a> {
     /// pass's block order (`order`), as packets where packets are on, and the time of those
     /// searches is added to `search`; the arithmetic of each pixel's color is the same either
     /// way.
+    #[allow(clippy::too_many_arguments)]
     fn shade_pass(
         &self,
         hits: &[(Ray, Option<Hit>)],
         order: &[usize],
         keys: impl Fn(usize) -> u32,
+        emits: impl Fn(usize) -> bool,
         shadow: &mut TraversalCounters,
         search: &mut Duration,
     ) -> Vec<Shaded> {
@@ -760,7 +809,7 @@ impl<'a> CpuTracer<'a> {
             return hits
                 .iter()
                 .enumerate()
-                .map(|(i, (ray, hit))| self.shade(ray, hit.as_ref(), keys(i), shadow, None))
+                .map(|(i, (ray, hit))| self.shade(ray, hit.as_ref(), keys(i), shadow, None, emits(i)))
                 .collect();
         }
         // Each hit's surface and shadow queries, in block order: pixel i's queries are
@@ -804,7 +853,7 @@ impl<'a> CpuTracer<'a> {
                     irradiance: &queries.irradiance[range[i].clone()],
                     blocked: &blocked[range[i].clone()],
                 });
-                self.shade(ray, hit.as_ref(), keys(i), shadow, answered)
+                self.shade(ray, hit.as_ref(), keys(i), shadow, answered, emits(i))
             })
             .collect()
     }
@@ -871,6 +920,7 @@ struct TileResult {
     shadow: TraversalCounters,
     reflection: TraversalCounters,
     refraction: TraversalCounters,
+    indirect: TraversalCounters,
     /// Thread time of the tile's trace loops.
     trace: Duration,
     /// Thread time of the tile's shade loops.

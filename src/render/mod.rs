@@ -144,6 +144,8 @@ pub struct RenderOutput {
     pub reflection: TraversalCounters,
     /// Counters of the ray tree's refraction (transmission) rays.
     pub refraction: TraversalCounters,
+    /// Counters of the diffuse bounces' rays (indirect light, `--bounces`).
+    pub indirect: TraversalCounters,
     /// Wall time of the render in milliseconds.
     pub render_ms: f64,
     /// How `render_ms` divides between tracing primary rays and shading their hits; `None`
@@ -242,6 +244,7 @@ impl RenderOutput {
             shadow: TraversalCounters::default(),
             reflection: TraversalCounters::default(),
             refraction: TraversalCounters::default(),
+            indirect: TraversalCounters::default(),
             render_ms: 0.0,
             split: None,
         }

@@ -21,6 +21,16 @@
 //!   surface again and none leaks through it.
 //! - **Volumes.** Thin walls (no `KHR_materials_volume`) transmit straight on. A volume's
 //!   refracted ray enters it; the next hit multiplies the throughput by `exp(-sigma t)`.
+//! - **Indirect light** (`--bounces N`, path tracing). The Lambertian part becomes a third lobe
+//!   of weight `albedo` while the path has made fewer than N diffuse bounces: the choice is then
+//!   among three lobes by luminance, and a diffuse bounce goes in a cosine-weighted direction
+//!   about the shading normal (so its weight is the albedo), from its own hash of the sample
+//!   and depth. The shadow rays at every vertex are the next-event estimate; a vertex reached by
+//!   a diffuse bounce adds no emission where the emissive triangles are sampled as area lights
+//!   (the estimate counted it already). Past [`ROULETTE_BOUNCES`] diffuse bounces a path
+//!   survives each further one with probability `min(1, max throughput)` (Russian roulette),
+//!   its throughput divided by it. With N = 0 nothing of this runs: the tree is the Whitted
+//!   tree above, bit for bit.
 
 use glam::Vec3;
 
@@ -41,6 +51,14 @@ pub const MIN_THROUGHPUT: f32 = 1.0 / 1024.0;
 pub const NO_MEDIUM: u32 = u32::MAX;
 /// Salt of the branch choice's stream, so it is independent of the area light's samples.
 const CHOICE_SALT: u32 = 0x7472_6565;
+/// Salt of a diffuse bounce's direction and of the roulette ("bnce").
+const BOUNCE_SALT: u32 = 0x626e_6365;
+/// Diffuse bounces before Russian roulette may end a path.
+pub const ROULETTE_BOUNCES: u32 = 2;
+/// `--bounces` default: direct light only (indirect light costs rays and noise; docs/design.md).
+pub const DEFAULT_BOUNCES: u32 = 0;
+/// Largest `--bounces`.
+pub const MAX_BOUNCES: u32 = 64;
 
 /// The kind of a traced ray, for `--stats`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -49,6 +67,8 @@ pub enum RayKind {
     Reflection,
     /// Transmission: refraction into or out of a volume, or straight through a thin wall.
     Refraction,
+    /// A diffuse bounce (indirect light, `--bounces`).
+    Indirect,
 }
 
 /// How one smooth hit splits its light (all RGB weights of the light arriving along each lobe).
@@ -67,6 +87,18 @@ pub struct Lobes {
     /// Cosine of the refraction angle (0 under total internal reflection).
     pub cos_t: f32,
 }
+
+impl Lobes {
+    /// A rough material's only lobe: its base color as the Lambertian albedo.
+    pub fn lambertian(base: Vec3) -> Lobes {
+        Lobes { albedo: base, reflect: Vec3::ZERO, transmit: Vec3::ZERO, eta: 1.0, cos_i: 0.0, cos_t: 0.0 }
+    }
+}
+
+/// What [`next_branch`] is given for a rough material (whose lobes are
+/// [`Lobes::lambertian`]): no metal, no transmission.
+pub const ROUGH: Specular =
+    Specular { metallic: 0.0, transmission: 0.0, ior: 1.5, thin: true, attenuation: Vec3::ZERO };
 
 /// The exact unpolarised Fresnel reflectance of a dielectric at incidence cosine `cos_i` with
 /// `eta = eta_i / eta_t`, and the refraction cosine: `(1, 0)` under total internal reflection.
@@ -126,6 +158,8 @@ pub struct Branch {
     pub throughput: Vec3,
     /// The volume it travels in ([`NO_MEDIUM`]: none).
     pub medium: u32,
+    /// Diffuse bounces the path has made, this one included.
+    pub bounces: u32,
 }
 
 /// A hit as the tree needs it.
@@ -149,54 +183,147 @@ pub struct TreeHit {
 /// `throughput` and medium `medium` so far; `key`: the camera sample's random stream, `depth`
 /// the number of secondary rays the path has traced. `None` when nothing carries light on or
 /// the throughput falls below [`MIN_THROUGHPUT`]. The caller checks the depth limit.
+#[allow(clippy::too_many_arguments)]
 pub fn next_branch(
     hit: &TreeHit,
     spec: &Specular,
     l: &Lobes,
+    diffuse: Vec3,
     throughput: Vec3,
     medium: u32,
+    bounces: u32,
     key: u32,
     depth: u32,
 ) -> Option<Branch> {
     let pr = luminance(l.reflect);
     let pt = luminance(l.transmit);
-    let sum = pr + pt;
-    if sum.is_nan() || sum <= 0.0 {
-        return None;
-    }
-    let reflect = if pt <= 0.0 {
-        true
-    } else if pr <= 0.0 {
-        false
-    } else {
-        uniform(hash32(key ^ CHOICE_SALT), depth, 0) * sum < pr
-    };
-    let branch = if reflect {
-        let weight = if pt <= 0.0 { l.reflect } else { l.reflect * (sum / pr) };
-        Branch {
-            kind: RayKind::Reflection,
-            origin: offset_ray_origin(hit.p, hit.ng),
-            dir: reflect_dir(hit.dir, hit.n, hit.ng, l.cos_i),
-            throughput: throughput * weight,
-            medium,
+    let pd = luminance(diffuse);
+    let branch = if pd > 0.0 {
+        // Three lobes: one chosen by luminance, its weight divided by its odds.
+        let sum = pr + pt + pd;
+        if sum.is_nan() {
+            return None;
+        }
+        let pick = uniform(hash32(key ^ CHOICE_SALT), depth, 0) * sum;
+        if pick < pr {
+            reflect_branch(hit, l, l.reflect * (sum / pr), throughput, medium, bounces)
+        } else if pick < pr + pt {
+            transmit_branch(hit, spec, l, l.transmit * (sum / pt), throughput, medium, bounces)
+        } else {
+            return bounce_branch(hit, diffuse * (sum / pd), throughput, medium, bounces, key, depth);
         }
     } else {
-        let weight = if pr <= 0.0 { l.transmit } else { l.transmit * (sum / pt) };
-        let (dir, medium) = if spec.thin {
-            (hit.dir, medium)
+        let sum = pr + pt;
+        if sum.is_nan() || sum <= 0.0 {
+            return None;
+        }
+        let reflect = if pt <= 0.0 {
+            true
+        } else if pr <= 0.0 {
+            false
         } else {
-            let next = if hit.entering { hit.material } else { NO_MEDIUM };
-            (refract_dir(hit.dir, hit.n, hit.ng, l.eta, l.cos_i, l.cos_t), next)
+            uniform(hash32(key ^ CHOICE_SALT), depth, 0) * sum < pr
         };
-        Branch {
-            kind: RayKind::Refraction,
-            origin: offset_ray_origin(hit.p, -hit.ng),
-            dir,
-            throughput: throughput * weight,
-            medium,
+        if reflect {
+            let weight = if pt <= 0.0 { l.reflect } else { l.reflect * (sum / pr) };
+            reflect_branch(hit, l, weight, throughput, medium, bounces)
+        } else {
+            let weight = if pr <= 0.0 { l.transmit } else { l.transmit * (sum / pt) };
+            transmit_branch(hit, spec, l, weight, throughput, medium, bounces)
         }
     };
     (branch.throughput.max_element() >= MIN_THROUGHPUT).then_some(branch)
+}
+
+/// The mirror reflection of `hit` with lobe weight `weight`.
+fn reflect_branch(hit: &TreeHit, l: &Lobes, weight: Vec3, throughput: Vec3, medium: u32, bounces: u32) -> Branch {
+    Branch {
+        kind: RayKind::Reflection,
+        origin: offset_ray_origin(hit.p, hit.ng),
+        dir: reflect_dir(hit.dir, hit.n, hit.ng, l.cos_i),
+        throughput: throughput * weight,
+        medium,
+        bounces,
+    }
+}
+
+/// The transmission through `hit` with lobe weight `weight`: straight on through a thin
+/// wall, else refracted into or out of the material's volume.
+fn transmit_branch(
+    hit: &TreeHit,
+    spec: &Specular,
+    l: &Lobes,
+    weight: Vec3,
+    throughput: Vec3,
+    medium: u32,
+    bounces: u32,
+) -> Branch {
+    let (dir, medium) = if spec.thin {
+        (hit.dir, medium)
+    } else {
+        let next = if hit.entering { hit.material } else { NO_MEDIUM };
+        (refract_dir(hit.dir, hit.n, hit.ng, l.eta, l.cos_i, l.cos_t), next)
+    };
+    Branch {
+        kind: RayKind::Refraction,
+        origin: offset_ray_origin(hit.p, -hit.ng),
+        dir,
+        throughput: throughput * weight,
+        medium,
+        bounces,
+    }
+}
+
+/// A diffuse bounce from `hit` with lobe weight `weight`: cosine-weighted about the shading
+/// normal, absorbed where that points below the surface, and past [`ROULETTE_BOUNCES`]
+/// continued with probability `min(1, max throughput)`, its throughput divided by it.
+fn bounce_branch(
+    hit: &TreeHit,
+    weight: Vec3,
+    throughput: Vec3,
+    medium: u32,
+    bounces: u32,
+    key: u32,
+    depth: u32,
+) -> Option<Branch> {
+    let stream = hash32(key ^ BOUNCE_SALT);
+    let dir = cosine_direction(hit.n, uniform(stream, depth, 0), uniform(stream, depth, 1));
+    if dir.dot(hit.ng) <= 0.0 {
+        return None;
+    }
+    let mut through = throughput * weight;
+    let bounces = bounces + 1;
+    if bounces > ROULETTE_BOUNCES {
+        let survive = through.max_element().min(1.0);
+        if uniform(stream, depth, 2) >= survive {
+            return None;
+        }
+        through /= survive;
+    } else if through.max_element() < MIN_THROUGHPUT {
+        return None;
+    }
+    Some(Branch {
+        kind: RayKind::Indirect,
+        origin: offset_ray_origin(hit.p, hit.ng),
+        dir,
+        throughput: through,
+        medium,
+        bounces,
+    })
+}
+
+/// A cosine-weighted direction about the unit normal `n` from `(u, v)` in [0, 1)^2: the
+/// concentric disc point lifted onto the hemisphere (Malley's method), in the orthonormal
+/// basis of Duff et al. (2017).
+pub fn cosine_direction(n: Vec3, u: f32, v: f32) -> Vec3 {
+    let (x, y) = crate::camera::concentric_disc(u, v);
+    let z = (1.0 - x * x - y * y).max(0.0).sqrt();
+    let sign = if n.z >= 0.0 { 1.0 } else { -1.0 };
+    let a = -1.0 / (sign + n.z);
+    let b = n.x * n.y * a;
+    let t = Vec3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x);
+    let bt = Vec3::new(b, sign + n.y * n.y * a, -n.y);
+    (t * x + bt * y + n * z).normalize()
 }
 
 /// Mirror direction of `dir` about the shading normal `n` (`cos_i = -dir.n`); about the
@@ -268,7 +395,7 @@ mod tests {
         assert_eq!((l.reflect, l.albedo, l.transmit), (c, Vec3::ZERO, Vec3::ZERO));
         let hit = TreeHit { dir, p: Vec3::ZERO, ng: Vec3::Y, n: Vec3::Y, entering: true, material: 1 };
         for key in 0..64 {
-            let b = next_branch(&hit, &mirror, &l, Vec3::ONE, NO_MEDIUM, key, 0).unwrap();
+            let b = next_branch(&hit, &mirror, &l, Vec3::ZERO, Vec3::ONE, NO_MEDIUM, 0, key, 0).unwrap();
             assert_eq!((b.kind, b.throughput, b.dir), (RayKind::Reflection, c, Vec3::Y));
             assert!(b.origin.y > 0.0);
         }
@@ -282,13 +409,14 @@ mod tests {
         let hit = TreeHit { dir, p: Vec3::ZERO, ng: Vec3::Y, n: Vec3::Y, entering: true, material: 3 };
         let (mut reflected, n) = (0, 4000);
         for key in 0..n {
-            let b = next_branch(&hit, &spec, &l, Vec3::ONE, NO_MEDIUM, key, 0).unwrap();
+            let b = next_branch(&hit, &spec, &l, Vec3::ZERO, Vec3::ONE, NO_MEDIUM, 0, key, 0).unwrap();
             match b.kind {
                 RayKind::Reflection => reflected += 1,
                 RayKind::Refraction => {
                     assert_eq!(b.medium, 3);
                     assert!(b.origin.y < 0.0 && b.dir == dir);
                 }
+                RayKind::Indirect => panic!("no diffuse bounce without a diffuse weight"),
             }
         }
         // F = 0.04 at normal incidence.
@@ -296,8 +424,9 @@ mod tests {
         assert!((share - 0.04).abs() < 0.015, "{share}");
         let out = TreeHit { entering: false, ..hit };
         let l = lobes(&spec, Vec3::ONE, dir, Vec3::Y, false);
-        let b = (0..64)
-            .find_map(|k| next_branch(&out, &spec, &l, Vec3::ONE, 3, k, 1).filter(|b| b.kind == RayKind::Refraction));
+        let b = (0..64).find_map(|k| {
+            next_branch(&out, &spec, &l, Vec3::ZERO, Vec3::ONE, 3, 0, k, 1).filter(|b| b.kind == RayKind::Refraction)
+        });
         assert_eq!(b.unwrap().medium, NO_MEDIUM);
     }
 
@@ -309,10 +438,11 @@ mod tests {
         assert!(l.eta < 1.0, "a thin wall is always entered");
         let hit = TreeHit { dir, p: Vec3::ZERO, ng: Vec3::Y, n: Vec3::Y, entering: false, material: 1 };
         let b = (0..64).find_map(|k| {
-            next_branch(&hit, &spec, &l, Vec3::ONE, NO_MEDIUM, k, 0).filter(|b| b.kind == RayKind::Refraction)
+            next_branch(&hit, &spec, &l, Vec3::ZERO, Vec3::ONE, NO_MEDIUM, 0, k, 0)
+                .filter(|b| b.kind == RayKind::Refraction)
         });
         assert_eq!(b.unwrap().dir, dir);
-        assert!(next_branch(&hit, &spec, &l, Vec3::splat(1e-4), NO_MEDIUM, 0, 0).is_none());
+        assert!(next_branch(&hit, &spec, &l, Vec3::ZERO, Vec3::splat(1e-4), NO_MEDIUM, 0, 0, 0).is_none());
         assert_eq!(attenuation(Vec3::new(0.0, 1.0, 2.0), 0.5), Vec3::new(1.0, (-0.5f32).exp(), (-1.0f32).exp()));
     }
 }

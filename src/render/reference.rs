@@ -39,6 +39,27 @@ pub struct ReferenceTracer<'a> {
     area_lights: Option<(AreaLights, u32)>,
     /// Most secondary rays per camera sample (`CpuTracer::with_max_depth`).
     max_depth: u32,
+    /// Most diffuse bounces per camera sample (`CpuTracer::with_bounces`).
+    bounces: u32,
+}
+
+/// f64 twin of `ray_tree::cosine_direction` (the random numbers are the CPU's f32 ones).
+fn cosine_direction64(n: DVec3, u: f32, v: f32) -> DVec3 {
+    let (a, b) = (u as f64 * 2.0 - 1.0, v as f64 * 2.0 - 1.0);
+    let (x, y) = if a == 0.0 && b == 0.0 {
+        (0.0, 0.0)
+    } else {
+        let quarter = std::f64::consts::FRAC_PI_4;
+        let (r, phi) = if a.abs() > b.abs() { (a, quarter * (b / a)) } else { (b, 2.0 * quarter - quarter * (a / b)) };
+        (r * phi.cos(), r * phi.sin())
+    };
+    let z = (1.0 - x * x - y * y).max(0.0).sqrt();
+    let sign = if n.z >= 0.0 { 1.0 } else { -1.0 };
+    let s = -1.0 / (sign + n.z);
+    let k = n.x * n.y * s;
+    let t = DVec3::new(1.0 + sign * n.x * n.x * s, sign * k, -sign * n.x);
+    let bt = DVec3::new(k, sign + n.y * n.y * s, -n.y);
+    (t * x + bt * y + n * z).normalize()
 }
 
 /// f64 twin of `ray_tree::lobes`: (albedo, reflection, transmission, eta, cos_i, cos_t).
@@ -140,7 +161,16 @@ impl<'a> ReferenceTracer<'a> {
             offset: 1e-9 * size,
             area_lights: None,
             max_depth: ray_tree::DEFAULT_MAX_DEPTH,
+            bounces: ray_tree::DEFAULT_BOUNCES,
         }
+    }
+
+    /// At most `bounces` diffuse bounces per camera sample, as the CPU tracer makes them (the
+    /// same choices, directions' random numbers and roulette from the same hashes; the rest in
+    /// f64).
+    pub fn with_bounces(mut self, bounces: u32) -> Self {
+        self.bounces = bounces;
+        self
     }
 
     /// Follows at most `depth` secondary rays per camera sample, as the CPU tracer does (the
@@ -152,7 +182,7 @@ impl<'a> ReferenceTracer<'a> {
 
     /// Whether renders follow the ray tree (some material is smooth, the depth allows it).
     pub fn follows_ray_tree(&self) -> bool {
-        self.max_depth > 0 && self.scene.has_ray_tree()
+        (self.max_depth > 0 && self.scene.has_ray_tree()) || self.bounces > 0
     }
 
     /// The radiance of camera sample `key`'s ray `o + t d`: its first hit's direct light, then
@@ -163,39 +193,81 @@ impl<'a> ReferenceTracer<'a> {
         o: DVec3,
         d: DVec3,
         key: u32,
-        c: &mut [TraversalCounters; 4],
+        c: &mut [TraversalCounters; 5],
     ) -> (Option<Hit64>, DVec3, f64, DVec3) {
-        let [primary, shadow, reflection, refraction] = c;
+        let [primary, shadow, reflection, refraction, indirect] = c;
         let Some(hit) = self.closest_hit(o, d, 0.0, f64::MAX, primary) else {
             return (None, DVec3::ZERO, 0.0, DVec3::ZERO);
         };
-        let (color, visibility) = self.shade(d, &hit, o, key, shadow);
+        let (color, visibility) = self.shade(d, &hit, o, key, shadow, true);
         let mut radiance = color;
         if !self.follows_ray_tree() {
             return (Some(hit), color, visibility, radiance);
         }
         let first = hit;
         let (mut o, mut d, mut hit, mut throughput, mut medium) = (o, d, hit, DVec3::ONE, NO_MEDIUM);
-        for depth in 0..self.max_depth {
+        let mut bounces = 0;
+        for depth in 0..self.max_depth + self.bounces {
             let material = self.scene.triangle_materials[hit.prim as usize];
-            let Some(spec) = self.scene.specular_of(material) else { break };
+            let smooth = self.scene.specular_of(material);
+            let specular = depth - bounces < self.max_depth;
+            let bounce = bounces < self.bounces;
+            if (smooth.is_none() || !specular) && !bounce {
+                break;
+            }
+            let spec = smooth.copied().unwrap_or(ray_tree::ROUGH);
             let at = self.surface(d, &hit, o);
             let w = 1.0 - hit.u - hit.v;
             let base = self.scene.material_at(hit.prim, w as f32, hit.u as f32, hit.v as f32).base_color.as_dvec3();
-            let (_, kr, kt, eta, cos_i, cos_t) = lobes64(spec, base, d, at.n, at.entering);
+            // A rough material has its Lambertian lobe alone; past the specular depth limit a
+            // smooth one keeps only its Lambertian part (CpuTracer::branch_at).
+            let (albedo, kr, kt, eta, cos_i, cos_t) = match smooth {
+                None => (base, DVec3::ZERO, DVec3::ZERO, 1.0, 0.0, 0.0),
+                Some(_) if !specular => {
+                    (lobes64(&spec, base, d, at.n, at.entering).0, DVec3::ZERO, DVec3::ZERO, 1.0, 0.0, 0.0)
+                }
+                Some(_) => lobes64(&spec, base, d, at.n, at.entering),
+            };
+            let kd = if bounce { albedo } else { DVec3::ZERO };
             let lum = |c: DVec3| 0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z;
-            let (pr, pt) = (lum(kr), lum(kt));
-            let sum = pr + pt;
+            let (pr, pt, pd) = (lum(kr), lum(kt), lum(kd));
+            let sum = pr + pt + pd;
             if sum.is_nan() || sum <= 0.0 {
                 break;
             }
             let choice = uniform(hash32(key ^ 0x7472_6565), depth, 0) as f64;
-            let reflect = pt <= 0.0 || (pr > 0.0 && choice * sum < pr);
             let off = self.offset + 1e-12 * at.p.abs().max_element();
+            if pd > 0.0 && choice * sum >= pr + pt {
+                // A diffuse bounce (ray_tree::bounce_branch in f64): cosine-weighted about the
+                // shading normal from the CPU's random numbers, the roulette past two bounces.
+                let stream = hash32(key ^ 0x626e_6365);
+                let next_d = cosine_direction64(at.n, uniform(stream, depth, 0), uniform(stream, depth, 1));
+                if next_d.dot(at.ng) <= 0.0 {
+                    break;
+                }
+                throughput *= kd * (sum / pd);
+                bounces += 1;
+                if bounces > ray_tree::ROULETTE_BOUNCES {
+                    let survive = throughput.max_element().min(1.0);
+                    if uniform(stream, depth, 2) as f64 >= survive {
+                        break;
+                    }
+                    throughput /= survive;
+                } else if throughput.max_element() < ray_tree::MIN_THROUGHPUT as f64 {
+                    break;
+                }
+                (o, d) = (at.p + at.ng * off, next_d);
+                let Some(next) = self.closest_hit(o, d, 0.0, f64::MAX, indirect) else { break };
+                hit = next;
+                // The area lights' samples counted the emission this bounce would find.
+                radiance += throughput * self.shade(d, &hit, o, key, shadow, self.area_lights.is_none()).0;
+                continue;
+            }
+            let reflect = if pd > 0.0 { choice * sum < pr } else { pt <= 0.0 || (pr > 0.0 && choice * sum < pr) };
             let (next_o, next_d, weight, counters) = if reflect {
                 let r = (d + at.n * (2.0 * cos_i)).normalize();
                 let r = if r.dot(at.ng) > 0.0 { r } else { (d + at.ng * (2.0 * -d.dot(at.ng))).normalize() };
-                (at.p + at.ng * off, r, if pt <= 0.0 { kr } else { kr * (sum / pr) }, &mut *reflection)
+                (at.p + at.ng * off, r, if pt <= 0.0 && pd <= 0.0 { kr } else { kr * (sum / pr) }, &mut *reflection)
             } else {
                 let t = if spec.thin {
                     d
@@ -214,7 +286,7 @@ impl<'a> ReferenceTracer<'a> {
                         }
                     }
                 };
-                (at.p - at.ng * off, t, if pr <= 0.0 { kt } else { kt * (sum / pt) }, &mut *refraction)
+                (at.p - at.ng * off, t, if pr <= 0.0 && pd <= 0.0 { kt } else { kt * (sum / pt) }, &mut *refraction)
             };
             throughput *= weight;
             if throughput.max_element() < ray_tree::MIN_THROUGHPUT as f64 {
@@ -227,7 +299,7 @@ impl<'a> ReferenceTracer<'a> {
                 let a = volume.attenuation.as_dvec3() * hit.t;
                 throughput *= DVec3::new((-a.x).exp(), (-a.y).exp(), (-a.z).exp());
             }
-            radiance += throughput * self.shade(d, &hit, o, key, shadow).0;
+            radiance += throughput * self.shade(d, &hit, o, key, shadow, true).0;
         }
         (Some(first), color, visibility, radiance)
     }
@@ -311,7 +383,15 @@ impl<'a> ReferenceTracer<'a> {
 
     /// Emission plus each light's Lambertian reflection when its f64 shadow ray is clear;
     /// returns (color, visibility) like the CPU tracer's shading.
-    fn shade(&self, d: DVec3, hit: &Hit64, o: DVec3, key: u32, shadow: &mut TraversalCounters) -> (DVec3, f64) {
+    fn shade(
+        &self,
+        d: DVec3,
+        hit: &Hit64,
+        o: DVec3,
+        key: u32,
+        shadow: &mut TraversalCounters,
+        emit: bool,
+    ) -> (DVec3, f64) {
         let Surface64 { p, ng, n, entering } = self.surface(d, hit, o);
         let w = 1.0 - hit.u - hit.v;
         // Textures are 8-bit data: looked up at the f64 barycentrics rounded to f32, the f32
@@ -323,7 +403,7 @@ impl<'a> ReferenceTracer<'a> {
                 albedo = lobes64(spec, albedo, d, n, entering).0;
             }
         }
-        let mut color = material.emissive.as_dvec3();
+        let mut color = if emit { material.emissive.as_dvec3() } else { DVec3::ZERO };
         let (mut reaching, mut possible) = (0.0, 0.0);
         let origin = p + ng * (self.offset + 1e-12 * p.abs().max_element());
         for light in &self.scene.lights {
@@ -432,7 +512,7 @@ impl<'a> ReferenceTracer<'a> {
         let rows: Vec<_> = (0..settings.height)
             .into_par_iter()
             .map(|y| {
-                let mut counters = [TraversalCounters::default(); 4];
+                let mut counters = [TraversalCounters::default(); 5];
                 let mut pixels = Vec::with_capacity(w as usize);
                 for x in 0..w {
                     let mut trace = |px: f64, py: f64, s: u32, lens: (f32, f32)| {
@@ -466,11 +546,12 @@ impl<'a> ReferenceTracer<'a> {
             })
             .collect();
         let mut out = RenderOutput::blank(settings);
-        for (y, (pixels, [primary, shadow, reflection, refraction])) in rows.into_iter().enumerate() {
+        for (y, (pixels, [primary, shadow, reflection, refraction, indirect])) in rows.into_iter().enumerate() {
             out.primary.add(&primary);
             out.shadow.add(&shadow);
             out.reflection.add(&reflection);
             out.refraction.add(&refraction);
+            out.indirect.add(&indirect);
             for (x, (color, depth, hit, visibility)) in pixels.into_iter().enumerate() {
                 let i = y * w as usize + x;
                 out.color[i] = color;

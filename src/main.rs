@@ -136,8 +136,7 @@ struct RenderArgs {
     #[arg(long, value_name = "N", default_value_t = gridtrace::render::ray_tree::DEFAULT_MAX_DEPTH, allow_negative_numbers = true)]
     max_depth: u32,
     /// Indirect light: at most N diffuse bounces per camera sample, path traced (next-event
-    /// estimation at every bounce, Russian roulette after 2); 0: direct light only. CPU and
-    /// --reference.
+    /// estimation at every bounce, Russian roulette after 2); 0: direct light only.
     #[arg(long, value_name = "N", default_value_t = gridtrace::render::ray_tree::DEFAULT_BOUNCES, allow_negative_numbers = true)]
     bounces: u32,
     /// Depth of field: a thin lens of diameter D (scene units) instead of the pinhole; the lens

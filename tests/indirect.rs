@@ -1,6 +1,7 @@
 //! Indirect light (`--bounces N`, path tracing): the white furnace converges to its geometric
-//! series with and without next-event estimation on the emitters, the f64 reference agrees, the
-//! README's Cornell box loses its black faces, and bad settings are one line of error.
+//! series with and without next-event estimation on the emitters on the CPU and the GPU, the f64
+//! reference agrees, the README's Cornell box loses its black faces on both, and bad settings
+//! are one line of error.
 
 mod common;
 
@@ -9,6 +10,7 @@ use std::process::Command;
 
 use glam::Vec3;
 use gridtrace::camera::Camera;
+use gridtrace::gpu::{GpuOptions, GpuTracer};
 use gridtrace::grid::{Grid, GridOptions};
 use gridtrace::render::{CpuTracer, ReferenceTracer, RenderSettings};
 use gridtrace::scene::{self, LoadOptions};
@@ -86,6 +88,22 @@ fn the_white_furnace_converges_to_its_geometric_series() {
     let r = mean(&reference.color);
     println!("reference, 10 bounces: mean {r:.5}");
     assert!((r / series(11) - 1.0).abs() < 0.02, "{r} vs {}", series(11));
+    // The GPU follows the same paths (its sines and cosines may differ by an ulp or so).
+    if let Some(ctx) = common::gpu_context() {
+        let gpu = |bounces: u32, light_samples: u32| {
+            let options = GpuOptions { bounces, light_samples, ..GpuOptions::default() };
+            let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options).unwrap();
+            tracer.render(&frame, &settings, &|_| {}).unwrap()
+        };
+        let two = gpu(2, 0);
+        assert!(two.color.iter().all(|c| (c.x as f64 - series(3)).abs() < 1e-5), "GPU: {:?}", two.color[0]);
+        assert_eq!(two.indirect.rays, 2 * 32 * 32 * 16, "GPU: two diffuse bounces per sample");
+        let ten = mean(&gpu(10, 0).color);
+        let nee = mean(&gpu(10, 4).color);
+        println!("GPU, 10 bounces: mean {ten:.5}; with 4 area-light samples {nee:.5}");
+        assert!((ten / series(11) - 1.0).abs() < 0.02, "GPU: {ten} vs {}", series(11));
+        assert!((nee / series(12) - 1.0).abs() < 0.02, "GPU: {nee} vs {}", series(12));
+    }
 }
 
 fn gridtrace(args: &[&str]) -> std::process::Output {
@@ -128,6 +146,23 @@ fn the_cornell_box_is_lit_by_its_bounces_and_says_so() {
     assert!(direct > 0.05, "the direct-light Cornell box has its black faces ({direct})");
     // What stays black: the row past the box's open front, and noise at 16 spp.
     assert!(bounced < direct / 4.0, "bounces light them: {bounced} of the pixels stay black");
+    // The GPU renders the same paths: the same image up to the noise of a few paths that part.
+    if common::gpu_context().is_some() {
+        let (cpu_out, gpu_out) = (dir.path().join("cpu.pfm"), dir.path().join("gpu.pfm"));
+        for (out, backend) in [(&cpu_out, "--cpu"), (&gpu_out, "--gpu")] {
+            let args = ["render", cornell.to_str().unwrap(), "-o", out.to_str().unwrap(), "--width", "48"];
+            let run = gridtrace(&[&args[..], &["--spp", "16", "--bounces", "3", backend]].concat());
+            assert!(run.status.success(), "{backend}: {}", String::from_utf8_lossy(&run.stderr));
+        }
+        let read = |p: &Path| gridtrace::output::read_pfm(p).unwrap().3;
+        let (c, g) = (read(&cpu_out), read(&gpu_out));
+        let mean_c = c.iter().map(|&v| v as f64).sum::<f64>() / c.len() as f64;
+        let mean_g = g.iter().map(|&v| v as f64).sum::<f64>() / g.len() as f64;
+        let same = c.iter().zip(&g).filter(|(a, b)| (**a - **b).abs() <= 1e-3 * a.abs().max(1.0)).count();
+        println!("Cornell, 3 bounces: mean CPU {mean_c:.4}, GPU {mean_g:.4}; {same} of {} values agree", c.len());
+        assert!((mean_g / mean_c - 1.0).abs() < 0.01, "GPU mean {mean_g} vs CPU {mean_c}");
+        assert!(same as f64 > 0.98 * c.len() as f64, "{same} of {} values agree", c.len());
+    }
     let stats: serde_json::Value = serde_json::from_slice(&stats).unwrap();
     assert!(stats["factors"].as_array().unwrap().contains(&serde_json::json!("indirect")), "{}", stats["factors"]);
     assert!(stats["ray_tree"]["indirect"]["rays"].as_u64().unwrap() > 0, "{}", stats["ray_tree"]);
@@ -140,10 +175,7 @@ fn bad_bounce_settings_are_one_line_and_no_file() {
     let out = dir.path().join("out.png");
     for (args, says) in [
         (&["--bounces", "65"][..], "--bounces 65 must be at most 64"),
-        (
-            &["--bounces", "2", "--gpu"][..],
-            "--bounces is not on the GPU yet: indirect light renders on the CPU and with --reference",
-        ),
+        (&["--bounces", "4000000000", "--gpu"][..], "--bounces 4000000000 must be at most 64"),
     ] {
         let run = Command::new(env!("CARGO_BIN_EXE_gridtrace"))
             .args(["render", cornell.to_str().unwrap(), "-o", out.to_str().unwrap()])

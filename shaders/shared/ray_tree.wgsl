@@ -10,13 +10,17 @@ const TREE_SMOOTH: u32 = 1u;
 const TREE_THIN: u32 = 2u;
 // ray_tree::NO_MEDIUM.
 const NO_MEDIUM: u32 = 0xffffffffu;
-// Ray kinds in GpuTreeState.info.y: the camera ray, and RayKind's two.
+// Ray kinds in GpuTreeState.info.y (bits 0-7 the current ray's, 8-15 the next one's, 16 and up
+// the path's diffuse bounces): the camera ray, and RayKind's three.
 const KIND_PRIMARY: u32 = 0u;
 const KIND_REFLECTION: u32 = 1u;
 const KIND_REFRACTION: u32 = 2u;
-// ray_tree::MIN_THROUGHPUT (1 / 1024) and CHOICE_SALT.
+const KIND_INDIRECT: u32 = 3u;
+// ray_tree::MIN_THROUGHPUT (1 / 1024), CHOICE_SALT, BOUNCE_SALT and ROULETTE_BOUNCES.
 const MIN_THROUGHPUT: f32 = 0.0009765625;
 const CHOICE_SALT: u32 = 0x74726565u;
+const BOUNCE_SALT: u32 = 0x626e6365u;
+const ROULETTE_BOUNCES: u32 = 2u;
 
 struct Lobes {
     albedo: vec3<f32>,
@@ -125,6 +129,21 @@ fn tree_refract_dir(dir: vec3<f32>, n: vec3<f32>, ng: vec3<f32>, eta: f32, cos_i
     return vec_normalize(dir * eta + ng * (eta * cos_g - cos_gt));
 }
 
+// ray_tree::cosine_direction: cosine-weighted about the unit normal n.
+fn tree_cosine_direction(n: vec3<f32>, u: f32, v: f32) -> vec3<f32> {
+    let d = camera_concentric_disc(u, v);
+    let z = sqrt(max(1.0 - d.x * d.x - d.y * d.y, 0.0));
+    var sign = -1.0;
+    if n.z >= 0.0 {
+        sign = 1.0;
+    }
+    let a = -1.0 / (sign + n.z);
+    let b = n.x * n.y * a;
+    let t = vec3<f32>(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x);
+    let bt = vec3<f32>(b, sign + n.y * n.y * a, -n.y);
+    return vec_normalize(t * d.x + bt * d.y + n * z);
+}
+
 // CpuTracer::branch_at and ray_tree::next_branch at the hit shading_begin sets up (material
 // `m` of index `index`, base color `c`, distance `t` along `dir`): the segment's absorption
 // when the path was inside a volume, then the next ray (info.y's next kind, next_dir,
@@ -149,52 +168,110 @@ fn tree_at_hit(
         (*tree).throughput = vec4<f32>(throughput, 0.0);
     }
     let kind = (*tree).info.y & 0xffu;
-    (*tree).info.y = kind;
-    if (m.tree_flags & TREE_SMOOTH) == 0u {
+    let bounces = (*tree).info.y >> 16u;
+    (*tree).info.y = kind | (bounces << 16u);
+    let is_smooth = (m.tree_flags & TREE_SMOOTH) != 0u;
+    let depth = (*tree).info.x;
+    let specular = depth - bounces < grid.max_depth;
+    let bounce = bounces < grid.max_bounces;
+    if !is_smooth && !bounce {
         return c;
     }
-    let l = tree_lobes(m, c, dir, n, entering);
-    let depth = (*tree).info.x;
-    if depth >= grid.max_depth {
-        return l.albedo;
+    var l = Lobes(c, vec3<f32>(0.0), vec3<f32>(0.0), 1.0, 0.0, 0.0);
+    if is_smooth {
+        l = tree_lobes(m, c, dir, n, entering);
+    }
+    if !specular {
+        if !bounce {
+            return l.albedo;
+        }
+        // Past the specular depth limit only the Lambertian part may bounce on.
+        l.reflect = vec3<f32>(0.0);
+        l.transmit = vec3<f32>(0.0);
+    }
+    var diffuse = vec3<f32>(0.0);
+    if bounce {
+        diffuse = l.albedo;
     }
     let pr = shading_luminance(l.reflect);
     let pt = shading_luminance(l.transmit);
-    let sum = pr + pt;
-    if !(sum > 0.0) {
-        return l.albedo;
-    }
-    var reflect = true;
-    if pt <= 0.0 {
-        reflect = true;
-    } else if pr <= 0.0 {
-        reflect = false;
-    } else {
-        reflect = area_uniform(area_hash32(key ^ CHOICE_SALT), depth, 0u) * sum < pr;
-    }
+    let pd = shading_luminance(diffuse);
     var next = KIND_REFLECTION;
     var next_dir = dir;
     var next_medium = medium;
     var weight = l.reflect;
-    if reflect {
-        if pt > 0.0 {
+    var next_bounces = bounces;
+    var roulette = false;
+    var survive = 1.0;
+    if pd > 0.0 {
+        // ray_tree::next_branch's three lobes.
+        let sum = pr + pt + pd;
+        let pick = area_uniform(area_hash32(key ^ CHOICE_SALT), depth, 0u) * sum;
+        if pick < pr {
             weight = l.reflect * (sum / pr);
-        }
-        next_dir = tree_reflect_dir(dir, n, ng, l.cos_i);
-    } else {
-        next = KIND_REFRACTION;
-        weight = l.transmit;
-        if pr > 0.0 {
+            next_dir = tree_reflect_dir(dir, n, ng, l.cos_i);
+        } else if pick < pr + pt {
+            next = KIND_REFRACTION;
             weight = l.transmit * (sum / pt);
+            if (m.tree_flags & TREE_THIN) == 0u {
+                next_medium = select(NO_MEDIUM, index, entering);
+                next_dir = tree_refract_dir(dir, n, ng, l.eta, l.cos_i, l.cos_t);
+            }
+        } else {
+            // ray_tree::bounce_branch.
+            next = KIND_INDIRECT;
+            weight = diffuse * (sum / pd);
+            let stream = area_hash32(key ^ BOUNCE_SALT);
+            next_dir = tree_cosine_direction(n, area_uniform(stream, depth, 0u), area_uniform(stream, depth, 1u));
+            if !(vec_dot(next_dir, ng) > 0.0) {
+                return l.albedo;
+            }
+            next_bounces = bounces + 1u;
+            if next_bounces > ROULETTE_BOUNCES {
+                survive = min(vec_max_element(throughput * weight), 1.0);
+                if area_uniform(stream, depth, 2u) >= survive {
+                    return l.albedo;
+                }
+                roulette = true;
+            }
         }
-        if (m.tree_flags & TREE_THIN) == 0u {
-            next_medium = select(NO_MEDIUM, index, entering);
-            next_dir = tree_refract_dir(dir, n, ng, l.eta, l.cos_i, l.cos_t);
+    } else {
+        let sum = pr + pt;
+        if !(sum > 0.0) {
+            return l.albedo;
+        }
+        var reflect = true;
+        if pt <= 0.0 {
+            reflect = true;
+        } else if pr <= 0.0 {
+            reflect = false;
+        } else {
+            reflect = area_uniform(area_hash32(key ^ CHOICE_SALT), depth, 0u) * sum < pr;
+        }
+        if reflect {
+            if pt > 0.0 {
+                weight = l.reflect * (sum / pr);
+            }
+            next_dir = tree_reflect_dir(dir, n, ng, l.cos_i);
+        } else {
+            next = KIND_REFRACTION;
+            weight = l.transmit;
+            if pr > 0.0 {
+                weight = l.transmit * (sum / pt);
+            }
+            if (m.tree_flags & TREE_THIN) == 0u {
+                next_medium = select(NO_MEDIUM, index, entering);
+                next_dir = tree_refract_dir(dir, n, ng, l.eta, l.cos_i, l.cos_t);
+            }
         }
     }
-    let next_throughput = throughput * weight;
-    if vec_max_element(next_throughput) >= MIN_THROUGHPUT {
-        (*tree).info.y = kind | (next << 8u);
+    var next_throughput = throughput * weight;
+    if roulette {
+        // ray_tree::bounce_branch divides the product by the survival odds.
+        next_throughput = next_throughput / survive;
+    }
+    if roulette || vec_max_element(next_throughput) >= MIN_THROUGHPUT {
+        (*tree).info.y = kind | (next << 8u) | (next_bounces << 16u);
         (*tree).info.w = next_medium;
         (*tree).next_dir = vec4<f32>(next_dir, 0.0);
         (*tree).next_throughput = vec4<f32>(next_throughput, 0.0);
@@ -223,14 +300,15 @@ fn tree_vertex_done(
         }
         (*px).color.w = shading_result(*s).w;
     }
-    let next = (*tree).info.y >> 8u;
+    let next = ((*tree).info.y >> 8u) & 0xffu;
     if next == KIND_PRIMARY {
         return;
     }
-    (*tree).info = vec4<u32>((*tree).info.x + 1u, next, (*tree).info.w, (*tree).info.w);
+    let bounces = (*tree).info.y >> 16u;
+    (*tree).info = vec4<u32>((*tree).info.x + 1u, next | (bounces << 16u), (*tree).info.w, (*tree).info.w);
     (*tree).throughput = (*tree).next_throughput;
     var side = -(*s).ng;
-    if next == KIND_REFLECTION {
+    if next == KIND_REFLECTION || next == KIND_INDIRECT {
         side = (*s).ng;
     }
     let ray = intersect_make_ray(intersect_offset_origin((*s).p, side), (*tree).next_dir.xyz);
@@ -251,6 +329,10 @@ fn tree_count(px: ptr<function, GpuPixel>, c: ptr<function, Counters>, kind: u32
         (*px).reflection_rays += (*c).rays;
         (*px).reflection_cells += (*c).cells;
         (*px).reflection_tests += (*c).tests;
+    } else if kind == KIND_INDIRECT {
+        (*px).indirect_rays += (*c).rays;
+        (*px).indirect_cells += (*c).cells;
+        (*px).indirect_tests += (*c).tests;
     } else {
         (*px).refraction_rays += (*c).rays;
         (*px).refraction_cells += (*c).cells;

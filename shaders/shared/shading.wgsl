@@ -87,6 +87,10 @@ fn shading_begin(s: ptr<function, PixelWork>, tree: ptr<function, GpuTreeState>,
             albedo = tree_at_hit(tree, material, index, albedo, hit.t, (*s).dir, ng, n, entering, key);
         }
         (*s).color = material.emissive.xyz;
+        if HAS_RAY_TREE && HAS_AREA_LIGHTS && ((*tree).info.y & 0xffu) == 3u {
+            // A diffuse bounce's hit: the area lights' samples counted its emission already.
+            (*s).color = vec3<f32>(0.0);
+        }
         (*s).base_color = albedo;
         (*s).p = p;
         (*s).ng = ng;

@@ -67,7 +67,8 @@ struct GridUniform {
     max_depth: u32,
     // TWO_LEVEL: one GpuSubGrid record (20 words) per top cell of the lattice above.
     sub_grids_base: u32,
-    _pad3: u32,
+    // Most diffuse bounces per camera sample (HAS_RAY_TREE).
+    max_bounces: u32,
 }
 
 // Twin: layout::CameraUniform. CameraFrame plus the sampling parameters of one render.
@@ -215,9 +216,10 @@ struct GpuPixel {
     refraction_rays: u32,
     refraction_cells: u32,
     refraction_tests: u32,
-    _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
+    // The diffuse bounces' rays (indirect light), cells and tests.
+    indirect_rays: u32,
+    indirect_cells: u32,
+    indirect_tests: u32,
 }
 
 // One pixel's ray-tree path (ray_tree.wgsl): throughput and radiance so far, the next ray

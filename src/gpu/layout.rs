@@ -65,7 +65,8 @@ pub struct GridUniform {
     pub max_depth: u32,
     /// The two-level grid's [`GpuSubGrid`] records, one per top cell (read with TWO_LEVEL).
     pub sub_grids_base: u32,
-    pub _pad3: u32,
+    /// Most diffuse bounces per camera sample (`GpuOptions::bounces`; read with HAS_RAY_TREE).
+    pub max_bounces: u32,
 }
 
 /// Where each scene array starts in the GPU's scene heap, in u32 words.
@@ -143,7 +144,7 @@ impl GridUniform {
             texel_table_base: bases.texel_table,
             max_depth: 0,
             sub_grids_base: bases.sub_grids,
-            _pad3: 0,
+            max_bounces: 0,
         }
     }
 }
@@ -532,9 +533,10 @@ pub struct GpuPixel {
     pub refraction_rays: u32,
     pub refraction_cells: u32,
     pub refraction_tests: u32,
-    pub _pad0: u32,
-    pub _pad1: u32,
-    pub _pad2: u32,
+    /// The diffuse bounces' rays (indirect light), their cells and tests.
+    pub indirect_rays: u32,
+    pub indirect_cells: u32,
+    pub indirect_tests: u32,
 }
 
 /// One shared struct as Rust lays it out: (WGSL name, size, [(member, offset)]).
@@ -584,7 +586,7 @@ pub fn reflection() -> Vec<StructLayout> {
             texel_table_base,
             max_depth,
             sub_grids_base,
-            _pad3
+            max_bounces
         }),
         describe!(CameraUniform {
             eye,
@@ -650,9 +652,9 @@ pub fn reflection() -> Vec<StructLayout> {
             refraction_rays,
             refraction_cells,
             refraction_tests,
-            _pad0,
-            _pad1,
-            _pad2
+            indirect_rays,
+            indirect_cells,
+            indirect_tests
         }),
         describe!(GpuRayState {
             origin,

@@ -93,6 +93,9 @@ pub struct GpuOptions {
     /// `CpuTracer::with_max_depth` (`HAS_RAY_TREE`: 0, or a scene without them, compiles the
     /// ray tree away).
     pub max_depth: u32,
+    /// Most diffuse bounces per camera sample (indirect light), as `CpuTracer::with_bounces`;
+    /// above 0 the kernel is compiled with the ray tree for every scene.
+    pub bounces: u32,
 }
 
 impl Default for GpuOptions {
@@ -112,6 +115,7 @@ impl Default for GpuOptions {
             phase_timing: false,
             counters: true,
             max_depth: crate::render::ray_tree::DEFAULT_MAX_DEPTH,
+            bounces: crate::render::ray_tree::DEFAULT_BOUNCES,
         }
     }
 }
@@ -302,6 +306,7 @@ impl GpuTracer {
         let area = area_lights.as_ref().map(|a| (a, options.light_samples));
         let mut heap = SceneHeap::new(scene, accel, light_buffer, options.indexed_triangles, area)?;
         heap.grid.max_depth = options.max_depth;
+        heap.grid.max_bounces = options.bounces;
         let shift = SceneHeap::chunk_shift(&device.limits(), options.max_chunk_bytes);
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let (buffers, chunks) = heap.upload(device, shift)?;
@@ -375,7 +380,7 @@ impl GpuTracer {
             indexed_triangles: heap.indexed_triangles,
             has_area_lights: heap.has_area_lights,
             has_textures: heap.has_textures,
-            has_ray_tree: heap.has_ray_tree && options.max_depth > 0,
+            has_ray_tree: (heap.has_ray_tree && options.max_depth > 0) || options.bounces > 0,
             shift,
             chunks,
             loop_bounding: options.loop_bounding,
@@ -469,7 +474,7 @@ impl GpuTracer {
     }
 
     /// Whether the kernel was compiled with the ray tree (`HAS_RAY_TREE`): a scene with
-    /// mirrors or glass, and `GpuOptions::max_depth` above 0.
+    /// mirrors or glass and `GpuOptions::max_depth` above 0, or `GpuOptions::bounces` above 0.
     pub fn follows_ray_tree(&self) -> bool {
         self.spec.has_ray_tree
     }

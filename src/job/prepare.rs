@@ -83,11 +83,6 @@ pub(super) fn check(job: &JobSettings, outputs: Option<&Outputs>) -> Result<Chec
             render::ray_tree::MAX_BOUNCES
         )));
     }
-    if job.bounces > 0 && job.backend == Backend::Gpu {
-        return Err(Error::InvalidSetting(
-            "--bounces is not on the GPU yet: indirect light renders on the CPU and with --reference".into(),
-        ));
-    }
     ThinLens::new(job.aperture, 1.0)?;
     if let Some(focus) = job.focus_distance {
         ThinLens::check_focus_distance(focus)?;

@@ -59,7 +59,7 @@ pub(super) fn stats(p: &Prepared, job: &JobSettings, traced: &Traced, write_ms: 
         ("light_buffer", p.light_buffer.is_some()),
         ("adaptive", stats.adaptive.is_some()),
         ("focal", p.frame.lens.is_some()),
-        ("indirect", job.bounces > 0 && job.backend != super::Backend::Gpu),
+        ("indirect", job.bounces > 0),
     ];
     stats.factors = paid.iter().filter(|(_, on)| *on).map(|(name, _)| *name).collect();
     let gpu = traced.gpu_report.as_ref();

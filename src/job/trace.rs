@@ -41,6 +41,7 @@ pub(super) fn trace(p: &Prepared, job: &JobSettings, on_event: &(dyn Fn(Event<'_
                 light_buffer_cache: job.light_buffer_cache,
                 light_samples: job.light_samples,
                 max_depth: job.max_depth,
+                bounces: job.bounces,
                 // The trace/shade split only where it is reported: two timed kernels cost more.
                 phase_timing: job.stats,
                 // Counters cost a read and write of the pixel's counter words per dispatch.

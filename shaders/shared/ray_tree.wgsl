@@ -196,73 +196,72 @@ fn tree_at_hit(
     let pr = shading_luminance(l.reflect);
     let pt = shading_luminance(l.transmit);
     let pd = shading_luminance(diffuse);
-    var next = KIND_REFLECTION;
-    var next_dir = dir;
-    var next_medium = medium;
+    // The lobe followed (ray_tree::next_branch): 0 reflection, 1 transmission, 2 a diffuse
+    // bounce, with its weight divided by its odds.
+    var lobe = 0u;
     var weight = l.reflect;
-    var next_bounces = bounces;
-    var roulette = false;
-    var survive = 1.0;
     if pd > 0.0 {
-        // ray_tree::next_branch's three lobes.
         let sum = pr + pt + pd;
         let pick = area_uniform(area_hash32(key ^ CHOICE_SALT), depth, 0u) * sum;
         if pick < pr {
             weight = l.reflect * (sum / pr);
-            next_dir = tree_reflect_dir(dir, n, ng, l.cos_i);
         } else if pick < pr + pt {
-            next = KIND_REFRACTION;
+            lobe = 1u;
             weight = l.transmit * (sum / pt);
-            if (m.tree_flags & TREE_THIN) == 0u {
-                next_medium = select(NO_MEDIUM, index, entering);
-                next_dir = tree_refract_dir(dir, n, ng, l.eta, l.cos_i, l.cos_t);
-            }
         } else {
-            // ray_tree::bounce_branch.
-            next = KIND_INDIRECT;
+            lobe = 2u;
             weight = diffuse * (sum / pd);
-            let stream = area_hash32(key ^ BOUNCE_SALT);
-            next_dir = tree_cosine_direction(n, area_uniform(stream, depth, 0u), area_uniform(stream, depth, 1u));
-            if !(vec_dot(next_dir, ng) > 0.0) {
-                return l.albedo;
-            }
-            next_bounces = bounces + 1u;
-            if next_bounces > ROULETTE_BOUNCES {
-                survive = min(vec_max_element(throughput * weight), 1.0);
-                if area_uniform(stream, depth, 2u) >= survive {
-                    return l.albedo;
-                }
-                roulette = true;
-            }
         }
     } else {
         let sum = pr + pt;
         if !(sum > 0.0) {
             return l.albedo;
         }
-        var reflect = true;
         if pt <= 0.0 {
-            reflect = true;
+            lobe = 0u;
         } else if pr <= 0.0 {
-            reflect = false;
-        } else {
-            reflect = area_uniform(area_hash32(key ^ CHOICE_SALT), depth, 0u) * sum < pr;
+            lobe = 1u;
+        } else if !(area_uniform(area_hash32(key ^ CHOICE_SALT), depth, 0u) * sum < pr) {
+            lobe = 1u;
         }
-        if reflect {
-            if pt > 0.0 {
-                weight = l.reflect * (sum / pr);
-            }
-            next_dir = tree_reflect_dir(dir, n, ng, l.cos_i);
-        } else {
-            next = KIND_REFRACTION;
+        if lobe == 0u && pt > 0.0 {
+            weight = l.reflect * (sum / pr);
+        } else if lobe == 1u {
             weight = l.transmit;
             if pr > 0.0 {
                 weight = l.transmit * (sum / pt);
             }
-            if (m.tree_flags & TREE_THIN) == 0u {
-                next_medium = select(NO_MEDIUM, index, entering);
-                next_dir = tree_refract_dir(dir, n, ng, l.eta, l.cos_i, l.cos_t);
+        }
+    }
+    var next = KIND_REFLECTION;
+    var next_dir = dir;
+    var next_medium = medium;
+    var next_bounces = bounces;
+    var roulette = false;
+    var survive = 1.0;
+    if lobe == 0u {
+        next_dir = tree_reflect_dir(dir, n, ng, l.cos_i);
+    } else if lobe == 1u {
+        next = KIND_REFRACTION;
+        if (m.tree_flags & TREE_THIN) == 0u {
+            next_medium = select(NO_MEDIUM, index, entering);
+            next_dir = tree_refract_dir(dir, n, ng, l.eta, l.cos_i, l.cos_t);
+        }
+    } else {
+        // ray_tree::bounce_branch.
+        next = KIND_INDIRECT;
+        let stream = area_hash32(key ^ BOUNCE_SALT);
+        next_dir = tree_cosine_direction(n, area_uniform(stream, depth, 0u), area_uniform(stream, depth, 1u));
+        if !(vec_dot(next_dir, ng) > 0.0) {
+            return l.albedo;
+        }
+        next_bounces = bounces + 1u;
+        if next_bounces > ROULETTE_BOUNCES {
+            survive = min(vec_max_element(throughput * weight), 1.0);
+            if area_uniform(stream, depth, 2u) >= survive {
+                return l.albedo;
             }
+            roulette = true;
         }
     }
     var next_throughput = throughput * weight;

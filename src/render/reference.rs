@@ -43,16 +43,20 @@ pub struct ReferenceTracer<'a> {
     bounces: u32,
 }
 
-/// f64 twin of `ray_tree::cosine_direction` (the random numbers are the CPU's f32 ones).
-fn cosine_direction64(n: DVec3, u: f32, v: f32) -> DVec3 {
+/// f64 twin of `camera::concentric_disc` (the random numbers are the CPU's f32 ones).
+fn concentric_disc64(u: f32, v: f32) -> (f64, f64) {
     let (a, b) = (u as f64 * 2.0 - 1.0, v as f64 * 2.0 - 1.0);
-    let (x, y) = if a == 0.0 && b == 0.0 {
-        (0.0, 0.0)
-    } else {
-        let quarter = std::f64::consts::FRAC_PI_4;
-        let (r, phi) = if a.abs() > b.abs() { (a, quarter * (b / a)) } else { (b, 2.0 * quarter - quarter * (a / b)) };
-        (r * phi.cos(), r * phi.sin())
-    };
+    if a == 0.0 && b == 0.0 {
+        return (0.0, 0.0);
+    }
+    let quarter = std::f64::consts::FRAC_PI_4;
+    let (r, phi) = if a.abs() > b.abs() { (a, quarter * (b / a)) } else { (b, 2.0 * quarter - quarter * (a / b)) };
+    (r * phi.cos(), r * phi.sin())
+}
+
+/// f64 twin of `ray_tree::cosine_direction`.
+fn cosine_direction64(n: DVec3, u: f32, v: f32) -> DVec3 {
+    let (x, y) = concentric_disc64(u, v);
     let z = (1.0 - x * x - y * y).max(0.0).sqrt();
     let sign = if n.z >= 0.0 { 1.0 } else { -1.0 };
     let s = -1.0 / (sign + n.z);
@@ -483,16 +487,7 @@ impl<'a> ReferenceTracer<'a> {
         let eye = frame.eye.as_dvec3();
         let Some(l) = frame.lens else { return (eye, pinhole) };
         let focus = eye + pinhole * (l.focus_distance as f64 / pinhole.dot(forward));
-        let (u, v) = (lens.0 as f64 * 2.0 - 1.0, lens.1 as f64 * 2.0 - 1.0);
-        // The concentric map of CameraFrame::lens_ray, in f64.
-        let (dx, dy) = if u == 0.0 && v == 0.0 {
-            (0.0, 0.0)
-        } else {
-            let quarter = std::f64::consts::FRAC_PI_4;
-            let (r, phi) =
-                if u.abs() > v.abs() { (u, quarter * (v / u)) } else { (v, 2.0 * quarter - quarter * (u / v)) };
-            (r * phi.cos(), r * phi.sin())
-        };
+        let (dx, dy) = concentric_disc64(lens.0, lens.1);
         let radius = 0.5 * l.aperture as f64;
         let origin = eye + right * (dx * radius) + up * (dy * radius);
         (origin, (focus - origin).normalize())

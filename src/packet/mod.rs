@@ -19,6 +19,7 @@
 
 mod lanes;
 mod rays;
+mod shadow;
 mod simd;
 mod walk;
 
@@ -30,6 +31,9 @@ use crate::two_level::TwoLevelGrid;
 
 pub use lanes::{simd_level, SimdLevel};
 pub use rays::{camera_packet, camera_rays};
+pub use shadow::{
+    frame_of, surfaces, surfaces_of_lanes, PointLight, ShadowBlock, SurfaceInput, SurfaceLanes, SurfacePoint, FRAMES,
+};
 
 /// Rays tested against one triangle at once: one AVX2 register of f32.
 pub const LANES: usize = 8;

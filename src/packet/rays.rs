@@ -170,9 +170,9 @@ fn rays_in<S: Simd>(origin: &[Vec3; LANES], dir: &[Vec3; LANES]) -> [Ray; LANES]
 
 /// What [`Ray::new`] derives from eight unit directions: the reciprocals, the shear, and the
 /// bits that give each lane's axis frame.
-struct FrameParts<S: Simd> {
-    inv: [S::F; 3],
-    shear: [S::F; 3],
+pub(super) struct FrameParts<S: Simd> {
+    pub(super) inv: [S::F; 3],
+    pub(super) shear: [S::F; 3],
     on_x: u8,
     on_y: u8,
     flipped: u8,
@@ -181,7 +181,7 @@ struct FrameParts<S: Simd> {
 impl<S: Simd> FrameParts<S> {
     /// Lane `l`'s axes `[kx, ky, kz]`, as `Ray::new` orders them.
     #[inline(always)]
-    fn axes(&self, l: usize) -> [usize; 3] {
+    pub(super) fn axes(&self, l: usize) -> [usize; 3] {
         let kz = if self.on_x >> l & 1 == 1 {
             0
         } else if self.on_y >> l & 1 == 1 {
@@ -219,7 +219,7 @@ fn finish<S: Simd>(origin: &[Vec3; LANES], dir: [S::F; 3]) -> [Ray; LANES] {
 
 /// [`FrameParts`] of the unit directions `dir` (by component).
 #[inline(always)]
-fn frame_parts<S: Simd>(dir: [S::F; 3]) -> FrameParts<S> {
+pub(super) fn frame_parts<S: Simd>(dir: [S::F; 3]) -> FrameParts<S> {
     let [x, y, z] = dir;
     let (zero, one, tiny) = (S::splat(0.0), S::splat(1.0), S::splat(f32::MIN_POSITIVE));
     // safe_recip: 0 where |d| < MIN_POSITIVE (zero or denormal), else 1 / d.

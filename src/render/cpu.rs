@@ -14,11 +14,14 @@ use super::ray_tree::{self, Branch, RayKind, TreeHit, NO_MEDIUM};
 use super::{incident_light, luminance, AovSet, RenderOutput, RenderSettings, SampleStrata, TraceShadeSplit};
 use crate::accel::{Accel, Traversal};
 use crate::camera::CameraFrame;
-use crate::geometry::{offset_ray_origin, Ray};
+use crate::geometry::Ray;
 use crate::grid::{Hit, Mailbox, TraversalCounters};
 use crate::light_buffer::LightBuffer;
-use crate::packet::{self, PacketAccel, RayPacket, LANES, MAX_RAYS, MIN_PACKET};
-use crate::scene::Scene;
+use crate::packet::{
+    self, frame_of, PacketAccel, PointLight, RayPacket, ShadowBlock, SurfaceInput, SurfaceLanes, SurfacePoint, FRAMES,
+    LANES, MAX_RAYS, MIN_PACKET,
+};
+use crate::scene::{LightKind, Scene};
 
 /// Fraction of the distance to a point light a shadow ray covers.
 pub const SHADOW_REACH: f32 = 1.0 - 1.0 / 65536.0;
@@ -143,21 +146,6 @@ impl<'a> CpuTracer<'a> {
             counters,
             |accel, packet, counters| accel.closest_hits(&self.triangles, packet, counters),
             |(ray, t_max), counters| self.closest_hit_within(ray, *t_max, counters),
-        );
-    }
-
-    /// Occlusion of `rays` (each with its `t_max`, `t_min` 0; `None`: no ray, its answer left
-    /// as it is) into `blocked`, in packets as [`CpuTracer::batch`] makes them.
-    fn occluded(&self, rays: &[Option<(Ray, f32)>], blocked: &mut [bool], counters: &mut TraversalCounters) {
-        self.batch(
-            rays,
-            blocked,
-            counters,
-            |accel, packet, counters| {
-                let mask = accel.occluded(&self.triangles, packet, counters);
-                std::array::from_fn(|k| mask >> k & 1 == 1)
-            },
-            |(ray, t_max), counters| self.any_hit(ray, 0.0, *t_max, counters),
         );
     }
 
@@ -560,7 +548,7 @@ impl<'a> CpuTracer<'a> {
             }
         };
         match &answered {
-            Some(a) => a.irradiance.iter().zip(a.blocked).for_each(|(&e, &blocked)| add(e, blocked)),
+            Some(a) => a.lights.iter().flatten().for_each(|&(e, blocked)| add(e, blocked)),
             None => self.for_each_shadow_query(&at, |index, shadow_ray, t_max, e| {
                 let blocked = match self.light_buffer {
                     Some((buffer, cache)) => buffer.occluded(index, &self.triangles, &shadow_ray, t_max, cache, shadow),
@@ -734,60 +722,130 @@ impl<'a> CpuTracer<'a> {
         }
     }
 
-    /// [`CpuTracer::surface`] and the origin of the hit's shadow rays.
+    /// The surface at `hit` of `ray` and the origin of its shadow rays.
     fn surface_point(&self, ray: &Ray, hit: &Hit) -> SurfacePoint {
-        let (p, ng, n) = self.surface(ray, hit);
-        // Off the surface on the side facing the viewer, robustly at any scale.
-        SurfacePoint { p, ng, n, origin: offset_ray_origin(p, ng) }
+        self.surface_input(ray, hit).surface()
     }
 
-    /// The hit point, the geometric normal facing the ray's origin and the shading normal.
-    fn surface(&self, ray: &Ray, hit: &Hit) -> (Vec3, Vec3, Vec3) {
-        let tri = &self.triangles[hit.prim as usize];
-        let w = 1.0 - hit.u - hit.v;
-        let p = tri[0] * w + tri[1] * hit.u + tri[2] * hit.v;
-        let mut ng = (tri[1] - tri[0]).cross(tri[2] - tri[0]).normalize();
-        if ng.dot(ray.dir) > 0.0 {
-            ng = -ng;
-        }
-        (p, ng, self.shading_normal(hit, w, ng))
+    /// What the surface at `hit` of `ray` is computed from.
+    fn surface_input(&self, ray: &Ray, hit: &Hit) -> SurfaceInput {
+        let normals = (!self.scene.normals.is_empty()).then(|| {
+            let ns = &self.scene.normals;
+            self.scene.triangles[hit.prim as usize].map(|v| ns[v as usize])
+        });
+        SurfaceInput { corners: self.triangles[hit.prim as usize], normals, u: hit.u, v: hit.v, dir: ray.dir }
     }
 
     /// The shadow rays towards the scene's lights that shading `hit` of `ray` casts, with their
     /// `t_max`, in light order (the same origin offset, direction, reach and culling as the
     /// shade loop): what `bench` hands Embree, so both trace exactly the same rays.
     pub fn point_light_shadow_rays(&self, ray: &Ray, hit: &Hit) -> Vec<(Ray, f32)> {
-        let mut queries = ShadowQueries::default();
-        self.shadow_queries_into(&self.surface_point(ray, hit), &mut queries);
-        queries.rays
-    }
-
-    /// The point-light shadow queries of the hit at `at` (see
-    /// [`CpuTracer::point_light_shadow_rays`]), appended to `queries`.
-    fn shadow_queries_into(&self, at: &SurfacePoint, queries: &mut ShadowQueries) {
-        self.for_each_shadow_query(at, |index, ray, t_max, e| {
-            queries.rays.push((ray, t_max));
-            queries.lights.push(index as u32);
-            queries.irradiance.push(e);
-        });
+        let mut rays = Vec::new();
+        self.for_each_shadow_query(&self.surface_point(ray, hit), |_, ray, t_max, _| rays.push((ray, t_max)));
+        rays
     }
 
     /// Calls `query(light, shadow ray, t_max, irradiance)` for each point light that can light
-    /// the hit at `at`, in light order: the one place that decides which shadow rays shading
-    /// casts and what each brings.
+    /// the hit at `at`, in light order.
     fn for_each_shadow_query(&self, at: &SurfacePoint, mut query: impl FnMut(usize, Ray, f32, Vec3)) {
+        for index in 0..self.scene.lights.len() {
+            if let Some((ray, t_max, e)) = self.shadow_query(index, at) {
+                query(index, ray, t_max, e);
+            }
+        }
+    }
+
+    /// The shadow ray from the hit at `at` towards light `index` with its `t_max`, and the
+    /// irradiance it brings if it reaches the light; `None` where the light cannot light the
+    /// hit: the one place that decides which shadow rays shading casts and what each brings
+    /// ([`PointLight::query`] is its point-light case, made eight at a time).
+    fn shadow_query(&self, index: usize, at: &SurfacePoint) -> Option<(Ray, f32, Vec3)> {
         let SurfacePoint { p, ng, n, origin } = *at;
-        for (index, light) in self.scene.lights.iter().enumerate() {
-            let Some(inc) = incident_light(light, p) else { continue };
-            let cos = n.dot(inc.to_light);
-            if cos <= 0.0 || ng.dot(inc.to_light) <= 0.0 {
+        let light = &self.scene.lights[index];
+        let inc = incident_light(light, p)?;
+        let cos = n.dot(inc.to_light);
+        if cos <= 0.0 || ng.dot(inc.to_light) <= 0.0 {
+            return None;
+        }
+        // Stop just short of the light: a surface at the light itself does not shadow it.
+        let t_max = if inc.distance == f32::MAX { f32::MAX } else { (light.position - origin).length() * SHADOW_REACH };
+        Some((Ray::new(origin, inc.to_light), t_max, inc.irradiance * cos))
+    }
+
+    /// Light `index` as [`PointLight`], where it is one (a point light without a range window).
+    fn simple_point_light(&self, index: usize) -> Option<PointLight> {
+        let light = &self.scene.lights[index];
+        let windowed = matches!(light.range, Some(r) if r > 0.0);
+        (light.kind == LightKind::Point && !windowed).then(|| PointLight {
+            position: light.position,
+            radiant: light.color * light.intensity,
+            reach: SHADOW_REACH,
+        })
+    }
+
+    /// The surfaces of `hits` (`None` where there is no hit), eight at a time in `order`.
+    fn surfaces_of(&self, hits: &[(Ray, Option<Hit>)], order: &[usize]) -> Vec<Option<SurfacePoint>> {
+        let mut points = vec![None; hits.len()];
+        let with_normals = !self.scene.normals.is_empty();
+        let mut lanes = SurfaceLanes::default();
+        for chunk in order.chunks(LANES) {
+            let mut filled = [usize::MAX; LANES];
+            let mut count = 0;
+            for &i in chunk {
+                let (ray, Some(h)) = &hits[i] else { continue };
+                let normals = if with_normals {
+                    let ns = &self.scene.normals;
+                    self.scene.triangles[h.prim as usize].map(|v| ns[v as usize])
+                } else {
+                    [Vec3::ZERO; 3]
+                };
+                lanes.set(count, &self.triangles[h.prim as usize], normals, h.u, h.v, ray.dir);
+                filled[count] = i;
+                count += 1;
+            }
+            // Lanes past the last hit repeat lane 0's input; their surfaces are dropped.
+            for l in count..LANES {
+                if count > 0 {
+                    let input = lanes.input(0, with_normals);
+                    lanes.set(l, &input.corners, input.normals.unwrap_or([Vec3::ZERO; 3]), input.u, input.v, input.dir);
+                }
+            }
+            if count == 0 {
                 continue;
             }
-            // Stop just short of the light: a surface at the light itself does not shadow it.
-            let t_max =
-                if inc.distance == f32::MAX { f32::MAX } else { (light.position - origin).length() * SHADOW_REACH };
-            query(index, Ray::new(origin, inc.to_light), t_max, inc.irradiance * cos);
+            for (&i, at) in filled[..count].iter().zip(packet::surfaces_of_lanes(&lanes, with_normals)) {
+                points[i] = Some(at);
+            }
         }
+        points
+    }
+
+    /// Which rays of `block` are blocked (bit `l` for lane `l`): in packets of one axis frame
+    /// where at least [`MIN_PACKET`] share it and packets are on, else one at a time.
+    fn occluded_block(&self, block: &ShadowBlock, counters: &mut TraversalCounters) -> u64 {
+        let single = |l: usize, counters: &mut TraversalCounters| {
+            let (ray, t_max) = block.ray(l);
+            u64::from(self.any_hit(&ray, 0.0, t_max, counters)) << l
+        };
+        let each = |mut m: u64, counters: &mut TraversalCounters| {
+            let mut blocked = 0;
+            while m != 0 {
+                blocked |= single(m.trailing_zeros() as usize, counters);
+                m &= m - 1;
+            }
+            blocked
+        };
+        let Some(accel) = self.packet_accel() else { return each(block.casting, counters) };
+        let (frames, other) = block.by_frame();
+        let mut blocked = each(other, counters);
+        for &lanes in frames.iter().filter(|&&m| m != 0) {
+            blocked |= if lanes.count_ones() as usize >= MIN_PACKET {
+                accel.occluded(&self.triangles, &block.packet(lanes), counters) & lanes
+            } else {
+                each(lanes, counters)
+            };
+        }
+        blocked
     }
 
     /// Shades every hit of a trace pass (`keys[i]` the random stream of pixel `i`). Without
@@ -812,101 +870,60 @@ impl<'a> CpuTracer<'a> {
                 .map(|(i, (ray, hit))| self.shade(ray, hit.as_ref(), keys(i), shadow, None, emits(i)))
                 .collect();
         }
-        // Each hit's surface and shadow queries, in block order: pixel i's queries are
-        // `range[i]` of `queries`.
-        let mut queries = ShadowQueries::with_capacity(hits.len() * self.scene.lights.len());
-        let mut points = vec![None; hits.len()];
-        let mut range = vec![0..0; hits.len()];
-        for &i in order {
-            if let (ray, Some(h)) = &hits[i] {
-                let at = self.surface_point(ray, h);
-                let first = queries.rays.len();
-                self.shadow_queries_into(&at, &mut queries);
-                range[i] = first..queries.rays.len();
-                points[i] = Some(at);
-            }
-        }
-        let mut blocked = vec![false; queries.rays.len()];
-        let started = Instant::now();
-        // Light by light, each pixel's ray at its own place in block order (none where it
-        // casts none), so a packet is one block's rays in their own lanes.
-        let query = |i: usize, light: u32| range[i].clone().find(|&q| queries.lights[q] == light);
-        let (mut rays, mut answers) = (Vec::with_capacity(order.len()), Vec::with_capacity(order.len()));
-        for light in 0..self.scene.lights.len() as u32 {
-            rays.clear();
-            rays.extend(order.iter().map(|&i| query(i, light).map(|q| queries.rays[q])));
-            answers.clear();
-            answers.resize(rays.len(), false);
-            self.occluded(&rays, &mut answers, shadow);
-            for (&i, &b) in order.iter().zip(&answers) {
-                if let Some(q) = query(i, light) {
-                    blocked[q] = b;
+        let lights = self.scene.lights.len();
+        let points = self.surfaces_of(hits, order);
+        // Pixel i's answer for light k at `i * lights + k`: the irradiance the light brings if
+        // its shadow ray is clear, and whether it is blocked (`None`: no ray).
+        let mut answers: Vec<Option<(Vec3, bool)>> = vec![None; hits.len() * lights];
+        let mut block = ShadowBlock::default();
+        // Light by light, each block's rays in its pixels' lanes (none where a pixel casts
+        // none), so a packet is one block's rays in their own lanes.
+        for light in 0..lights {
+            let point = self.simple_point_light(light);
+            for pixels in order.chunks(MAX_RAYS) {
+                block.clear();
+                for (base, group) in pixels.chunks(LANES).enumerate().map(|(g, c)| (g * LANES, c)) {
+                    match &point {
+                        Some(point) => {
+                            let at = std::array::from_fn(|l| group.get(l).and_then(|&i| points[i]));
+                            block.fill(base, &at, point);
+                        }
+                        None => {
+                            for (l, &i) in group.iter().enumerate() {
+                                if let Some((ray, t_max, e)) = points[i].and_then(|at| self.shadow_query(light, &at)) {
+                                    block.set(base + l, &ray, t_max, e);
+                                }
+                            }
+                        }
+                    }
+                }
+                let started = Instant::now();
+                let blocked = self.occluded_block(&block, shadow);
+                *search += started.elapsed();
+                let mut m = block.casting;
+                while m != 0 {
+                    let l = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    answers[pixels[l] * lights + light] = Some((block.irradiance[l], blocked >> l & 1 == 1));
                 }
             }
         }
-        *search += started.elapsed();
         hits.iter()
             .enumerate()
             .map(|(i, (ray, hit))| {
-                let answered = points[i].as_ref().map(|at| Answered {
-                    at,
-                    irradiance: &queries.irradiance[range[i].clone()],
-                    blocked: &blocked[range[i].clone()],
-                });
+                let answered =
+                    points[i].as_ref().map(|at| Answered { at, lights: &answers[i * lights..(i + 1) * lights] });
                 self.shade(ray, hit.as_ref(), keys(i), shadow, answered, emits(i))
             })
             .collect()
     }
-
-    /// Interpolated vertex normal facing the same side as `ng`, or `ng` for flat triangles.
-    fn shading_normal(&self, hit: &Hit, w: f32, ng: Vec3) -> Vec3 {
-        if self.scene.normals.is_empty() {
-            return ng;
-        }
-        let [a, b, c] = self.scene.triangles[hit.prim as usize];
-        let ns = &self.scene.normals;
-        let n = (ns[a as usize] * w + ns[b as usize] * hit.u + ns[c as usize] * hit.v).normalize_or_zero();
-        if n == Vec3::ZERO {
-            ng
-        } else if n.dot(ng) < 0.0 {
-            -n
-        } else {
-            n
-        }
-    }
 }
 
-/// A hit's surface as shading needs it: the point, the geometric normal facing the ray's
-/// origin, the shading normal, and the origin of its shadow rays.
-#[derive(Clone, Copy)]
-struct SurfacePoint {
-    p: Vec3,
-    ng: Vec3,
-    n: Vec3,
-    origin: Vec3,
-}
-
-/// Point-light shadow queries, by query: the ray with its `t_max`, the light, and the
-/// irradiance the light brings if the ray reaches it.
-#[derive(Default)]
-struct ShadowQueries {
-    rays: Vec<(Ray, f32)>,
-    lights: Vec<u32>,
-    irradiance: Vec<Vec3>,
-}
-
-impl ShadowQueries {
-    fn with_capacity(n: usize) -> ShadowQueries {
-        ShadowQueries { rays: Vec::with_capacity(n), lights: Vec::with_capacity(n), irradiance: Vec::with_capacity(n) }
-    }
-}
-
-/// A hit's shadow queries, answered: its surface, each query's irradiance and whether the
-/// query's ray was blocked.
+/// A hit's shadow queries, answered: its surface, and per light the irradiance the light
+/// brings if its ray is clear and whether the ray was blocked (`None`: no ray).
 struct Answered<'q> {
     at: &'q SurfacePoint,
-    irradiance: &'q [Vec3],
-    blocked: &'q [bool],
+    lights: &'q [Option<(Vec3, bool)>],
 }
 
 #[derive(Default)]
@@ -958,13 +975,66 @@ fn block_order(pixels: &[(u32, u32)], x0: u32, y0: u32) -> Vec<usize> {
     order
 }
 
-/// Axis frames of the watertight test (the dominant axis and its sign).
-const FRAMES: usize = 6;
-
-/// Which of the [`FRAMES`] a finite ray's axis frame is (the dominant axis `axes[2]`, and
-/// whether the other two are in cyclic order, which the sign of its direction decides);
-/// `None` for a non-finite ray.
+/// Which of the [`FRAMES`] a finite ray's axis frame is ([`frame_of`]); `None` for a non-finite
+/// ray.
 fn frame_index(ray: &Ray) -> Option<usize> {
-    let [x, _, z] = ray.axes;
-    ray.is_finite().then_some(z * 2 + usize::from(x != (z + 1) % 3))
+    ray.is_finite().then(|| frame_of(ray.axes))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::{Grid, GridOptions};
+    use crate::scene::Light;
+
+    /// The eight-lane point-light queries ([`PointLight::query`]) are the shade loop's own
+    /// queries ([`CpuTracer::shadow_query`], through `incident_light`) bit for bit, and lights
+    /// with a range window or a cone take the scalar path.
+    #[test]
+    fn point_light_queries_are_the_shade_loops_queries() {
+        let mut scene = Scene::from_triangles(&[[Vec3::ZERO, Vec3::X, Vec3::Y]]);
+        let point = |position: Vec3, intensity: f32, range: Option<f32>| Light {
+            kind: LightKind::Point,
+            position,
+            direction: -Vec3::Z,
+            color: Vec3::new(1.0, 0.5, 0.25),
+            intensity,
+            range,
+        };
+        scene.lights = vec![
+            point(Vec3::new(0.3, 0.2, 5.0), 40.0, None),
+            point(Vec3::new(-3.0, 1e4, 2.0), 1e-30, Some(0.0)),
+            point(Vec3::new(0.1, 0.1, 1e-3), 7.0, Some(5.0)),
+            Light { kind: LightKind::Spot { inner_cone: 0.1, outer_cone: 0.5 }, ..point(Vec3::Z, 3.0, None) },
+        ];
+        let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+        let tracer = CpuTracer::new(&scene, &grid);
+        assert!(tracer.simple_point_light(0).is_some() && tracer.simple_point_light(1).is_some());
+        assert!(tracer.simple_point_light(2).is_none() && tracer.simple_point_light(3).is_none());
+        let mut state = 0x1234_5679u32;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            state as f32 / u32::MAX as f32 - 0.5
+        };
+        let mut compared = 0;
+        for _ in 0..2000 {
+            let ray = Ray::new(Vec3::new(next(), next(), 2.0), Vec3::new(next() * 0.2, next() * 0.2, -1.0).normalize());
+            let Some(hit) = tracer.closest_hit(&ray, &mut TraversalCounters::default()) else { continue };
+            let at = tracer.surface_point(&ray, &hit);
+            for light in 0..2 {
+                let scalar = tracer.shadow_query(light, &at);
+                let made = tracer.simple_point_light(light).unwrap().query(&at);
+                let bits = |q: Option<(Ray, f32, Vec3)>| {
+                    q.map(|(r, t, e)| {
+                        ([r.origin, r.dir, r.inv_dir, r.shear, e].map(|v| v.to_array().map(f32::to_bits)), t.to_bits())
+                    })
+                };
+                assert_eq!(bits(made), bits(scalar));
+                compared += usize::from(scalar.is_some());
+            }
+        }
+        assert!(compared > 500, "{compared} queries compared");
+    }
 }

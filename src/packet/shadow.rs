@@ -386,11 +386,28 @@ impl ShadowBlock {
     /// its own lane, the other lanes repeating the first, as [`RayPacket::gather_lanes`] makes
     /// it.
     pub fn packet(&self, lanes: u64) -> RayPacket {
-        let first = lanes.trailing_zeros() as usize;
         let mut p = self.rays.clone();
+        Self::shape(&mut p, lanes);
+        p
+    }
+
+    /// `f` of [`ShadowBlock::packet`]`(lanes)`, made in place (no copy) when `lanes` are all the
+    /// casting lanes, as they nearly always are; the block's other lanes are junk then anyway.
+    pub fn with_packet<R>(&mut self, lanes: u64, f: impl FnOnce(&RayPacket) -> R) -> R {
+        if lanes != self.casting {
+            return f(&self.packet(lanes));
+        }
+        Self::shape(&mut self.rays, lanes);
+        f(&self.rays)
+    }
+
+    /// Makes `p` the packet of its lanes `lanes`.
+    fn shape(p: &mut RayPacket, lanes: u64) {
+        let first = lanes.trailing_zeros() as usize;
         p.lanes = lanes;
         p.len = lanes.count_ones() as usize;
-        p.axes = self.ray(first).0.axes;
+        let dir = Vec3::new(p.dir[0][first], p.dir[1][first], p.dir[2][first]);
+        p.axes = Ray::new(Vec3::ZERO, dir).axes;
         for l in (0..MAX_RAYS).filter(|l| lanes >> l & 1 == 0) {
             for a in 0..3 {
                 p.origin[a][l] = p.origin[a][first];
@@ -401,7 +418,6 @@ impl ShadowBlock {
             p.t_max[l] = p.t_max[first];
         }
         p.t_min = [0.0; MAX_RAYS];
-        p
     }
 
     /// Lanes `base..base + 8` from the surfaces `at` (`None`: no surface, no ray) towards the
@@ -638,5 +654,9 @@ mod tests {
         assert_eq!((made.lanes, made.len, made.axes), (gathered.lanes, gathered.len, gathered.axes));
         assert_eq!((made.origin, made.dir, made.inv_dir), (gathered.origin, gathered.dir, gathered.inv_dir));
         assert_eq!((made.shear, made.t_min, made.t_max), (gathered.shear, gathered.t_min, gathered.t_max));
+        let in_place = block.with_packet(lanes, |p| p.clone());
+        assert_eq!((in_place.lanes, in_place.len, in_place.axes), (made.lanes, made.len, made.axes));
+        assert_eq!((in_place.origin, in_place.dir, in_place.inv_dir), (made.origin, made.dir, made.inv_dir));
+        assert_eq!((in_place.shear, in_place.t_min, in_place.t_max), (made.shear, made.t_min, made.t_max));
     }
 }

@@ -822,27 +822,26 @@ impl<'a> CpuTracer<'a> {
 
     /// Which rays of `block` are blocked (bit `l` for lane `l`): in packets of one axis frame
     /// where at least [`MIN_PACKET`] share it and packets are on, else one at a time.
-    fn occluded_block(&self, block: &ShadowBlock, counters: &mut TraversalCounters) -> u64 {
-        let single = |l: usize, counters: &mut TraversalCounters| {
-            let (ray, t_max) = block.ray(l);
-            u64::from(self.any_hit(&ray, 0.0, t_max, counters)) << l
-        };
-        let each = |mut m: u64, counters: &mut TraversalCounters| {
+    fn occluded_block(&self, block: &mut ShadowBlock, counters: &mut TraversalCounters) -> u64 {
+        // One at a time, the rays of the lanes `m`.
+        let each = |block: &ShadowBlock, mut m: u64, counters: &mut TraversalCounters| {
             let mut blocked = 0;
             while m != 0 {
-                blocked |= single(m.trailing_zeros() as usize, counters);
+                let l = m.trailing_zeros() as usize;
                 m &= m - 1;
+                let (ray, t_max) = block.ray(l);
+                blocked |= u64::from(self.any_hit(&ray, 0.0, t_max, counters)) << l;
             }
             blocked
         };
-        let Some(accel) = self.packet_accel() else { return each(block.casting, counters) };
+        let Some(accel) = self.packet_accel() else { return each(block, block.casting, counters) };
         let (frames, other) = block.by_frame();
-        let mut blocked = each(other, counters);
+        let mut blocked = each(block, other, counters);
         for &lanes in frames.iter().filter(|&&m| m != 0) {
             blocked |= if lanes.count_ones() as usize >= MIN_PACKET {
-                accel.occluded(&self.triangles, &block.packet(lanes), counters) & lanes
+                block.with_packet(lanes, |p| accel.occluded(&self.triangles, p, counters)) & lanes
             } else {
-                each(lanes, counters)
+                each(block, lanes, counters)
             };
         }
         blocked
@@ -898,7 +897,7 @@ impl<'a> CpuTracer<'a> {
                     }
                 }
                 let started = Instant::now();
-                let blocked = self.occluded_block(&block, shadow);
+                let blocked = self.occluded_block(&mut block, shadow);
                 *search += started.elapsed();
                 let mut m = block.casting;
                 while m != 0 {
@@ -913,7 +912,9 @@ impl<'a> CpuTracer<'a> {
             .map(|(i, (ray, hit))| {
                 let answered =
                     points[i].as_ref().map(|at| Answered { at, lights: &answers[i * lights..(i + 1) * lights] });
-                self.shade(ray, hit.as_ref(), keys(i), shadow, answered, emits(i))
+                // The random stream feeds the area-light samples only (three hashes a pixel).
+                let key = if self.area_lights.is_some() { keys(i) } else { 0 };
+                self.shade(ray, hit.as_ref(), key, shadow, answered, emits(i))
             })
             .collect()
     }

@@ -147,6 +147,11 @@ struct RenderArgs {
     /// where the ray through the image centre first hits the scene, else the camera's target].
     #[arg(long, value_name = "F", allow_negative_numbers = true)]
     focus_distance: Option<f32>,
+    /// Pose the scene at T seconds on its animations' timeline (glTF node animations:
+    /// translation, rotation, scale; linear, step and cubic-spline keys) [default: the nodes'
+    /// own transforms, no animation read].
+    #[arg(long, value_name = "T", allow_negative_numbers = true)]
+    time: Option<f32>,
     /// Seed of the sample jitter.
     #[arg(long, default_value_t = 0x5eed, allow_negative_numbers = true)]
     seed: u64,
@@ -752,6 +757,7 @@ fn render_job(args: &RenderArgs) -> RenderJob {
             ignore_extensions: args.ignore_extension.clone(),
             confine_reads: args.confine_reads,
             textures: args.textures == Switch::On,
+            time: args.time,
         },
         // Lets the tests check that a command the device rejects ends in one line, not a panic.
         gpu_fault_for_test: std::env::var_os("GRIDTRACE_GPU_FAULT_FOR_TEST").is_some(),

@@ -11,6 +11,7 @@ use glam::Vec3;
 use gridtrace::camera::CameraOverrides;
 use gridtrace::job::{AccelChoice, Backend, Event, JobSettings, RenderJob};
 use gridtrace::render::AovSet;
+use gridtrace::scene::LoadOptions;
 use pyo3::create_exception;
 use pyo3::exceptions::PyException;
 use pyo3::prelude::*;
@@ -41,7 +42,8 @@ fn choose<T: Copy>(what: &str, given: &str, names: &[(&str, T)]) -> PyResult<T> 
     path, *, backend = "cpu", adapter = None, width = None, height = None, camera = None,
     eye = None, target = None, up = None, fov = None, spp = 1, seed = None, adaptive = None,
     light_samples = 0, max_depth = None, bounces = None, aperture = 0.0, focus_distance = None,
-    accel = "auto", packets = true, aovs = (true, true, true), stats = true, progress = None
+    time = None, accel = "auto", packets = true, aovs = (true, true, true), stats = true,
+    progress = None
 ))]
 #[allow(clippy::too_many_arguments)]
 fn render(
@@ -64,6 +66,7 @@ fn render(
     bounces: Option<u32>,
     aperture: f32,
     focus_distance: Option<f32>,
+    time: Option<f32>,
     accel: &str,
     packets: bool,
     aovs: (bool, bool, bool),
@@ -103,6 +106,7 @@ fn render(
         packets,
         aovs: AovSet { depth: aovs.0, prim: aovs.1, visibility: aovs.2 },
         stats,
+        load: LoadOptions { time, ..defaults.load.clone() },
         ..defaults
     };
     let job = RenderJob::new(path, settings);

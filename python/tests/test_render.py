@@ -114,6 +114,19 @@ def test_arguments_the_cli_would_refuse_are_refused_in_one_line():
         assert "\n" not in str(raised.value) and "one of" in str(raised.value)
 
 
+def test_time_poses_an_animated_scene_as_the_cli_does(tmp_path):
+    model = ROOT.parent / "shared" / "models" / "InterpolationTest" / "InterpolationTest.gltf"
+    if not model.exists():
+        pytest.skip(f"{model} is not present")
+    flags = ["--width", "48", "--eye", "0,0,20", "--target", "0,0,0", "--time", "1.25"]
+    subprocess.run([cli(), "render", model, "-o", tmp_path / "t.pfm", "-q", *flags], check=True)
+    camera = {"eye": (0, 0, 20), "target": (0, 0, 0)}
+    posed = gridtrace.render(model, width=48, camera=camera, time=1.25, aovs=())
+    assert np.array_equal(posed["color"], read_pfm(tmp_path / "t.pfm"))
+    rest = gridtrace.render(model, width=48, camera=camera, aovs=())
+    assert not np.array_equal(posed["color"], rest["color"])
+
+
 def test_camera_index_and_overrides_move_the_view():
     base = gridtrace.render(CORNELL, width=32, aovs=(), stats=False)
     assert set(base) == {"color"}, "no AOVs and no stats where none are asked for"

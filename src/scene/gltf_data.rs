@@ -166,6 +166,11 @@ pub enum Expect {
     Indices,
     /// `VEC2` of `FLOAT`, or of normalized `UNSIGNED_BYTE` / `UNSIGNED_SHORT` (TEXCOORD_n).
     Vec2Texcoord,
+    /// `SCALAR` of `FLOAT` (an animation sampler's key times).
+    ScalarFloat,
+    /// `VEC4` of `FLOAT`, or of normalized `BYTE`, `UNSIGNED_BYTE`, `SHORT` or `UNSIGNED_SHORT`
+    /// (an animation's rotation quaternions).
+    Vec4Rotation,
 }
 
 fn component_size(c: ComponentType) -> usize {
@@ -290,6 +295,23 @@ pub fn read_accessor(root: &Root, buffers: &[Vec<u8>], index: usize, expect: Exp
                 if a.normalized { " (normalized)" } else { "" }
             ));
         }
+        Expect::ScalarFloat if kind != Type::Scalar || component != ComponentType::F32 || a.normalized => {
+            return Err(format!("accessor {index} is {}; glTF key times are SCALAR of FLOAT", describe()));
+        }
+        Expect::Vec4Rotation
+            if kind != Type::Vec4
+                || !matches!(
+                    (component, a.normalized),
+                    (ComponentType::F32, false)
+                        | (ComponentType::I8 | ComponentType::U8 | ComponentType::I16 | ComponentType::U16, true)
+                ) =>
+        {
+            return Err(format!(
+                "accessor {index} is {}{}; glTF rotations are VEC4 of FLOAT or of normalized 8- or 16-bit integers",
+                describe(),
+                if a.normalized { " (normalized)" } else { "" }
+            ));
+        }
         Expect::Indices
             if kind != Type::Scalar
                 || !matches!(component, ComponentType::U8 | ComponentType::U16 | ComponentType::U32)
@@ -307,6 +329,8 @@ pub fn read_accessor(root: &Root, buffers: &[Vec<u8>], index: usize, expect: Exp
         Expect::Vec3Float => 12,
         Expect::Indices => size,
         Expect::Vec2Texcoord => 2 * size,
+        Expect::ScalarFloat => 4,
+        Expect::Vec4Rotation => 4 * size,
     };
     let read_u32 = |e: &Elements, i: usize| -> u32 {
         let b = e.get(i, 0, size);
@@ -329,9 +353,23 @@ pub fn read_accessor(root: &Root, buffers: &[Vec<u8>], index: usize, expect: Exp
             }
         })
     };
+    // glTF's normalized integers: signed ones clamp at -1 (the most negative value is -1 too).
+    let normalized = |b: &[u8]| -> f32 {
+        match (component, size) {
+            (ComponentType::I8, _) => (b[0] as i8 as f32 / 127.0).max(-1.0),
+            (ComponentType::I16, _) => (i16::from_le_bytes([b[0], b[1]]) as f32 / 32767.0).max(-1.0),
+            (_, 1) => b[0] as f32 / 255.0,
+            (_, 2) => u16::from_le_bytes([b[0], b[1]]) as f32 / 65535.0,
+            _ => f32::from_le_bytes([b[0], b[1], b[2], b[3]]),
+        }
+    };
+    let read_scalar =
+        |e: &Elements, i: usize| -> f32 { f32::from_le_bytes(e.get(i, 0, 4).try_into().expect("4 bytes")) };
+    let read_vec4 =
+        |e: &Elements, i: usize| -> [f32; 4] { std::array::from_fn(|c| normalized(e.get(i, size * c, size))) };
     let mut out = match a.buffer_view {
         Some(view) => {
-            let strided = matches!(expect, Expect::Vec3Float | Expect::Vec2Texcoord);
+            let strided = !matches!(expect, Expect::Indices);
             let e =
                 elements(root, buffers, view.value(), a.byte_offset.map_or(0, |o| o.0), count, element, size, strided)
                     .map_err(|m| format!("accessor {index}: {m}"))?;
@@ -339,6 +377,8 @@ pub fn read_accessor(root: &Root, buffers: &[Vec<u8>], index: usize, expect: Exp
                 Expect::Vec3Float => Accessed::Vec3((0..count as usize).map(|i| read_vec3(&e, i)).collect()),
                 Expect::Indices => Accessed::U32((0..count as usize).map(|i| read_u32(&e, i)).collect()),
                 Expect::Vec2Texcoord => Accessed::Vec2((0..count as usize).map(|i| read_vec2(&e, i)).collect()),
+                Expect::ScalarFloat => Accessed::Scalar((0..count as usize).map(|i| read_scalar(&e, i)).collect()),
+                Expect::Vec4Rotation => Accessed::Vec4((0..count as usize).map(|i| read_vec4(&e, i)).collect()),
             }
         }
         None if a.sparse.is_none() => {
@@ -354,6 +394,8 @@ pub fn read_accessor(root: &Root, buffers: &[Vec<u8>], index: usize, expect: Exp
                 Expect::Vec3Float => Accessed::Vec3(vec![[0.0; 3]; count as usize]),
                 Expect::Indices => Accessed::U32(vec![0; count as usize]),
                 Expect::Vec2Texcoord => Accessed::Vec2(vec![[0.0; 2]; count as usize]),
+                Expect::ScalarFloat => Accessed::Scalar(vec![0.0; count as usize]),
+                Expect::Vec4Rotation => Accessed::Vec4(vec![[0.0; 4]; count as usize]),
             }
         }
     };
@@ -415,6 +457,8 @@ pub fn read_accessor(root: &Root, buffers: &[Vec<u8>], index: usize, expect: Exp
                 Accessed::Vec3(v) => v[target as usize] = read_vec3(&ve, k),
                 Accessed::U32(v) => v[target as usize] = read_u32(&ve, k),
                 Accessed::Vec2(v) => v[target as usize] = read_vec2(&ve, k),
+                Accessed::Scalar(v) => v[target as usize] = read_scalar(&ve, k),
+                Accessed::Vec4(v) => v[target as usize] = read_vec4(&ve, k),
             }
         }
     }
@@ -442,6 +486,10 @@ pub enum Accessed {
     U32(Vec<u32>),
     /// Two floats per element (normalized integers already divided out).
     Vec2(Vec<[f32; 2]>),
+    /// One float per element.
+    Scalar(Vec<f32>),
+    /// Four floats per element (normalized integers already divided out).
+    Vec4(Vec<[f32; 4]>),
 }
 
 #[cfg(test)]

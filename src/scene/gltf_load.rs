@@ -5,9 +5,10 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use glam::{DMat3, DMat4, DVec3, Vec2, Vec3};
+use glam::{DMat3, DMat4, DQuat, DVec3, Vec2, Vec3};
 use gltf::mesh::Mode;
 
+use super::animation;
 use super::gltf_data::{self, Accessed, Expect};
 use super::gltf_images::TextureLoader;
 use super::{Light, LightKind, Material, MaterialTextures, Scene, Specular, SMOOTH_ROUGHNESS};
@@ -37,11 +38,15 @@ pub struct LoadOptions {
     /// Read the base color, emissive and metallic-roughness textures (on by default). Off, no
     /// image is read and materials keep their factors only (`--textures off`).
     pub textures: bool,
+    /// Pose the scene at this time (seconds on its animations' timeline, `--time`): every
+    /// node's animated translation, rotation and scale evaluated there. `None` (the default)
+    /// reads no animation and renders the nodes' own transforms.
+    pub time: Option<f32>,
 }
 
 impl Default for LoadOptions {
     fn default() -> Self {
-        LoadOptions { ignore_extensions: Vec::new(), confine_reads: true, textures: true }
+        LoadOptions { ignore_extensions: Vec::new(), confine_reads: true, textures: true, time: None }
     }
 }
 
@@ -84,6 +89,30 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene> {
     if !options.textures {
         note_images(&document, base, &mut warnings);
     }
+    let pose = match options.time {
+        None => BTreeMap::new(),
+        Some(t) if !t.is_finite() => {
+            return Err(Error::InvalidSetting(format!("--time must be a finite number of seconds, not {t}")))
+        }
+        Some(t) => {
+            let posed = animation::pose_at(&document, &buffers, f64::from(t)).map_err(invalid)?;
+            if document.animations().len() == 0 {
+                warnings.push("the scene has no animations: --time changes nothing".into());
+            } else if f64::from(t) > posed.end {
+                warnings.push(format!(
+                    "--time {t} is past the animations' end ({:.3} s): they hold their last keys",
+                    posed.end
+                ));
+            }
+            if posed.weight_channels > 0 {
+                warnings.push(format!(
+                    "{} animation channel(s) animate morph-target weights, which gridtrace does not: left at rest",
+                    posed.weight_channels
+                ));
+            }
+            posed.nodes
+        }
+    };
 
     let mut loader = Loader {
         path: path.to_owned(),
@@ -93,6 +122,7 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene> {
         skipped_modes: BTreeMap::new(),
         has_normals: false,
         textured_materials: Vec::new(),
+        pose,
         positions: Vec::new(),
         camera_eyes: Vec::new(),
         light_positions: Vec::new(),
@@ -406,6 +436,8 @@ struct Loader<'a> {
     has_normals: bool,
     /// Per material (ours: 0 is the default), whether it samples a texture; empty when none does.
     textured_materials: Vec<bool>,
+    /// The animated nodes' poses at `--time` (empty without it).
+    pose: BTreeMap<usize, animation::NodePose>,
     /// World-space positions, camera eyes and light positions in f64: node transforms are
     /// composed and applied in f64, and the scene is recentred before rounding to f32.
     positions: Vec<DVec3>,
@@ -428,8 +460,19 @@ impl Loader<'_> {
                 message: format!("node hierarchy deeper than {MAX_NODE_DEPTH} at node {} (a cycle?)", node.index()),
             });
         }
-        let local = node.transform().matrix().map(|column| column.map(f64::from));
-        let world = parent * DMat4::from_cols_array_2d(&local);
+        let local = match self.pose.get(&node.index()) {
+            // Animated: the node's own components where a channel does not replace them.
+            Some(pose) => {
+                let (t, r, s) = node.transform().decomposed();
+                DMat4::from_scale_rotation_translation(
+                    pose.scale.unwrap_or(DVec3::from_array(s.map(f64::from))),
+                    pose.rotation.unwrap_or(DQuat::from_array(r.map(f64::from))),
+                    pose.translation.unwrap_or(DVec3::from_array(t.map(f64::from))),
+                )
+            }
+            None => DMat4::from_cols_array_2d(&node.transform().matrix().map(|column| column.map(f64::from))),
+        };
+        let world = parent * local;
         if let Some(mesh) = node.mesh() {
             for primitive in mesh.primitives() {
                 self.add_primitive(&mesh, &primitive, &world)?;

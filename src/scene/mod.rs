@@ -1,6 +1,7 @@
 //! The scene as gridtrace models it: world-space triangles, per-triangle materials, lights and
 //! cameras. Tracers only ever see this type, never `gltf` types (the loader converts).
 
+pub mod animation;
 mod gltf_data;
 mod gltf_images;
 mod gltf_load;

@@ -45,7 +45,8 @@ def render(
     (any of ``"depth"``, ``"prim"``, ``"visibility"``); ``progress(done, total)`` hears the
     pixels finish. Other keywords are the CLI's flags in snake case: ``adapter``, ``seed``,
     ``adaptive``, ``light_samples``, ``max_depth``, ``bounces``, ``aperture``,
-    ``focus_distance``, ``accel`` (``"auto"``, ``"grid"``, ``"two-level"``), ``packets``.
+    ``focus_distance``, ``time`` (seconds on the scene's animations' timeline), ``accel``
+    (``"auto"``, ``"grid"``, ``"two-level"``), ``packets``.
 
     Returns a dict: ``color`` (height x width x 3 float32, linear RGB, top row first),
     ``depth`` (height x width float32, hit distance, +inf where the ray misses), ``prim``

@@ -105,16 +105,33 @@ impl RayPacket {
             if active && (r.axes != first.0.axes || !r.is_finite()) {
                 return None;
             }
-            for a in 0..3 {
-                p.origin[a][l] = r.origin[a];
-                p.dir[a][l] = r.dir[a];
-                p.inv_dir[a][l] = r.inv_dir[a];
-                p.shear[a][l] = r.shear[a];
-            }
-            p.t_min[l] = t_min;
-            p.t_max[l] = t_max;
+            p.put(l, &r, t_min, t_max);
         }
         Some(p)
+    }
+
+    /// Writes `ray` with its `t` range into lane `l` (the lane mask is the caller's).
+    fn put(&mut self, l: usize, ray: &Ray, t_min: f32, t_max: f32) {
+        for a in 0..3 {
+            self.origin[a][l] = ray.origin[a];
+            self.dir[a][l] = ray.dir[a];
+            self.inv_dir[a][l] = ray.inv_dir[a];
+            self.shear[a][l] = ray.shear[a];
+        }
+        self.t_min[l] = t_min;
+        self.t_max[l] = t_max;
+    }
+
+    /// Copies lane `from` into lane `to` (so an inactive lane repeats an active ray).
+    fn copy_lane(&mut self, from: usize, to: usize) {
+        for a in 0..3 {
+            self.origin[a][to] = self.origin[a][from];
+            self.dir[a][to] = self.dir[a][from];
+            self.inv_dir[a][to] = self.inv_dir[a][from];
+            self.shear[a][to] = self.shear[a][from];
+        }
+        self.t_min[to] = self.t_min[from];
+        self.t_max[to] = self.t_max[from];
     }
 
     /// Rays in the packet.

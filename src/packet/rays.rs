@@ -106,11 +106,7 @@ fn camera_packet_in<S: Simd>(
     p.axes = axes?;
     // Inactive lanes repeat the first ray, as RayPacket promises.
     for l in (0..MAX_RAYS).filter(|l| lanes >> l & 1 == 0) {
-        for a in 0..3 {
-            p.dir[a][l] = p.dir[a][first];
-            p.inv_dir[a][l] = p.inv_dir[a][first];
-            p.shear[a][l] = p.shear[a][first];
-        }
+        p.copy_lane(first, l);
     }
     Some(p)
 }

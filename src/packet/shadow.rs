@@ -340,14 +340,7 @@ impl ShadowBlock {
 
     /// Puts `ray` (with its `t_max`, and the irradiance it brings) in lane `l`.
     pub fn set(&mut self, l: usize, ray: &Ray, t_max: f32, irradiance: Vec3) {
-        let r = &mut self.rays;
-        for a in 0..3 {
-            r.origin[a][l] = ray.origin[a];
-            r.dir[a][l] = ray.dir[a];
-            r.inv_dir[a][l] = ray.inv_dir[a];
-            r.shear[a][l] = ray.shear[a];
-        }
-        r.t_max[l] = t_max;
+        self.rays.put(l, ray, 0.0, t_max);
         self.frames[l] = ray.is_finite().then(|| frame_of(ray.axes) as u8);
         self.irradiance[l] = irradiance;
         self.casting |= 1 << l;
@@ -408,16 +401,10 @@ impl ShadowBlock {
         p.len = lanes.count_ones() as usize;
         let dir = Vec3::new(p.dir[0][first], p.dir[1][first], p.dir[2][first]);
         p.axes = Ray::new(Vec3::ZERO, dir).axes;
-        for l in (0..MAX_RAYS).filter(|l| lanes >> l & 1 == 0) {
-            for a in 0..3 {
-                p.origin[a][l] = p.origin[a][first];
-                p.dir[a][l] = p.dir[a][first];
-                p.inv_dir[a][l] = p.inv_dir[a][first];
-                p.shear[a][l] = p.shear[a][first];
-            }
-            p.t_max[l] = p.t_max[first];
-        }
         p.t_min = [0.0; MAX_RAYS];
+        for l in (0..MAX_RAYS).filter(|l| lanes >> l & 1 == 0) {
+            p.copy_lane(first, l);
+        }
     }
 
     /// Lanes `base..base + 8` from the surfaces `at` (`None`: no surface, no ray) towards the

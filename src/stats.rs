@@ -230,7 +230,8 @@ pub struct RenderStats {
     /// The ray tree (reflection and refraction rays), when the render followed it.
     pub ray_tree: Option<RayTreeStats>,
     /// The optional cost factors this render paid for, of `textures`, `ray_tree`,
-    /// `area_lights`, `light_buffer`, `adaptive`: what a scene or flag switched on beyond the
+    /// `area_lights`, `light_buffer`, `adaptive`, `focal`, `indirect`, `animation` (posed at
+    /// `--time`): what a scene or flag switched on beyond the
     /// plain direct lighting of untextured, rough surfaces (on the GPU: what the kernel was
     /// compiled with).
     pub factors: Vec<&'static str>,

@@ -161,6 +161,7 @@ fn a_scene_without_animations_says_time_changes_nothing() {
     let at = |time| scene::load(&path, &LoadOptions { time, ..LoadOptions::default() }).unwrap();
     let (rest, timed) = (at(None), at(Some(1.0)));
     assert_eq!(rest.positions, timed.positions);
+    assert_eq!((rest.posed_at, timed.posed_at), (None, None), "nothing was posed");
     assert!(timed.warnings.iter().any(|w| w.contains("no animations")), "{:?}", timed.warnings);
     assert!(!rest.warnings.iter().any(|w| w.contains("no animations")));
 }
@@ -185,6 +186,13 @@ fn the_interpolation_test_model_moves_with_time_the_same_on_cpu_and_gpu() {
         ..JobSettings::default()
     };
     let render = |backend, time| RenderJob::new(&path, settings(backend, time)).run(&|_| {}).unwrap().image.color;
+    let factors = |time| {
+        let job = JobSettings { stats: true, ..settings(Backend::Cpu, time) };
+        let stats = RenderJob::new(&path, job).run(&|_| {}).unwrap().stats.unwrap();
+        stats["factors"].as_array().unwrap().iter().map(|f| f.as_str().unwrap().to_owned()).collect::<Vec<_>>()
+    };
+    assert!(factors(Some(0.5)).contains(&"animation".to_owned()), "--stats names the factor paid for");
+    assert!(!factors(None).contains(&"animation".to_owned()));
     let (rest, start, later) =
         (render(Backend::Cpu, None), render(Backend::Cpu, Some(0.0)), render(Backend::Cpu, Some(1.0)));
     assert_ne!(start, later, "the nodes move between 0 s and 1 s");

@@ -60,6 +60,7 @@ pub(super) fn stats(p: &Prepared, job: &JobSettings, traced: &Traced, write_ms: 
         ("adaptive", stats.adaptive.is_some()),
         ("focal", p.frame.lens.is_some()),
         ("indirect", job.bounces > 0),
+        ("animation", p.scene.posed_at.is_some()),
     ];
     stats.factors = paid.iter().filter(|(_, on)| *on).map(|(name, _)| *name).collect();
     let gpu = traced.gpu_report.as_ref();

@@ -127,6 +127,7 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene> {
         camera_eyes: Vec::new(),
         light_positions: Vec::new(),
     };
+    loader.scene.posed_at = options.time.filter(|_| !loader.pose.is_empty());
     loader.scene.materials.push(Material::default());
     let mut textures = TextureLoader::new(path, &document, &buffers, base, options.confine_reads);
     let mut material_textures = vec![MaterialTextures::default()];

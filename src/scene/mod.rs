@@ -134,6 +134,9 @@ pub struct Scene {
     /// Each material's ray-tree part, parallel to `materials` (`None`: Lambertian); empty
     /// when no material is perfectly smooth, and then no secondary ray is ever traced.
     pub specular: Vec<Option<Specular>>,
+    /// The time (`--time`, seconds) the scene's node animations were evaluated at, where it was
+    /// loaded with one and has animations; `None` for the nodes' own transforms.
+    pub posed_at: Option<f32>,
 }
 
 impl Scene {

@@ -88,17 +88,7 @@ impl RayPacket {
             return None;
         }
         let first = ray(lanes.trailing_zeros() as usize);
-        let mut p = RayPacket {
-            len: lanes.count_ones() as usize,
-            lanes,
-            axes: first.0.axes,
-            origin: [[0.0; MAX_RAYS]; 3],
-            dir: [[0.0; MAX_RAYS]; 3],
-            inv_dir: [[0.0; MAX_RAYS]; 3],
-            shear: [[0.0; MAX_RAYS]; 3],
-            t_min: [0.0; MAX_RAYS],
-            t_max: [0.0; MAX_RAYS],
-        };
+        let mut p = RayPacket::zeroed(lanes, first.0.axes);
         for l in 0..MAX_RAYS {
             let active = lanes >> l & 1 == 1;
             let (r, t_min, t_max) = if active { ray(l) } else { first };
@@ -108,6 +98,22 @@ impl RayPacket {
             p.put(l, &r, t_min, t_max);
         }
         Some(p)
+    }
+
+    /// A packet of the lanes `lanes` in frame `axes`, every lane's values zero (for the caller
+    /// to fill).
+    fn zeroed(lanes: u64, axes: [usize; 3]) -> RayPacket {
+        RayPacket {
+            len: lanes.count_ones() as usize,
+            lanes,
+            axes,
+            origin: [[0.0; MAX_RAYS]; 3],
+            dir: [[0.0; MAX_RAYS]; 3],
+            inv_dir: [[0.0; MAX_RAYS]; 3],
+            shear: [[0.0; MAX_RAYS]; 3],
+            t_min: [0.0; MAX_RAYS],
+            t_max: [0.0; MAX_RAYS],
+        }
     }
 
     /// Writes `ray` with its `t` range into lane `l` (the lane mask is the caller's).

@@ -315,17 +315,7 @@ impl Default for ShadowBlock {
     fn default() -> ShadowBlock {
         ShadowBlock {
             casting: 0,
-            rays: RayPacket {
-                len: 0,
-                lanes: 0,
-                axes: [0, 1, 2],
-                origin: [[0.0; MAX_RAYS]; 3],
-                dir: [[0.0; MAX_RAYS]; 3],
-                inv_dir: [[0.0; MAX_RAYS]; 3],
-                shear: [[0.0; MAX_RAYS]; 3],
-                t_min: [0.0; MAX_RAYS],
-                t_max: [0.0; MAX_RAYS],
-            },
+            rays: RayPacket::zeroed(0, [0, 1, 2]),
             frames: [None; MAX_RAYS],
             irradiance: [Vec3::ZERO; MAX_RAYS],
         }

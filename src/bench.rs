@@ -57,7 +57,8 @@ pub struct BenchConfig {
     /// it measured slower on lavapipe).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mailbox: Option<bool>,
-    /// CPU: packets of coherent rays (beam tracing); absent: on.
+    /// Packets of coherent rays (beam tracing); absent: the backend's default (on for the CPU,
+    /// off for the GPU).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub packets: Option<bool>,
     /// Light-buffer resolution, 0 for off.
@@ -826,7 +827,13 @@ pub fn run_config(
             let defaults = GpuOptions::default();
             let mailbox = config.mailbox.unwrap_or(defaults.mailbox);
             // The bench reports the trace/shade split, so it times the two kernels apart.
-            let options = GpuOptions { mailbox, light_samples: config.light_samples, phase_timing: true, ..defaults };
+            let options = GpuOptions {
+                mailbox,
+                light_samples: config.light_samples,
+                phase_timing: true,
+                packets: config.packets.unwrap_or(defaults.packets),
+                ..defaults
+            };
             let lb = light_buffer.as_ref();
             let mut t = GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, scene, accel, lb, options)?;
             let mut td =

@@ -152,6 +152,14 @@ struct RenderArgs {
     /// own transforms, no animation read].
     #[arg(long, value_name = "T", allow_negative_numbers = true)]
     time: Option<f32>,
+    /// Motion blur: keep the shutter open S seconds from --time (or 0): the scene is posed and
+    /// its structure rebuilt at each of --shutter-samples instants, and the images averaged.
+    #[arg(long, value_name = "S", default_value_t = 0.0, allow_negative_numbers = true)]
+    shutter: f32,
+    /// With --shutter: the instants (time samples), one per equal part of the shutter; each
+    /// takes an equal share of --spp [default: spp / 2, between 1 and 16].
+    #[arg(long, value_name = "K")]
+    shutter_samples: Option<u32>,
     /// Seed of the sample jitter.
     #[arg(long, default_value_t = 0x5eed, allow_negative_numbers = true)]
     seed: u64,
@@ -187,12 +195,14 @@ struct RenderArgs {
     grid_storage: StorageArg,
     /// Per-ray mailbox: test a triangle that spans several cells once per ray. auto: on for the
     /// CPU, off for the GPU (where it measured slower on lavapipe).
-    #[arg(long, value_enum, default_value_t = MailboxArg::Auto)]
-    mailbox: MailboxArg,
-    /// CPU: trace primary rays (8 x 8 pixel blocks) and point-light shadow rays as packets,
-    /// slice by slice through the grid (beam tracing; same image, see docs). Needs the mailbox.
-    #[arg(long, value_enum, default_value_t = Switch::On)]
-    packets: Switch,
+    #[arg(long, value_enum, default_value_t = AutoSwitch::Auto)]
+    mailbox: AutoSwitch,
+    /// Trace primary rays and point-light shadow rays as packets, slice by slice through the
+    /// grid (beam tracing; same image, see docs): on the CPU 8 x 8 pixel blocks (needs the
+    /// mailbox), on the GPU the rays of one subgroup (where the device has subgroups). auto: on
+    /// for the CPU, off for the GPU (where they measured slower on lavapipe).
+    #[arg(long, value_enum, default_value_t = AutoSwitch::Auto)]
+    packets: AutoSwitch,
     /// Light buffer: a direction cube of R x R cells per face for each point and spot light (a
     /// parallel R x R grid for directional lights) listing the triangles in each direction;
     /// shadow rays test only their cell's list. Off (0) unless given; `--light-buffer` alone
@@ -257,7 +267,7 @@ enum StatsFormat {
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum MailboxArg {
+enum AutoSwitch {
     Auto,
     On,
     Off,
@@ -741,10 +751,13 @@ fn render_job(args: &RenderArgs) -> RenderJob {
             max_cells: args.max_cells,
         },
         mailbox: match args.mailbox {
-            MailboxArg::Auto => None,
-            other => Some(other == MailboxArg::On),
+            AutoSwitch::Auto => None,
+            other => Some(other == AutoSwitch::On),
         },
-        packets: args.packets == Switch::On,
+        packets: match args.packets {
+            AutoSwitch::Auto => None,
+            other => Some(other == AutoSwitch::On),
+        },
         light_buffer: match args.light_buffer {
             LightBufferArg::Fixed(0) => None,
             LightBufferArg::Fixed(resolution) => Some(LightBufferOptions { resolution, ..Default::default() }),
@@ -759,6 +772,8 @@ fn render_job(args: &RenderArgs) -> RenderJob {
             textures: args.textures == Switch::On,
             time: args.time,
         },
+        shutter: args.shutter,
+        shutter_samples: args.shutter_samples,
         // Lets the tests check that a command the device rejects ends in one line, not a panic.
         gpu_fault_for_test: std::env::var_os("GRIDTRACE_GPU_FAULT_FOR_TEST").is_some(),
     };

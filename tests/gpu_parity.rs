@@ -7,10 +7,11 @@ mod gpu_common;
 use std::path::Path;
 
 use gpu_common::{assert_parity, context};
+use gridtrace::accel::Accel;
 use gridtrace::camera::Camera;
 use gridtrace::gpu::{GpuContext, GpuOptions, GpuTracer};
 use gridtrace::grid::{Grid, GridOptions};
-use gridtrace::render::{AovSet, CpuTracer, RenderSettings};
+use gridtrace::render::{AovSet, CpuTracer, RenderOutput, RenderSettings};
 use gridtrace::scene::Scene;
 use gridtrace::two_level::{TwoLevelGrid, TwoLevelOptions};
 
@@ -114,4 +115,68 @@ fn gpu_walks_the_two_level_grid_as_the_cpu_does() {
             assert!(budget > 100 || tracer.timings().advance_dispatches > 1, "{what}: nothing was resumed");
         }
     }
+}
+
+/// The same pixels to the bit: color, depth, primitive ids and visibility.
+fn assert_identical(what: &str, a: &RenderOutput, b: &RenderOutput) {
+    let bits = |v: &Option<Vec<f32>>| v.as_ref().map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+    let color = |o: &RenderOutput| o.color.iter().map(|c| c.to_array().map(f32::to_bits)).collect::<Vec<_>>();
+    let (ca, cb) = (color(a), color(b));
+    let bad = (0..ca.len()).filter(|&i| ca[i] != cb[i]).count();
+    assert!(bad == 0, "{what}: colors differ in {bad} px");
+    assert!(bits(&a.depth) == bits(&b.depth), "{what}: depths differ");
+    assert!(bits(&a.prim) == bits(&b.prim), "{what}: primitive ids differ");
+    assert!(bits(&a.visibility) == bits(&b.visibility), "{what}: visibility differs");
+}
+
+/// Packets on the GPU (`GpuOptions::packets`, the subgroup's rays walked together) against
+/// single rays on the GPU and the CPU, on every scene and model, on both structures (the
+/// uniform grid on every third scene): the same pixels to the bit as the GPU's single rays, the
+/// CPU's parity, and the same ray counts. Then with a budget so short that packets run out of
+/// it and hand their rays to the single-ray walk: the same pixels again.
+#[test]
+fn gpu_packets_give_the_single_rays_pixels() {
+    let Some(ctx) = context() else { return };
+    let paths = gpu_common::scene_paths();
+    assert!(!paths.is_empty(), "no models or scenes found");
+    let (width, height) = (96, 72);
+    let settings = RenderSettings {
+        width,
+        height,
+        aovs: AovSet { depth: true, prim: true, visibility: true },
+        ..Default::default()
+    };
+    let mut resumed = false;
+    for (i, path) in paths.iter().enumerate() {
+        let (scene, camera) = gpu_common::prepare(path);
+        let frame = camera.frame(width, height).unwrap();
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        let grid;
+        let two_level;
+        let (accel, structure): (Accel, &str) = if i % 3 == 2 {
+            grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+            (Accel::from(&grid), "grid")
+        } else {
+            two_level = TwoLevelGrid::build(&scene, &TwoLevelOptions::default()).unwrap();
+            (Accel::from(&two_level), "two-level")
+        };
+        let cpu = CpuTracer::new(&scene, accel).render(&frame, &settings, &|_| {});
+        let mut single = GpuTracer::new(&ctx.device, &ctx.queue, &scene, accel, GpuOptions::default()).unwrap();
+        assert!(!single.packets(), "packets are off by default");
+        let reference = single.render(&frame, &settings, &|_| {}).unwrap();
+        for budget in [8192, 60] {
+            let options = GpuOptions { packets: true, budget, ..GpuOptions::default() };
+            let mut tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, accel, options).unwrap();
+            if std::env::var_os("CI").is_some() {
+                assert!(tracer.packets(), "lavapipe has subgroup operations, so packets must be on");
+            }
+            let gpu = tracer.render(&frame, &settings, &|_| {}).unwrap();
+            let what = format!("{name} {structure} packets, budget {budget}");
+            assert_identical(&what, &reference, &gpu);
+            assert_parity(&what, &cpu, &gpu);
+            assert_eq!(gpu.shadow.rays, reference.shadow.rays, "{what}: shadow ray counts");
+            resumed |= budget < 100 && tracer.timings().advance_dispatches > 1;
+        }
+    }
+    assert!(resumed, "the short budget parked no ray on any scene, so the hand-over went untested");
 }

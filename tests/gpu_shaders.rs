@@ -14,12 +14,19 @@ fn every_joined_module_parses_and_validates() {
     for (name, source) in shaders::modules() {
         let module = parse(name, &source);
         let flags = naga::valid::ValidationFlags::all();
-        let mut validator = naga::valid::Validator::new(flags, naga::valid::Capabilities::empty());
+        // The packet walk needs subgroup operations; its stand-in, and every other module,
+        // validates without them.
+        let caps = if source.contains("---- shared/packet.wgsl ----") {
+            naga::valid::Capabilities::SUBGROUP
+        } else {
+            naga::valid::Capabilities::empty()
+        };
+        let mut validator = naga::valid::Validator::new(flags, caps);
         if let Err(e) = validator.validate(&module) {
             panic!("{name}: validation error:\n{}", e.emit_to_string_with_path(&source, name));
         }
         let entries: &[&str] = match name {
-            "render" => &[shaders::INIT_ENTRY, shaders::ADVANCE_ENTRY],
+            "render" | "render_no_subgroups" => &[shaders::INIT_ENTRY, shaders::ADVANCE_ENTRY],
             "walk_debug" => &[shaders::WALK_ENTRY],
             "band_args" => &[shaders::BAND_ARGS_ENTRY],
             _ => &[shaders::TEXTURE_ENTRY],
@@ -32,7 +39,7 @@ fn every_joined_module_parses_and_validates() {
 
 #[test]
 fn shared_structs_match_their_rust_twins() {
-    let source = shaders::render_source();
+    let source = shaders::render_source(true);
     let module = parse("render", &source);
     for (name, size, fields) in layout::reflection() {
         let ty = module
@@ -56,7 +63,7 @@ fn shared_structs_match_their_rust_twins() {
 #[test]
 fn every_specialisation_writes_spirv() {
     let switches = ["HAS_LIGHTS", "HAS_NORMALS", "HASHED", "MAILBOX", "LIGHT_BUFFER", "LIGHT_BUFFER_CACHE"];
-    let more = ["INDEXED_TRIANGLES", "HAS_AREA_LIGHTS", "COUNTERS", "HAS_TEXTURES"];
+    let more = ["INDEXED_TRIANGLES", "HAS_AREA_LIGHTS", "COUNTERS", "HAS_TEXTURES", "PACKETS", "TWO_LEVEL"];
     for (name, source) in shaders::modules() {
         if !name.starts_with("render") {
             continue;

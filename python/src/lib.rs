@@ -42,7 +42,7 @@ fn choose<T: Copy>(what: &str, given: &str, names: &[(&str, T)]) -> PyResult<T> 
     path, *, backend = "cpu", adapter = None, width = None, height = None, camera = None,
     eye = None, target = None, up = None, fov = None, spp = 1, seed = None, adaptive = None,
     light_samples = 0, max_depth = None, bounces = None, aperture = 0.0, focus_distance = None,
-    time = None, accel = "auto", packets = true, aovs = (true, true, true), stats = true,
+    time = None, shutter = 0.0, shutter_samples = None, accel = "auto", packets = None, aovs = (true, true, true), stats = true,
     progress = None
 ))]
 #[allow(clippy::too_many_arguments)]
@@ -67,8 +67,10 @@ fn render(
     aperture: f32,
     focus_distance: Option<f32>,
     time: Option<f32>,
+    shutter: f32,
+    shutter_samples: Option<u32>,
     accel: &str,
-    packets: bool,
+    packets: Option<bool>,
     aovs: (bool, bool, bool),
     stats: bool,
     progress: Option<PyObject>,
@@ -107,6 +109,8 @@ fn render(
         aovs: AovSet { depth: aovs.0, prim: aovs.1, visibility: aovs.2 },
         stats,
         load: LoadOptions { time, ..defaults.load.clone() },
+        shutter,
+        shutter_samples,
         ..defaults
     };
     let job = RenderJob::new(path, settings);

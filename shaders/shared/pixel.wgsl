@@ -274,6 +274,16 @@ fn pixel_generate(
     spent: ptr<function, u32>,
     c: ptr<function, Counters>,
 ) {
+    let ray = pixel_camera_ray(s, x, y, spent);
+    var search = (*s).search;
+    search.best = GridHit(NEVER, NO_PRIM, 0.0, 0.0, false);
+    grid_search_start(ray, NEVER, &search, mailbox, spent, c);
+    (*s).search = search;
+    (*s).phase = PH_CLOSEST;
+}
+
+// The camera ray of sample `slot` at pixel (x, y), made the pixel's ray.
+fn pixel_camera_ray(s: ptr<function, PixelWork>, x: u32, y: u32, spent: ptr<function, u32>) -> Ray {
     *spent += 1u;
     let sample = pixel_sample((*s).slot);
     var o = vec2<f32>(0.5, 0.5);
@@ -288,12 +298,7 @@ fn pixel_generate(
     (*s).origin = ray.origin;
     (*s).dir = ray.dir;
     (*s).t_max = NEVER;
-    // Copied out and back: see grid_search_advance.
-    var search = (*s).search;
-    search.best = GridHit(NEVER, NO_PRIM, 0.0, 0.0, false);
-    grid_search_start(ray, NEVER, &search, mailbox, spent, c);
-    (*s).search = search;
-    (*s).phase = PH_CLOSEST;
+    return ray;
 }
 
 // Adds the finished sample to the pixel, as render_tile does: the centre ray gives the AOVs
@@ -330,6 +335,86 @@ fn pixel_finish(s: ptr<function, PixelWork>, px: ptr<function, GpuPixel>, tree: 
     }
     (*s).slot += 1u;
     (*s).phase = select(PH_DONE, PH_GEN, (*s).slot < band.samples);
+}
+
+// With PACKETS, before a dispatch's loop: a pixel about to start a sample traces its camera ray
+// with the other lanes doing so (packet.wgsl), and a pixel about to shade a hit sends its
+// point-light shadow rays likewise, light by light. Here, outside the loop, that code runs once
+// per dispatch; in the loop llvmpipe would run it (masked) on every iteration. A ray the packet
+// did not finish within the budget takes its own walk in the loop, as every later sample does.
+fn pixel_packets(
+    s: ptr<function, PixelWork>,
+    x: u32,
+    y: u32,
+    tree: ptr<function, GpuTreeState>,
+    spent: ptr<function, u32>,
+    primary: ptr<function, Counters>,
+    shadow: ptr<function, Counters>,
+    mailbox: ptr<function, MailboxSlots>,
+) {
+    if STAGE != 2u {
+        let camera = (*s).phase == PH_GEN;
+        var ray: Ray;
+        if camera {
+            ray = pixel_camera_ray(s, x, y, spent);
+        }
+        var best: GridHit;
+        let done = packet_closest(ray, NEVER, camera, &best, spent, primary);
+        if camera {
+            var search = (*s).search;
+            search.best = GridHit(NEVER, NO_PRIM, 0.0, 0.0, false);
+            if done {
+                search.best = best;
+                search.searching = false;
+                (*s).phase = PH_SHADE;
+            } else {
+                grid_search_start(ray, NEVER, &search, mailbox, spent, primary);
+                (*s).phase = PH_CLOSEST;
+            }
+            (*s).search = search;
+            if HAS_RAY_TREE {
+                *tree = tree_start();
+            }
+        }
+    }
+    // Light buffers and the ray tree's paths keep their own shadow rays.
+    if STAGE == 1u || LIGHT_BUFFER || HAS_RAY_TREE {
+        return;
+    }
+    var shading = (*s).phase == PH_SHADE;
+    if shading {
+        *spent += 1u;
+        var key = 0u;
+        if HAS_AREA_LIGHTS {
+            key = area_stream_key(x, y, pixel_sample((*s).slot));
+        }
+        shading_begin(s, tree, key);
+        shading = (*s).phase == PH_LIGHTS;
+    }
+    let lights = select(0u, grid.light_count, HAS_LIGHTS);
+    for (var i = 0u; i < lights && packet_vote(shading); i++) {
+        let q = shading_light_query(*s, i);
+        let wanted = shading && q.wanted;
+        let ray = intersect_make_ray((*s).origin, q.dir);
+        var blocked = false;
+        let done = packet_any(ray, q.t_max, wanted, &blocked, spent, shadow);
+        if shading {
+            (*s).light = i + 1u;
+        }
+        if wanted {
+            (*s).possible += q.weight;
+            if done {
+                if !blocked {
+                    (*s).color += q.contribution;
+                    (*s).reaching += q.weight;
+                }
+            } else {
+                // Its own walk in the loop; the lights after it one at a time.
+                shading_start_shadow(s, q.dir, q.t_max, q.contribution, q.weight, i, false, mailbox, spent, shadow);
+                shading = false;
+            }
+        }
+    }
 }
 
 // Adds one dispatch's counters to the pixel.
@@ -393,6 +478,9 @@ fn pixel_advance(index: u32, x: u32, y: u32) -> u32 {
     var spent = 0u;
     let budget = band.budget;
     var cut = false;
+    if PACKETS {
+        pixel_packets(&s, x, y, &tree, &spent, &primary, &shadow, &mailbox);
+    }
     loop {
         if pixel_parked(s.phase) || spent >= budget {
             break;

@@ -135,6 +135,36 @@ fn shading_start_shadow(
     (*s).search = search;
 }
 
+// Light i's shadow ray from the shaded point, if the light can reach it: its direction and
+// length, and what it brings (contribution, luminance weight) where nothing blocks it.
+struct ShadowQuery {
+    wanted: bool,
+    dir: vec3<f32>,
+    t_max: f32,
+    contribution: vec3<f32>,
+    weight: f32,
+}
+
+fn shading_light_query(s: PixelWork, i: u32) -> ShadowQuery {
+    var q = ShadowQuery(false, vec3<f32>(0.0, 0.0, 1.0), 0.0, vec3<f32>(0.0), 0.0);
+    let light = scene_light(i);
+    let inc = shading_incident(light, s.p);
+    let cos = vec_dot(s.n, inc.to_light);
+    if inc.valid && cos > 0.0 && vec_dot(s.ng, inc.to_light) > 0.0 {
+        let e = inc.irradiance * cos;
+        q.wanted = true;
+        q.dir = inc.to_light;
+        q.weight = shading_luminance(e);
+        q.t_max = NEVER;
+        if inc.distance != NEVER {
+            let to_light = light.position.xyz - s.origin;
+            q.t_max = sqrt(vec_dot(to_light, to_light)) * SHADOW_REACH;
+        }
+        q.contribution = s.base_color * INV_PI * e;
+    }
+    return q;
+}
+
 // One step of CpuTracer::shade's loops over the lights, then over the area light's samples
 // (compiled away without HAS_AREA_LIGHTS): the next one whose light may reach the point starts
 // its shadow ray; one that cannot is passed over; after the last, PH_FINISH.
@@ -154,20 +184,10 @@ fn shading_next(
     let n = (*s).n;
     let ng = (*s).ng;
     if i < light_count {
-        let light = scene_light(i);
-        let inc = shading_incident(light, p);
-        let cos = vec_dot(n, inc.to_light);
-        if inc.valid && cos > 0.0 && vec_dot(ng, inc.to_light) > 0.0 {
-            let e = inc.irradiance * cos;
-            let weight = shading_luminance(e);
-            (*s).possible += weight;
-            var t_max = NEVER;
-            if inc.distance != NEVER {
-                let to_light = light.position.xyz - (*s).origin;
-                t_max = sqrt(vec_dot(to_light, to_light)) * SHADOW_REACH;
-            }
-            let contribution = (*s).base_color * INV_PI * e;
-            shading_start_shadow(s, inc.to_light, t_max, contribution, weight, i, LIGHT_BUFFER, mailbox, spent, c);
+        let q = shading_light_query(*s, i);
+        if q.wanted {
+            (*s).possible += q.weight;
+            shading_start_shadow(s, q.dir, q.t_max, q.contribution, q.weight, i, LIGHT_BUFFER, mailbox, spent, c);
         }
     } else if i < light_count + samples {
         let k = i - light_count;

@@ -62,9 +62,10 @@ impl GpuContext {
         };
         let info = adapter.get_info();
         let limits = Self::wanted_limits(&adapter.limits());
-        // Timestamp queries time the trace and shade kernels apart; requested only where the
-        // adapter has them (without them the tracer still runs and reports no split).
-        let features = adapter.features() & wgpu::Features::TIMESTAMP_QUERY;
+        // Timestamp queries time the trace and shade kernels apart, subgroup operations walk
+        // rays as packets; each requested only where the adapter has it (without them the
+        // tracer still runs: no split, every ray its own walk).
+        let features = adapter.features() & (wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::SUBGROUP);
         let (device, queue) = adapter
             .request_device(&wgpu::DeviceDescriptor {
                 label: Some("gridtrace"),

@@ -26,6 +26,11 @@ pub(crate) struct Specialisation {
     pub loop_bounding: bool,
     /// The work counters (`COUNTERS`, `GpuOptions::counters`).
     pub counters: bool,
+    /// The device has subgroup operations: the source carries the packet walk (packet.wgsl),
+    /// else its stand-in (packet_off.wgsl).
+    pub subgroups: bool,
+    /// Camera and point-light shadow rays walked as packets (`PACKETS`; needs `subgroups`).
+    pub packets: bool,
     /// What the advance kernel runs (pixel.wgsl `STAGE`): 0 everything, 1 the camera rays of
     /// one sample (timed trace), 2 their shading (timed shade).
     pub stage: u32,
@@ -81,6 +86,7 @@ pub(crate) fn make_pipelines<const N: usize>(
         ("HAS_TEXTURES", flag(spec.has_textures)),
         ("HAS_RAY_TREE", flag(spec.has_ray_tree)),
         ("COUNTERS", flag(spec.counters)),
+        ("PACKETS", flag(spec.packets)),
         ("HEAP_SHIFT", spec.shift as f64),
         ("HEAP_CHUNKS", spec.chunks as f64),
         ("STAGE", spec.stage as f64),

@@ -26,6 +26,7 @@ pub const SHARED_FILES: &[ShaderFile] = &[
     shader_file!("shared/camera.wgsl"),
     shader_file!("shared/walk.wgsl"),
     shader_file!("shared/grid.wgsl"),
+    shader_file!("shared/packet.wgsl"),
     shader_file!("shared/light_buffer.wgsl"),
     shader_file!("shared/area_lights.wgsl"),
     shader_file!("shared/ray_tree.wgsl"),
@@ -56,9 +57,26 @@ pub const BAND_ARGS_ENTRY: &str = "band_args";
 /// Entry point of the walk-only test kernel.
 pub const WALK_ENTRY: &str = "walk_debug_main";
 
+/// `shared/packet.wgsl`'s stand-in for a device without subgroup operations: no packets.
+pub const PACKET_OFF: ShaderFile = shader_file!("shared/packet_off.wgsl");
+
 /// All the files of one kernel: the shared ones, then its own.
 pub fn kernel_files(kernel: &[ShaderFile]) -> Vec<ShaderFile> {
     [SHARED_FILES, kernel].concat()
+}
+
+/// [`kernel_files`] for a device with subgroup operations (`packets`), or, without them, with
+/// [`PACKET_OFF`] in place of the packet walk.
+pub fn kernel_files_for(kernel: &[ShaderFile], packets: bool) -> Vec<ShaderFile> {
+    let mut files = kernel_files(kernel);
+    if !packets {
+        for f in &mut files {
+            if f.path == "shared/packet.wgsl" {
+                *f = PACKET_OFF;
+            }
+        }
+    }
+    files
 }
 
 /// Entry point of the embedding kernel.
@@ -74,10 +92,12 @@ pub const ADVANCE_ENTRY: &str = "render_advance";
 /// Pixels one workgroup covers (x, y); must match `@workgroup_size` in the kernels.
 pub const WORKGROUP: (u32, u32) = (8, 8);
 
-/// Every joined module the crate compiles, by name, for validation tests.
+/// Every joined module the crate compiles, by name, for validation tests (`render_no_subgroups`:
+/// the render kernel for a device without subgroup operations).
 pub fn modules() -> Vec<(&'static str, String)> {
     vec![
         ("render", join(&kernel_files(RENDER_KERNEL))),
+        ("render_no_subgroups", render_source(false)),
         ("render_texture", join(&kernel_files(TEXTURE_KERNEL))),
         ("render_texture_rgba8", join(&kernel_files(TEXTURE_RGBA8_KERNEL))),
         ("walk_debug", super::walk::walk_source()),
@@ -85,17 +105,18 @@ pub fn modules() -> Vec<(&'static str, String)> {
     ]
 }
 
-/// The render kernel's full source.
-pub fn render_source() -> String {
-    join(&kernel_files(RENDER_KERNEL))
+/// The render kernel's full source, with the packet walk where the device has subgroup
+/// operations (`subgroups`).
+pub fn render_source(subgroups: bool) -> String {
+    join(&kernel_files_for(RENDER_KERNEL, subgroups))
 }
 
 /// The embedding kernel's full source for an output texture of `format` (Rgba16Float or
-/// Rgba8Unorm), or None for any other format.
-pub fn texture_source(format: wgpu::TextureFormat) -> Option<String> {
+/// Rgba8Unorm), or None for any other format; `subgroups` as for [`render_source`].
+pub fn texture_source(format: wgpu::TextureFormat, subgroups: bool) -> Option<String> {
     match format {
-        wgpu::TextureFormat::Rgba16Float => Some(join(&kernel_files(TEXTURE_KERNEL))),
-        wgpu::TextureFormat::Rgba8Unorm => Some(join(&kernel_files(TEXTURE_RGBA8_KERNEL))),
+        wgpu::TextureFormat::Rgba16Float => Some(join(&kernel_files_for(TEXTURE_KERNEL, subgroups))),
+        wgpu::TextureFormat::Rgba8Unorm => Some(join(&kernel_files_for(TEXTURE_RGBA8_KERNEL, subgroups))),
         _ => None,
     }
 }

@@ -44,7 +44,7 @@ impl GpuTracer {
     /// ```
     pub fn render_to_texture(&mut self, frame: &CameraFrame, texture: &wgpu::Texture) -> Result<()> {
         let format = texture.format();
-        if shaders::texture_source(format).is_none() {
+        if shaders::texture_source(format, false).is_none() {
             return Err(Error::Gpu(format!(
                 "render_to_texture needs an Rgba16Float or Rgba8Unorm texture, not {format:?}"
             )));
@@ -110,7 +110,7 @@ impl GpuTracer {
             }],
         });
         let layouts = [&self.scene_layout, &self.frame_layout, &layout];
-        let source = shaders::texture_source(format).expect("format checked by the caller");
+        let source = shaders::texture_source(format, self.spec.subgroups).expect("format checked by the caller");
         let pipeline = make_pipeline(&self.device, &layouts, &self.spec, source, shaders::TEXTURE_ENTRY);
         self.texture_kernels.push((format, layout.clone(), pipeline.clone()));
         (layout, pipeline)

@@ -96,6 +96,12 @@ pub struct GpuOptions {
     /// Most diffuse bounces per camera sample (indirect light), as `CpuTracer::with_bounces`;
     /// above 0 the kernel is compiled with the ray tree for every scene.
     pub bounces: u32,
+    /// Walk camera rays and point-light shadow rays as packets, the rays of one subgroup
+    /// together (`shaders/shared/packet.wgsl`, the CPU's `--packets`): the same image and hits;
+    /// the counters count per lane, as the CPU's packets do. Only where the device has
+    /// `wgpu::Features::SUBGROUP` (otherwise every ray walks alone). Off by default: on
+    /// lavapipe they took about twice the time of single rays (docs/gpu.md).
+    pub packets: bool,
 }
 
 impl Default for GpuOptions {
@@ -116,6 +122,7 @@ impl Default for GpuOptions {
             counters: true,
             max_depth: crate::render::ray_tree::DEFAULT_MAX_DEPTH,
             bounces: crate::render::ray_tree::DEFAULT_BOUNCES,
+            packets: false,
         }
     }
 }
@@ -385,12 +392,20 @@ impl GpuTracer {
             chunks,
             loop_bounding: options.loop_bounding,
             counters: options.counters,
+            subgroups: device.features().contains(wgpu::Features::SUBGROUP),
+            packets: options.packets && device.features().contains(wgpu::Features::SUBGROUP),
             stage: 0,
         };
         let compile_start = Instant::now();
         let layouts = [&scene_layout, &frame_layout];
         let compile = |entry, stage| {
-            make_pipeline(device, &layouts, &Specialisation { stage, ..spec }, shaders::render_source(), entry)
+            make_pipeline(
+                device,
+                &layouts,
+                &Specialisation { stage, ..spec },
+                shaders::render_source(spec.subgroups),
+                entry,
+            )
         };
         let args_pipeline = {
             let source = shaders::join(shaders::BAND_ARGS_KERNEL);
@@ -482,6 +497,12 @@ impl GpuTracer {
     /// Bytes of scene data uploaded and how many storage bindings they were split over.
     pub fn heap_layout(&self) -> (u64, u32) {
         self.heap
+    }
+
+    /// Whether the kernels walk rays as packets: `GpuOptions::packets` asked for it and the
+    /// device has subgroup operations.
+    pub fn packets(&self) -> bool {
+        self.spec.packets
     }
 
     /// Upload and readback costs so far.

@@ -20,6 +20,7 @@
 
 mod prepare;
 mod report;
+pub mod shutter;
 mod trace;
 
 use std::path::PathBuf;
@@ -28,6 +29,7 @@ pub use prepare::Prepared;
 
 use crate::camera::CameraOverrides;
 use crate::error::Result;
+use crate::gpu::GpuContext;
 use crate::grid::GridOptions;
 use crate::light_buffer::LightBufferOptions;
 use crate::render::{AovSet, RenderOutput};
@@ -111,8 +113,9 @@ pub struct JobSettings {
     pub two_level: TwoLevelOptions,
     /// The per-ray mailbox; `None`: on for the CPU, the GPU's default for the GPU.
     pub mailbox: Option<bool>,
-    /// CPU: trace primary and point-light shadow rays as packets.
-    pub packets: bool,
+    /// Trace primary and point-light shadow rays as packets; `None`: on for the CPU, the GPU's
+    /// default (off) for the GPU.
+    pub packets: Option<bool>,
     /// Shadow rays through a light buffer; `None`: the grid's any-hit.
     pub light_buffer: Option<LightBufferOptions>,
     /// Try each light-buffer cell's last occluder first.
@@ -123,8 +126,13 @@ pub struct JobSettings {
     /// apart and keeps the counters, which cost a little.
     pub stats: bool,
     /// How the scene file is read (by default only from inside its folder: `gridtrace` itself
-    /// reads anywhere unless `--confine-reads`).
+    /// reads anywhere unless `--confine-reads`), and the instant it is posed at (`load.time`,
+    /// also the shutter's opening).
     pub load: LoadOptions,
+    /// Motion blur: seconds the shutter stays open from `load.time` (0: one instant).
+    pub shutter: f32,
+    /// Time samples over the shutter; `None`: [`shutter::default_samples`] of the spp.
+    pub shutter_samples: Option<u32>,
     /// For the tests: make the GPU reject a command, to check that this ends in one error.
     #[doc(hidden)]
     pub gpu_fault_for_test: bool,
@@ -151,12 +159,14 @@ impl Default for JobSettings {
             grid: GridOptions::default(),
             two_level: TwoLevelOptions::default(),
             mailbox: None,
-            packets: true,
+            packets: None,
             light_buffer: None,
             light_buffer_cache: false,
             aovs: AovSet::default(),
             stats: false,
             load: LoadOptions::default(),
+            shutter: 0.0,
+            shutter_samples: None,
             gpu_fault_for_test: false,
         }
     }
@@ -257,14 +267,56 @@ impl RenderJob {
             }
         }
         let checked = prepare::check(&settings, self.outputs.as_ref())?;
-        let prepared = Prepared::load(&self.scene, &settings, checked, on_event)?;
-        let traced = trace::trace(&prepared, &settings, on_event)?;
+        let ctx = match settings.backend {
+            Backend::Gpu => {
+                let ctx = GpuContext::new(settings.adapter.as_deref())?;
+                on_event(Event::Adapter(&ctx.describe()));
+                Some(ctx)
+            }
+            _ => None,
+        };
+        let (prepared, traced, temporal) = if settings.shutter > 0.0 {
+            let count = settings.shutter_samples.unwrap_or_else(|| shutter::default_samples(checked.settings.spp));
+            let mut started = false;
+            let (p, image, traced, temporal) = shutter::render(
+                &settings,
+                checked,
+                on_event,
+                |job, checked, on_event| Prepared::load(&self.scene, job, checked, on_event),
+                |p, job| {
+                    if !started {
+                        // Each time sample reports its pixels: all of them make the whole.
+                        on_event(Event::Start { total: count as u64 * trace::progress_total(job, &p.settings) });
+                        started = true;
+                    }
+                    let traced = trace::trace(p, job, ctx.as_ref(), on_event)?;
+                    Ok((traced.image.clone(), traced))
+                },
+            )?;
+            (p, trace::Traced { image, ..traced }, Some(temporal))
+        } else {
+            let prepared = Prepared::load(&self.scene, &settings, checked, on_event)?;
+            on_event(Event::Start { total: trace::progress_total(&settings, &prepared.settings) });
+            let traced = trace::trace(&prepared, &settings, ctx.as_ref(), on_event)?;
+            (prepared, traced, None)
+        };
         on_event(Event::Finish);
         let write_ms = match &self.outputs {
             Some(outputs) => report::write(outputs, &traced.image)?,
             None => 0.0,
         };
-        let stats = settings.stats.then(|| report::stats(&prepared, &settings, &traced, write_ms));
+        let stats = settings.stats.then(|| {
+            let mut stats = report::stats(&prepared, &settings, &traced, write_ms);
+            if let Some(temporal) = &temporal {
+                stats["temporal"] = serde_json::to_value(temporal).unwrap_or_default();
+                // The sampling factor the lecture's cost model names.
+                if let Some(factors) = stats["factors"].as_array_mut() {
+                    factors.push("temporal".into());
+                }
+                stats["spp"] = settings.spp.into();
+            }
+            stats
+        });
         Ok(Rendered { image: traced.image, stats })
     }
 }

@@ -46,9 +46,9 @@ fn lens_for(
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Checked {
     /// Size, samples, seed and AOVs; the size is final only once the camera is known.
-    settings: RenderSettings,
+    pub settings: RenderSettings,
     /// The structure to build.
-    accel: AccelKind,
+    pub accel: AccelKind,
 }
 
 /// Which structure each backend walks: `Auto` picks (the two-level grid on the CPU and the GPU,
@@ -128,6 +128,7 @@ pub(super) fn check(job: &JobSettings, outputs: Option<&Outputs>) -> Result<Chec
         }
         output::check_distinct(std::iter::once(&outputs.image).chain(outputs.aovs.iter().map(|(_, p)| p)))?;
     }
+    super::shutter::check(job, spp)?;
     Ok(Checked { settings, accel })
 }
 
@@ -151,6 +152,10 @@ pub struct Prepared {
     pub mailbox: bool,
     /// Milliseconds spent reading the scene file.
     pub load_ms: f64,
+    /// The scene has no camera: `camera` is the default one framing its box.
+    pub default_camera: bool,
+    /// The scene has no light: its last light is the default one.
+    pub default_light: bool,
 }
 
 impl Prepared {
@@ -219,7 +224,8 @@ impl Prepared {
                 grid.info.references_exact = Some(grid.count_references(&scene, Insertion::Exact));
             }
         }
-        if scene.lights.is_empty() {
+        let default_light = scene.lights.is_empty();
+        if default_light {
             on_event(Event::Note("the scene has no lights: adding a default point light near the camera"));
             let probe = CpuTracer::new(&scene, structure.as_accel());
             let light = scene.default_light(&camera, |from, to| probe.segment_clear(from, to));
@@ -237,6 +243,18 @@ impl Prepared {
         for w in light_buffer.iter().flat_map(|b| &b.warnings) {
             on_event(Event::Warning(w));
         }
-        Ok(Prepared { scene, structure, light_buffer, camera, frame, settings, mailbox, load_ms })
+        let default_camera = camera_index.is_none();
+        Ok(Prepared {
+            scene,
+            structure,
+            light_buffer,
+            camera,
+            frame,
+            settings,
+            mailbox,
+            load_ms,
+            default_camera,
+            default_light,
+        })
     }
 }

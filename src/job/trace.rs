@@ -4,7 +4,7 @@ use super::{Backend, Event, JobSettings, Prepared};
 use crate::error::{Error, Result};
 use crate::gpu::{GpuContext, GpuOptions, GpuReport, GpuTracer};
 use crate::render::adaptive::{self, AdaptiveReport};
-use crate::render::{CpuTracer, ReferenceTracer, RenderOutput};
+use crate::render::{CpuTracer, ReferenceTracer, RenderOutput, RenderSettings};
 
 /// A finished render and what the stats need to know of how it ran.
 pub(super) struct Traced {
@@ -18,12 +18,21 @@ pub(super) struct Traced {
     pub ray_tree: bool,
 }
 
-pub(super) fn trace(p: &Prepared, job: &JobSettings, on_event: &(dyn Fn(Event<'_>) + Sync)) -> Result<Traced> {
-    let total = match job.adaptive {
-        Some(_) => adaptive::progress_total(p.settings.width, p.settings.height),
-        None => p.settings.width as u64 * p.settings.height as u64,
-    };
-    on_event(Event::Start { total });
+/// Units of progress one trace of `settings` reports (pixels, twice over when adaptive).
+pub(super) fn progress_total(job: &JobSettings, settings: &RenderSettings) -> u64 {
+    match job.adaptive {
+        Some(_) => adaptive::progress_total(settings.width, settings.height),
+        None => settings.width as u64 * settings.height as u64,
+    }
+}
+
+/// Renders `p` as `job` says, on `ctx` for the GPU (the job's one device, made by the caller).
+pub(super) fn trace(
+    p: &Prepared,
+    job: &JobSettings,
+    ctx: Option<&GpuContext>,
+    on_event: &(dyn Fn(Event<'_>) + Sync),
+) -> Result<Traced> {
     let progress = |pixels: u64| on_event(Event::Progress(pixels));
     let (scene, settings, frame) = (&p.scene, &p.settings, &p.frame);
     let mut gpu_report = None;
@@ -34,8 +43,7 @@ pub(super) fn trace(p: &Prepared, job: &JobSettings, on_event: &(dyn Fn(Event<'_
     let image = match job.backend {
         Backend::Gpu => {
             // Exactly what an embedding application does: its own device, then a tracer on it.
-            let ctx = GpuContext::new(job.adapter.as_deref())?;
-            on_event(Event::Adapter(&ctx.describe()));
+            let ctx = ctx.expect("the job makes the GPU context");
             let options = GpuOptions {
                 mailbox: p.mailbox,
                 light_buffer_cache: job.light_buffer_cache,
@@ -46,6 +54,7 @@ pub(super) fn trace(p: &Prepared, job: &JobSettings, on_event: &(dyn Fn(Event<'_
                 phase_timing: job.stats,
                 // Counters cost a read and write of the pixel's counter words per dispatch.
                 counters: job.stats,
+                packets: job.packets.unwrap_or(GpuOptions::default().packets),
                 ..GpuOptions::default()
             };
             let accel = p.structure.as_accel();
@@ -66,7 +75,7 @@ pub(super) fn trace(p: &Prepared, job: &JobSettings, on_event: &(dyn Fn(Event<'_
             if let Some(fault) = ctx.fault() {
                 return Err(Error::Gpu(fault));
             }
-            gpu_report = Some(GpuReport::new(&ctx, tracer.timings()));
+            gpu_report = Some(GpuReport::new(ctx, tracer.timings()));
             area_light_triangles = tracer.area_light_triangles();
             textured = tracer.textured();
             ray_tree = tracer.follows_ray_tree();
@@ -83,7 +92,7 @@ pub(super) fn trace(p: &Prepared, job: &JobSettings, on_event: &(dyn Fn(Event<'_
         Backend::Cpu => {
             let tracer = CpuTracer::new(scene, p.structure.as_accel())
                 .with_mailbox(p.mailbox)
-                .with_packets(job.packets)
+                .with_packets(job.packets.unwrap_or(true))
                 .with_light_buffer(p.light_buffer.as_ref(), job.light_buffer_cache)
                 .with_area_lights(job.light_samples)
                 .with_max_depth(job.max_depth)

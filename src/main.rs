@@ -160,6 +160,15 @@ struct RenderArgs {
     /// takes an equal share of --spp [default: spp / 2, between 1 and 16].
     #[arg(long, value_name = "K")]
     shutter_samples: Option<u32>,
+    /// Render frames A to B of the scene's animations (both included): frame f is posed at
+    /// f / --fps seconds and written to the output path with its number in place of the last
+    /// run of '#' in the file name (frame_####.png). Each file appears complete or not at all,
+    /// so a killed task can simply run again.
+    #[arg(long, value_name = "A..B")]
+    frames: Option<String>,
+    /// With --frames: frames per second of the animations' timeline [default: 24].
+    #[arg(long, value_name = "F")]
+    fps: Option<f32>,
     /// Seed of the sample jitter.
     #[arg(long, default_value_t = 0x5eed, allow_negative_numbers = true)]
     seed: u64,
@@ -782,7 +791,24 @@ fn render_job(args: &RenderArgs) -> RenderJob {
 }
 
 fn render(args: RenderArgs) -> Result<(), Error> {
-    let job = render_job(&args);
+    let base = render_job(&args);
+    let jobs = match &args.frames {
+        None if args.fps.is_some() => return Err(Error::InvalidSetting("--fps needs --frames".into())),
+        None => vec![base],
+        Some(range) => {
+            let fps = args.fps.unwrap_or(24.0);
+            let range = gridtrace::job::frames::FrameRange::parse(range)?;
+            range.iter().map(|f| gridtrace::job::frames::frame_job(&base, f, fps)).collect::<Result<Vec<_>, _>>()?
+        }
+    };
+    for job in &jobs {
+        render_one(&args, job)?;
+    }
+    Ok(())
+}
+
+/// Runs one job with the command line's progress bar, warnings and statistics.
+fn render_one(args: &RenderArgs, job: &RenderJob) -> Result<(), Error> {
     let show_bar = !args.quiet && std::io::stderr().is_terminal();
     let bar = std::sync::OnceLock::new();
     let rendered = job.run(&|event| match event {

@@ -6,63 +6,13 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use base64::Engine;
+use common::moving_square;
 use glam::Vec3;
 use gridtrace::camera::CameraOverrides;
 use gridtrace::job::{shutter, Backend, JobSettings, RenderJob};
 use gridtrace::scene::LoadOptions;
-use serde_json::json;
-
-fn floats(values: &[f32]) -> Vec<u8> {
-    values.iter().flat_map(|f| f.to_le_bytes()).collect()
-}
-
-/// The square [-0.5, 0.5]^2 at z = 0, translated LINEAR from (0, 0, 0) at 0 s to (3, 0, 0) at
-/// 1 s.
-fn moving_square(dir: &Path) -> PathBuf {
-    let mut bin = Vec::new();
-    let mut views = Vec::new();
-    let mut view = |bytes: Vec<u8>| {
-        views.push(json!({"buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len()}));
-        bin.extend(bytes);
-        views.len() - 1
-    };
-    let positions =
-        view(floats(&[-0.5, -0.5, 0.0, 0.5, -0.5, 0.0, 0.5, 0.5, 0.0, -0.5, -0.5, 0.0, 0.5, 0.5, 0.0, -0.5, 0.5, 0.0]));
-    let times = view(floats(&[0.0, 1.0]));
-    let translations = view(floats(&[0.0, 0.0, 0.0, 3.0, 0.0, 0.0]));
-    let doc = json!({
-        "asset": {"version": "2.0"},
-        "scene": 0,
-        "scenes": [{"nodes": [0]}],
-        "nodes": [{"mesh": 0}],
-        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "material": 0}]}],
-        "materials": [{
-            "pbrMetallicRoughness": {"baseColorFactor": [0.0, 0.0, 0.0, 1.0], "metallicFactor": 0.0},
-            "emissiveFactor": [1.0, 1.0, 1.0],
-        }],
-        "accessors": [
-            {"bufferView": positions, "componentType": 5126, "count": 6, "type": "VEC3",
-             "min": [-0.5, -0.5, 0.0], "max": [0.5, 0.5, 0.0]},
-            {"bufferView": times, "componentType": 5126, "count": 2, "type": "SCALAR", "min": [0], "max": [1]},
-            {"bufferView": translations, "componentType": 5126, "count": 2, "type": "VEC3"},
-        ],
-        "animations": [{
-            "channels": [{"sampler": 0, "target": {"node": 0, "path": "translation"}}],
-            "samplers": [{"input": 1, "output": 2, "interpolation": "LINEAR"}],
-        }],
-        "bufferViews": views,
-        "buffers": [{
-            "byteLength": bin.len(),
-            "uri": format!("data:application/octet-stream;base64,{}", base64::engine::general_purpose::STANDARD.encode(&bin)),
-        }],
-    });
-    let path = dir.join("moving-square.gltf");
-    std::fs::write(&path, serde_json::to_vec_pretty(&doc).unwrap()).unwrap();
-    path
-}
 
 const WIDTH: u32 = 160;
 const HEIGHT: u32 = 40;

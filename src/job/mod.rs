@@ -18,6 +18,7 @@
 //! Errors are the library's [`Error`](crate::Error), with the same one-line messages the CLI
 //! prints.
 
+pub mod frames;
 mod prepare;
 mod report;
 pub mod shutter;

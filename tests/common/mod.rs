@@ -263,3 +263,55 @@ pub fn gpu_context() -> Option<gridtrace::gpu::GpuContext> {
         }
     }
 }
+
+#[allow(dead_code)]
+fn le_floats(values: &[f32]) -> Vec<u8> {
+    values.iter().flat_map(|f| f.to_le_bytes()).collect()
+}
+
+/// An emissive square (black base color: only its emission shows), [-0.5, 0.5]^2 at z = 0,
+/// translated LINEAR from (0, 0, 0) at 0 s to (3, 0, 0) at 1 s: `moving-square.gltf` in `dir`.
+#[allow(dead_code)]
+pub fn moving_square(dir: &Path) -> PathBuf {
+    let mut bin = Vec::new();
+    let mut views = Vec::new();
+    let mut view = |bytes: Vec<u8>| {
+        views.push(serde_json::json!({"buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len()}));
+        bin.extend(bytes);
+        views.len() - 1
+    };
+    let positions = view(le_floats(&[
+        -0.5, -0.5, 0.0, 0.5, -0.5, 0.0, 0.5, 0.5, 0.0, -0.5, -0.5, 0.0, 0.5, 0.5, 0.0, -0.5, 0.5, 0.0,
+    ]));
+    let times = view(le_floats(&[0.0, 1.0]));
+    let translations = view(le_floats(&[0.0, 0.0, 0.0, 3.0, 0.0, 0.0]));
+    let doc = serde_json::json!({
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "material": 0}]}],
+        "materials": [{
+            "pbrMetallicRoughness": {"baseColorFactor": [0.0, 0.0, 0.0, 1.0], "metallicFactor": 0.0},
+            "emissiveFactor": [1.0, 1.0, 1.0],
+        }],
+        "accessors": [
+            {"bufferView": positions, "componentType": 5126, "count": 6, "type": "VEC3",
+             "min": [-0.5, -0.5, 0.0], "max": [0.5, 0.5, 0.0]},
+            {"bufferView": times, "componentType": 5126, "count": 2, "type": "SCALAR", "min": [0], "max": [1]},
+            {"bufferView": translations, "componentType": 5126, "count": 2, "type": "VEC3"},
+        ],
+        "animations": [{
+            "channels": [{"sampler": 0, "target": {"node": 0, "path": "translation"}}],
+            "samplers": [{"input": 1, "output": 2, "interpolation": "LINEAR"}],
+        }],
+        "bufferViews": views,
+        "buffers": [{
+            "byteLength": bin.len(),
+            "uri": format!("data:application/octet-stream;base64,{}", base64::engine::general_purpose::STANDARD.encode(&bin)),
+        }],
+    });
+    let path = dir.join("moving-square.gltf");
+    std::fs::write(&path, serde_json::to_vec_pretty(&doc).unwrap()).unwrap();
+    path
+}

@@ -399,16 +399,22 @@ fn packet_search(ray: Ray, wanted: bool, s: ptr<function, PacketSearch>, spent: 
     return done;
 }
 
-// Closest hit in (0, t_max] of the lanes with `wanted` set, as packets: true with the hit in
-// `best` where the packet finished.
-fn packet_closest(ray: Ray, t_max: f32, wanted: bool, best: ptr<function, GridHit>, spent: ptr<function, u32>, c: ptr<function, Counters>) -> bool {
+// A search over (0, t_max], closest-hit or (any) any-hit, before it starts.
+fn packet_search_new(t_max: f32, any: bool) -> PacketSearch {
     var s: PacketSearch;
     s.best = GridHit(t_max, NO_PRIM, 0.0, 0.0, false);
     s.reach = t_max;
     s.t_max = t_max;
-    s.any = false;
+    s.any = any;
     s.blocked = false;
     s.live = false;
+    return s;
+}
+
+// Closest hit in (0, t_max] of the lanes with `wanted` set, as packets: true with the hit in
+// `best` where the packet finished.
+fn packet_closest(ray: Ray, t_max: f32, wanted: bool, best: ptr<function, GridHit>, spent: ptr<function, u32>, c: ptr<function, Counters>) -> bool {
+    var s = packet_search_new(t_max, false);
     let done = packet_search(ray, wanted, &s, spent, c);
     *best = s.best;
     return done;
@@ -417,13 +423,7 @@ fn packet_closest(ray: Ray, t_max: f32, wanted: bool, best: ptr<function, GridHi
 // Whether any triangle is hit in (0, t_max] by the lanes with `wanted` set, as packets: true
 // with the answer in `blocked` where the packet finished.
 fn packet_any(ray: Ray, t_max: f32, wanted: bool, blocked: ptr<function, bool>, spent: ptr<function, u32>, c: ptr<function, Counters>) -> bool {
-    var s: PacketSearch;
-    s.best = GridHit(t_max, NO_PRIM, 0.0, 0.0, false);
-    s.reach = t_max;
-    s.t_max = t_max;
-    s.any = true;
-    s.blocked = false;
-    s.live = false;
+    var s = packet_search_new(t_max, true);
     let done = packet_search(ray, wanted, &s, spent, c);
     *blocked = s.blocked;
     return done;

@@ -167,13 +167,7 @@ fn add_weighted(sum: &mut RenderOutput, image: &RenderOutput, weight: f32) {
     for (s, c) in sum.color.iter_mut().zip(&image.color) {
         *s += *c * weight;
     }
-    sum.primary.add(&image.primary);
-    sum.shadow.add(&image.shadow);
-    sum.reflection.add(&image.reflection);
-    sum.refraction.add(&image.refraction);
-    sum.indirect.add(&image.indirect);
-    sum.render_ms += image.render_ms;
-    sum.split = crate::render::TraceShadeSplit::add(sum.split, image.split);
+    sum.add_work(image);
 }
 
 impl Prepared {

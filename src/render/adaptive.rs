@@ -159,13 +159,7 @@ pub fn render_with_progress(
                 *c = (*c * a + *extra * b) / (a + b);
             }
         }
-        out.primary.add(&more.primary);
-        out.shadow.add(&more.shadow);
-        out.reflection.add(&more.reflection);
-        out.refraction.add(&more.refraction);
-        out.indirect.add(&more.indirect);
-        out.render_ms += more.render_ms;
-        out.split = super::TraceShadeSplit::add(out.split, more.split);
+        out.add_work(&more);
     }
     on_tile(pixels.saturating_sub(reported.load(std::sync::atomic::Ordering::Relaxed)));
     let report = AdaptiveReport {

@@ -228,6 +228,18 @@ impl TraceShadeSplit {
 }
 
 impl RenderOutput {
+    /// Adds `other`'s work to this render's: its counters of every ray kind and its times (a
+    /// second pass over the same image, or another time sample of it).
+    pub fn add_work(&mut self, other: &RenderOutput) {
+        self.primary.add(&other.primary);
+        self.shadow.add(&other.shadow);
+        self.reflection.add(&other.reflection);
+        self.refraction.add(&other.refraction);
+        self.indirect.add(&other.indirect);
+        self.render_ms += other.render_ms;
+        self.split = TraceShadeSplit::add(self.split, other.split);
+    }
+
     /// An image of `settings`' size with the requested AOVs at their miss values (black, depth
     /// +inf, prim -1, visibility 0) and zero counters: what every backend fills in.
     pub fn blank(settings: &RenderSettings) -> RenderOutput {

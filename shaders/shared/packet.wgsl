@@ -199,6 +199,23 @@ fn packet_slice_end(w: ptr<function, PacketWalk>, s: ptr<function, PacketSearch>
     (*s).live = (*s).live && !(done && (*w).level != PACKET_LEAF);
 }
 
+// The rectangle's cell after `at` (column, row), row by row: the next column, or the next
+// row's first.
+fn packet_next_cell(w: PacketWalk, at: vec2<i32>) -> vec2<i32> {
+    let wrap = at.x + 1 > w.u1;
+    return vec2<i32>(select(at.x + 1, w.u0, wrap), select(at.y, at.y + 1, wrap));
+}
+
+// The end of a slice's cell loop, `cut` when the budget stopped it early: a slice cut short
+// confirms nothing (its cells not visited may hold a closer hit) and ends the packet's walk.
+fn packet_slice_done(w: ptr<function, PacketWalk>, s: ptr<function, PacketSearch>, cut: bool) {
+    (*s).aborted = (*s).aborted || cut;
+    if !(*s).aborted {
+        packet_slice_end(w, s);
+    }
+    (*s).aborted = (*s).aborted || (*s).it >= (*s).budget;
+}
+
 // Whether a lane's extent [lo, hi] on `axis` reaches cell i: meets the closed interval between
 // its planes, the outermost cells reaching on to infinity (lanes_reaching in walk.rs).
 fn packet_reaches(lat: Lattice, axis: u32, i: i32, lo: f32, hi: f32) -> bool {
@@ -277,16 +294,12 @@ fn packet_walk_sub_grid(ray: Ray, sub: SubGrid, lanes: bool, frame: u32, s: ptr<
     for (var n = 0; n < w.count && !(*s).aborted; n++) {
         packet_slice_begin(&w, n, ray, *s);
         let cells = packet_slice_cells(w);
-        var cu = w.u0;
-        var cv = w.v0;
+        var at = vec2<i32>(w.u0, w.v0);
         var j = 0;
         for (; j < cells && !(*s).aborted && (*s).it < (*s).budget; j++) {
             (*s).it += 1u;
-            let cell = packet_cell(w, cu, cv, *s);
-            // Row by row: the next column, or the next row's first.
-            cu += 1;
-            cv = select(cv, cv + 1, cu > w.u1);
-            cu = select(cu, w.u0, cu > w.u1);
+            let cell = packet_cell(w, at.x, at.y, *s);
+            at = packet_next_cell(w, at);
             let reach = cell.y != 0;
             var range = vec2<u32>(0u);
             if subgroupAny(reach) {
@@ -298,12 +311,7 @@ fn packet_walk_sub_grid(ray: Ray, sub: SubGrid, lanes: bool, frame: u32, s: ptr<
             }
             packet_test(ray, range.x, range.y, reach, s, c);
         }
-        (*s).aborted = (*s).aborted || j < cells;
-        // A slice cut short confirms nothing: its cells not visited may hold a closer hit.
-        if !(*s).aborted {
-            packet_slice_end(&w, s);
-        }
-        (*s).aborted = (*s).aborted || (*s).it >= (*s).budget;
+        packet_slice_done(&w, s, j < cells);
     }
 }
 
@@ -317,15 +325,12 @@ fn packet_search_frame(ray: Ray, frame: u32, s: ptr<function, PacketSearch>, c: 
     for (var n = 0; n < w.count && !(*s).aborted; n++) {
         packet_slice_begin(&w, n, ray, *s);
         let cells = packet_slice_cells(w);
-        var cu = w.u0;
-        var cv = w.v0;
+        var at = vec2<i32>(w.u0, w.v0);
         var j = 0;
         for (; j < cells && !(*s).aborted && (*s).it < (*s).budget; j++) {
             (*s).it += 1u;
-            let cell = packet_cell(w, cu, cv, *s);
-            cu += 1;
-            cv = select(cv, cv + 1, cu > w.u1);
-            cu = select(cu, w.u0, cu > w.u1);
+            let cell = packet_cell(w, at.x, at.y, *s);
+            at = packet_next_cell(w, at);
             let reach = cell.y != 0;
             if reach {
                 (*c).cells += 1u;
@@ -354,12 +359,7 @@ fn packet_search_frame(ray: Ray, frame: u32, s: ptr<function, PacketSearch>, c: 
                 packet_test(ray, range.x, range.y, reach, s, c);
             }
         }
-        (*s).aborted = (*s).aborted || j < cells;
-        // A slice cut short confirms nothing: its cells not visited may hold a closer hit.
-        if !(*s).aborted {
-            packet_slice_end(&w, s);
-        }
-        (*s).aborted = (*s).aborted || (*s).it >= (*s).budget;
+        packet_slice_done(&w, s, j < cells);
     }
 }
 

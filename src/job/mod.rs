@@ -277,7 +277,7 @@ impl RenderJob {
             _ => None,
         };
         let (prepared, traced, temporal) = if settings.shutter > 0.0 {
-            let count = settings.shutter_samples.unwrap_or_else(|| shutter::default_samples(checked.settings.spp));
+            let count = shutter::sample_count(&settings, checked.settings.spp);
             let mut started = false;
             let (p, image, traced, temporal) = shutter::render(
                 &settings,

@@ -23,6 +23,12 @@ pub fn default_samples(spp: u32) -> u32 {
     (spp / 2).clamp(1, 16)
 }
 
+/// The time samples `job` asks for at `spp` camera samples: `--shutter-samples`, or the
+/// default.
+pub fn sample_count(job: &JobSettings, spp: u32) -> u32 {
+    job.shutter_samples.unwrap_or_else(|| default_samples(spp))
+}
+
 /// The instants of a shutter opening at `open` for `shutter` seconds, in `count` strata: one
 /// instant per stratum, at a hashed offset within it.
 pub fn times(open: f32, shutter: f32, count: u32, seed: u64) -> Vec<f32> {
@@ -66,7 +72,7 @@ pub(super) fn check(job: &JobSettings, spp: u32) -> Result<()> {
         }
         return Ok(());
     }
-    let count = job.shutter_samples.unwrap_or_else(|| default_samples(spp));
+    let count = sample_count(job, spp);
     if count == 0 || count > MAX_SHUTTER_SAMPLES {
         return Err(Error::InvalidSetting(format!(
             "--shutter-samples {count} must be between 1 and {MAX_SHUTTER_SAMPLES}"
@@ -115,7 +121,7 @@ pub(super) fn render<T>(
     mut render: impl FnMut(&Prepared, &JobSettings) -> Result<(RenderOutput, T)>,
 ) -> Result<(Prepared, RenderOutput, T, TemporalStats)> {
     let spp = checked.settings.spp;
-    let count = job.shutter_samples.unwrap_or_else(|| default_samples(spp));
+    let count = sample_count(job, spp);
     let opens_at = job.load.time.unwrap_or(0.0);
     let instants = times(opens_at, job.shutter, count, job.seed);
     let mut stats = TemporalStats { shutter: job.shutter, opens_at, times: instants.clone(), ..Default::default() };

@@ -1,7 +1,7 @@
 //! "The teapot in a stadium costs what the teapot costs" (issue 11): cells and triangle tests
 //! per camera ray on `scenes/teapot-stadium.glb` against the same teapot alone, on the uniform
 //! and the two-level grid; on the rays that hit the teapot, the two-level grid in the stadium
-//! must stay within 2x of the uniform grid on the teapot alone. Figures are printed
+//! must stay within 2x of the two-level and of the uniform grid on the teapot alone. Figures are printed
 //! (`-- --nocapture`) for docs/design.md.
 
 use glam::Vec3;
@@ -79,10 +79,12 @@ fn teapot_in_a_stadium_against_the_teapot_alone() {
     }
     let (stadium_two, stadium_grid) = (mean(&costs[1], &on_teapot), mean(&costs[0], &on_teapot));
     // Issue 11's bound, on the rays that hit the teapot: the two-level grid in the stadium costs
-    // at most twice what the uniform grid costs on the teapot alone, in cells and in tests.
-    let alone = mean(&costs[2], &on_teapot);
-    assert!(stadium_two.0 <= 2.0 * alone.0, "cells {} vs teapot alone {}", stadium_two.0, alone.0);
-    assert!(stadium_two.1 <= 2.0 * alone.1, "tests {} vs teapot alone {}", stadium_two.1, alone.1);
+    // at most twice what the same structure costs on the teapot alone, and what the uniform grid
+    // costs there, in cells and in tests.
+    for alone in [mean(&costs[3], &on_teapot), mean(&costs[2], &on_teapot)] {
+        assert!(stadium_two.0 <= 2.0 * alone.0, "cells {} vs teapot alone {}", stadium_two.0, alone.0);
+        assert!(stadium_two.1 <= 2.0 * alone.1, "tests {} vs teapot alone {}", stadium_two.1, alone.1);
+    }
     // The two-level grid removes most of the uniform grid's cost of the stadium.
     assert!(
         stadium_two.1 * 4.0 < stadium_grid.1,

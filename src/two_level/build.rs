@@ -426,10 +426,26 @@ fn starts(counts: &[u32]) -> Vec<u32> {
         .collect()
 }
 
+/// How much finer than the top level's own share of triangles a crowded top cell's leaves get:
+/// its leaf density is `leaf_density * crowding^(1/5)`, where crowding is its triangle count
+/// over the top grid's mean (`1 / top_density`). A top cell holding a whole dense mesh (the
+/// teapot in a stadium: 508 times the mean) holds a surface the top grid could not resolve, and
+/// a uniform sub-grid over its box wastes most of its cells on empty space; the extra cells buy
+/// back the resolution on the surface. The fifth root balances cells against tests on the teapot
+/// in a stadium (docs/design.md, "Two-level grid"): at 1/3 cells per ray grow past 2x the teapot
+/// alone, at 0 tests do.
+const CROWDING_EXPONENT: f64 = 0.2;
+
+/// A sub-grid's leaf density for a top cell of `triangles` triangles.
+fn leaf_density(triangles: usize, options: &TwoLevelOptions) -> f32 {
+    let crowding = (triangles as f64 * options.top_density as f64).max(1.0);
+    (options.leaf_density as f64 * crowding.powf(CROWDING_EXPONENT)) as f32
+}
+
 /// The lattice of a sub-grid over `bounds`: cells from the density, and the cell size rounded up
 /// where needed so the last plane (`min + n * cell_size`, the box's max) is not below `bounds.max`.
 fn sub_lattice(bounds: Aabb, triangles: usize, options: &TwoLevelOptions) -> Lattice {
-    let dims = resolution(bounds.extent(), triangles, options.leaf_density, options.max_cells);
+    let dims = resolution(bounds.extent(), triangles, leaf_density(triangles, options), options.max_cells);
     let mut lattice = Lattice::new(bounds, dims);
     for (a, &n) in dims.iter().enumerate() {
         while lattice.plane(a, n) < bounds.max[a] {

@@ -34,6 +34,18 @@ enum Command {
     Bench(BenchArgs),
     /// Draw the bench plots (and print the scaling slopes) from saved results (bench --out).
     Plot(PlotArgs),
+    /// Stack the tiles of `render --tile` (strips of rows, top first) into one image.
+    Stitch(StitchArgs),
+}
+
+#[derive(Args)]
+struct StitchArgs {
+    /// The tiles, top strip first: PNG or PFM files of one width, all of one format.
+    #[arg(required = true)]
+    tiles: Vec<PathBuf>,
+    /// The stitched image (the tiles' format), written through a temporary file and a rename.
+    #[arg(short, long, value_name = "PATH")]
+    output: PathBuf,
 }
 
 #[derive(Args)]
@@ -169,6 +181,11 @@ struct RenderArgs {
     /// With --frames: frames per second of the animations' timeline [default: 24].
     #[arg(long, value_name = "F")]
     fps: Option<f32>,
+    /// Render only strip I (from 0) of N strips of the image's rows, exactly those rows of the
+    /// whole render: the output is the strip. `gridtrace stitch` stacks the strips into the
+    /// image. With --frames, every frame's strip I.
+    #[arg(long, value_name = "I/N")]
+    tile: Option<String>,
     /// Seed of the sample jitter.
     #[arg(long, default_value_t = 0x5eed, allow_negative_numbers = true)]
     seed: u64,
@@ -409,6 +426,7 @@ fn main() -> ExitCode {
             Command::Compare(args) => compare(args),
             Command::Bench(args) => bench(args),
             Command::Plot(args) => replot(args),
+            Command::Stitch(args) => gridtrace::job::tiles::stitch(&args.tiles, &args.output),
         }
     });
     match result {
@@ -783,6 +801,7 @@ fn render_job(args: &RenderArgs) -> RenderJob {
         },
         shutter: args.shutter,
         shutter_samples: args.shutter_samples,
+        tile: None,
         // Lets the tests check that a command the device rejects ends in one line, not a panic.
         gpu_fault_for_test: std::env::var_os("GRIDTRACE_GPU_FAULT_FOR_TEST").is_some(),
     };
@@ -791,7 +810,8 @@ fn render_job(args: &RenderArgs) -> RenderJob {
 }
 
 fn render(args: RenderArgs) -> Result<(), Error> {
-    let base = render_job(&args);
+    let mut base = render_job(&args);
+    base.settings.tile = args.tile.as_deref().map(gridtrace::job::tiles::Tile::parse).transpose()?;
     let jobs = match &args.frames {
         None if args.fps.is_some() => return Err(Error::InvalidSetting("--fps needs --frames".into())),
         None => vec![base],

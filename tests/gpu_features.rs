@@ -33,7 +33,7 @@ fn jittered_samples_match_the_cpu() {
     let scene = scene::load(&path, &LoadOptions::default()).unwrap();
     let camera = scene.cameras[0];
     for aovs in [AovSet::default(), AovSet { depth: true, prim: true, visibility: true }] {
-        let settings = RenderSettings { width: 48, height: 32, spp: 5, seed: 0x1234_5678_9abc, aovs };
+        let settings = RenderSettings { width: 48, height: 32, spp: 5, seed: 0x1234_5678_9abc, aovs, region: None };
         let (cpu, gpu) = both(&ctx, &scene, &camera, &settings);
         println!("spp 5 max color diff {:e}, rays {} / {}", max_diff(&cpu, &gpu), cpu.primary.rays, gpu.primary.rays);
         let p = assert_parity("many-nodes spp 5", &cpu, &gpu);

@@ -48,7 +48,14 @@ const MIRROR: Specular = Specular { metallic: 1.0, transmission: 0.0, ior: 1.5, 
 const GLASS: Specular = Specular { metallic: 0.0, transmission: 1.0, ior: 1.5, thin: false, attenuation: Vec3::ZERO };
 
 fn settings(width: u32, height: u32) -> RenderSettings {
-    RenderSettings { width, height, spp: 1, seed: 0x5eed, aovs: AovSet { prim: true, depth: true, visibility: true } }
+    RenderSettings {
+        width,
+        height,
+        spp: 1,
+        seed: 0x5eed,
+        aovs: AovSet { prim: true, depth: true, visibility: true },
+        region: None,
+    }
 }
 
 fn render_cpu(scene: &Scene, camera: &Camera, s: &RenderSettings) -> RenderOutput {

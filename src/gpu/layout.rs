@@ -722,7 +722,14 @@ mod tests {
     fn camera_uniform_carries_the_sampling_grid_and_seed() {
         let cam = crate::camera::Camera { eye: Vec3::ZERO, target: -Vec3::Z, up: Vec3::Y, yfov: 1.0 };
         let frame = cam.frame(30, 20).unwrap();
-        let settings = RenderSettings { width: 30, height: 20, spp: 10, seed: 0x1_0000_0002, aovs: AovSet::default() };
+        let settings = RenderSettings {
+            width: 30,
+            height: 20,
+            spp: 10,
+            seed: 0x1_0000_0002,
+            aovs: AovSet::default(),
+            region: None,
+        };
         let u = CameraUniform::new(&frame, &settings);
         assert_eq!((u.cols, u.rows, u.seed_lo, u.seed_hi, u.want_centre), (4, 3, 2, 1, 0));
         assert_eq!((u.width_f, u.height_f, u.scale_x), (30.0, 20.0, frame.scale_x));

@@ -607,7 +607,7 @@ impl GpuTracer {
     ) -> Result<RenderOutput> {
         let settings = RenderSettings { aovs: crate::render::AovSet::default(), ..*settings };
         settings.validate()?;
-        if mask.len() != settings.width as usize * settings.height as usize || settings.spp < 2 {
+        if mask.len() as u64 != settings.area().pixels() || settings.spp < 2 {
             return Err(Error::InvalidSetting("a refinement mask needs one entry per pixel and spp >= 2".into()));
         }
         self.render_bands(frame, &settings, Some(mask), on_tile)
@@ -630,7 +630,9 @@ impl GpuTracer {
     ) -> Result<RenderOutput> {
         let start = Instant::now();
         self.set_camera(frame, settings);
-        let (w, h) = (settings.width, settings.height);
+        // Bands of the area's rows; a band's pixel (x, y) is the image's (area.x0 + x, y0 + y).
+        let area = settings.area();
+        let (w, h) = (area.width, area.height);
         let mut out = RenderOutput::blank(settings);
         let mut costs = Costs::default();
         let rows = self.band_rows(w, h);
@@ -659,8 +661,8 @@ impl GpuTracer {
                 continue;
             }
             let band = BandUniform {
-                x0: 0,
-                y0,
+                x0: area.x0,
+                y0: area.y0 + y0,
                 width: w,
                 height,
                 budget: self.options.budget,

@@ -22,6 +22,7 @@ pub mod frames;
 mod prepare;
 mod report;
 pub mod shutter;
+pub mod tiles;
 mod trace;
 
 use std::path::PathBuf;
@@ -134,6 +135,8 @@ pub struct JobSettings {
     pub shutter: f32,
     /// Time samples over the shutter; `None`: [`shutter::default_samples`] of the spp.
     pub shutter_samples: Option<u32>,
+    /// Render one strip of the image (`--tile i/n`); `None`: all of it.
+    pub tile: Option<tiles::Tile>,
     /// For the tests: make the GPU reject a command, to check that this ends in one error.
     #[doc(hidden)]
     pub gpu_fault_for_test: bool,
@@ -168,6 +171,7 @@ impl Default for JobSettings {
             load: LoadOptions::default(),
             shutter: 0.0,
             shutter_samples: None,
+            tile: None,
             gpu_fault_for_test: false,
         }
     }

@@ -71,10 +71,17 @@ fn accel_for(backend: Backend, choice: AccelChoice) -> Result<AccelKind> {
 pub(super) fn check(job: &JobSettings, outputs: Option<&Outputs>) -> Result<Checked> {
     let (width, height) = scene::image_size(job.width, job.height, None);
     let spp = if job.backend == Backend::Reference && job.spp == 1 { REFERENCE_SPP } else { job.spp };
-    let settings = RenderSettings { width, height, spp, seed: job.seed, aovs: job.aovs };
+    let settings = RenderSettings { width, height, spp, seed: job.seed, aovs: job.aovs, region: None };
     settings.validate()?;
     if let Some(threshold) = job.adaptive {
         adaptive::validate(spp, threshold)?;
+        if job.tile.is_some() {
+            return Err(Error::InvalidSetting(
+                "--tile does not go with --adaptive: which pixels are refined depends on their neighbours across \
+                 the tile's edges"
+                    .into(),
+            ));
+        }
     }
     if job.bounces > render::ray_tree::MAX_BOUNCES {
         return Err(Error::InvalidSetting(format!(
@@ -191,13 +198,15 @@ impl Prepared {
             }
         };
         let (width, height) = scene::image_size(job.width, job.height, aspect);
-        let settings = RenderSettings { width, height, ..checked.settings };
+        let region = job.tile.map(|t| t.region(width, height)).transpose()?;
+        let settings = RenderSettings { width, height, region, ..checked.settings };
         settings.validate()?;
         // Per sample: the camera ray, a shadow ray per point light (the default light if none),
         // and the area-light samples; as many again at each level of a ray tree the scene follows.
         let levels = if scene.has_ray_tree() { 1 + job.max_depth as u64 } else { 1 } + job.bounces as u64;
         let rays_per_sample = (1 + scene.lights.len().max(1) as u64 + job.light_samples as u64) * levels;
-        render::check_work(settings.width, settings.height, settings.spp, rays_per_sample)?;
+        let area = settings.area();
+        render::check_work(area.width, area.height, settings.spp, rays_per_sample)?;
         // The overrides are world coordinates; a recentred scene is traced relative to its origin.
         let local = |p: Vec3| (p.as_dvec3() - scene.origin).as_vec3();
         let overrides = CameraOverrides {

@@ -78,5 +78,15 @@ pub(super) fn stats(p: &Prepared, job: &JobSettings, traced: &Traced, write_ms: 
     if let Some(report) = gpu {
         report.merge_into(&mut json);
     }
+    if let (Some(tile), Some(region)) = (job.tile, p.settings.region) {
+        json["tile"] = serde_json::json!({
+            "index": tile.index,
+            "count": tile.count,
+            "first_row": region.y0,
+            "rows": region.height,
+            "image_width": p.settings.width,
+            "image_height": p.settings.height,
+        });
+    }
     json
 }

@@ -21,8 +21,8 @@ pub(super) struct Traced {
 /// Units of progress one trace of `settings` reports (pixels, twice over when adaptive).
 pub(super) fn progress_total(job: &JobSettings, settings: &RenderSettings) -> u64 {
     match job.adaptive {
-        Some(_) => adaptive::progress_total(settings.width, settings.height),
-        None => settings.width as u64 * settings.height as u64,
+        Some(_) => adaptive::progress_total(settings.area().width, settings.area().height),
+        None => settings.area().pixels(),
     }
 }
 

@@ -140,10 +140,10 @@ pub fn render_with_progress(
     on_tile: &(dyn Fn(u64) + Sync),
 ) -> Result<(RenderOutput, AdaptiveReport)> {
     validate(settings.spp, threshold)?;
-    let pixels = settings.width as u64 * settings.height as u64;
+    let pixels = settings.area().pixels();
     let first_spp = first_pass_spp(settings.spp);
     let mut out = tracer.render_all(frame, &RenderSettings { spp: first_spp, ..*settings }, on_tile)?;
-    let mask = refine_mask(&out.color, settings.width, settings.height, threshold);
+    let mask = refine_mask(&out.color, out.width, out.height, threshold);
     let refined = mask.iter().filter(|&&m| m).count() as u64;
     let refine = RenderSettings { seed: refine_seed(settings.seed), ..*settings };
     let reported = std::sync::atomic::AtomicU64::new(0);

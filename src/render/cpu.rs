@@ -274,9 +274,9 @@ impl<'a> CpuTracer<'a> {
         self.render_where(frame, settings, None, on_tile)
     }
 
-    /// Renders only the pixels where `mask` is true (row-major), `settings.spp` samples each,
-    /// color only (no centre ray, no AOVs); the others stay black. The refinement pass of
-    /// adaptive supersampling (`render::adaptive`).
+    /// Renders only the pixels where `mask` is true (row-major over `settings.area()`),
+    /// `settings.spp` samples each, color only (no centre ray, no AOVs); the others stay black.
+    /// The refinement pass of adaptive supersampling (`render::adaptive`).
     pub fn render_masked(
         &self,
         frame: &CameraFrame,
@@ -296,10 +296,12 @@ impl<'a> CpuTracer<'a> {
         on_tile: &(dyn Fn(u64) + Sync),
     ) -> RenderOutput {
         let start = Instant::now();
-        let (w, h) = (settings.width, settings.height);
-        let tiles_x = w.div_ceil(TILE);
-        let tiles: Vec<(u32, u32)> =
-            (0..h.div_ceil(TILE)).flat_map(|ty| (0..tiles_x).map(move |tx| (tx, ty))).collect();
+        // The whole image's tiles that meet the area, so a region's pixels are traced in the
+        // very packets the whole image traces them in.
+        let area = settings.area();
+        let (tx0, ty0) = (area.x0 / TILE, area.y0 / TILE);
+        let (tx1, ty1) = ((area.x0 + area.width).div_ceil(TILE), (area.y0 + area.height).div_ceil(TILE));
+        let tiles: Vec<(u32, u32)> = (ty0..ty1).flat_map(|ty| (tx0..tx1).map(move |tx| (tx, ty))).collect();
         let results: Vec<TileResult> = tiles
             .par_iter()
             .map(|&(tx, ty)| {
@@ -321,7 +323,7 @@ impl<'a> CpuTracer<'a> {
             shade += r.shade;
             search += r.shadow_search;
             for (i, &(x, y)) in r.pixels.iter().enumerate() {
-                let p = y as usize * w as usize + x as usize;
+                let p = area.index(x, y);
                 out.color[p] = r.color[i];
                 if let Some(d) = &mut out.depth {
                     d[p] = r.depth[i];
@@ -360,9 +362,10 @@ impl<'a> CpuTracer<'a> {
         let spp = settings.spp;
         // The tile's pixels, kept apart from `r` while its counters are borrowed.
         let mut pixels = Vec::new();
-        for y in y0..(y0 + TILE).min(settings.height) {
-            for x in x0..(x0 + TILE).min(settings.width) {
-                if mask.is_none_or(|m| m[(y * settings.width + x) as usize]) {
+        let area = settings.area();
+        for y in y0.max(area.y0)..(y0 + TILE).min(area.y0 + area.height) {
+            for x in x0.max(area.x0)..(x0 + TILE).min(area.x0 + area.width) {
+                if mask.is_none_or(|m| m[area.index(x, y)]) {
                     pixels.push((x, y));
                 }
             }

@@ -62,6 +62,39 @@ impl AovSet {
     }
 }
 
+/// A rectangle of an image's pixels, `width` x `height` from pixel (`x0`, `y0`): a tile
+/// rendered on its own, its pixels exactly those of the whole image's render (rays and sample
+/// hashes are keyed by the pixel's place in the whole image).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Region {
+    /// First column.
+    pub x0: u32,
+    /// First row.
+    pub y0: u32,
+    /// Columns.
+    pub width: u32,
+    /// Rows.
+    pub height: u32,
+}
+
+impl Region {
+    /// Rows `[y0, y1)` of an image `width` wide.
+    pub fn rows(width: u32, y0: u32, y1: u32) -> Region {
+        Region { x0: 0, y0, width, height: y1 - y0 }
+    }
+
+    /// Pixels in the region.
+    pub fn pixels(&self) -> u64 {
+        self.width as u64 * self.height as u64
+    }
+
+    /// Index of the whole image's pixel (`x`, `y`) in a row-major buffer of the region.
+    #[inline]
+    pub fn index(&self, x: u32, y: u32) -> usize {
+        (y - self.y0) as usize * self.width as usize + (x - self.x0) as usize
+    }
+}
+
 /// What to render.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderSettings {
@@ -75,11 +108,13 @@ pub struct RenderSettings {
     pub seed: u64,
     /// AOVs to fill.
     pub aovs: AovSet,
+    /// The part of the image to render (`None`: all of it); the output is its size.
+    pub region: Option<Region>,
 }
 
 impl Default for RenderSettings {
     fn default() -> Self {
-        RenderSettings { width: 640, height: 480, spp: 1, seed: 0x5eed, aovs: AovSet::default() }
+        RenderSettings { width: 640, height: 480, spp: 1, seed: 0x5eed, aovs: AovSet::default(), region: None }
     }
 }
 
@@ -99,6 +134,16 @@ impl RenderSettings {
         if self.spp == 0 || self.spp > MAX_SPP {
             return Err(Error::InvalidSetting(format!("--spp {} must be between 1 and {MAX_SPP}", self.spp)));
         }
+        if let Some(r) = self.region {
+            let inside = r.x0 as u64 + r.width as u64 <= self.width as u64
+                && r.y0 as u64 + r.height as u64 <= self.height as u64;
+            if r.width == 0 || r.height == 0 || !inside {
+                return Err(Error::InvalidSetting(format!(
+                    "region {}x{} at ({}, {}) is empty or not inside the {}x{} image",
+                    r.width, r.height, r.x0, r.y0, self.width, self.height
+                )));
+            }
+        }
         let needed = self.memory_bytes();
         if let Some(available) = crate::memory::available_bytes().filter(|&a| needed > a) {
             return Err(Error::InvalidSetting(format!(
@@ -117,7 +162,12 @@ impl RenderSettings {
     /// pixel measured for a PNG of 134 M pixels, rounded up), plus each AOV's float and copy.
     pub fn memory_bytes(&self) -> u64 {
         let aovs = [self.aovs.depth, self.aovs.prim, self.aovs.visibility].iter().filter(|&&a| a).count() as u64;
-        self.width as u64 * self.height as u64 * (64 + 12 * aovs)
+        self.area().pixels() * (64 + 12 * aovs)
+    }
+
+    /// The pixels to render: the region, or the whole image.
+    pub fn area(&self) -> Region {
+        self.region.unwrap_or(Region { x0: 0, y0: 0, width: self.width, height: self.height })
     }
 }
 
@@ -240,14 +290,16 @@ impl RenderOutput {
         self.split = TraceShadeSplit::add(self.split, other.split);
     }
 
-    /// An image of `settings`' size with the requested AOVs at their miss values (black, depth
-    /// +inf, prim -1, visibility 0) and zero counters: what every backend fills in.
+    /// An image of the size of `settings`' area (the region, or the whole image) with the
+    /// requested AOVs at their miss values (black, depth +inf, prim -1, visibility 0) and zero
+    /// counters: what every backend fills in.
     pub fn blank(settings: &RenderSettings) -> RenderOutput {
-        let n = settings.width as usize * settings.height as usize;
+        let area = settings.area();
+        let n = area.pixels() as usize;
         let aovs = settings.aovs;
         RenderOutput {
-            width: settings.width,
-            height: settings.height,
+            width: area.width,
+            height: area.height,
             color: vec![Vec3::ZERO; n],
             depth: aovs.depth.then(|| vec![f32::INFINITY; n]),
             prim: aovs.prim.then(|| vec![-1.0; n]),

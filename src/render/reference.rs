@@ -502,14 +502,15 @@ impl<'a> ReferenceTracer<'a> {
         on_row: &(dyn Fn(u64) + Sync),
     ) -> RenderOutput {
         let start = Instant::now();
-        let (w, spp) = (settings.width, settings.spp.max(1));
+        let (area, spp) = (settings.area(), settings.spp.max(1));
+        let w = area.width;
         let strata = SampleStrata::new(spp);
-        let rows: Vec<_> = (0..settings.height)
+        let rows: Vec<_> = (area.y0..area.y0 + area.height)
             .into_par_iter()
             .map(|y| {
                 let mut counters = [TraversalCounters::default(); 5];
                 let mut pixels = Vec::with_capacity(w as usize);
-                for x in 0..w {
+                for x in area.x0..area.x0 + w {
                     let mut trace = |px: f64, py: f64, s: u32, lens: (f32, f32)| {
                         let (o, d) = Self::camera_ray(frame, px, py, lens);
                         let key = stream_key(x, y, s, settings.seed);

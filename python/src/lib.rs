@@ -9,7 +9,8 @@ use std::sync::Mutex;
 
 use glam::Vec3;
 use gridtrace::camera::CameraOverrides;
-use gridtrace::job::{AccelChoice, Backend, Event, JobSettings, RenderJob};
+use gridtrace::job::tiles::Tile;
+use gridtrace::job::{AccelChoice, Backend, Event, JobSettings, Outputs, RenderJob};
 use gridtrace::render::AovSet;
 use gridtrace::scene::LoadOptions;
 use pyo3::create_exception;
@@ -35,15 +36,17 @@ fn choose<T: Copy>(what: &str, given: &str, names: &[(&str, T)]) -> PyResult<T> 
 /// Renders the glTF file `path` and returns a dict: `width`, `height`, `color` (linear RGB,
 /// float32, row-major from the top row), `depth`, `prim` and `visibility` (float32, where
 /// asked for in `aovs`), and `stats` (the `--stats` JSON text, where `stats` is true).
-/// Keyword arguments are `gridtrace render`'s flags (docs/cli.md). `progress(done, total)` is
-/// called as pixels finish. Errors raise `gridtrace.Error` with the CLI's message.
+/// Keyword arguments are `gridtrace render`'s flags (docs/cli.md); `tile` is `(i, n)` for
+/// `--tile i/n`, `output` the `-o` image the CLI would write (written the same way, through a
+/// temporary file and a rename). `progress(done, total)` is called as pixels finish. Errors
+/// raise `gridtrace.Error` with the CLI's message.
 #[pyfunction]
 #[pyo3(signature = (
     path, *, backend = "cpu", adapter = None, width = None, height = None, camera = None,
     eye = None, target = None, up = None, fov = None, spp = 1, seed = None, adaptive = None,
     light_samples = 0, max_depth = None, bounces = None, aperture = 0.0, focus_distance = None,
-    time = None, shutter = 0.0, shutter_samples = None, accel = "auto", packets = None, aovs = (true, true, true), stats = true,
-    progress = None
+    time = None, shutter = 0.0, shutter_samples = None, accel = "auto", packets = None, tile = None, output = None,
+    aovs = (true, true, true), stats = true, progress = None
 ))]
 #[allow(clippy::too_many_arguments)]
 fn render(
@@ -71,6 +74,8 @@ fn render(
     shutter_samples: Option<u32>,
     accel: &str,
     packets: Option<bool>,
+    tile: Option<(u32, u32)>,
+    output: Option<PathBuf>,
     aovs: (bool, bool, bool),
     stats: bool,
     progress: Option<PyObject>,
@@ -111,9 +116,16 @@ fn render(
         load: LoadOptions { time, ..defaults.load.clone() },
         shutter,
         shutter_samples,
+        tile: tile
+            .map(|(i, n)| Tile::parse(&format!("{i}/{n}")))
+            .transpose()
+            .map_err(|e| Error::new_err(e.to_string()))?,
         ..defaults
     };
-    let job = RenderJob::new(path, settings);
+    let mut job = RenderJob::new(path, settings);
+    if let Some(image) = output {
+        job = job.with_outputs(Outputs::image(image));
+    }
     // Progress from the render's threads, each call with the interpreter held; the first
     // exception the callback raises is raised once the render is done.
     let (done, total) = (AtomicU64::new(0), AtomicU64::new(0));
@@ -155,9 +167,24 @@ fn render(
     Ok(out.unbind())
 }
 
+/// `gridtrace stitch`: stacks tile files (strips of rows, top first) into `output`.
+#[pyfunction]
+fn stitch(py: Python<'_>, tiles: Vec<PathBuf>, output: PathBuf) -> PyResult<()> {
+    py.allow_threads(|| gridtrace::job::tiles::stitch(&tiles, &output)).map_err(|e| Error::new_err(e.to_string()))
+}
+
+/// `--frames`' file name of frame `frame`: `pattern` with its last run of `#` replaced by the
+/// zero-padded number.
+#[pyfunction]
+fn frame_path(pattern: PathBuf, frame: u32) -> PyResult<PathBuf> {
+    gridtrace::job::frames::frame_path(&pattern, frame).map_err(|e| Error::new_err(e.to_string()))
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(render, m)?)?;
+    m.add_function(wrap_pyfunction!(stitch, m)?)?;
+    m.add_function(wrap_pyfunction!(frame_path, m)?)?;
     m.add("Error", m.py().get_type::<Error>())?;
     Ok(())
 }

@@ -114,6 +114,28 @@ def test_arguments_the_cli_would_refuse_are_refused_in_one_line():
         assert "\n" not in str(raised.value) and "one of" in str(raised.value)
 
 
+def test_tiles_and_output_files_are_the_clis(tmp_path):
+    args = ["--width", "30", "--height", "20", "--spp", "2", "-q"]
+    whole = tmp_path / "whole.png"
+    subprocess.run([str(cli()), "render", str(CORNELL), "-o", str(whole), *args], check=True)
+    tiles = [tmp_path / f"t{i}.png" for i in range(3)]
+    for i, tile in enumerate(tiles):
+        out = gridtrace.render(CORNELL, width=30, height=20, spp=2, tile=(i, 3), output=tile, stats=False)
+        assert out["color"].shape == ((20 * (i + 1)) // 3 - (20 * i) // 3, 30, 3)
+    gridtrace.stitch(tiles, tmp_path / "stitched.png")
+    assert (tmp_path / "stitched.png").read_bytes() == whole.read_bytes()
+    assert str(gridtrace.frame_path("f_###.png", 7)) == "f_007.png"
+    for call, message in [
+        (lambda: gridtrace.render(CORNELL, width=8, tile=(3, 3)), "must be I/N"),
+        (lambda: gridtrace.stitch([tmp_path / "none.png"], tmp_path / "x.png"), "none.png"),
+        (lambda: gridtrace.frame_path("f.png", 1), "needs a run of '#'"),
+    ]:
+        with pytest.raises(gridtrace.Error) as raised:
+            call()
+        assert message in str(raised.value) and "\n" not in str(raised.value)
+    assert not (tmp_path / "x.png").exists()
+
+
 def test_time_poses_an_animated_scene_as_the_cli_does(tmp_path):
     model = ROOT.parent / "shared" / "models" / "InterpolationTest" / "InterpolationTest.gltf"
     if not model.exists():

@@ -14,10 +14,11 @@ import json
 
 import numpy as np
 
-from ._native import Error
+from ._native import Error, frame_path
 from ._native import render as _render
+from ._native import stitch as _stitch
 
-__all__ = ["Error", "render"]
+__all__ = ["Error", "frame_path", "render", "stitch"]
 __version__ = "0.1.0"
 
 _AOVS = ("depth", "prim", "visibility")
@@ -45,8 +46,10 @@ def render(
     (any of ``"depth"``, ``"prim"``, ``"visibility"``); ``progress(done, total)`` hears the
     pixels finish. Other keywords are the CLI's flags in snake case: ``adapter``, ``seed``,
     ``adaptive``, ``light_samples``, ``max_depth``, ``bounces``, ``aperture``,
-    ``focus_distance``, ``time`` (seconds on the scene's animations' timeline), ``accel``
-    (``"auto"``, ``"grid"``, ``"two-level"``), ``packets``.
+    ``focus_distance``, ``time`` (seconds on the scene's animations' timeline), ``shutter``,
+    ``shutter_samples``, ``accel`` (``"auto"``, ``"grid"``, ``"two-level"``), ``packets``,
+    ``tile`` (``(i, n)``: strip i of n strips of rows, ``--tile i/n``) and ``output`` (a path:
+    also write the image there as ``-o`` does, complete or not at all).
 
     Returns a dict: ``color`` (height x width x 3 float32, linear RGB, top row first),
     ``depth`` (height x width float32, hit distance, +inf where the ray misses), ``prim``
@@ -87,3 +90,10 @@ def render(
     if "stats" in raw:
         out["stats"] = json.loads(raw["stats"])
     return out
+
+
+def stitch(tiles, output):
+    """Stacks the tile files of ``render(..., tile=(i, n), output=...)`` (strips of rows,
+    top strip first; all PNG or all PFM, of one width) into the image ``output``, written
+    through a temporary file and a rename: ``gridtrace stitch``."""
+    _stitch([str(t) for t in tiles], str(output))

@@ -6,6 +6,10 @@
 //! file and a set of settings, as `gridtrace render` does; the pieces below are for callers
 //! that need their own.
 //!
+//! This crate is the renderer alone: the command line, the bench, its plots and image metrics
+//! live in `gridtrace-cli` (`cli/`), the Python binding in `python/`, each a layer over this
+//! one.
+//!
 //! ```no_run
 //! use gridtrace::{grid::{Grid, GridOptions}, render::{CpuTracer, RenderSettings}, scene};
 //! let scene = scene::load("model.gltf".as_ref(), &scene::LoadOptions::default())?;
@@ -19,11 +23,8 @@
 #![deny(missing_docs)]
 
 pub mod accel;
-pub mod bench;
 pub mod brute;
 pub mod camera;
-#[cfg(feature = "embree")]
-pub mod embree;
 pub mod error;
 pub mod geometry;
 pub mod gpu;
@@ -31,10 +32,8 @@ pub mod grid;
 pub mod job;
 pub mod light_buffer;
 pub mod memory;
-pub mod metrics;
 pub mod output;
 pub mod packet;
-pub mod plot;
 pub mod render;
 pub mod scene;
 pub mod stats;

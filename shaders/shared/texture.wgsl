@@ -13,10 +13,18 @@ const WRAP_CLAMP: u32 = 1u;
 const WRAP_MIRROR: u32 = 2u;
 
 fn texture_get(index: u32) -> GpuTexture {
-    let w = grid.textures_base + 8u * index;
+    let w = grid.textures_base + 16u * index;
     let a = scene_vec4(w);
     let b = scene_vec4(w + 4u);
-    return GpuTexture(a.x, a.y, a.z, a.w, b.x, b.y, b.z, b.w);
+    return GpuTexture(a.x, a.y, a.z, a.w, b.x, b.y, b.z, b.w, scene_vec4f(w + 8u), scene_vec4f(w + 12u));
+}
+
+// UvTransform::apply: KHR_texture_transform's affine map, the same products and sums in the
+// same order.
+fn texture_transform_uv(t: GpuTexture, uv: vec2<f32>) -> vec2<f32> {
+    let m = t.transform_u;
+    let n = t.transform_v;
+    return vec2<f32>(m.x * uv.x + m.y * uv.y + m.z, n.x * uv.x + n.y * uv.y + n.z);
 }
 
 // Wrap::apply: texel index i folded into 0 .. size.
@@ -46,8 +54,12 @@ fn texture_texel(t: GpuTexture, i: i32, j: i32, rgb: u32) -> vec4<f32> {
 
 // Texture::sample: bilinear at uv ((0, 0) the image's top-left corner, texel centres at
 // half-integers).
-fn texture_sample(index: u32, uv: vec2<f32>, srgb: bool) -> vec4<f32> {
+fn texture_sample(index: u32, uv_in: vec2<f32>, srgb: bool) -> vec4<f32> {
     let t = texture_get(index);
+    var uv = uv_in;
+    if t.transformed != 0u {
+        uv = texture_transform_uv(t, uv_in);
+    }
     let x = clamp(uv.x * f32(t.width) - 0.5, -COORD_LIMIT, COORD_LIMIT);
     let y = clamp(uv.y * f32(t.height) - 0.5, -COORD_LIMIT, COORD_LIMIT);
     let x0 = floor(x);

@@ -154,9 +154,12 @@ struct GpuTexture {
     height: u32,
     wrap_s: u32,
     wrap_t: u32,
+    // 1: KHR_texture_transform's rows (texture::UvTransform::m) in transform_u.xyz, transform_v.xyz.
+    transformed: u32,
     _pad0: u32,
     _pad1: u32,
-    _pad2: u32,
+    transform_u: vec4<f32>,
+    transform_v: vec4<f32>,
 }
 
 // Twin: layout::GpuLightFrame. One light's light_buffer::LightFrame: kind 0 a direction cube

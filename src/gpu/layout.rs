@@ -380,7 +380,8 @@ impl GpuMaterial {
 }
 
 /// WGSL twin: `GpuTexture`. One texture: where its image's packed RGBA8 texels start in the
-/// heap, the image's size, and the sampler's wrap modes (`Wrap::code`).
+/// heap, the image's size, the sampler's wrap modes (`Wrap::code`), and the slot's
+/// `KHR_texture_transform` (`transformed` 1: the rows of `UvTransform::m`, w unused).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]
 #[allow(missing_docs)]
@@ -390,23 +391,28 @@ pub struct GpuTexture {
     pub height: u32,
     pub wrap_s: u32,
     pub wrap_t: u32,
+    pub transformed: u32,
     pub _pad0: u32,
     pub _pad1: u32,
-    pub _pad2: u32,
+    pub transform_u: [f32; 4],
+    pub transform_v: [f32; 4],
 }
 
 impl GpuTexture {
     /// A texture whose image has `width` x `height` texels from heap word `texels_base` on.
     pub fn new(t: &Texture, texels_base: u32, width: u32, height: u32) -> GpuTexture {
+        let m = t.transform.map_or([1.0, 0.0, 0.0, 0.0, 1.0, 0.0], |t| t.m);
         GpuTexture {
             texels_base,
             width,
             height,
             wrap_s: t.wrap_s.code(),
             wrap_t: t.wrap_t.code(),
+            transformed: t.transform.is_some() as u32,
             _pad0: 0,
             _pad1: 0,
-            _pad2: 0,
+            transform_u: [m[0], m[1], m[2], 0.0],
+            transform_v: [m[3], m[4], m[5], 0.0],
         }
     }
 }
@@ -626,7 +632,18 @@ pub fn reflection() -> Vec<StructLayout> {
             specular,
             attenuation
         }),
-        describe!(GpuTexture { texels_base, width, height, wrap_s, wrap_t, _pad0, _pad1, _pad2 }),
+        describe!(GpuTexture {
+            texels_base,
+            width,
+            height,
+            wrap_s,
+            wrap_t,
+            transformed,
+            _pad0,
+            _pad1,
+            transform_u,
+            transform_v
+        }),
         describe!(GpuLight { position, direction, radiant, kind, spot_scale, spot_offset, _pad0 }),
         describe!(GpuLightFrame { origin, e1, e2, kind, base, scale0, scale1 }),
         describe!(GpuPixel {

@@ -7,7 +7,7 @@
 use std::path::{Path, PathBuf};
 
 use super::gltf_data;
-use super::texture::{Image, Texture, Wrap, MAX_IMAGE_SIDE, MAX_TEXELS};
+use super::texture::{Image, Texture, UvTransform, Wrap, MAX_IMAGE_SIDE, MAX_TEXELS};
 use crate::error::{Error, Result};
 
 /// Largest allocation one decode may make (a 16384^2 RGBA16 image is 2 GiB: refused).
@@ -66,6 +66,34 @@ impl<'a> TextureLoader<'a> {
         }
     }
 
+    /// Our texture for a material's texture slot, with the slot's `KHR_texture_transform`
+    /// (whose `texCoord`, where given, overrides the slot's): a texture of its own where the
+    /// transform is not the identity, shared by slots with the same one. None where it cannot
+    /// be used, as [`texture`](Self::texture) says; an error for a transform that is not finite.
+    pub fn slot(&mut self, info: &gltf::texture::Info) -> Result<Option<u32>> {
+        let transform = info.texture_transform();
+        let tex_coord = transform.as_ref().and_then(|t| t.tex_coord()).unwrap_or(info.tex_coord());
+        let Some(base) = self.texture(info.texture(), tex_coord)? else { return Ok(None) };
+        let Some(t) = transform else { return Ok(Some(base)) };
+        let (offset, rotation, scale) = (t.offset(), t.rotation(), t.scale());
+        if !offset.iter().chain(&scale).chain([&rotation]).all(|x| x.is_finite()) {
+            return Err(Error::GltfInvalid {
+                path: self.path.clone(),
+                message: format!(
+                    "texture {}: KHR_texture_transform offset {offset:?}, rotation {rotation}, scale {scale:?} must be finite",
+                    info.texture().index()
+                ),
+            });
+        }
+        let Some(uv) = UvTransform::new(offset, rotation, scale) else { return Ok(Some(base)) };
+        let made = Texture { transform: Some(uv), ..self.made[base as usize] };
+        if let Some(same) = self.made.iter().position(|m| *m == made) {
+            return Ok(Some(same as u32));
+        }
+        self.made.push(made);
+        Ok(Some(self.made.len() as u32 - 1))
+    }
+
     /// Our texture for a material's texture reference, or None where it cannot be used (its
     /// image missing, or it reads a texture coordinate set other than `TEXCOORD_0`).
     pub fn texture(&mut self, texture: gltf::Texture, tex_coord: u32) -> Result<Option<u32>> {
@@ -95,7 +123,8 @@ impl<'a> TextureLoader<'a> {
                     gltf::texture::WrappingMode::ClampToEdge => Wrap::ClampToEdge,
                     gltf::texture::WrappingMode::MirroredRepeat => Wrap::MirroredRepeat,
                 };
-                self.made.push(Texture { image: i, wrap_s: wrap(sampler.wrap_s()), wrap_t: wrap(sampler.wrap_t()) });
+                let (wrap_s, wrap_t) = (wrap(sampler.wrap_s()), wrap(sampler.wrap_t()));
+                self.made.push(Texture { image: i, wrap_s, wrap_t, transform: None });
                 Some(self.made.len() as u32 - 1)
             }
             _ => {

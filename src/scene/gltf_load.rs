@@ -22,6 +22,7 @@ pub const SUPPORTED_EXTENSIONS: &[&str] = &[
     "KHR_materials_transmission",
     "KHR_materials_ior",
     "KHR_materials_volume",
+    "KHR_texture_transform",
 ];
 
 /// Options for [`load`].
@@ -147,13 +148,13 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene> {
         };
         if options.textures {
             if let Some(info) = pbr.base_color_texture() {
-                own.base_color = textures.texture(info.texture(), info.tex_coord())?;
+                own.base_color = textures.slot(&info)?;
             }
             if let Some(info) = pbr.metallic_roughness_texture() {
-                own.metallic_roughness = textures.texture(info.texture(), info.tex_coord())?;
+                own.metallic_roughness = textures.slot(&info)?;
             }
             if let Some(info) = m.emissive_texture() {
-                own.emissive = textures.texture(info.texture(), info.tex_coord())?;
+                own.emissive = textures.slot(&info)?;
             }
         }
         // Emission is factor x texture. Without the texture (not read, or its image missing)

@@ -9,7 +9,7 @@ pub mod procedural;
 pub mod texture;
 
 pub use gltf_load::{load, LoadOptions};
-pub use texture::{Image, MaterialTextures, Texture, Wrap};
+pub use texture::{Image, MaterialTextures, Texture, UvTransform, Wrap};
 
 use glam::{Vec2, Vec3};
 

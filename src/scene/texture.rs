@@ -102,9 +102,10 @@ impl Image {
     }
 }
 
-/// A glTF texture: an image and its sampler's wrap modes. (Filtering is always bilinear: the
-/// samplers' `magFilter`/`minFilter` are not read, and there are no mipmaps.)
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// A glTF texture as one material slot uses it: an image, its sampler's wrap modes, and the
+/// slot's `KHR_texture_transform`, if any. (Filtering is always bilinear: the samplers'
+/// `magFilter`/`minFilter` are not read, and there are no mipmaps.)
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Texture {
     /// Index into `Scene::images`.
     pub image: u32,
@@ -112,6 +113,36 @@ pub struct Texture {
     pub wrap_s: Wrap,
     /// Wrap along V.
     pub wrap_t: Wrap,
+    /// Applied to the texture coordinates before the lookup; `None`: none.
+    pub transform: Option<UvTransform>,
+}
+
+/// `KHR_texture_transform`'s affine map of texture coordinates, as the 2 x 3 matrix
+/// `translation * rotation * scale` of the extension's specification, row by row:
+/// `u' = m[0] u + m[1] v + m[2]`, `v' = m[3] u + m[4] v + m[5]`. Made in f64 and rounded once, so
+/// the GPU, which reads these six numbers, applies the very same map (texture.wgsl).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UvTransform {
+    /// The matrix, row by row.
+    pub m: [f32; 6],
+}
+
+impl UvTransform {
+    /// The map of `offset`, `rotation` (radians, counter-clockwise in UV space) and `scale`;
+    /// `None` when it is the identity (no lookup pays for it).
+    pub fn new(offset: [f32; 2], rotation: f32, scale: [f32; 2]) -> Option<UvTransform> {
+        let (s, c) = (rotation as f64).sin_cos();
+        let (sx, sy) = (scale[0] as f64, scale[1] as f64);
+        let m = [c * sx, s * sy, offset[0] as f64, -s * sx, c * sy, offset[1] as f64].map(|x| x as f32);
+        (m != [1.0, 0.0, 0.0, 0.0, 1.0, 0.0]).then_some(UvTransform { m })
+    }
+
+    /// `uv` mapped; twin: texture.wgsl `texture_transform_uv`.
+    #[inline]
+    pub fn apply(&self, uv: Vec2) -> Vec2 {
+        let m = &self.m;
+        Vec2::new(m[0] * uv.x + m[1] * uv.y + m[2], m[3] * uv.x + m[4] * uv.y + m[5])
+    }
 }
 
 /// The textures of one material (indices into `Scene::textures`), with the factors glTF
@@ -147,6 +178,7 @@ impl Texture {
     /// corner, texel centres at half-integers). RGB through the sRGB half of `table` when
     /// `srgb`, else the linear half; alpha always linear. Twin: texture.wgsl `texture_sample`.
     pub fn sample(&self, images: &[Image], table: &[f32], uv: Vec2, srgb: bool) -> Vec4 {
+        let uv = self.transform.map_or(uv, |t| t.apply(uv));
         let image = &images[self.image as usize];
         let (w, h) = (image.width as i32, image.height as i32);
         let x = (uv.x * image.width as f32 - 0.5).clamp(-COORD_LIMIT, COORD_LIMIT);
@@ -201,7 +233,7 @@ mod tests {
     fn texel_centres_read_exactly_and_midpoints_average() {
         let table = decode_table();
         let img = image(2, 2, |x, y| [if x == 1 { 255 } else { 0 }, if y == 1 { 255 } else { 0 }, 128, 255]);
-        let t = Texture { image: 0, wrap_s: Wrap::ClampToEdge, wrap_t: Wrap::ClampToEdge };
+        let t = Texture { image: 0, wrap_s: Wrap::ClampToEdge, wrap_t: Wrap::ClampToEdge, transform: None };
         let images = [img];
         // The centre of texel (1, 0): red 1, green 0.
         let c = t.sample(&images, &table, Vec2::new(0.75, 0.25), false);
@@ -219,6 +251,23 @@ mod tests {
             let v = r.sample(&images, &table, uv, true);
             assert!(v.is_finite() && v.min_element() >= 0.0 && v.max_element() <= 1.0, "{uv}: {v}");
         }
+    }
+
+    #[test]
+    fn texture_transform_is_translation_rotation_scale() {
+        assert_eq!(UvTransform::new([0.0, 0.0], 0.0, [1.0, 1.0]), None, "the identity costs nothing");
+        // A quarter turn: u' = v, v' = -u, then scaled (2 along u, 3 along v) and offset.
+        let t = UvTransform::new([0.5, -0.25], std::f32::consts::FRAC_PI_2, [2.0, 3.0]).unwrap();
+        let p = t.apply(Vec2::new(0.25, 0.125));
+        assert!((p - Vec2::new(3.0 * 0.125 + 0.5, -2.0 * 0.25 - 0.25)).abs().max_element() < 1e-6, "{p}");
+        // Sampling through it is sampling the mapped coordinates.
+        let table = decode_table();
+        let img = image(4, 4, |x, y| [(x * 60) as u8, (y * 60) as u8, 0, 255]);
+        let plain = Texture { image: 0, wrap_s: Wrap::Repeat, wrap_t: Wrap::Repeat, transform: None };
+        let moved = Texture { transform: Some(t), ..plain };
+        let uv = Vec2::new(0.3, 0.7);
+        let images = [img];
+        assert_eq!(moved.sample(&images, &table, uv, false), plain.sample(&images, &table, t.apply(uv), false));
     }
 
     #[test]

@@ -8,9 +8,20 @@ use base64::Engine;
 use glam::Vec3;
 use gridtrace::geometry::{Aabb, Ray};
 
+/// The repository's root: the package's folder, or its parent for the command line's package
+/// (`cli/`, whose tests include this file too).
+pub fn repo_root() -> &'static Path {
+    let manifest = Path::new(env!("CARGO_MANIFEST_DIR"));
+    if manifest.join("shaders").is_dir() {
+        manifest
+    } else {
+        manifest.parent().expect("cli/ lies in the repository")
+    }
+}
+
 /// `../shared/models` beside the checkout (present in CI; absent in a bare clone).
 pub fn models_dir() -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/models");
+    let dir = repo_root().join("../shared/models");
     dir.is_dir().then_some(dir)
 }
 
@@ -29,7 +40,7 @@ pub const MODELS: &[(&str, usize)] = &[
 
 /// The scenes committed in `scenes/`.
 pub fn scene_files() -> Vec<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+    let dir = repo_root().join("scenes");
     let mut files: Vec<PathBuf> =
         std::fs::read_dir(dir).map(|d| d.filter_map(|e| e.ok().map(|e| e.path())).collect()).unwrap_or_default();
     files.retain(|p| matches!(p.extension().and_then(|e| e.to_str()), Some("gltf" | "glb")));

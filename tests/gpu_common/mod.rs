@@ -124,7 +124,9 @@ pub const MODELS: &[&str] = &[
 /// Every scene file in `scenes/` (sorted), then every shared model that is present.
 #[allow(dead_code)]
 pub fn scene_paths() -> Vec<std::path::PathBuf> {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    // The repository's root: this package's folder, or its parent for `cli/`'s tests.
+    let manifest = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = if manifest.join("shaders").is_dir() { manifest } else { manifest.parent().expect("cli/ has a parent") };
     let mut paths: Vec<std::path::PathBuf> = std::fs::read_dir(root.join("scenes"))
         .map(|d| d.filter_map(|e| e.ok().map(|e| e.path())).collect())
         .unwrap_or_default();

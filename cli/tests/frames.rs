@@ -3,6 +3,7 @@
 //! killed mid-sequence leaves only complete frames, and running it again completes the sequence
 //! with the same images.
 
+#[path = "../../tests/common/mod.rs"]
 mod common;
 
 use std::path::Path;

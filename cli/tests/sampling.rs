@@ -2,18 +2,19 @@
 //! neighbouring pixels disagree, and beats uniform sampling of the same budget against the f64
 //! reference; the GPU refines the same pixels the CPU does.
 
+#[path = "../../tests/gpu_common/mod.rs"]
 mod gpu_common;
 
 use gpu_common::{assert_parity, context};
 use gridtrace::gpu::{GpuOptions, GpuTracer};
 use gridtrace::grid::{Grid, GridOptions};
-use gridtrace::metrics;
 use gridtrace::render::{adaptive, CpuTracer, ReferenceTracer, RenderSettings};
 use gridtrace::scene::{self, LoadOptions};
+use gridtrace_cli::metrics;
 
 #[test]
 fn adaptive_sampling_beats_uniform_sampling_per_sample_and_the_gpu_agrees() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    let path = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("scenes/cornell-box.gltf");
     let scene = scene::load(&path, &LoadOptions::default()).unwrap();
     let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
     let (w, h) = (96, 96);
@@ -120,7 +121,7 @@ fn area_lights_converge_to_the_exact_irradiance_and_cost_nothing_without_emitter
 #[test]
 fn gpu_area_lights_match_the_cpu() {
     let Some(ctx) = context() else { return };
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
     let mut checked = 0;
     for path in
         [root.join("scenes/cornell-box.gltf"), root.join("../shared/models/CornellBox/CornellBox-Original.gltf")]

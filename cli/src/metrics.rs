@@ -6,8 +6,8 @@ use std::path::Path;
 use glam::Vec3;
 use serde::Serialize;
 
-use crate::error::{Error, Result};
-use crate::output::{read_pfm, to_srgb8};
+use gridtrace::error::{Error, Result};
+use gridtrace::output::{read_pfm, to_srgb8};
 
 /// How far a test image is from a reference.
 #[derive(Clone, Copy, Debug, Serialize)]

@@ -8,7 +8,7 @@ use std::sync::Mutex;
 use gridtrace::job::{AccelChoice, Backend, Event, JobSettings, Outputs, RenderJob};
 
 fn scene(name: &str) -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(name)
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("scenes").join(name)
 }
 
 /// What a job reported, in order, as text.

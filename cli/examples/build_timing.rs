@@ -4,7 +4,7 @@
 //! of the built arrays so two versions of the build can be checked byte for byte.
 //!
 //! ```sh
-//! cargo run --release --features embree --example build_timing -- 15 ../shared/models/Sponza/Sponza.geom.gltf
+//! cargo run --release -p gridtrace-cli --features embree --example build_timing -- 15 ../shared/models/Sponza/Sponza.geom.gltf
 //! ```
 
 use std::hash::{DefaultHasher, Hash, Hasher};
@@ -41,7 +41,7 @@ fn timed<T>(f: impl FnOnce() -> T) -> (T, f64, f64) {
 /// build of `scene` on rayon's threads.
 #[cfg(feature = "embree")]
 fn embree_build(scene: &gridtrace::scene::Scene) -> gridtrace::Result<Option<(f64, f64)>> {
-    use gridtrace::embree::{EmbreeScene, Quality};
+    use gridtrace_cli::embree::{EmbreeScene, Quality};
     let (built, _, cpu) = timed(|| EmbreeScene::build(scene, Quality::Medium, rayon::current_num_threads()));
     Ok(Some((built?.build_ms, cpu)))
 }

@@ -3,6 +3,7 @@
 //! models agree on both paths; and a scene without textures pays for none: the committed
 //! scenes trace exactly the rays and give exactly the images they gave before textures existed.
 
+#[path = "../../tests/gpu_common/mod.rs"]
 mod gpu_common;
 
 use std::path::Path;
@@ -163,6 +164,11 @@ const SIZE: u32 = 64;
 /// Every pixel that sees the quad shows the checker as the analytic UV of its hit point (the
 /// camera ray met with the plane z = 0, in f64) says. Returns the pixels checked.
 fn check_checker(name: &str, image: &RenderOutput, mode: u32) -> usize {
+    check_mapped_checker(name, image, mode, &|u, v| (u, v))
+}
+
+/// [`check_checker`] with the texture coordinates mapped by `map` before the lookup.
+fn check_mapped_checker(name: &str, image: &RenderOutput, mode: u32, map: &dyn Fn(f64, f64) -> (f64, f64)) -> usize {
     let frame = CAMERA.frame(SIZE, SIZE).unwrap();
     let prim = image.prim.as_ref().unwrap();
     let (mut checked, mut worst) = (0, 0.0f64);
@@ -175,7 +181,7 @@ fn check_checker(name: &str, image: &RenderOutput, mode: u32) -> usize {
             let ray = frame.ray(x as f32 + 0.5, y as f32 + 0.5);
             let (o, d) = (ray.origin.as_dvec3(), ray.dir.as_dvec3());
             let p = o + d * (-o.z / d.z);
-            let (u, v) = (U0 + S * (p.x + 1.0) / 2.0, V0 + S * (1.0 - p.y) / 2.0);
+            let (u, v) = map(U0 + S * (p.x + 1.0) / 2.0, V0 + S * (1.0 - p.y) / 2.0);
             let want = expected(u, v, mode);
             let err = (image.color[i].as_dvec3() - want).abs().max_element();
             worst = worst.max(err);
@@ -272,6 +278,79 @@ fn checker_texels_land_where_the_uvs_say_on_the_gpu() {
     }
 }
 
+/// The checker scene at `path` with `KHR_texture_transform` (required) on its base color and
+/// emissive slots, not on its metallic-roughness slot, which shares their texture.
+fn with_transform(path: &Path, offset: [f64; 2], rotation: f64, scale: [f64; 2]) -> std::path::PathBuf {
+    let mut doc: serde_json::Value = serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap();
+    let ext = json!({"KHR_texture_transform": {"offset": offset, "rotation": rotation, "scale": scale}});
+    for slot in ["/materials/0/pbrMetallicRoughness/baseColorTexture", "/materials/0/emissiveTexture"] {
+        if let Some(info) = doc.pointer_mut(slot) {
+            info["extensions"] = ext.clone();
+        }
+    }
+    doc["extensionsUsed"].as_array_mut().unwrap().push(json!("KHR_texture_transform"));
+    doc["extensionsRequired"] = json!(["KHR_texture_transform"]);
+    let out = path.with_extension("transformed.gltf");
+    std::fs::write(&out, serde_json::to_vec(&doc).unwrap()).unwrap();
+    out
+}
+
+/// `KHR_texture_transform`: the checker seen through an offset, a rotation and a scale lands
+/// where the extension's matrix (translation x rotation x scale, worked in f64) maps the UVs,
+/// through every wrap mode, as base color and emission, on the CPU and the GPU; the GPU's pixels
+/// are the CPU's to the bit without a rotation and in 8 bits with one; the metallic-roughness
+/// slot sharing the texture stays untransformed; a non-finite transform is one line of error.
+#[test]
+fn texture_transforms_move_the_texels_where_the_extension_says() {
+    let dir = tempfile::tempdir().unwrap();
+    let ctx = context();
+    for (offset, rotation, scale) in [([0.3, -0.2], 0.0f64, [1.5, 0.75]), ([0.3, -0.2], 0.4, [1.5, 0.75])] {
+        let map = |u: f64, v: f64| {
+            let (s, c) = rotation.sin_cos();
+            (c * scale[0] * u + s * scale[1] * v + offset[0], -s * scale[0] * u + c * scale[1] * v + offset[1])
+        };
+        for (mode, wrap_name) in WRAPS {
+            for emissive in [false, true] {
+                let path = with_transform(&checker_gltf(dir.path(), mode, emissive, false), offset, rotation, scale);
+                let (scene, grid) = load(&path);
+                // One image; the plain texture (which metallic-roughness keeps) and the transformed one.
+                assert_eq!((scene.images.len(), scene.textures.len()), (1, 2));
+                assert!(scene.textures[1].transform.is_some() && scene.textures[0].transform.is_none());
+                let frame = CAMERA.frame(SIZE, SIZE).unwrap();
+                let cpu = CpuTracer::new(&scene, &grid).render(&frame, &settings(), &|_| {});
+                let what = if emissive { "emissive" } else { "base color" };
+                check_mapped_checker(&format!("cpu transformed {wrap_name} {what}"), &cpu, mode, &map);
+                if !emissive {
+                    check_metallic_roughness(&scene, mode);
+                }
+                if let Some(ctx) = &ctx {
+                    let mut tracer =
+                        GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, GpuOptions::default()).unwrap();
+                    let gpu = tracer.render(&frame, &settings(), &|_| {}).unwrap();
+                    check_mapped_checker(&format!("gpu transformed {wrap_name} {what}"), &gpu, mode, &map);
+                    let p = assert_parity(
+                        &format!("transformed checker {wrap_name} {what} (rotation {rotation})"),
+                        &cpu,
+                        &gpu,
+                    );
+                    if rotation == 0.0 {
+                        assert_eq!(p.identical, p.pixels, "without a rotation every pixel is bit-identical");
+                    }
+                }
+            }
+        }
+    }
+    let bad = checker_gltf(dir.path(), 10497, false, false);
+    let text = std::fs::read_to_string(&bad).unwrap().replace(
+        "\"baseColorTexture\":{\"index\":0}",
+        "\"baseColorTexture\":{\"index\":0,\"extensions\":{\"KHR_texture_transform\":{\"scale\":[1e39,1]}}}",
+    );
+    assert!(text.contains("1e39"), "the test edits the slot");
+    std::fs::write(&bad, text).unwrap();
+    let e = scene::load(&bad, &LoadOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("KHR_texture_transform") && e.contains("must be finite") && !e.contains('\n'), "{e}");
+}
+
 /// The shared models with textures, as the README of `../shared/models` lists them.
 const TEXTURED_MODELS: &[&str] = &[
     "BoxTextured/BoxTextured.gltf",
@@ -283,7 +362,7 @@ const TEXTURED_MODELS: &[&str] = &[
 
 #[test]
 fn textured_shared_models_match_on_cpu_and_gpu() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/models");
+    let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("../shared/models");
     if !root.is_dir() {
         println!("../shared/models not present: skipping the textured models");
         return;
@@ -381,7 +460,7 @@ fn render(dir: &Path, before: &Before, backend: &str) -> (Vec<u8>, serde_json::V
 
 /// [`render`] with `extra` arguments.
 fn render_with(dir: &Path, before: &Before, backend: &str, extra: &[&str]) -> (Vec<u8>, serde_json::Value) {
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(before.scene);
+    let scene = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("scenes").join(before.scene);
     let out = dir.join(format!("{}-{backend}.pfm", before.scene));
     let mut args = vec!["render", scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "--width", "96", "-q"];
     args.extend_from_slice(&[backend, "--stats"]);
@@ -409,7 +488,7 @@ fn texture_free_scenes_trace_todays_rays_and_images_on_the_cpu() {
     let dir = tempfile::tempdir().unwrap();
     for before in BEFORE {
         let name = format!("cpu {} {:?}", before.scene, before.args);
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(before.scene);
+        let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("scenes").join(before.scene);
         assert!(!scene::load(&path, &LoadOptions::default()).unwrap().has_textures(), "{name}");
         let (pfm, stats) = render(dir.path(), before, "--cpu");
         assert_untextured(&name, &stats);
@@ -445,7 +524,7 @@ fn texture_free_scenes_trace_todays_rays_and_images_on_the_gpu() {
             let read = |bytes: &[u8], tag: &str| {
                 let path = dir.path().join(tag);
                 std::fs::write(&path, bytes).unwrap();
-                gridtrace::metrics::read_linear(&path).unwrap().2
+                gridtrace_cli::metrics::read_linear(&path).unwrap().2
             };
             let (a, b) = (read(&cpu, "a.pfm"), read(&pfm, "b.pfm"));
             let (a, b) = (gridtrace::output::to_srgb8(&a), gridtrace::output::to_srgb8(&b));

@@ -2,6 +2,7 @@
 //! plane blurs into a disc of the circle-of-confusion diameter, a point on it stays sharp, and
 //! the CPU, the GPU and the f64 reference render the same lens.
 
+#[path = "../../tests/common/mod.rs"]
 mod common;
 
 use std::path::Path;

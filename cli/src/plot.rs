@@ -16,8 +16,8 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use crate::bench::BenchResult;
-use crate::error::{Error, Result};
-use crate::output;
+use gridtrace::error::{Error, Result};
+use gridtrace::output;
 
 /// Plot size in pixels.
 pub const SIZE: (u32, u32) = (800, 500);

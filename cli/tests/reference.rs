@@ -4,9 +4,9 @@
 use glam::Vec3;
 use gridtrace::camera::Camera;
 use gridtrace::grid::{Grid, GridOptions};
-use gridtrace::metrics;
 use gridtrace::render::{AovSet, CpuTracer, ReferenceTracer, RenderSettings};
 use gridtrace::scene::{self, LoadOptions, Scene};
+use gridtrace_cli::metrics;
 
 fn ulps(a: f32, b: f32) -> u32 {
     (a.to_bits() as i64 - b.to_bits() as i64).unsigned_abs() as u32
@@ -54,7 +54,7 @@ fn reference_depth_is_exact_to_f32_rounding_far_away() {
 /// On an ordinary scene the reference renders what the CPU tracer renders, samples and all.
 #[test]
 fn reference_agrees_with_the_cpu_tracer() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    let path = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("scenes/cornell-box.gltf");
     let scene = scene::load(&path, &LoadOptions::default()).unwrap();
     let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
     let settings = RenderSettings {

@@ -1,6 +1,7 @@
 //! The `gridtrace` binary end to end: it renders real files, reports valid statistics, and
 //! refuses bad input with one clear line, a non-zero exit and no output file.
 
+#[path = "../../tests/common/mod.rs"]
 mod common;
 
 use std::path::{Path, PathBuf};
@@ -15,7 +16,7 @@ fn gridtrace(args: &[&str]) -> Output {
 
 /// A scene that exists in every clone: the committed Cornell box, or a generated one.
 fn some_scene(dir: &Path) -> PathBuf {
-    let committed = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    let committed = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("scenes/cornell-box.gltf");
     if committed.exists() {
         return committed;
     }
@@ -436,7 +437,7 @@ fn bench_quick_preset_runs_end_to_end_and_writes_json_lines() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("quick.jsonl");
     let plots = dir.path().join("plots");
-    let sweep = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/sweep-quick.json");
+    let sweep = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("benches/sweep-quick.json");
     let r = gridtrace(&["bench", s(&sweep), "--out", s(&out), "--plots", s(&plots), "-q"]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let text = std::fs::read_to_string(&out).unwrap();
@@ -546,7 +547,7 @@ fn bench_quick_preset_runs_end_to_end_and_writes_json_lines() {
 
 /// The four plots exist, are 800x500 PNGs, and are not blank: drawn pixels of several colors.
 fn assert_plots(dir: &Path) {
-    for name in gridtrace::plot::PLOT_FILES {
+    for name in gridtrace_cli::plot::PLOT_FILES {
         let img = image::open(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}")).to_rgb8();
         assert_eq!(img.dimensions(), (800, 500), "{name}");
         let drawn = img.pixels().filter(|p| p.0 != [255, 255, 255]).count();

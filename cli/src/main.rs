@@ -15,7 +15,8 @@ use gridtrace::light_buffer::LightBufferOptions;
 use gridtrace::render::AovSet;
 use gridtrace::scene::LoadOptions;
 use gridtrace::stats;
-use gridtrace::{metrics, output, two_level, Error};
+use gridtrace::{output, two_level, Error};
+use gridtrace_cli::metrics;
 
 #[derive(Parser)]
 #[command(name = "gridtrace", version, about = "Ray tracing through a uniform grid, on the CPU or the GPU")]
@@ -394,7 +395,7 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    // For tests/docs.rs, which checks that every command in the docs parses: with this set, the
+    // For cli/tests/docs.rs, which checks that every command in the docs parses: with this set, the
     // command stops once clap has accepted its arguments, before it reads or writes anything.
     if std::env::var_os("GRIDTRACE_PARSE_ONLY").is_some() {
         return ExitCode::SUCCESS;
@@ -449,12 +450,12 @@ fn main() -> ExitCode {
 }
 
 fn bench(args: BenchArgs) -> Result<(), Error> {
-    use gridtrace::bench::{
+    use gridtrace_cli::bench::{
         embree_row, ratio_row, render_reference, run_config, run_embree, scaling_row, table_row, triangle_series,
         BenchConfig, BenchResult, PreparedScene, Sweep, EMBREE_HEADER, RATIO_HEADER, REFERENCE_LIGHT_SAMPLES,
         SCALING_HEADER, TABLE_HEADER,
     };
-    use gridtrace::plot::{self, Scaling};
+    use gridtrace_cli::plot::{self, Scaling};
     let sweep = Sweep::load(&args.sweep)?;
     if let Some(out) = &args.out {
         output::check_writable(out)?;
@@ -505,7 +506,7 @@ fn bench(args: BenchArgs) -> Result<(), Error> {
     // feature missing on a backend) does not stop the sweep: the note says which and why.
     let mut run = |prepared: &PreparedScene,
                    config: &BenchConfig,
-                   reference: Option<&gridtrace::bench::Reference>,
+                   reference: Option<&gridtrace_cli::bench::Reference>,
                    series: &str| {
         bar.set_message(format!("{} {}", prepared.name, config.name));
         if config.backend == "gpu" && gpu.is_none() {
@@ -634,15 +635,15 @@ fn bench(args: BenchArgs) -> Result<(), Error> {
 }
 
 fn replot(args: PlotArgs) -> Result<(), Error> {
-    let results = gridtrace::bench::read_results(&args.results)?;
-    gridtrace::plot::prepare_dir(&args.plots)?;
+    let results = gridtrace_cli::bench::read_results(&args.results)?;
+    gridtrace_cli::plot::prepare_dir(&args.plots)?;
     print_slopes(&results);
     write_plots(&args.plots, &results)
 }
 
 /// The least-squares slopes of the scaling series, one line each on stdout.
-fn print_slopes(results: &[gridtrace::bench::BenchResult]) {
-    use gridtrace::plot::{self, Scaling};
+fn print_slopes(results: &[gridtrace_cli::bench::BenchResult]) {
+    use gridtrace_cli::plot::{self, Scaling};
     for s in [Scaling::Triangles, Scaling::Pixels] {
         for f in plot::scaling_fits(results, s) {
             let x = if s == Scaling::Triangles { "triangles" } else { "pixels" };
@@ -662,8 +663,8 @@ fn print_slopes(results: &[gridtrace::bench::BenchResult]) {
 }
 
 /// Writes the plots and says on stderr what was written, skipped, and whether text was drawn.
-fn write_plots(dir: &std::path::Path, results: &[gridtrace::bench::BenchResult]) -> Result<(), Error> {
-    use gridtrace::plot;
+fn write_plots(dir: &std::path::Path, results: &[gridtrace_cli::bench::BenchResult]) -> Result<(), Error> {
+    use gridtrace_cli::plot;
     let report = plot::write_plots(dir, results)?;
     if report.font.is_none() {
         eprintln!(

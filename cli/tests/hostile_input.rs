@@ -595,7 +595,7 @@ fn legal_oddities_keep_rendering() {
 fn a_panic_is_one_line_and_exit_70() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("x.png");
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    let scene = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("scenes/cornell-box.gltf");
     let r = Command::new(env!("CARGO_BIN_EXE_gridtrace"))
         .args(["render", scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "--width", "8"])
         .env("GRIDTRACE_PANIC_FOR_TEST", "1")
@@ -604,7 +604,9 @@ fn a_panic_is_one_line_and_exit_70() {
     let stderr = String::from_utf8_lossy(&r.stderr);
     assert_eq!(r.status.code(), Some(70), "{stderr}");
     assert_eq!(stderr.lines().count(), 1, "{stderr}");
-    assert!(stderr.starts_with("error: internal error (panic asked for by GRIDTRACE_PANIC_FOR_TEST at src/main.rs:"));
+    assert!(
+        stderr.starts_with("error: internal error (panic asked for by GRIDTRACE_PANIC_FOR_TEST at cli/src/main.rs:")
+    );
     assert!(!out.exists());
 }
 
@@ -614,7 +616,7 @@ fn a_panic_is_one_line_and_exit_70() {
 fn a_closed_stdout_ends_quietly() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("x.png");
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    let scene = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("scenes/cornell-box.gltf");
     let (reader, writer) = std::io::pipe().unwrap();
     drop(reader);
     let r = Command::new(env!("CARGO_BIN_EXE_gridtrace"))
@@ -632,7 +634,7 @@ fn a_closed_stdout_ends_quietly() {
 fn flags_out_of_range_are_refused() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("x.png");
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    let scene = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("scenes/cornell-box.gltf");
     for (flag, value, expect) in [
         ("--exposure", "nan", "--exposure NaN must be between"),
         ("--exposure", "inf", "--exposure inf must be between"),
@@ -657,7 +659,7 @@ fn flags_out_of_range_are_refused() {
 fn combined_work_is_bounded() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("x.png");
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    let scene = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("scenes/cornell-box.gltf");
     // 1024 x 1024 x 1024 spp x (1 + its lights + 4096 area samples) > 4.3e12 rays > 2^40.
     let r = Command::new(env!("CARGO_BIN_EXE_gridtrace"))
         .args(["render", scene.to_str().unwrap(), "-o", out.to_str().unwrap()])
@@ -846,7 +848,7 @@ fn reads_outside_the_scene_folder_follow_the_confinement_option() {
 fn an_image_larger_than_memory_is_refused_up_front() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("x.png");
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    let scene = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("scenes/cornell-box.gltf");
     let run = |cap: &str| {
         Command::new(env!("CARGO_BIN_EXE_gridtrace"))
             .args([

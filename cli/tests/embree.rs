@@ -5,14 +5,14 @@
 
 use std::process::Command;
 
-use gridtrace::bench::{run_embree, EmbreeSweep, PreparedScene, SceneEntry};
-use gridtrace::embree::{measure, EmbreeScene, Quality};
 use gridtrace::geometry::Ray;
 use gridtrace::grid::{Grid, GridOptions};
 use gridtrace::render::{CpuTracer, RenderSettings};
+use gridtrace_cli::bench::{run_embree, EmbreeSweep, PreparedScene, SceneEntry};
+use gridtrace_cli::embree::{measure, EmbreeScene, Quality};
 
 fn cornell() -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf")
+    std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("scenes/cornell-box.gltf")
 }
 
 /// The rays Embree gets are the rays gridtrace traces: as many camera and shadow rays as the
@@ -103,7 +103,7 @@ fn bench_prints_embree_and_the_ratios() {
     assert!(stdout.contains("vs Embree 1-ray"), "{stdout}");
     let ratio_line = stdout.lines().find(|l| l.starts_with("| cornell-box.gltf | cpu | cpu |") && l.contains("x /"));
     assert!(ratio_line.is_some(), "{stdout}");
-    let results = gridtrace::bench::read_results(&out).unwrap();
+    let results = gridtrace_cli::bench::read_results(&out).unwrap();
     let e = results[0].embree.as_ref().expect("the row carries Embree's figures");
     assert_eq!(e.primary_rays, results[0].primary_rays);
 }

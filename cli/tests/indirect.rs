@@ -3,6 +3,7 @@
 //! reference agrees, the README's Cornell box loses its black faces on both, and bad settings
 //! are one line of error.
 
+#[path = "../../tests/common/mod.rs"]
 mod common;
 
 use std::path::Path;
@@ -113,7 +114,7 @@ fn gridtrace(args: &[&str]) -> std::process::Output {
 #[test]
 fn the_cornell_box_is_lit_by_its_bounces_and_says_so() {
     let dir = tempfile::tempdir().unwrap();
-    let cornell = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    let cornell = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("scenes/cornell-box.gltf");
     let dark_share = |bounces: &str| {
         let out = dir.path().join(format!("cornell-{bounces}.pfm"));
         let run = gridtrace(&["render", cornell.to_str().unwrap(), "-o", out.to_str().unwrap(), "--width", "48"]);
@@ -171,7 +172,7 @@ fn the_cornell_box_is_lit_by_its_bounces_and_says_so() {
 #[test]
 fn bad_bounce_settings_are_one_line_and_no_file() {
     let dir = tempfile::tempdir().unwrap();
-    let cornell = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    let cornell = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("scenes/cornell-box.gltf");
     let out = dir.path().join("out.png");
     for (args, says) in [
         (&["--bounces", "65"][..], "--bounces 65 must be at most 64"),

@@ -2,6 +2,7 @@
 //! clear line for an adapter that does not exist. Skips (with a reason) when no adapter exists,
 //! except on CI, where that fails.
 
+#[path = "../../tests/gpu_common/mod.rs"]
 mod gpu_common;
 
 use std::path::Path;
@@ -16,7 +17,7 @@ fn have_adapter() -> bool {
 }
 
 fn scene() -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf").to_string_lossy().into_owned()
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("scenes/cornell-box.gltf").to_string_lossy().into_owned()
 }
 
 #[test]
@@ -94,7 +95,7 @@ fn gpu_aov_files_match_cpu_files_within_parity_tolerances() {
     if !have_adapter() {
         return;
     }
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/many-nodes.gltf");
+    let scene = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("scenes/many-nodes.gltf");
     if !scene.exists() {
         return;
     }

@@ -4,6 +4,7 @@
 //! glass scenes and on the shared models that have them; `--max-depth 0` and scenes without
 //! mirrors or glass trace exactly the rays of direct light.
 
+#[path = "../../tests/gpu_common/mod.rs"]
 mod gpu_common;
 
 use std::path::Path;
@@ -270,7 +271,7 @@ fn mirror_and_glass_scenes_match_on_cpu_and_gpu() {
 }
 
 fn models() -> Option<std::path::PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/models");
+    let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("../shared/models");
     if dir.exists() {
         Some(dir)
     } else {
@@ -353,7 +354,7 @@ fn scenes_without_mirrors_or_glass_and_depth_zero_pay_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let gpu = context().is_some();
     for name in ["cornell-box.gltf", "many-nodes.gltf"] {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(name);
+        let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("scenes").join(name);
         assert!(!scene::load(&path, &LoadOptions::default()).unwrap().has_ray_tree(), "{name}");
         for backend in if gpu { &["--cpu", "--gpu"][..] } else { &["--cpu"][..] } {
             let (a, image) = cli(&path, &dir.path().join("a.pfm"), &[backend]);
@@ -378,7 +379,7 @@ fn scenes_without_mirrors_or_glass_and_depth_zero_pay_nothing() {
 #[test]
 fn bad_depths_and_materials_are_one_line_errors() {
     let dir = tempfile::tempdir().unwrap();
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    let scene = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("scenes/cornell-box.gltf");
     let run = |scene: &Path, extra: &[&str]| {
         let out = dir.path().join("x.png");
         let mut args = vec!["render", scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "--width", "8", "-q"];

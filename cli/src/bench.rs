@@ -15,19 +15,19 @@ use std::time::Instant;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-use crate::accel::{AccelKind, AccelOptions, Structure};
-use crate::camera::{Camera, CameraOverrides};
-use crate::error::{Error, Result};
-use crate::gpu::{GpuContext, GpuOptions, GpuTracer};
-use crate::grid::{Grid, GridOptions, Storage, DEFAULT_DENSITY};
-use crate::light_buffer::{LightBuffer, LightBufferOptions};
 use crate::metrics;
-use crate::render::{
+use gridtrace::accel::{AccelKind, AccelOptions, Structure};
+use gridtrace::camera::{Camera, CameraOverrides};
+use gridtrace::error::{Error, Result};
+use gridtrace::gpu::{GpuContext, GpuOptions, GpuTracer};
+use gridtrace::grid::{Grid, GridOptions, Storage, DEFAULT_DENSITY};
+use gridtrace::light_buffer::{LightBuffer, LightBufferOptions};
+use gridtrace::render::{
     adaptive, CpuTracer, ReferenceTracer, RenderOutput, RenderSettings, TraceShadeSplit, MAX_LIGHT_SAMPLES, MAX_SPP,
     REFERENCE_SPP,
 };
-use crate::scene::{self, procedural, LoadOptions, Scene};
-use crate::two_level::TwoLevelOptions;
+use gridtrace::scene::{self, procedural, LoadOptions, Scene};
+use gridtrace::two_level::TwoLevelOptions;
 
 /// What the reference images are, in words (also in every JSON line that has error metrics):
 /// the f64 reference renderer ([`ReferenceTracer`], `render --reference`) at a high sample
@@ -262,7 +262,9 @@ pub fn run_embree(prepared: &PreparedScene, sweep: &EmbreeSweep, repetitions: us
 /// Without the `embree` feature there is no Embree to measure.
 #[cfg(not(feature = "embree"))]
 pub fn run_embree(_: &PreparedScene, _: &EmbreeSweep, _: usize) -> Result<EmbreeRates> {
-    Err(Error::NotYet("this build has no Embree: build with `--features embree` (needs libembree-dev)".into()))
+    Err(Error::NotYet(
+        "this build has no Embree: build gridtrace-cli with `--features embree` (needs libembree-dev)".into(),
+    ))
 }
 
 /// gridtrace's primary and shadow rates as the CPU-speed issue defines them:
@@ -529,7 +531,7 @@ impl Sweep {
         // samples, per sample) within what one render may cast, as `render` checks its own.
         for c in &configs {
             for &(width, height) in &sizes {
-                if let Err(e) = crate::render::check_work(width, height, c.spp, 2 + c.light_samples as u64) {
+                if let Err(e) = gridtrace::render::check_work(width, height, c.spp, 2 + c.light_samples as u64) {
                     return invalid(format!("config \"{}\": {e}", c.name));
                 }
             }
@@ -984,7 +986,7 @@ mod tests {
 
     #[test]
     fn every_committed_preset_loads() {
-        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("benches");
+        let dir = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("benches");
         let mut presets: Vec<_> = std::fs::read_dir(&dir)
             .unwrap()
             .filter_map(|e| e.ok().map(|e| e.path()))

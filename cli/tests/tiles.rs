@@ -4,6 +4,7 @@
 //! (PNG and PFM, with the features whose samples are hashed by pixel); bad tiles and bad
 //! stitches are one line and write nothing.
 
+#[path = "../../tests/gpu_common/mod.rs"]
 mod gpu_common;
 
 use std::path::{Path, PathBuf};
@@ -18,7 +19,7 @@ fn gridtrace(args: &[&str]) -> Output {
 }
 
 fn cornell() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf")
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("scenes/cornell-box.gltf")
 }
 
 fn s(p: &Path) -> &str {

@@ -37,7 +37,7 @@ use std::process::Command;
 use std::sync::Mutex;
 
 fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
 }
 
 /// The Markdown files whose commands are checked.
@@ -467,19 +467,23 @@ fn check_inputs(args: &[String]) -> Result<(), String> {
     Ok(())
 }
 
-/// Checks what a cargo command names: examples, tests, benches, features.
+/// Checks what a cargo command names: examples, tests, benches, features (of the renderer's
+/// package at the root or the command line's in `cli/`).
 fn check_cargo(args: &[String]) -> Result<(), String> {
-    let manifest = read(&root().join("Cargo.toml"));
+    let manifest = read(&root().join("Cargo.toml")) + &read(&root().join("cli/Cargo.toml"));
+    let in_either = |kind: &str, name: &str| {
+        root().join(format!("{kind}/{name}.rs")).exists() || root().join(format!("cli/{kind}/{name}.rs")).exists()
+    };
     let mut i = 0;
     while i < args.len() {
         let a = args[i].as_str();
         let value = args.get(i + 1).map(String::as_str).unwrap_or("");
         match a {
             "--" => break,
-            "--example" if !root().join(format!("examples/{value}.rs")).exists() => {
+            "--example" if !in_either("examples", value) => {
                 return Err(format!("no example `{value}`"));
             }
-            "--test" if !root().join(format!("tests/{value}.rs")).exists() => {
+            "--test" if !in_either("tests", value) => {
                 return Err(format!("no test `{value}`"));
             }
             "--bench" if !manifest.contains(&format!("name = \"{value}\"")) => {

@@ -17,12 +17,12 @@ use embree::sys::{
 use rayon::prelude::*;
 
 use crate::bench::EmbreeRates;
-use crate::camera::CameraFrame;
-use crate::geometry::Ray;
-use crate::grid::TraversalCounters;
-use crate::render::CpuTracer;
-use crate::scene::Scene;
-use crate::{Error, Result};
+use gridtrace::camera::CameraFrame;
+use gridtrace::geometry::Ray;
+use gridtrace::grid::TraversalCounters;
+use gridtrace::render::CpuTracer;
+use gridtrace::scene::Scene;
+use gridtrace::{Error, Result};
 
 /// Embree's invalid geometry id: the ray hit nothing.
 const INVALID_ID: u32 = u32::MAX;

@@ -79,6 +79,29 @@ pub struct BenchConfig {
     /// apply to the uniform grid.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub accel: Option<String>,
+    /// Diffuse bounces, path traced (`render --bounces`); such rows are measured against a
+    /// reference that follows as many.
+    #[serde(default)]
+    pub bounces: u32,
+    /// Thin-lens diameter (`render --aperture`; 0: a pinhole); needs `focus_distance`. Such rows
+    /// are measured against a reference through the same lens.
+    #[serde(default)]
+    pub aperture: f32,
+    /// Distance the lens focuses at, in scene units (`render --focus-distance`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub focus_distance: Option<f32>,
+}
+
+/// What a configuration's reference image must model besides the scene's point lights: area
+/// lights (sampled [`REFERENCE_LIGHT_SAMPLES`] times), diffuse bounces and a thin lens.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReferenceModel {
+    /// Area-light samples per shaded point (0: emissive triangles only glow).
+    pub light_samples: u32,
+    /// Diffuse bounces.
+    pub bounces: u32,
+    /// Aperture and focus distance (aperture 0: a pinhole).
+    pub lens: (f32, f32),
 }
 
 /// Largest generated height field of a triangle-scaling series.
@@ -106,6 +129,13 @@ impl BenchConfig {
         if self.spp == 0 || self.spp > MAX_SPP {
             return Err(format!("spp {} must be between 1 and {MAX_SPP}", self.spp));
         }
+        if self.bounces > gridtrace::render::ray_tree::MAX_BOUNCES {
+            return Err(format!("bounces {} must be at most {}", self.bounces, gridtrace::render::ray_tree::MAX_BOUNCES));
+        }
+        if self.aperture != 0.0 && self.focus_distance.is_none() {
+            return Err(format!("aperture {} needs a focus_distance", self.aperture));
+        }
+        gridtrace::camera::ThinLens::new(self.aperture, self.focus_distance.unwrap_or(1.0)).map_err(|e| e.to_string())?;
         if self.light_samples > MAX_LIGHT_SAMPLES {
             return Err(format!("light_samples {} must be at most {MAX_LIGHT_SAMPLES}", self.light_samples));
         }
@@ -134,7 +164,24 @@ impl BenchConfig {
             adaptive: None,
             light_samples: 0,
             accel: None,
+            bounces: 0,
+            aperture: 0.0,
+            focus_distance: None,
         }
+    }
+
+    /// What this configuration's reference image must model.
+    pub fn reference_model(&self) -> ReferenceModel {
+        ReferenceModel {
+            light_samples: if self.light_samples > 0 { REFERENCE_LIGHT_SAMPLES } else { 0 },
+            bounces: self.bounces,
+            lens: (self.aperture, self.focus_distance.unwrap_or(1.0)),
+        }
+    }
+
+    /// The thin lens of this configuration (`None`: a pinhole).
+    pub fn lens(&self) -> Result<Option<gridtrace::camera::ThinLens>> {
+        gridtrace::camera::ThinLens::new(self.aperture, self.focus_distance.unwrap_or(1.0))
     }
 
     /// The structure this configuration renders with.
@@ -600,6 +647,10 @@ pub struct BenchResult {
     /// Shadow rays of one render (likewise).
     #[serde(default)]
     pub shadow_rays: u64,
+    /// Rays of every kind (camera, shadow, reflection, refraction, bounces) over the pixels:
+    /// the size of a pixel's ray tree, all samples; 0 in older result files.
+    #[serde(default)]
+    pub rays_per_pixel: f64,
     /// All rays (primary and shadow) per second (millions), over the median render time.
     pub mrays_per_s: f64,
     /// Primary rays per second (millions), from the primary-only render.
@@ -745,14 +796,17 @@ pub struct Reference {
     pub render_ms: f64,
 }
 
-/// Renders `prepared`'s reference image: the f64 reference renderer at `spp`, sampling the
-/// area light `light_samples` times per shaded point (0: emissive triangles only glow).
-pub fn render_reference(prepared: &PreparedScene, spp: u32, light_samples: u32) -> Result<Reference> {
+/// Renders `prepared`'s reference image: the f64 reference renderer at `spp`, modelling what
+/// `model` says (area-light samples, diffuse bounces, a thin lens).
+pub fn render_reference(prepared: &PreparedScene, spp: u32, model: ReferenceModel) -> Result<Reference> {
     let grid = Grid::build(&prepared.scene, &GridOptions::default())?;
     let settings = RenderSettings { width: prepared.width, height: prepared.height, spp, ..Default::default() };
     settings.validate()?;
-    let frame = prepared.camera.frame(settings.width, settings.height)?;
-    let tracer = ReferenceTracer::new(&prepared.scene, &grid).with_area_lights(light_samples);
+    let lens = gridtrace::camera::ThinLens::new(model.lens.0, model.lens.1)?;
+    let frame = prepared.camera.frame(settings.width, settings.height)?.with_lens(lens);
+    let tracer = ReferenceTracer::new(&prepared.scene, &grid)
+        .with_area_lights(model.light_samples)
+        .with_bounces(model.bounces);
     let out = tracer.render(&frame, &settings, &|_| {});
     Ok(Reference { spp, color: out.color, render_ms: out.render_ms })
 }
@@ -784,7 +838,7 @@ pub fn run_config(
     let accel = structure.as_accel();
     let settings = RenderSettings { width, height, spp: config.spp, ..Default::default() };
     settings.validate()?;
-    let frame = prepared.camera.frame(settings.width, settings.height)?;
+    let frame = prepared.camera.frame(settings.width, settings.height)?.with_lens(config.lens()?);
     let light_buffer = (config.light_buffer > 0).then(|| {
         let tris: Vec<_> = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
         LightBuffer::build(scene, &tris, &LightBufferOptions { resolution: config.light_buffer, ..Default::default() })
@@ -813,7 +867,8 @@ pub fn run_config(
                 .with_mailbox(mailbox)
                 .with_packets(packets)
                 .with_light_buffer(light_buffer.as_ref(), false)
-                .with_area_lights(config.light_samples);
+                .with_area_lights(config.light_samples)
+                .with_bounces(config.bounces);
             let dark_tracer = CpuTracer::new(&dark, accel).with_mailbox(mailbox).with_packets(packets);
             let lit = timed(&mut || match config.adaptive {
                 Some(threshold) => adaptive::render(&mut &tracer, &frame, &settings, threshold).map(|r| r.0),
@@ -832,6 +887,7 @@ pub fn run_config(
             let options = GpuOptions {
                 mailbox,
                 light_samples: config.light_samples,
+                bounces: config.bounces,
                 phase_timing: true,
                 packets: config.packets.unwrap_or(defaults.packets),
                 ..defaults
@@ -839,7 +895,7 @@ pub fn run_config(
             let lb = light_buffer.as_ref();
             let mut t = GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, scene, accel, lb, options)?;
             let mut td =
-                GpuTracer::new(&ctx.device, &ctx.queue, &dark, accel, GpuOptions { light_samples: 0, ..options })?;
+                GpuTracer::new(&ctx.device, &ctx.queue, &dark, accel, GpuOptions { light_samples: 0, bounces: 0, ..options })?;
             let lit = timed(&mut || match config.adaptive {
                 Some(threshold) => adaptive::render(&mut t, &frame, &settings, threshold).map(|r| r.0),
                 None => t.render(&frame, &settings, &|_| {}),
@@ -892,6 +948,10 @@ pub fn run_config(
         mrays_per_s: rate(out.primary.rays + out.shadow.rays, render_ms_median),
         primary_rays: out.primary.rays,
         shadow_rays: out.shadow.rays,
+        rays_per_pixel: per(
+            out.primary.rays + out.shadow.rays + out.reflection.rays + out.refraction.rays + out.indirect.rays,
+            width as u64 * height as u64,
+        ),
         primary_mrays_per_s: rate(dark_out.primary.rays, primary_only_ms_median),
         shadow_mrays_per_s: rate(out.shadow.rays, shadow_ms),
         primary_cells_per_ray: per(out.primary.cells, out.primary.rays),
@@ -926,7 +986,7 @@ pub fn table_row(r: &BenchResult) -> String {
         (p, _) => opt(p, 2),
     };
     format!(
-        "| {} | {} | {} | {} | {:.1} ({:.1}-{:.1}) | {:.1} | {:.2} | {:.2} | {:.2} | {:.1} / {:.1} | {:.1} / {:.1} | {:.2} | {} | {} | {} |",
+        "| {} | {} | {} | {} | {:.1} ({:.1}-{:.1}) | {:.1} | {:.2} | {:.2} | {:.2} | {:.1} / {:.1} | {:.1} / {:.1} | {:.2} | {} | {} | {} | {:.2} |",
         r.scene,
         r.config.name,
         r.config.backend,
@@ -946,11 +1006,12 @@ pub fn table_row(r: &BenchResult) -> String {
         opt(r.rmse, 5),
         psnr,
         opt(r.flip, 4),
+        r.rays_per_pixel,
     )
 }
 
 /// The header matching [`table_row`].
-pub const TABLE_HEADER: &str = "| scene | config | backend | spp | render ms median (min-max) | shadow ms | Mrays/s | primary Mrays/s | shadow Mrays/s | primary cells / tests per ray | shadow cells / tests per ray | memory MiB | RMSE | PSNR dB | FLIP |\n| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |";
+pub const TABLE_HEADER: &str = "| scene | config | backend | spp | render ms median (min-max) | shadow ms | Mrays/s | primary Mrays/s | shadow Mrays/s | primary cells / tests per ray | shadow cells / tests per ray | memory MiB | RMSE | PSNR dB | FLIP | rays / px |\n| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |";
 
 /// One markdown row of a scaling series.
 pub fn scaling_row(r: &BenchResult) -> String {
@@ -1051,6 +1112,20 @@ mod tests {
         assert!(err(&with_config(r#"{"name": "a", "light_samples": 100000}"#)).contains("light_samples 100000"));
         assert!(err(&with_config(r#"{"name": "a", "spp": 2, "adaptive": 0.1}"#)).contains("--spp 4 or more"));
         assert!(err(&with_config(r#"{"name": "a", "accel": "bvh"}"#)).contains("unknown accel bvh"));
+        assert!(err(&with_config(r#"{"name": "a", "bounces": 1000}"#)).contains("bounces 1000 must be at most"));
+        assert!(err(&with_config(r#"{"name": "a", "aperture": 0.1}"#)).contains("needs a focus_distance"));
+        assert!(err(&with_config(r#"{"name": "a", "aperture": -1, "focus_distance": 2}"#)).contains("--aperture -1"));
+        // Each factor asks for a reference that models it; the same factors share one.
+        let models = |c: &str| sweep(&with_config(c)).unwrap().configs[0].reference_model();
+        let plain = models(r#"{"name": "a", "spp": 4}"#);
+        assert_eq!(plain, models(r#"{"name": "b", "spp": 16, "packets": false}"#));
+        for other in [
+            r#"{"name": "a", "bounces": 1}"#,
+            r#"{"name": "a", "light_samples": 2}"#,
+            r#"{"name": "a", "aperture": 0.1, "focus_distance": 2}"#,
+        ] {
+            assert_ne!(models(other), plain, "{other}");
+        }
         let huge = r#"{"scenes": [], "width": 8192, "height": 8192, "repetitions": 1, "configs": [{"name": "a", "spp": 4096, "light_samples": 64}]}"#;
         assert!(err(huge).contains("more than the"), "{}", err(huge));
         let forever =
@@ -1072,7 +1147,7 @@ mod tests {
     #[test]
     fn error_metrics_fall_with_samples_and_vanish_against_oneself() {
         let prepared = PreparedScene::new("hf".into(), procedural::height_field(800), 48, 32).unwrap();
-        let reference = render_reference(&prepared, 16, 0).unwrap();
+        let reference = render_reference(&prepared, 16, BenchConfig::baseline().reference_model()).unwrap();
         let run = |spp: u32, reference: &Reference| {
             let config = BenchConfig { spp, ..BenchConfig::baseline() };
             run_config(&prepared, 1, &config, None, Some(reference)).unwrap()

@@ -452,7 +452,7 @@ fn main() -> ExitCode {
 fn bench(args: BenchArgs) -> Result<(), Error> {
     use gridtrace_cli::bench::{
         embree_row, ratio_row, render_reference, run_config, run_embree, scaling_row, table_row, triangle_series,
-        BenchConfig, BenchResult, PreparedScene, Sweep, EMBREE_HEADER, RATIO_HEADER, REFERENCE_LIGHT_SAMPLES,
+        BenchConfig, BenchResult, PreparedScene, Sweep, EMBREE_HEADER, RATIO_HEADER, ReferenceModel,
         SCALING_HEADER, TABLE_HEADER,
     };
     use gridtrace_cli::plot::{self, Scaling};
@@ -538,24 +538,32 @@ fn bench(args: BenchArgs) -> Result<(), Error> {
             }
         };
         let spp = entry.reference_spp(&sweep);
-        bar.set_message(format!("{} reference, {spp} spp", prepared.name));
-        // Rows with area lights are measured against a reference that samples them too.
-        let area_reference = if sweep.configs.iter().any(|c| c.light_samples > 0) {
-            render_reference(&prepared, spp, REFERENCE_LIGHT_SAMPLES).ok()
-        } else {
-            None
-        };
-        let reference = match render_reference(&prepared, spp, 0) {
-            Ok(r) => {
-                let secs = r.render_ms / 1e3;
-                bar.suspend(|| eprintln!("note: {} reference: CPU, {spp} spp, {secs:.1} s", prepared.name));
-                Some(r)
+        // One reference per model the configurations need (area lights, bounces, a lens),
+        // each rendered the first time a configuration asks for it.
+        let mut references: Vec<(ReferenceModel, Option<gridtrace_cli::bench::Reference>)> = Vec::new();
+        for config in &sweep.configs {
+            let model = config.reference_model();
+            if !references.iter().any(|(m, _)| *m == model) {
+                bar.set_message(format!("{} reference, {spp} spp", prepared.name));
+                let reference = match render_reference(&prepared, spp, model) {
+                    Ok(r) => {
+                        let secs = r.render_ms / 1e3;
+                        let what = if model == BenchConfig::baseline().reference_model() {
+                            String::new()
+                        } else {
+                            format!(" ({model:?})")
+                        };
+                        bar.suspend(|| eprintln!("note: {} reference{what}: CPU, {spp} spp, {secs:.1} s", prepared.name));
+                        Some(r)
+                    }
+                    Err(e) => {
+                        bar.suspend(|| eprintln!("note: {} has no reference image, so no error metrics: {e}", prepared.name));
+                        None
+                    }
+                };
+                references.push((model, reference));
             }
-            Err(e) => {
-                bar.suspend(|| eprintln!("note: {} has no reference image, so no error metrics: {e}", prepared.name));
-                None
-            }
-        };
+        }
         for config in &sweep.configs {
             if !entry.allows(config) {
                 let max = entry.max_spp.unwrap_or(0);
@@ -568,7 +576,8 @@ fn bench(args: BenchArgs) -> Result<(), Error> {
                 bar.inc(1);
                 continue;
             }
-            let reference = if config.light_samples > 0 { area_reference.as_ref() } else { reference.as_ref() };
+            let model = config.reference_model();
+            let reference = references.iter().find(|(m, _)| *m == model).and_then(|(_, r)| r.as_ref());
             run(&prepared, config, reference, "sweep");
         }
         if let Some(e) = &sweep.embree {

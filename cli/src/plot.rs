@@ -626,6 +626,7 @@ mod tests {
             shadow_search_ms_median: None,
             primary_rays: 1,
             shadow_rays: 0,
+            rays_per_pixel: 1.0,
             mrays_per_s: 1.0,
             primary_mrays_per_s: 1.0,
             shadow_mrays_per_s: 0.0,

@@ -130,12 +130,17 @@ impl BenchConfig {
             return Err(format!("spp {} must be between 1 and {MAX_SPP}", self.spp));
         }
         if self.bounces > gridtrace::render::ray_tree::MAX_BOUNCES {
-            return Err(format!("bounces {} must be at most {}", self.bounces, gridtrace::render::ray_tree::MAX_BOUNCES));
+            return Err(format!(
+                "bounces {} must be at most {}",
+                self.bounces,
+                gridtrace::render::ray_tree::MAX_BOUNCES
+            ));
         }
         if self.aperture != 0.0 && self.focus_distance.is_none() {
             return Err(format!("aperture {} needs a focus_distance", self.aperture));
         }
-        gridtrace::camera::ThinLens::new(self.aperture, self.focus_distance.unwrap_or(1.0)).map_err(|e| e.to_string())?;
+        gridtrace::camera::ThinLens::new(self.aperture, self.focus_distance.unwrap_or(1.0))
+            .map_err(|e| e.to_string())?;
         if self.light_samples > MAX_LIGHT_SAMPLES {
             return Err(format!("light_samples {} must be at most {MAX_LIGHT_SAMPLES}", self.light_samples));
         }
@@ -804,9 +809,8 @@ pub fn render_reference(prepared: &PreparedScene, spp: u32, model: ReferenceMode
     settings.validate()?;
     let lens = gridtrace::camera::ThinLens::new(model.lens.0, model.lens.1)?;
     let frame = prepared.camera.frame(settings.width, settings.height)?.with_lens(lens);
-    let tracer = ReferenceTracer::new(&prepared.scene, &grid)
-        .with_area_lights(model.light_samples)
-        .with_bounces(model.bounces);
+    let tracer =
+        ReferenceTracer::new(&prepared.scene, &grid).with_area_lights(model.light_samples).with_bounces(model.bounces);
     let out = tracer.render(&frame, &settings, &|_| {});
     Ok(Reference { spp, color: out.color, render_ms: out.render_ms })
 }
@@ -894,8 +898,13 @@ pub fn run_config(
             };
             let lb = light_buffer.as_ref();
             let mut t = GpuTracer::with_light_buffer(&ctx.device, &ctx.queue, scene, accel, lb, options)?;
-            let mut td =
-                GpuTracer::new(&ctx.device, &ctx.queue, &dark, accel, GpuOptions { light_samples: 0, bounces: 0, ..options })?;
+            let mut td = GpuTracer::new(
+                &ctx.device,
+                &ctx.queue,
+                &dark,
+                accel,
+                GpuOptions { light_samples: 0, bounces: 0, ..options },
+            )?;
             let lit = timed(&mut || match config.adaptive {
                 Some(threshold) => adaptive::render(&mut t, &frame, &settings, threshold).map(|r| r.0),
                 None => t.render(&frame, &settings, &|_| {}),

@@ -452,8 +452,8 @@ fn main() -> ExitCode {
 fn bench(args: BenchArgs) -> Result<(), Error> {
     use gridtrace_cli::bench::{
         embree_row, ratio_row, render_reference, run_config, run_embree, scaling_row, table_row, triangle_series,
-        BenchConfig, BenchResult, PreparedScene, Sweep, EMBREE_HEADER, RATIO_HEADER, ReferenceModel,
-        SCALING_HEADER, TABLE_HEADER,
+        BenchConfig, BenchResult, PreparedScene, ReferenceModel, Sweep, EMBREE_HEADER, RATIO_HEADER, SCALING_HEADER,
+        TABLE_HEADER,
     };
     use gridtrace_cli::plot::{self, Scaling};
     let sweep = Sweep::load(&args.sweep)?;
@@ -553,11 +553,15 @@ fn bench(args: BenchArgs) -> Result<(), Error> {
                         } else {
                             format!(" ({model:?})")
                         };
-                        bar.suspend(|| eprintln!("note: {} reference{what}: CPU, {spp} spp, {secs:.1} s", prepared.name));
+                        bar.suspend(|| {
+                            eprintln!("note: {} reference{what}: CPU, {spp} spp, {secs:.1} s", prepared.name)
+                        });
                         Some(r)
                     }
                     Err(e) => {
-                        bar.suspend(|| eprintln!("note: {} has no reference image, so no error metrics: {e}", prepared.name));
+                        bar.suspend(|| {
+                            eprintln!("note: {} has no reference image, so no error metrics: {e}", prepared.name)
+                        });
                         None
                     }
                 };

@@ -16,7 +16,13 @@ fn texture_get(index: u32) -> GpuTexture {
     let w = grid.textures_base + 16u * index;
     let a = scene_vec4(w);
     let b = scene_vec4(w + 4u);
-    return GpuTexture(a.x, a.y, a.z, a.w, b.x, b.y, b.z, b.w, scene_vec4f(w + 8u), scene_vec4f(w + 12u));
+    var t = GpuTexture(a.x, a.y, a.z, a.w, b.x, b.y, b.z, b.w, vec4<f32>(), vec4<f32>());
+    // Only a transformed texture's lookups read its matrix.
+    if t.transformed != 0u {
+        t.transform_u = scene_vec4f(w + 8u);
+        t.transform_v = scene_vec4f(w + 12u);
+    }
+    return t;
 }
 
 // UvTransform::apply: KHR_texture_transform's affine map, the same products and sums in the

@@ -21,6 +21,7 @@ use gridtrace::camera::{Camera, CameraOverrides};
 use gridtrace::error::{Error, Result};
 use gridtrace::gpu::{GpuContext, GpuOptions, GpuTracer};
 use gridtrace::grid::{Grid, GridOptions, Storage, DEFAULT_DENSITY};
+use gridtrace::job::shutter::{self, MAX_SHUTTER_SAMPLES};
 use gridtrace::light_buffer::{LightBuffer, LightBufferOptions};
 use gridtrace::render::{
     adaptive, CpuTracer, ReferenceTracer, RenderOutput, RenderSettings, TraceShadeSplit, MAX_LIGHT_SAMPLES, MAX_SPP,
@@ -90,6 +91,19 @@ pub struct BenchConfig {
     /// Distance the lens focuses at, in scene units (`render --focus-distance`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub focus_distance: Option<f32>,
+    /// The instant the scene is posed at, seconds on its animations' timeline (`render --time`;
+    /// also the shutter's opening); absent: the nodes' own transforms. A configuration with a
+    /// time or a shutter moves: see [`PreparedScene::time_samples`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time: Option<f32>,
+    /// Motion blur: seconds the shutter stays open from `time` (`render --shutter`; 0: one
+    /// instant). Such rows are measured against a reference over the same shutter.
+    #[serde(default)]
+    pub shutter: f32,
+    /// Time samples over the shutter (`render --shutter-samples`); absent: the render's
+    /// default for the configuration's spp.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shutter_samples: Option<u32>,
 }
 
 /// What a configuration's reference image must model besides the scene's point lights: area
@@ -102,6 +116,9 @@ pub struct ReferenceModel {
     pub bounces: u32,
     /// Aperture and focus distance (aperture 0: a pinhole).
     pub lens: (f32, f32),
+    /// A moving configuration's instant (the shutter's opening) and shutter; `None`: the
+    /// scene as loaded.
+    pub motion: Option<(f32, f32)>,
 }
 
 /// Largest generated height field of a triangle-scaling series.
@@ -147,7 +164,55 @@ impl BenchConfig {
         if let Some(threshold) = self.adaptive {
             adaptive::validate(self.spp, threshold).map_err(|e| e.to_string())?;
         }
+        self.validate_motion()
+    }
+
+    /// The time settings: a finite instant, a finite non-negative shutter, from 1 to
+    /// [`MAX_SHUTTER_SAMPLES`] time samples and at most the spp; a moving configuration runs on
+    /// the CPU without adaptive sampling or a light buffer.
+    fn validate_motion(&self) -> std::result::Result<(), String> {
+        if let Some(t) = self.time.filter(|t| !t.is_finite()) {
+            return Err(format!("time {t} must be a finite number of seconds"));
+        }
+        if !(self.shutter >= 0.0 && self.shutter.is_finite()) {
+            return Err(format!("shutter {} must be a finite, non-negative number of seconds", self.shutter));
+        }
+        if self.shutter == 0.0 && self.shutter_samples.is_some() {
+            return Err("shutter_samples needs a shutter".into());
+        }
+        let count = self.time_sample_count();
+        if count == 0 || count > MAX_SHUTTER_SAMPLES || count > self.spp {
+            return Err(format!(
+                "shutter_samples {count} must be between 1 and {MAX_SHUTTER_SAMPLES} and at most spp {}",
+                self.spp
+            ));
+        }
+        if self.is_moving() {
+            // Each instant's structure is built inside the timed render; the GPU tracer would
+            // also upload and create its pipelines there, which is not what is measured.
+            if self.backend != "cpu" {
+                return Err("a configuration with a time or a shutter runs on the cpu backend only".into());
+            }
+            if self.adaptive.is_some() || self.light_buffer > 0 {
+                return Err("a configuration with a time or a shutter takes neither adaptive nor light_buffer".into());
+            }
+        }
         Ok(())
+    }
+
+    /// Whether the configuration poses the scene at a time (and maybe blurs it over a shutter).
+    pub fn is_moving(&self) -> bool {
+        self.time.is_some() || self.shutter > 0.0
+    }
+
+    /// Time samples per image: `shutter_samples`, the render's default for the spp, or 1
+    /// without a shutter.
+    pub fn time_sample_count(&self) -> u32 {
+        if self.shutter > 0.0 {
+            self.shutter_samples.unwrap_or_else(|| shutter::default_samples(self.spp))
+        } else {
+            1
+        }
     }
 }
 
@@ -172,6 +237,9 @@ impl BenchConfig {
             bounces: 0,
             aperture: 0.0,
             focus_distance: None,
+            time: None,
+            shutter: 0.0,
+            shutter_samples: None,
         }
     }
 
@@ -181,6 +249,7 @@ impl BenchConfig {
             light_samples: if self.light_samples > 0 { REFERENCE_LIGHT_SAMPLES } else { 0 },
             bounces: self.bounces,
             lens: (self.aperture, self.focus_distance.unwrap_or(1.0)),
+            motion: self.is_moving().then(|| (self.time.unwrap_or(0.0), self.shutter)),
         }
     }
 
@@ -736,21 +805,81 @@ pub struct PreparedScene {
     pub width: u32,
     /// Image height.
     pub height: u32,
+    /// The scene file, which moving configurations pose at their instants (`None`: a
+    /// generated scene).
+    pub path: Option<PathBuf>,
+    /// Whether `scene.lights` are the file's own (else the default light or the entry's).
+    pub own_lights: bool,
+}
+
+/// One time sample of a moving configuration: the scene posed at its instant, the frame it is
+/// seen through, and its share of the image's samples.
+#[derive(Clone)]
+pub struct TimeSample {
+    /// The scene at this instant.
+    pub scene: Scene,
+    /// The prepared camera's frame, moved with a recentred scene's origin.
+    pub frame: gridtrace::camera::CameraFrame,
+    /// Camera samples rendered at this instant.
+    pub spp: u32,
+    /// Their seed.
+    pub seed: u64,
+    /// The instant's weight in the image: `spp` over the image's samples.
+    pub weight: f32,
 }
 
 impl PreparedScene {
     /// Prepares `scene` (adds the default light it needs) for rendering at `width` x `height`.
     pub fn new(name: String, mut scene: Scene, width: u32, height: u32) -> Result<PreparedScene> {
         let grid = Grid::build(&scene, &GridOptions::default())?;
+        let own_lights = !scene.lights.is_empty();
         let camera = prepare_view(&mut scene, &grid);
-        Ok(PreparedScene { name, scene, camera, width, height })
+        Ok(PreparedScene { name, scene, camera, width, height, path: None, own_lights })
     }
 
     /// Loads a scene file.
     pub fn load(path: &Path, width: u32, height: u32) -> Result<PreparedScene> {
         let scene = scene::load(path, &LoadOptions::default())?;
         let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        PreparedScene::new(name, scene, width, height)
+        let prepared = PreparedScene::new(name, scene, width, height)?;
+        Ok(PreparedScene { path: Some(path.to_owned()), ..prepared })
+    }
+
+    /// The time samples of a shutter opening at `open` for `shutter` seconds (0: the one
+    /// instant `open`) in `count` strata, `spp` camera samples in all under `seed`: the
+    /// instants, shares and seeds `render --shutter` takes. Each is the scene file posed at
+    /// its instant; the prepared view is held still, and so are the lights the file does not
+    /// bring itself (the default light, the entry's), moved only with a recentred scene's
+    /// origin.
+    pub fn time_samples(&self, open: f32, shutter: f32, count: u32, spp: u32, seed: u64) -> Result<Vec<TimeSample>> {
+        let path = self.path.as_deref().ok_or_else(|| {
+            Error::InvalidSetting(format!("{}: a time or a shutter needs a scene file to pose", self.name))
+        })?;
+        let instants = if shutter > 0.0 { shutter::times(open, shutter, count, seed) } else { vec![open] };
+        let count = instants.len() as u32;
+        let mut samples = Vec::with_capacity(instants.len());
+        for (k, &t) in (0u32..).zip(&instants) {
+            let mut scene = scene::load(path, &LoadOptions { time: Some(t), ..LoadOptions::default() })?;
+            let shift = (self.scene.origin - scene.origin).as_vec3();
+            if !self.own_lights {
+                scene.lights = self.scene.lights.clone();
+                for light in &mut scene.lights {
+                    light.position += shift;
+                }
+            }
+            let mut camera = self.camera;
+            camera.eye += shift;
+            camera.target += shift;
+            let spp_k = shutter::samples_of(spp, count, k);
+            samples.push(TimeSample {
+                scene,
+                frame: camera.frame(self.width, self.height)?,
+                spp: spp_k,
+                seed: shutter::seed_of(seed, k),
+                weight: spp_k as f32 / spp as f32,
+            });
+        }
+        Ok(samples)
     }
 
     /// Loads a sweep's scene entry at `width` x `height`, with the entry's own view and light.
@@ -769,6 +898,7 @@ impl PreparedScene {
         };
         let camera = overrides.apply(scene.cameras.first().copied().unwrap_or_else(|| scene.default_camera()));
         camera.frame(width, height)?;
+        let own_lights = v.light.is_none() && !scene.lights.is_empty();
         if let Some(p) = v.light {
             let position = Vec3::from(p);
             if !position.is_finite() {
@@ -781,12 +911,19 @@ impl PreparedScene {
             let light = scene.default_light(&camera, |a, b| probe.segment_clear(a, b));
             scene.lights.push(light);
         }
-        Ok(PreparedScene { name, scene, camera, width, height })
+        Ok(PreparedScene { name, scene, camera, width, height, path: Some(entry.path().to_owned()), own_lights })
     }
 
     /// The same scene at another image size.
     pub fn resized(&self, width: u32, height: u32) -> PreparedScene {
-        PreparedScene { name: self.name.clone(), scene: self.scene.clone(), camera: self.camera, width, height }
+        PreparedScene {
+            scene: self.scene.clone(),
+            path: self.path.clone(),
+            width,
+            height,
+            name: self.name.clone(),
+            ..*self
+        }
     }
 }
 
@@ -804,15 +941,51 @@ pub struct Reference {
 /// Renders `prepared`'s reference image: the f64 reference renderer at `spp`, modelling what
 /// `model` says (area-light samples, diffuse bounces, a thin lens).
 pub fn render_reference(prepared: &PreparedScene, spp: u32, model: ReferenceModel) -> Result<Reference> {
-    let grid = Grid::build(&prepared.scene, &GridOptions::default())?;
     let settings = RenderSettings { width: prepared.width, height: prepared.height, spp, ..Default::default() };
     settings.validate()?;
     let lens = gridtrace::camera::ThinLens::new(model.lens.0, model.lens.1)?;
-    let frame = prepared.camera.frame(settings.width, settings.height)?.with_lens(lens);
-    let tracer =
-        ReferenceTracer::new(&prepared.scene, &grid).with_area_lights(model.light_samples).with_bounces(model.bounces);
-    let out = tracer.render(&frame, &settings, &|_| {});
+    let render =
+        |scene: &Scene, frame: &gridtrace::camera::CameraFrame, settings: &RenderSettings| -> Result<RenderOutput> {
+            let grid = Grid::build(scene, &GridOptions::default())?;
+            let tracer =
+                ReferenceTracer::new(scene, &grid).with_area_lights(model.light_samples).with_bounces(model.bounces);
+            Ok(tracer.render(&frame.with_lens(lens), settings, &|_| {}))
+        };
+    let out = match model.motion {
+        None => render(&prepared.scene, &prepared.camera.frame(settings.width, settings.height)?, &settings)?,
+        Some((open, shutter)) => {
+            // Two camera samples per instant, as the render's default, but without its cap of
+            // 16 instants: more instants than any row of fewer samples takes.
+            let count = (spp / 2).clamp(1, MAX_SHUTTER_SAMPLES);
+            let samples = prepared.time_samples(open, shutter, count, spp, settings.seed)?;
+            render_time_samples(&samples, &settings, |s, settings| render(&s.scene, &s.frame, settings))?
+        }
+    };
     Ok(Reference { spp, color: out.color, render_ms: out.render_ms })
+}
+
+/// Renders each time sample with its share of `settings`' samples and its seed, and averages
+/// the images by their weights (as `render --shutter` does); counters and times are summed.
+pub fn render_time_samples(
+    samples: &[TimeSample],
+    settings: &RenderSettings,
+    mut render: impl FnMut(&TimeSample, &RenderSettings) -> Result<RenderOutput>,
+) -> Result<RenderOutput> {
+    let mut sum: Option<RenderOutput> = None;
+    for s in samples {
+        let out = render(s, &RenderSettings { spp: s.spp, seed: s.seed, ..*settings })?;
+        match &mut sum {
+            None => {
+                let mut out = out;
+                for c in &mut out.color {
+                    *c *= s.weight;
+                }
+                sum = Some(out);
+            }
+            Some(sum) => shutter::add_weighted(sum, &out, s.weight),
+        }
+    }
+    sum.ok_or_else(|| Error::InvalidSetting("no time samples to render".into()))
 }
 
 /// Runs one configuration on one prepared scene: a warm-up and `repetitions` timed renders,
@@ -843,6 +1016,19 @@ pub fn run_config(
     let settings = RenderSettings { width, height, spp: config.spp, ..Default::default() };
     settings.validate()?;
     let frame = prepared.camera.frame(settings.width, settings.height)?.with_lens(config.lens()?);
+    // A moving configuration's instants, posed before the timing; each one's structure is
+    // built inside it, since a moving scene pays its build every frame.
+    let moving = match config.is_moving() {
+        true => Some(prepared.time_samples(
+            config.time.unwrap_or(0.0),
+            config.shutter,
+            config.time_sample_count(),
+            config.spp,
+            settings.seed,
+        )?),
+        false => None,
+    };
+    let mut moving_builds = Vec::new();
     let light_buffer = (config.light_buffer > 0).then(|| {
         let tris: Vec<_> = (0..scene.triangle_count() as u32).map(|i| scene.triangle(i)).collect();
         LightBuffer::build(scene, &tris, &LightBufferOptions { resolution: config.light_buffer, ..Default::default() })
@@ -874,15 +1060,58 @@ pub fn run_config(
                 .with_area_lights(config.light_samples)
                 .with_bounces(config.bounces);
             let dark_tracer = CpuTracer::new(&dark, accel).with_mailbox(mailbox).with_packets(packets);
-            let lit = timed(&mut || match config.adaptive {
-                Some(threshold) => adaptive::render(&mut &tracer, &frame, &settings, threshold).map(|r| r.0),
-                None => Ok(tracer.render(&frame, &settings, &|_| {})),
-            })?;
-            let dark_times = timed(&mut || match config.adaptive {
-                Some(threshold) => adaptive::render(&mut &dark_tracer, &frame, &settings, threshold).map(|r| r.0),
-                None => Ok(dark_tracer.render(&frame, &settings, &|_| {})),
-            })?;
-            (lit, dark_times, None)
+            if let Some(samples) = &moving {
+                let options = AccelOptions {
+                    kind: config.accel_kind(),
+                    grid: GridOptions { density: config.grid_density, storage, ..Default::default() },
+                    two_level: TwoLevelOptions::default(),
+                };
+                let lens = config.lens()?;
+                // Each instant: its structure built, then rendered; returns the image and the
+                // builds' milliseconds.
+                let render = |samples: &[TimeSample], lit: bool| -> Result<(RenderOutput, f64)> {
+                    let mut build_ms = 0.0;
+                    let out = render_time_samples(samples, &settings, |s, settings| {
+                        let structure = Structure::build(&s.scene, &options)?;
+                        build_ms += structure.as_accel().build_ms();
+                        let tracer =
+                            CpuTracer::new(&s.scene, structure.as_accel()).with_mailbox(mailbox).with_packets(packets);
+                        let tracer = if lit {
+                            tracer.with_area_lights(config.light_samples).with_bounces(config.bounces)
+                        } else {
+                            tracer
+                        };
+                        Ok(tracer.render(&s.frame.with_lens(lens), settings, &|_| {}))
+                    })?;
+                    Ok((out, build_ms))
+                };
+                let dark_samples: Vec<TimeSample> = samples
+                    .iter()
+                    .cloned()
+                    .map(|mut s| {
+                        s.scene.lights.clear();
+                        s
+                    })
+                    .collect();
+                let lit = timed(&mut || {
+                    render(samples, true).map(|(out, build_ms)| {
+                        moving_builds.push(build_ms);
+                        out
+                    })
+                })?;
+                let dark_times = timed(&mut || render(&dark_samples, false).map(|r| r.0))?;
+                (lit, dark_times, None)
+            } else {
+                let lit = timed(&mut || match config.adaptive {
+                    Some(threshold) => adaptive::render(&mut &tracer, &frame, &settings, threshold).map(|r| r.0),
+                    None => Ok(tracer.render(&frame, &settings, &|_| {})),
+                })?;
+                let dark_times = timed(&mut || match config.adaptive {
+                    Some(threshold) => adaptive::render(&mut &dark_tracer, &frame, &settings, threshold).map(|r| r.0),
+                    None => Ok(dark_tracer.render(&frame, &settings, &|_| {})),
+                })?;
+                (lit, dark_times, None)
+            }
         }
         ("gpu", Some(ctx)) => {
             let defaults = GpuOptions::default();
@@ -938,7 +1167,9 @@ pub fn run_config(
         adapter,
         width: settings.width,
         height: settings.height,
+        // A moving configuration's: every instant's build, summed per image.
         build_ms: match &structure {
+            _ if !moving_builds.is_empty() => median(moving_builds),
             Structure::Grid(g) => g.info.build_ms,
             Structure::TwoLevel(t) => t.info.build_ms,
         },
@@ -1124,6 +1355,14 @@ mod tests {
         assert!(err(&with_config(r#"{"name": "a", "bounces": 1000}"#)).contains("bounces 1000 must be at most"));
         assert!(err(&with_config(r#"{"name": "a", "aperture": 0.1}"#)).contains("needs a focus_distance"));
         assert!(err(&with_config(r#"{"name": "a", "aperture": -1, "focus_distance": 2}"#)).contains("--aperture -1"));
+        assert!(err(&with_config(r#"{"name": "a", "shutter": -1}"#)).contains("shutter -1 must be"));
+        assert!(err(&with_config(r#"{"name": "a", "shutter_samples": 2}"#)).contains("needs a shutter"));
+        assert!(err(&with_config(r#"{"name": "a", "spp": 4, "shutter": 1, "shutter_samples": 8}"#))
+            .contains("shutter_samples 8 must be"));
+        assert!(err(&with_config(r#"{"name": "a", "backend": "gpu", "time": 1}"#)).contains("cpu backend only"));
+        assert!(
+            err(&with_config(r#"{"name": "a", "spp": 4, "shutter": 1, "adaptive": 0.1}"#)).contains("neither adaptive")
+        );
         // Each factor asks for a reference that models it; the same factors share one.
         let models = |c: &str| sweep(&with_config(c)).unwrap().configs[0].reference_model();
         let plain = models(r#"{"name": "a", "spp": 4}"#);
@@ -1132,6 +1371,8 @@ mod tests {
             r#"{"name": "a", "bounces": 1}"#,
             r#"{"name": "a", "light_samples": 2}"#,
             r#"{"name": "a", "aperture": 0.1, "focus_distance": 2}"#,
+            r#"{"name": "a", "time": 0.5}"#,
+            r#"{"name": "a", "spp": 4, "shutter": 0.5}"#,
         ] {
             assert_ne!(models(other), plain, "{other}");
         }

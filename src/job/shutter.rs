@@ -49,7 +49,7 @@ pub fn samples_of(spp: u32, count: u32, k: u32) -> u32 {
 
 /// The seed of time sample `k`: the job's own for the first, so that one time sample renders
 /// what `--time` alone would at that instant.
-fn seed_of(seed: u64, k: u32) -> u64 {
+pub fn seed_of(seed: u64, k: u32) -> u64 {
     if k == 0 {
         seed
     } else {
@@ -169,7 +169,7 @@ pub(super) fn render<T>(
 }
 
 /// Adds `weight` times `image`'s color to `sum`, and its counters and times.
-fn add_weighted(sum: &mut RenderOutput, image: &RenderOutput, weight: f32) {
+pub fn add_weighted(sum: &mut RenderOutput, image: &RenderOutput, weight: f32) {
     for (s, c) in sum.color.iter_mut().zip(&image.color) {
         *s += *c * weight;
     }

@@ -91,6 +91,11 @@ pub struct BenchConfig {
     /// Distance the lens focuses at, in scene units (`render --focus-distance`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub focus_distance: Option<f32>,
+    /// The recursive ray tree's depth (`render --max-depth`: secondary rays per camera sample
+    /// below mirrors and glass; 0: none); absent: the render's default. Such rows are
+    /// measured against a reference of the same depth.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_depth: Option<u32>,
     /// The instant the scene is posed at, seconds on its animations' timeline (`render --time`;
     /// also the shutter's opening); absent: the nodes' own transforms. A configuration with a
     /// time or a shutter moves: see [`PreparedScene::time_samples`].
@@ -119,6 +124,8 @@ pub struct ReferenceModel {
     /// A moving configuration's instant (the shutter's opening) and shutter; `None`: the
     /// scene as loaded.
     pub motion: Option<(f32, f32)>,
+    /// The ray tree's depth.
+    pub max_depth: u32,
 }
 
 /// Largest generated height field of a triangle-scaling series.
@@ -145,6 +152,9 @@ impl BenchConfig {
         }
         if self.spp == 0 || self.spp > MAX_SPP {
             return Err(format!("spp {} must be between 1 and {MAX_SPP}", self.spp));
+        }
+        if let Some(depth) = self.max_depth.filter(|&d| d > gridtrace::render::ray_tree::MAX_DEPTH) {
+            return Err(format!("max_depth {depth} must be at most {}", gridtrace::render::ray_tree::MAX_DEPTH));
         }
         if self.bounces > gridtrace::render::ray_tree::MAX_BOUNCES {
             return Err(format!(
@@ -237,6 +247,7 @@ impl BenchConfig {
             bounces: 0,
             aperture: 0.0,
             focus_distance: None,
+            max_depth: None,
             time: None,
             shutter: 0.0,
             shutter_samples: None,
@@ -250,7 +261,13 @@ impl BenchConfig {
             bounces: self.bounces,
             lens: (self.aperture, self.focus_distance.unwrap_or(1.0)),
             motion: self.is_moving().then(|| (self.time.unwrap_or(0.0), self.shutter)),
+            max_depth: self.depth(),
         }
+    }
+
+    /// The ray tree's depth this configuration renders with.
+    pub fn depth(&self) -> u32 {
+        self.max_depth.unwrap_or(gridtrace::render::ray_tree::DEFAULT_MAX_DEPTH)
     }
 
     /// The thin lens of this configuration (`None`: a pinhole).
@@ -939,7 +956,7 @@ pub struct Reference {
 }
 
 /// Renders `prepared`'s reference image: the f64 reference renderer at `spp`, modelling what
-/// `model` says (area-light samples, diffuse bounces, a thin lens).
+/// `model` says (area-light samples, diffuse bounces, a thin lens, the ray tree's depth, motion).
 pub fn render_reference(prepared: &PreparedScene, spp: u32, model: ReferenceModel) -> Result<Reference> {
     let settings = RenderSettings { width: prepared.width, height: prepared.height, spp, ..Default::default() };
     settings.validate()?;
@@ -947,8 +964,10 @@ pub fn render_reference(prepared: &PreparedScene, spp: u32, model: ReferenceMode
     let render =
         |scene: &Scene, frame: &gridtrace::camera::CameraFrame, settings: &RenderSettings| -> Result<RenderOutput> {
             let grid = Grid::build(scene, &GridOptions::default())?;
-            let tracer =
-                ReferenceTracer::new(scene, &grid).with_area_lights(model.light_samples).with_bounces(model.bounces);
+            let tracer = ReferenceTracer::new(scene, &grid)
+                .with_area_lights(model.light_samples)
+                .with_bounces(model.bounces)
+                .with_max_depth(model.max_depth);
             Ok(tracer.render(&frame.with_lens(lens), settings, &|_| {}))
         };
     let out = match model.motion {
@@ -1058,8 +1077,10 @@ pub fn run_config(
                 .with_packets(packets)
                 .with_light_buffer(light_buffer.as_ref(), false)
                 .with_area_lights(config.light_samples)
-                .with_bounces(config.bounces);
-            let dark_tracer = CpuTracer::new(&dark, accel).with_mailbox(mailbox).with_packets(packets);
+                .with_bounces(config.bounces)
+                .with_max_depth(config.depth());
+            let dark_tracer =
+                CpuTracer::new(&dark, accel).with_mailbox(mailbox).with_packets(packets).with_max_depth(config.depth());
             if let Some(samples) = &moving {
                 let options = AccelOptions {
                     kind: config.accel_kind(),
@@ -1074,8 +1095,10 @@ pub fn run_config(
                     let out = render_time_samples(samples, &settings, |s, settings| {
                         let structure = Structure::build(&s.scene, &options)?;
                         build_ms += structure.as_accel().build_ms();
-                        let tracer =
-                            CpuTracer::new(&s.scene, structure.as_accel()).with_mailbox(mailbox).with_packets(packets);
+                        let tracer = CpuTracer::new(&s.scene, structure.as_accel())
+                            .with_mailbox(mailbox)
+                            .with_packets(packets)
+                            .with_max_depth(config.depth());
                         let tracer = if lit {
                             tracer.with_area_lights(config.light_samples).with_bounces(config.bounces)
                         } else {
@@ -1121,6 +1144,7 @@ pub fn run_config(
                 mailbox,
                 light_samples: config.light_samples,
                 bounces: config.bounces,
+                max_depth: config.depth(),
                 phase_timing: true,
                 packets: config.packets.unwrap_or(defaults.packets),
                 ..defaults
@@ -1355,6 +1379,7 @@ mod tests {
         assert!(err(&with_config(r#"{"name": "a", "bounces": 1000}"#)).contains("bounces 1000 must be at most"));
         assert!(err(&with_config(r#"{"name": "a", "aperture": 0.1}"#)).contains("needs a focus_distance"));
         assert!(err(&with_config(r#"{"name": "a", "aperture": -1, "focus_distance": 2}"#)).contains("--aperture -1"));
+        assert!(err(&with_config(r#"{"name": "a", "max_depth": 65}"#)).contains("max_depth 65 must be at most 64"));
         assert!(err(&with_config(r#"{"name": "a", "shutter": -1}"#)).contains("shutter -1 must be"));
         assert!(err(&with_config(r#"{"name": "a", "shutter_samples": 2}"#)).contains("needs a shutter"));
         assert!(err(&with_config(r#"{"name": "a", "spp": 4, "shutter": 1, "shutter_samples": 8}"#))
@@ -1372,6 +1397,7 @@ mod tests {
             r#"{"name": "a", "light_samples": 2}"#,
             r#"{"name": "a", "aperture": 0.1, "focus_distance": 2}"#,
             r#"{"name": "a", "time": 0.5}"#,
+            r#"{"name": "a", "max_depth": 0}"#,
             r#"{"name": "a", "spp": 4, "shutter": 0.5}"#,
         ] {
             assert_ne!(models(other), plain, "{other}");

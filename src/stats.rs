@@ -51,29 +51,36 @@ impl RayStats {
 pub struct RayTreeStats {
     /// Most secondary rays per camera sample.
     pub max_depth: u32,
+    /// Glossy continuations at a path's first glossy hit (`--glossy-samples`).
+    pub glossy_samples: u32,
     /// Reflection rays (mirror and total internal reflection).
     pub reflection: RayStats,
     /// Refraction rays (transmission into, out of or through a surface).
     pub refraction: RayStats,
     /// Diffuse bounces' rays (indirect light, `--bounces`).
     pub indirect: RayStats,
-    /// Rays of every kind (primary, shadow, reflection, refraction, indirect) per pixel: the
-    /// size of a pixel's ray tree, summed over its samples.
+    /// Glossy rays (`--glossy-samples`).
+    pub glossy: RayStats,
+    /// Rays of every kind (primary, shadow, reflection, refraction, indirect, glossy) per
+    /// pixel: the size of a pixel's ray tree, summed over its samples.
     pub rays_per_pixel: f64,
-    /// Reflection, refraction and indirect rays per pixel.
+    /// Reflection, refraction, indirect and glossy rays per pixel.
     pub secondary_rays_per_pixel: f64,
 }
 
 impl RayTreeStats {
-    /// From a finished render that followed the ray tree up to `max_depth`.
-    pub fn new(out: &RenderOutput, max_depth: u32) -> RayTreeStats {
+    /// From a finished render that followed the ray tree up to `max_depth`, with
+    /// `glossy_samples`.
+    pub fn new(out: &RenderOutput, max_depth: u32, glossy_samples: u32) -> RayTreeStats {
         let pixels = (out.width as u64 * out.height as u64).max(1) as f64;
-        let secondary = out.reflection.rays + out.refraction.rays + out.indirect.rays;
+        let secondary = out.reflection.rays + out.refraction.rays + out.indirect.rays + out.glossy.rays;
         RayTreeStats {
             max_depth,
+            glossy_samples,
             reflection: RayStats::of(&out.reflection),
             refraction: RayStats::of(&out.refraction),
             indirect: RayStats::of(&out.indirect),
+            glossy: RayStats::of(&out.glossy),
             rays_per_pixel: (out.primary.rays + out.shadow.rays + secondary) as f64 / pixels,
             secondary_rays_per_pixel: secondary as f64 / pixels,
         }
@@ -229,7 +236,7 @@ pub struct RenderStats {
     pub textures: Option<TextureStats>,
     /// The ray tree (reflection and refraction rays), when the render followed it.
     pub ray_tree: Option<RayTreeStats>,
-    /// The optional cost factors this render paid for, of `textures`, `ray_tree`,
+    /// The optional cost factors this render paid for, of `textures`, `ray_tree`, `glossy`,
     /// `area_lights`, `light_buffer`, `adaptive`, `focal`, `indirect`, `animation` (posed at
     /// `--time`): what a scene or flag switched on beyond the
     /// plain direct lighting of untextured, rough surfaces (on the GPU: what the kernel was
@@ -489,9 +496,9 @@ pub fn text_report(v: &serde_json::Value) -> String {
     );
     let tree = v.get("ray_tree").is_some_and(|t| !t.is_null());
     let kinds: &[&str] =
-        if tree { &["primary", "shadow", "reflection", "refraction", "indirect"] } else { &["primary", "shadow"] };
+        if tree { &["primary", "shadow", "reflection", "refraction", "indirect", "glossy"] } else { &["primary", "shadow"] };
     for &kind in kinds {
-        let path: &[&str] = if tree && matches!(kind, "reflection" | "refraction" | "indirect") {
+        let path: &[&str] = if tree && matches!(kind, "reflection" | "refraction" | "indirect" | "glossy") {
             &["ray_tree", kind]
         } else {
             &[kind]
@@ -509,13 +516,14 @@ pub fn text_report(v: &serde_json::Value) -> String {
     }
     let secondary = num(&["ray_tree", "reflection", "rays"]).unwrap_or(0.0)
         + num(&["ray_tree", "refraction", "rays"]).unwrap_or(0.0)
-        + num(&["ray_tree", "indirect", "rays"]).unwrap_or(0.0);
+        + num(&["ray_tree", "indirect", "rays"]).unwrap_or(0.0)
+        + num(&["ray_tree", "glossy", "rays"]).unwrap_or(0.0);
     let rays = num(&["primary", "rays"]).unwrap_or(0.0) + num(&["shadow", "rays"]).unwrap_or(0.0) + secondary;
     let tests = rays * num(&["mean_tests_per_ray"]).unwrap_or(0.0);
     if tree {
         let _ = writeln!(
             out,
-            "ray tree: max depth {}, {:.2} rays per pixel ({:.2} reflection, refraction and indirect)",
+            "ray tree: max depth {}, {:.2} rays per pixel ({:.2} reflection, refraction, indirect and glossy)",
             num(&["ray_tree", "max_depth"]).unwrap_or(0.0),
             num(&["ray_tree", "rays_per_pixel"]).unwrap_or(0.0),
             num(&["ray_tree", "secondary_rays_per_pixel"]).unwrap_or(0.0)

@@ -90,6 +90,15 @@ pub struct BenchConfig {
     /// Distance the lens focuses at, in scene units (`render --focus-distance`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub focus_distance: Option<f32>,
+    /// Glossy continuations at a path's first glossy hit (`render --glossy-samples`; 0: glossy
+    /// materials lit directly only). Every reference models glossy rays
+    /// ([`REFERENCE_GLOSSY_SAMPLES`]).
+    #[serde(default = "default_glossy_samples")]
+    pub glossy_samples: u32,
+    /// The scenes this configuration runs on: those whose entry names the same `group`
+    /// (absent: the entries without one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub group: Option<String>,
 }
 
 /// What a configuration's reference image must model besides the scene's point lights: area
@@ -136,6 +145,13 @@ impl BenchConfig {
                 gridtrace::render::ray_tree::MAX_BOUNCES
             ));
         }
+        if self.glossy_samples > gridtrace::render::ray_tree::MAX_GLOSSY_SAMPLES {
+            return Err(format!(
+                "glossy_samples {} must be at most {}",
+                self.glossy_samples,
+                gridtrace::render::ray_tree::MAX_GLOSSY_SAMPLES
+            ));
+        }
         if self.aperture != 0.0 && self.focus_distance.is_none() {
             return Err(format!("aperture {} needs a focus_distance", self.aperture));
         }
@@ -153,6 +169,11 @@ impl BenchConfig {
 
 /// Area-light samples per shaded point of the references of `light_samples` rows.
 pub const REFERENCE_LIGHT_SAMPLES: u32 = 64;
+
+/// Glossy continuations per path of every reference image (a scene without glossy materials
+/// is the same at any count): the glossy rows' error is measured against converged glossy
+/// reflections, whatever their own `glossy_samples` (0 included).
+pub const REFERENCE_GLOSSY_SAMPLES: u32 = 4;
 
 impl BenchConfig {
     /// The default settings on the CPU.
@@ -172,6 +193,8 @@ impl BenchConfig {
             bounces: 0,
             aperture: 0.0,
             focus_distance: None,
+            glossy_samples: default_glossy_samples(),
+            group: None,
         }
     }
 
@@ -210,6 +233,9 @@ fn default_storage() -> String {
 }
 fn default_spp() -> u32 {
     1
+}
+fn default_glossy_samples() -> u32 {
+    gridtrace::render::ray_tree::DEFAULT_GLOSSY_SAMPLES
 }
 fn default_reference_spp() -> u32 {
     DEFAULT_REFERENCE_SPP
@@ -432,6 +458,9 @@ pub struct SceneEntry {
     pub reference_spp: Option<u32>,
     /// Configurations with more samples per pixel are skipped on this scene (with a note).
     pub max_spp: Option<u32>,
+    /// Only configurations of this group run on this scene ([`BenchConfig::group`]); absent:
+    /// those without a group.
+    pub group: Option<String>,
     /// The view and light to render, instead of the scene's first camera and default light.
     pub view: ViewOverride,
 }
@@ -463,6 +492,7 @@ struct SceneObject {
     height: Option<u32>,
     reference_spp: Option<u32>,
     max_spp: Option<u32>,
+    group: Option<String>,
     eye: Option<[f32; 3]>,
     target: Option<[f32; 3]>,
     up: Option<[f32; 3]>,
@@ -487,6 +517,7 @@ impl TryFrom<serde_json::Value> for SceneEntry {
                     height: o.height,
                     reference_spp: o.reference_spp,
                     max_spp: o.max_spp,
+                    group: o.group,
                     view: ViewOverride { eye: o.eye, target: o.target, up: o.up, fov: o.fov, light: o.light },
                 })
             }
@@ -504,6 +535,7 @@ impl SceneEntry {
             height: None,
             reference_spp: None,
             max_spp: None,
+            group: None,
             view: ViewOverride::default(),
         }
     }
@@ -529,6 +561,11 @@ impl SceneEntry {
     /// False when `config` asks for more samples than this scene allows.
     pub fn allows(&self, config: &BenchConfig) -> bool {
         self.max_spp.is_none_or(|m| config.spp <= m)
+    }
+
+    /// Whether `config` runs on this scene at all: the same group ([`SceneEntry::group`]).
+    pub fn in_group(&self, config: &BenchConfig) -> bool {
+        self.group == config.group
     }
 }
 
@@ -652,7 +689,7 @@ pub struct BenchResult {
     /// Shadow rays of one render (likewise).
     #[serde(default)]
     pub shadow_rays: u64,
-    /// Rays of every kind (camera, shadow, reflection, refraction, bounces) over the pixels:
+    /// Rays of every kind (camera, shadow, reflection, refraction, bounces, glossy) over the pixels:
     /// the size of a pixel's ray tree, all samples; 0 in older result files.
     #[serde(default)]
     pub rays_per_pixel: f64,
@@ -809,8 +846,10 @@ pub fn render_reference(prepared: &PreparedScene, spp: u32, model: ReferenceMode
     settings.validate()?;
     let lens = gridtrace::camera::ThinLens::new(model.lens.0, model.lens.1)?;
     let frame = prepared.camera.frame(settings.width, settings.height)?.with_lens(lens);
-    let tracer =
-        ReferenceTracer::new(&prepared.scene, &grid).with_area_lights(model.light_samples).with_bounces(model.bounces);
+    let tracer = ReferenceTracer::new(&prepared.scene, &grid)
+        .with_area_lights(model.light_samples)
+        .with_bounces(model.bounces)
+        .with_glossy_samples(REFERENCE_GLOSSY_SAMPLES);
     let out = tracer.render(&frame, &settings, &|_| {});
     Ok(Reference { spp, color: out.color, render_ms: out.render_ms })
 }
@@ -872,8 +911,12 @@ pub fn run_config(
                 .with_packets(packets)
                 .with_light_buffer(light_buffer.as_ref(), false)
                 .with_area_lights(config.light_samples)
-                .with_bounces(config.bounces);
-            let dark_tracer = CpuTracer::new(&dark, accel).with_mailbox(mailbox).with_packets(packets);
+                .with_bounces(config.bounces)
+                .with_glossy_samples(config.glossy_samples);
+            let dark_tracer = CpuTracer::new(&dark, accel)
+                .with_mailbox(mailbox)
+                .with_packets(packets)
+                .with_glossy_samples(config.glossy_samples);
             let lit = timed(&mut || match config.adaptive {
                 Some(threshold) => adaptive::render(&mut &tracer, &frame, &settings, threshold).map(|r| r.0),
                 None => Ok(tracer.render(&frame, &settings, &|_| {})),
@@ -892,6 +935,7 @@ pub fn run_config(
                 mailbox,
                 light_samples: config.light_samples,
                 bounces: config.bounces,
+                glossy_samples: config.glossy_samples,
                 phase_timing: true,
                 packets: config.packets.unwrap_or(defaults.packets),
                 ..defaults
@@ -958,7 +1002,12 @@ pub fn run_config(
         primary_rays: out.primary.rays,
         shadow_rays: out.shadow.rays,
         rays_per_pixel: per(
-            out.primary.rays + out.shadow.rays + out.reflection.rays + out.refraction.rays + out.indirect.rays,
+            out.primary.rays
+                + out.shadow.rays
+                + out.reflection.rays
+                + out.refraction.rays
+                + out.indirect.rays
+                + out.glossy.rays,
             width as u64 * height as u64,
         ),
         primary_mrays_per_s: rate(dark_out.primary.rays, primary_only_ms_median),

@@ -152,6 +152,11 @@ struct RenderArgs {
     /// estimation at every bounce, Russian roulette after 2); 0: direct light only.
     #[arg(long, value_name = "N", default_value_t = gridtrace::render::ray_tree::DEFAULT_BOUNCES, allow_negative_numbers = true)]
     bounces: u32,
+    /// Glossy rays: N continuations of a path at its first hit on a glossy material (GGX,
+    /// roughness between 0 and 0.75), each weighted 1/N, one at deeper glossy hits; bounded
+    /// by --max-depth, not --bounces; 0: glossy materials are lit directly only.
+    #[arg(long, value_name = "N", default_value_t = gridtrace::render::ray_tree::DEFAULT_GLOSSY_SAMPLES, allow_negative_numbers = true)]
+    glossy_samples: u32,
     /// Depth of field: a thin lens of diameter D (scene units) instead of the pinhole; the lens
     /// samples are stratified with the pixel samples, so it needs --spp above 1 to blur.
     #[arg(long, value_name = "D", default_value_t = 0.0, allow_negative_numbers = true)]
@@ -541,7 +546,7 @@ fn bench(args: BenchArgs) -> Result<(), Error> {
         // One reference per model the configurations need (area lights, bounces, a lens),
         // each rendered the first time a configuration asks for it.
         let mut references: Vec<(ReferenceModel, Option<gridtrace_cli::bench::Reference>)> = Vec::new();
-        for config in &sweep.configs {
+        for config in sweep.configs.iter().filter(|c| entry.in_group(c)) {
             let model = config.reference_model();
             if !references.iter().any(|(m, _)| *m == model) {
                 bar.set_message(format!("{} reference, {spp} spp", prepared.name));
@@ -569,6 +574,10 @@ fn bench(args: BenchArgs) -> Result<(), Error> {
             }
         }
         for config in &sweep.configs {
+            if !entry.in_group(config) {
+                bar.inc(1);
+                continue;
+            }
             if !entry.allows(config) {
                 let max = entry.max_spp.unwrap_or(0);
                 bar.suspend(|| {
@@ -766,6 +775,7 @@ fn render_job(args: &RenderArgs) -> RenderJob {
         light_samples: args.light_samples,
         max_depth: args.max_depth,
         bounces: args.bounces,
+        glossy_samples: args.glossy_samples,
         aperture: args.aperture,
         focus_distance: args.focus_distance,
         accel: match args.accel {

@@ -44,7 +44,7 @@ fn choose<T: Copy>(what: &str, given: &str, names: &[(&str, T)]) -> PyResult<T> 
 #[pyo3(signature = (
     path, *, backend = "cpu", adapter = None, width = None, height = None, camera = None,
     eye = None, target = None, up = None, fov = None, spp = 1, seed = None, adaptive = None,
-    light_samples = 0, max_depth = None, bounces = None, aperture = 0.0, focus_distance = None,
+    light_samples = 0, max_depth = None, bounces = None, glossy_samples = None, aperture = 0.0, focus_distance = None,
     time = None, shutter = 0.0, shutter_samples = None, accel = "auto", packets = None, tile = None, output = None,
     aovs = (true, true, true), stats = true, progress = None
 ))]
@@ -67,6 +67,7 @@ fn render(
     light_samples: u32,
     max_depth: Option<u32>,
     bounces: Option<u32>,
+    glossy_samples: Option<u32>,
     aperture: f32,
     focus_distance: Option<f32>,
     time: Option<f32>,
@@ -103,6 +104,7 @@ fn render(
         light_samples,
         max_depth: max_depth.unwrap_or(defaults.max_depth),
         bounces: bounces.unwrap_or(defaults.bounces),
+        glossy_samples: glossy_samples.unwrap_or(defaults.glossy_samples),
         aperture,
         focus_distance,
         accel: choose(

@@ -74,6 +74,11 @@ struct PixelWork {
     possible: f32,
     contribution: vec3<f32>,
     weight: f32,
+    // HAS_GLOSSY: towards the viewer, and the point's GGX alpha (0: Lambertian) and metallic,
+    // stored in the w of p, ng, n, base_color and color.
+    view: vec3<f32>,
+    alpha: f32,
+    metallic: f32,
 }
 
 fn pixel_flag(flags: u32, bit: u32) -> bool {
@@ -142,6 +147,9 @@ fn pixel_load(index: u32) -> PixelWork {
         r.possible,
         r.contribution.xyz,
         r.weight,
+        vec3<f32>(r.p.w, r.ng.w, r.n.w),
+        r.base_color.w,
+        r.color.w,
     );
 }
 
@@ -187,11 +195,11 @@ fn pixel_store(index: u32, s: PixelWork, m: MailboxSlots) {
         s.reaching,
         s.possible,
         s.weight,
-        vec4<f32>(s.p, 0.0),
-        vec4<f32>(s.ng, 0.0),
-        vec4<f32>(s.n, 0.0),
-        vec4<f32>(s.base_color, 0.0),
-        vec4<f32>(s.color, 0.0),
+        vec4<f32>(s.p, select(0.0, s.view.x, HAS_GLOSSY)),
+        vec4<f32>(s.ng, select(0.0, s.view.y, HAS_GLOSSY)),
+        vec4<f32>(s.n, select(0.0, s.view.z, HAS_GLOSSY)),
+        vec4<f32>(s.base_color, select(0.0, s.alpha, HAS_GLOSSY)),
+        vec4<f32>(s.color, select(0.0, s.metallic, HAS_GLOSSY)),
         vec4<f32>(s.contribution, 0.0),
         mailbox,
         vec4<f32>(o.next, o.confirm_below),
@@ -255,7 +263,7 @@ fn pixel_parked(phase: u32) -> bool {
 // The state every pixel of the band starts from, and the pixel it accumulates onto: cleared,
 // or (band.first = 0) the host's, whose SKIP_PIXEL ones are done already.
 fn pixel_init(index: u32) {
-    var px = GpuPixel(vec4<f32>(0.0), NEVER, NO_PRIM, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u);
+    var px = GpuPixel(vec4<f32>(0.0), NEVER, NO_PRIM, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u);
     if band.first == 0u {
         px = pixels[index];
     }
@@ -517,9 +525,14 @@ fn pixel_advance(index: u32, x: u32, y: u32) -> u32 {
             }
         }
         if STAGE != 1u {
-            var key = 0u;
+            var base_key = 0u;
             if HAS_AREA_LIGHTS || HAS_RAY_TREE {
-                key = area_stream_key(x, y, pixel_sample(s.slot));
+                base_key = area_stream_key(x, y, pixel_sample(s.slot));
+            }
+            // The current hit's stream: a glossy split's continuation has its own.
+            var key = base_key;
+            if HAS_GLOSSY && HAS_RAY_TREE {
+                key = tree_key(tree, base_key);
             }
             if s.phase == PH_SHADE {
                 spent += 1u;
@@ -557,7 +570,7 @@ fn pixel_advance(index: u32, x: u32, y: u32) -> u32 {
             cut = cut || (shading && spent < budget);
             if s.phase == PH_FINISH {
                 if HAS_RAY_TREE {
-                    tree_vertex_done(&s, &tree, &px, &mailbox, &spent, &secondary);
+                    tree_vertex_done(&s, &tree, &px, &mailbox, &spent, &secondary, base_key);
                 }
                 if s.phase == PH_FINISH {
                     pixel_finish(&s, &px, tree);

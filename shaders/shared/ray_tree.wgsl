@@ -4,10 +4,15 @@
 // are done, tree_vertex_done adds the hit's light to the path's radiance and starts that ray.
 // No recursion and no stack: one ray per hit (glass chooses reflection or transmission by a
 // hash, with Fresnel probability), its state in `states` between dispatches, every step
-// counted against the dispatch's budget like the rest of pixel.wgsl.
+// counted against the dispatch's budget like the rest of pixel.wgsl. With HAS_GLOSSY a glossy
+// hit continues with a glossy ray or a diffuse bounce (tree_glossy_choose); a path with
+// --glossy-samples N above 1 splits at its first glossy hit into N continuations, followed one
+// after the other: each one that ends starts the next from the split hit, kept in the state
+// (tree_next_continuation).
 
 const TREE_SMOOTH: u32 = 1u;
 const TREE_THIN: u32 = 2u;
+const TREE_GLOSSY: u32 = 4u;
 // ray_tree::NO_MEDIUM.
 const NO_MEDIUM: u32 = 0xffffffffu;
 // Ray kinds in GpuTreeState.info.y (bits 0-7 the current ray's, 8-15 the next one's, 16 and up
@@ -16,11 +21,16 @@ const KIND_PRIMARY: u32 = 0u;
 const KIND_REFLECTION: u32 = 1u;
 const KIND_REFRACTION: u32 = 2u;
 const KIND_INDIRECT: u32 = 3u;
+const KIND_GLOSSY: u32 = 4u;
 // ray_tree::MIN_THROUGHPUT (1 / 1024), CHOICE_SALT, BOUNCE_SALT and ROULETTE_BOUNCES.
 const MIN_THROUGHPUT: f32 = 0.0009765625;
 const CHOICE_SALT: u32 = 0x74726565u;
 const BOUNCE_SALT: u32 = 0x626e6365u;
 const ROULETTE_BOUNCES: u32 = 2u;
+// ray_tree::GLOSSY_SALT and SPLIT_SALT; GpuTreeState.split.x once the path has split.
+const GLOSSY_SALT: u32 = 0x676c7379u;
+const SPLIT_SALT: u32 = 0x73706c74u;
+const SPLIT_DONE: u32 = 0x80000000u;
 
 struct Lobes {
     albedo: vec3<f32>,
@@ -40,7 +50,19 @@ fn tree_slot(index: u32) -> u32 {
 
 fn tree_load(index: u32) -> GpuTreeState {
     let i = tree_slot(index);
-    return GpuTreeState(states[i].origin, states[i].dir, states[i].next, states[i].p, states[i].cell);
+    var t: GpuTreeState;
+    t.throughput = states[i].origin;
+    t.radiance = states[i].dir;
+    t.next_dir = states[i].next;
+    t.next_throughput = states[i].p;
+    t.info = states[i].cell;
+    if HAS_GLOSSY {
+        t.split = states[i].step;
+        t.split_dir = states[i].ng;
+        t.split_throughput = states[i].n;
+        t.split_path = states[i].visit;
+    }
+    return t;
 }
 
 fn tree_store(index: u32, t: GpuTreeState) {
@@ -50,11 +72,34 @@ fn tree_store(index: u32, t: GpuTreeState) {
     states[i].next = t.next_dir;
     states[i].p = t.next_throughput;
     states[i].cell = t.info;
+    if HAS_GLOSSY {
+        states[i].step = t.split;
+        states[i].ng = t.split_dir;
+        states[i].n = t.split_throughput;
+        states[i].visit = t.split_path;
+    }
 }
 
 // The state of a camera sample's path before its first hit.
 fn tree_start() -> GpuTreeState {
-    return GpuTreeState(vec4<f32>(1.0, 1.0, 1.0, 0.0), vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0), vec4<u32>(0u, KIND_PRIMARY, NO_MEDIUM, NO_MEDIUM));
+    var t: GpuTreeState;
+    t.throughput = vec4<f32>(1.0, 1.0, 1.0, 0.0);
+    t.info = vec4<u32>(0u, KIND_PRIMARY, NO_MEDIUM, NO_MEDIUM);
+    return t;
+}
+
+// ray_tree::sub_key: the stream of continuation j of a path split at a glossy hit.
+fn tree_sub_key(key: u32, j: u32) -> u32 {
+    return area_hash32(key ^ area_hash32(SPLIT_SALT ^ j));
+}
+
+// The stream of the path's current hit: a continuation's past the split hit, else the
+// camera sample's `key` (CpuTracer::follow_tree's PathItem::key).
+fn tree_key(tree: GpuTreeState, key: u32) -> u32 {
+    if (tree.split.x & SPLIT_DONE) != 0u && tree.info.x > tree.split_path.x {
+        return tree_sub_key(key, tree.split.x & 0xffffu);
+    }
+    return key;
 }
 
 // ray_tree::fresnel_dielectric: (reflectance, refraction cosine); (1, 0) when total.
@@ -144,11 +189,228 @@ fn tree_cosine_direction(n: vec3<f32>, u: f32, v: f32) -> vec3<f32> {
     return vec_normalize(t * d.x + bt * d.y + n * z);
 }
 
+// The orthonormal basis of tree_cosine_direction about unit n (ray_tree::basis).
+struct TreeBasis {
+    t: vec3<f32>,
+    b: vec3<f32>,
+}
+
+fn tree_basis(n: vec3<f32>) -> TreeBasis {
+    var sign = -1.0;
+    if n.z >= 0.0 {
+        sign = 1.0;
+    }
+    let a = -1.0 / (sign + n.z);
+    let b = n.x * n.y * a;
+    return TreeBasis(vec3<f32>(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x), vec3<f32>(b, sign + n.y * n.y * a, -n.y));
+}
+
+// ray_tree::sample_vndf: a GGX normal visible from v (the normal's frame, v.z >= 0).
+fn tree_sample_vndf(v: vec3<f32>, alpha: f32, u1: f32, u2: f32) -> vec3<f32> {
+    let vh = vec_normalize(vec3<f32>(alpha * v.x, alpha * v.y, v.z));
+    let lensq = vh.x * vh.x + vh.y * vh.y;
+    var t1 = vec3<f32>(1.0, 0.0, 0.0);
+    if lensq > 0.0 {
+        t1 = vec3<f32>(-vh.y, vh.x, 0.0) / sqrt(lensq);
+    }
+    let t2 = vec_cross(vh, t1);
+    let r = sqrt(u1);
+    let phi = 2.0 * PI * u2;
+    let p1 = r * cos(phi);
+    let s = 0.5 * (1.0 + vh.z);
+    let p2 = (1.0 - s) * sqrt(max(1.0 - p1 * p1, 0.0)) + s * (r * sin(phi));
+    let nh = t1 * p1 + t2 * p2 + vh * sqrt(max(1.0 - p1 * p1 - p2 * p2, 0.0));
+    return vec_normalize(vec3<f32>(alpha * nh.x, alpha * nh.y, max(nh.z, 0.0)));
+}
+
+// ray_tree::glossy_branch at a glossy hit (base c, metallic, alpha; the ray along dir, normals
+// ng and n), for a path of `throughput` in `medium` after `bounces` diffuse bounces and `depth`
+// secondary rays, stream `key`, the glossy direction in stratum j of `count`: the next ray
+// (info.y's next kind, next_dir, next_throughput, info.w), or none.
+fn tree_glossy_choose(
+    tree: ptr<function, GpuTreeState>,
+    c: vec3<f32>,
+    metallic: f32,
+    alpha: f32,
+    dir: vec3<f32>,
+    ng: vec3<f32>,
+    n: vec3<f32>,
+    throughput: vec3<f32>,
+    medium: u32,
+    bounces: u32,
+    depth: u32,
+    glossy: bool,
+    bounce: bool,
+    key: u32,
+    j: u32,
+    count: u32,
+) {
+    let v = -dir;
+    let cos_o = clamp(vec_dot(v, n), 0.0, 1.0);
+    let s = shading_schlick(cos_o);
+    let f0 = shading_glossy_f0(c, metallic);
+    var pg = 0.0;
+    if glossy {
+        pg = shading_luminance(f0 + (vec3<f32>(1.0) - f0) * s);
+    }
+    let diffuse = c * ((1.0 - metallic) * (1.0 - (0.04 + 0.96 * s)));
+    var pd = 0.0;
+    if bounce {
+        pd = shading_luminance(diffuse);
+    }
+    let sum = pg + pd;
+    if !(sum > 0.0) {
+        return;
+    }
+    var choose_glossy = true;
+    if pd <= 0.0 {
+        choose_glossy = true;
+    } else if pg <= 0.0 {
+        choose_glossy = false;
+    } else {
+        choose_glossy = area_uniform(area_hash32(key ^ CHOICE_SALT), depth, 0u) * sum < pg;
+    }
+    let frame = tree_basis(n);
+    var next = KIND_GLOSSY;
+    var next_dir = dir;
+    var next_throughput = vec3<f32>(0.0);
+    var next_bounces = bounces;
+    var roulette = false;
+    if !choose_glossy {
+        // A diffuse bounce (ray_tree::bounce_onwards), its weight from the drawn half-vector.
+        let stream = area_hash32(key ^ BOUNCE_SALT);
+        next_dir = tree_cosine_direction(n, area_uniform(stream, depth, 0u), area_uniform(stream, depth, 1u));
+        if vec_dot(next_dir, ng) <= 0.0 {
+            return;
+        }
+        let h = vec_normalize(v + next_dir);
+        let fd = 0.04 + 0.96 * shading_schlick(clamp(vec_dot(v, h), 0.0, 1.0));
+        let weight = c * ((1.0 - metallic) * (1.0 - fd) * (sum / pd));
+        next = KIND_INDIRECT;
+        next_bounces = bounces + 1u;
+        next_throughput = throughput * weight;
+        if next_bounces > ROULETTE_BOUNCES {
+            let survive = min(vec_max_element(next_throughput), 1.0);
+            if area_uniform(stream, depth, 2u) >= survive {
+                return;
+            }
+            next_throughput = next_throughput / survive;
+            roulette = true;
+        }
+    } else {
+        let local = vec3<f32>(vec_dot(v, frame.t), vec_dot(v, frame.b), cos_o);
+        if local.z <= 0.0 {
+            return;
+        }
+        let stream = area_hash32(key ^ GLOSSY_SALT);
+        let u1 = (f32(j) + area_uniform(stream, depth, 0u)) / f32(count);
+        let m = tree_sample_vndf(local, alpha, u1, area_uniform(stream, depth, 1u));
+        let vm = vec_dot(local, m);
+        let l = m * (2.0 * vm) - local;
+        next_dir = vec_normalize(frame.t * l.x + frame.b * l.y + n * l.z);
+        if l.z <= 0.0 || vec_dot(next_dir, ng) <= 0.0 {
+            return;
+        }
+        let cos_l = l.z;
+        let term_o = shading_smith_term(alpha, cos_o);
+        let term_l = shading_smith_term(alpha, cos_l);
+        let g2_over_g1 = cos_l * (cos_o + term_o) / (cos_l * term_o + cos_o * term_l);
+        let f = f0 + (vec3<f32>(1.0) - f0) * shading_schlick(clamp(vm, 0.0, 1.0));
+        next_throughput = throughput * (f * (g2_over_g1 * (sum / pg)));
+    }
+    if roulette || vec_max_element(next_throughput) >= MIN_THROUGHPUT {
+        (*tree).info.y = ((*tree).info.y & 0xffu) | (next << 8u) | (next_bounces << 16u);
+        (*tree).info.w = medium;
+        (*tree).next_dir = vec4<f32>(next_dir, 0.0);
+        (*tree).next_throughput = vec4<f32>(next_throughput, 0.0);
+    }
+}
+
+// CpuTracer::continue_path at a glossy hit: the path's first one with more than one glossy
+// sample (and a specular ray left) splits, recording the hit, and follows continuation 0
+// (stream tree_sub_key(key, 0), throughput / N); any other continues with one ray.
+fn tree_glossy_at_hit(
+    tree: ptr<function, GpuTreeState>,
+    c: vec3<f32>,
+    metallic: f32,
+    alpha: f32,
+    hit: GridHit,
+    dir: vec3<f32>,
+    ng: vec3<f32>,
+    n: vec3<f32>,
+    throughput: vec3<f32>,
+    medium: u32,
+    bounces: u32,
+    depth: u32,
+    specular: bool,
+    bounce: bool,
+    key: u32,
+) {
+    let glossy = specular && grid.glossy_samples > 0u;
+    if !glossy && !bounce {
+        return;
+    }
+    let count = grid.glossy_samples;
+    if count > 1u && glossy && ((*tree).split.x & SPLIT_DONE) == 0u {
+        (*tree).split = vec4<u32>(SPLIT_DONE, hit.prim, bitcast<u32>(hit.u), bitcast<u32>(hit.v));
+        (*tree).split_dir = vec4<f32>(dir, hit.t);
+        (*tree).split_throughput = vec4<f32>(throughput, 0.0);
+        (*tree).split_path = vec4<u32>(depth, bounces, medium, 0u);
+        let through = throughput / f32(count);
+        tree_glossy_choose(tree, c, metallic, alpha, dir, ng, n, through, medium, bounces, depth, glossy, bounce, tree_sub_key(key, 0u), 0u, count);
+        return;
+    }
+    tree_glossy_choose(tree, c, metallic, alpha, dir, ng, n, throughput, medium, bounces, depth, glossy, bounce, key, 0u, 1u);
+}
+
+// A path that made no next ray: where it split at a glossy hit and continuations are left,
+// the next one starts there (its surface found again as shading_begin finds it, `key` the
+// camera sample's stream), as many as end at once in one call; the shaded point becomes the
+// split hit, so the ray leaves from it.
+fn tree_next_continuation(s: ptr<function, PixelWork>, tree: ptr<function, GpuTreeState>, key: u32, spent: ptr<function, u32>) {
+    let count = grid.glossy_samples;
+    loop {
+        let split = (*tree).split.x;
+        if (split & SPLIT_DONE) == 0u {
+            return;
+        }
+        let j = (split & 0xffffu) + 1u;
+        if j >= count {
+            return;
+        }
+        *spent += 1u;
+        (*tree).split.x = SPLIT_DONE | j;
+        let hit = GridHit((*tree).split_dir.w, (*tree).split.y, bitcast<f32>((*tree).split.z), bitcast<f32>((*tree).split.w), true);
+        let dir = (*tree).split_dir.xyz;
+        let tri = scene_triangle(hit.prim);
+        let w = 1.0 - hit.u - hit.v;
+        let p = tri.v0.xyz * w + tri.v1.xyz * hit.u + tri.v2.xyz * hit.v;
+        var ng = vec_normalize(vec_cross(tri.v1.xyz - tri.v0.xyz, tri.v2.xyz - tri.v0.xyz));
+        if vec_dot(ng, dir) > 0.0 {
+            ng = -ng;
+        }
+        let material = texture_material_at(hit.prim, w, hit.u, hit.v);
+        let n = shading_normal(hit, w, ng);
+        let mr = texture_metallic_roughness_of(material, hit.prim, w, hit.u, hit.v);
+        let path = (*tree).split_path;
+        (*tree).info = vec4<u32>(path.x, path.y << 16u, path.z, path.z);
+        (*s).p = p;
+        (*s).ng = ng;
+        let through = (*tree).split_throughput.xyz / f32(count);
+        let bounce = path.y < grid.max_bounces;
+        let alpha = shading_glossy_alpha(mr.y);
+        tree_glossy_choose(tree, material.base_color.xyz, mr.x, alpha, dir, ng, n, through, path.z, path.y, path.x, true, bounce, tree_sub_key(key, j), j, count);
+        if (((*tree).info.y >> 8u) & 0xffu) != KIND_PRIMARY {
+            return;
+        }
+    }
+}
+
 // CpuTracer::branch_at and ray_tree::next_branch at the hit shading_begin sets up (material
 // `m` of index `index`, base color `c`, distance `t` along `dir`): the segment's absorption
 // when the path was inside a volume, then the next ray (info.y's next kind, next_dir,
-// next_throughput, info.w) when the material is smooth and the depth allows one. Returns the
-// albedo the lights see.
+// next_throughput, info.w) when the material is smooth (or glossy: `alpha` above 0, with
+// `metallic`, at `hit`) and the depth allows one. Returns the albedo the lights see.
 fn tree_at_hit(
     tree: ptr<function, GpuTreeState>,
     m: GpuMaterial,
@@ -160,6 +422,9 @@ fn tree_at_hit(
     n: vec3<f32>,
     entering: bool,
     key: u32,
+    hit: GridHit,
+    metallic: f32,
+    alpha: f32,
 ) -> vec3<f32> {
     let medium = (*tree).info.z;
     var throughput = (*tree).throughput.xyz;
@@ -174,6 +439,10 @@ fn tree_at_hit(
     let depth = (*tree).info.x;
     let specular = depth - bounces < grid.max_depth;
     let bounce = bounces < grid.max_bounces;
+    if HAS_GLOSSY && alpha > 0.0 {
+        tree_glossy_at_hit(tree, c, metallic, alpha, hit, dir, ng, n, throughput, medium, bounces, depth, specular, bounce, key);
+        return c;
+    }
     if !is_smooth && !bounce {
         return c;
     }
@@ -288,6 +557,7 @@ fn tree_vertex_done(
     mailbox: ptr<function, MailboxSlots>,
     spent: ptr<function, u32>,
     c: ptr<function, Counters>,
+    key: u32,
 ) {
     *spent += 1u;
     (*tree).radiance = vec4<f32>((*tree).radiance.xyz + (*tree).throughput.xyz * (*s).color, 0.0);
@@ -299,7 +569,11 @@ fn tree_vertex_done(
         }
         (*px).color.w = shading_result(*s).w;
     }
-    let next = ((*tree).info.y >> 8u) & 0xffu;
+    var next = ((*tree).info.y >> 8u) & 0xffu;
+    if HAS_GLOSSY && next == KIND_PRIMARY {
+        tree_next_continuation(s, tree, key, spent);
+        next = ((*tree).info.y >> 8u) & 0xffu;
+    }
     if next == KIND_PRIMARY {
         return;
     }
@@ -307,7 +581,7 @@ fn tree_vertex_done(
     (*tree).info = vec4<u32>((*tree).info.x + 1u, next | (bounces << 16u), (*tree).info.w, (*tree).info.w);
     (*tree).throughput = (*tree).next_throughput;
     var side = -(*s).ng;
-    if next == KIND_REFLECTION || next == KIND_INDIRECT {
+    if next == KIND_REFLECTION || next == KIND_INDIRECT || next == KIND_GLOSSY {
         side = (*s).ng;
     }
     let ray = intersect_make_ray(intersect_offset_origin((*s).p, side), (*tree).next_dir.xyz);
@@ -332,6 +606,10 @@ fn tree_count(px: ptr<function, GpuPixel>, c: ptr<function, Counters>, kind: u32
         (*px).indirect_rays += (*c).rays;
         (*px).indirect_cells += (*c).cells;
         (*px).indirect_tests += (*c).tests;
+    } else if kind == KIND_GLOSSY {
+        (*px).glossy_rays += (*c).rays;
+        (*px).glossy_cells += (*c).cells;
+        (*px).glossy_tests += (*c).tests;
     } else {
         (*px).refraction_rays += (*c).rays;
         (*px).refraction_cells += (*c).cells;

@@ -44,6 +44,69 @@ fn shading_incident(light: GpuLight, p: vec3<f32>) -> Incident {
     return inc;
 }
 
+// scene::GLOSSY_MAX and scene::MIN_GLOSSY_ROUGHNESS.
+const GLOSSY_MAX: f32 = 0.75;
+const MIN_GLOSSY_ROUGHNESS: f32 = 0.05;
+
+// scene::glossy_alpha: GGX alpha of a per-hit roughness, 0 where it is Lambertian.
+fn shading_glossy_alpha(roughness: f32) -> f32 {
+    if !(roughness < GLOSSY_MAX) {
+        return 0.0;
+    }
+    let r = max(roughness, MIN_GLOSSY_ROUGHNESS);
+    return r * r;
+}
+
+// ray_tree::schlick_weight: (1 - cos)^5.
+fn shading_schlick(cos: f32) -> f32 {
+    let x = 1.0 - cos;
+    let x2 = x * x;
+    return x2 * x2 * x;
+}
+
+// ray_tree::ggx_d.
+fn shading_ggx_d(alpha: f32, cos_h: f32) -> f32 {
+    let a2 = alpha * alpha;
+    let d = cos_h * cos_h * (a2 - 1.0) + 1.0;
+    return a2 / (PI * d * d);
+}
+
+// ray_tree::smith_term.
+fn shading_smith_term(alpha: f32, cos: f32) -> f32 {
+    let a2 = alpha * alpha;
+    return sqrt(a2 + (1.0 - a2) * cos * cos);
+}
+
+// ray_tree::glossy_f0: mix(0.04, base, metallic).
+fn shading_glossy_f0(c: vec3<f32>, metallic: f32) -> vec3<f32> {
+    return vec3<f32>(0.04 * (1.0 - metallic)) + c * metallic;
+}
+
+// ray_tree::glossy_brdf: GGX specular plus the dielectric's Lambertian part, from unit l
+// towards unit v about shading normal n.
+fn shading_glossy_brdf(v: vec3<f32>, n: vec3<f32>, l: vec3<f32>, c: vec3<f32>, metallic: f32, alpha: f32) -> vec3<f32> {
+    let cos_o = clamp(vec_dot(v, n), 0.0, 1.0);
+    let cos_l = clamp(vec_dot(l, n), 0.0, 1.0);
+    let h = vec_normalize(v + l);
+    let cos_h = clamp(vec_dot(n, h), 0.0, 1.0);
+    let s = shading_schlick(clamp(vec_dot(v, h), 0.0, 1.0));
+    let f0 = shading_glossy_f0(c, metallic);
+    let f = f0 + (vec3<f32>(1.0) - f0) * s;
+    let visibility = 0.5 / (cos_l * shading_smith_term(alpha, cos_o) + cos_o * shading_smith_term(alpha, cos_l));
+    let specular = shading_ggx_d(alpha, cos_h) * visibility;
+    let diffuse = c * ((1.0 - metallic) * (1.0 - (0.04 + 0.96 * s)) * INV_PI);
+    return diffuse + f * specular;
+}
+
+// What a light of irradiance e from unit l brings to the shaded point: e times its BRDF (the
+// glossy one where s.alpha > 0, else Lambertian).
+fn shading_reflect(s: PixelWork, l: vec3<f32>, e: vec3<f32>) -> vec3<f32> {
+    if HAS_GLOSSY && s.alpha > 0.0 {
+        return shading_glossy_brdf(s.view, s.n, l, s.base_color, s.metallic, s.alpha) * e;
+    }
+    return s.base_color * INV_PI * e;
+}
+
 // CpuTracer::shading_normal: interpolated vertex normal on the side of `ng`, or `ng`.
 fn shading_normal(hit: GridHit, w: f32, ng: vec3<f32>) -> vec3<f32> {
     if !HAS_NORMALS {
@@ -82,14 +145,29 @@ fn shading_begin(s: ptr<function, PixelWork>, tree: ptr<function, GpuTreeState>,
         let material = texture_material_at(hit.prim, w, hit.u, hit.v);
         let n = shading_normal(hit, w, ng);
         var albedo = material.base_color.xyz;
+        // Scene::glossy_at: a glossy material's metallic and alpha here (alpha 0: Lambertian).
+        var alpha = 0.0;
+        var metallic = 0.0;
+        if HAS_GLOSSY && (material.tree_flags & TREE_GLOSSY) != 0u {
+            let mr = texture_metallic_roughness_of(material, hit.prim, w, hit.u, hit.v);
+            alpha = shading_glossy_alpha(mr.y);
+            metallic = mr.x;
+        }
         if HAS_RAY_TREE {
             let index = scene_material_index(hit.prim);
-            albedo = tree_at_hit(tree, material, index, albedo, hit.t, (*s).dir, ng, n, entering, key);
+            albedo = tree_at_hit(tree, material, index, albedo, hit.t, (*s).dir, ng, n, entering, key, hit, metallic, alpha);
         }
         (*s).color = material.emissive.xyz;
-        if HAS_RAY_TREE && HAS_AREA_LIGHTS && ((*tree).info.y & 0xffu) == 3u {
-            // A diffuse bounce's hit: the area lights' samples counted its emission already.
+        let kind = (*tree).info.y & 0xffu;
+        if HAS_RAY_TREE && HAS_AREA_LIGHTS && (kind == 3u || kind == 4u) {
+            // A diffuse bounce's or glossy ray's hit: the area lights' samples counted its
+            // emission already.
             (*s).color = vec3<f32>(0.0);
+        }
+        if HAS_GLOSSY {
+            (*s).view = -(*s).dir;
+            (*s).alpha = alpha;
+            (*s).metallic = metallic;
         }
         (*s).base_color = albedo;
         (*s).p = p;
@@ -160,7 +238,7 @@ fn shading_light_query(s: PixelWork, i: u32) -> ShadowQuery {
             let to_light = light.position.xyz - s.origin;
             q.t_max = sqrt(vec_dot(to_light, to_light)) * SHADOW_REACH;
         }
-        q.contribution = s.base_color * INV_PI * e;
+        q.contribution = shading_reflect(s, inc.to_light, e);
     }
     return q;
 }
@@ -206,7 +284,7 @@ fn shading_next(
                 (*s).possible += weight;
                 let to_point = sample.point - (*s).origin;
                 let t_max = sqrt(vec_dot(to_point, to_point)) * SHADOW_REACH;
-                let contribution = (*s).base_color * INV_PI * e;
+                let contribution = shading_reflect(*s, to_light, e);
                 shading_start_shadow(s, to_light, t_max, contribution, weight, 0u, false, mailbox, spent, c);
             }
         }

@@ -113,9 +113,13 @@ fn texture_material_at(prim: u32, w: f32, u: f32, v: f32) -> GpuMaterial {
 }
 
 // Scene::metallic_roughness_at: metallic (x) and roughness (y), the factors times the
-// texture's B and G. Not used by shading yet (the glossy work will); kept beside its CPU twin.
+// texture's B and G (a glossy material's factors are its own: GpuMaterial.tree_flags).
 fn texture_metallic_roughness(prim: u32, w: f32, u: f32, v: f32) -> vec2<f32> {
-    let m = scene_material_of(prim);
+    return texture_metallic_roughness_of(scene_material_of(prim), prim, w, u, v);
+}
+
+// texture_metallic_roughness of triangle prim's material m (Scene::glossy_at's arithmetic).
+fn texture_metallic_roughness_of(m: GpuMaterial, prim: u32, w: f32, u: f32, v: f32) -> vec2<f32> {
     if HAS_TEXTURES && m.metallic_roughness_texture != NO_TEXTURE {
         let texel = texture_sample(m.metallic_roughness_texture, texture_uv(prim, w, u, v), false);
         return vec2<f32>(m.metallic * texel.z, m.roughness * texel.y);

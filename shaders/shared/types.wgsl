@@ -16,6 +16,8 @@ const EMPTY_KEY: u32 = 0xffffffffu;
 // Smallest normal f32: below it 1/x may overflow on the CPU and denormals are unspecified here.
 const MIN_NORMAL: f32 = 1.17549435e-38;
 const INV_PI: f32 = 0.31830987;
+// std::f32::consts::PI.
+const PI: f32 = 3.14159265358979;
 
 // Twin: layout::GridUniform. Scene box, resolution, walk cap, lights and the heap layout.
 struct GridUniform {
@@ -69,6 +71,11 @@ struct GridUniform {
     sub_grids_base: u32,
     // Most diffuse bounces per camera sample (HAS_RAY_TREE).
     max_bounces: u32,
+    // Glossy continuations at a path's first glossy hit (HAS_GLOSSY).
+    glossy_samples: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 // Twin: layout::CameraUniform. CameraFrame plus the sampling parameters of one render.
@@ -136,7 +143,8 @@ struct GpuMaterial {
     base_color_texture: u32,
     emissive_texture: u32,
     metallic_roughness_texture: u32,
-    // TREE_* bits (ray_tree.wgsl): smooth, thin wall.
+    // TREE_* bits (ray_tree.wgsl): smooth, thin wall, glossy (metallic and roughness are then
+    // its factors).
     tree_flags: u32,
     _pad1: u32,
     _pad2: u32,
@@ -223,10 +231,16 @@ struct GpuPixel {
     indirect_rays: u32,
     indirect_cells: u32,
     indirect_tests: u32,
+    // The glossy rays, cells and tests.
+    glossy_rays: u32,
+    glossy_cells: u32,
+    glossy_tests: u32,
+    _pad0: u32,
 }
 
 // One pixel's ray-tree path (ray_tree.wgsl): throughput and radiance so far, the next ray
 // chosen at the hit being shaded. Kept between dispatches in the `states` binding (tree_slot).
+// A camera sample's path through the ray tree (ray_tree.wgsl), kept in a GpuRayState slot.
 struct GpuTreeState {
     throughput: vec4<f32>,
     radiance: vec4<f32>,
@@ -234,6 +248,13 @@ struct GpuTreeState {
     next_throughput: vec4<f32>,
     // Secondary rays traced, current kind | next kind << 8, current medium, next medium.
     info: vec4<u32>,
+    // HAS_GLOSSY: where the path split at its first glossy hit (SPLIT_DONE | the continuation
+    // being followed; 0 before), that hit (primitive, u and v bits), the ray that met it (xyz,
+    // t in w), the path's throughput there, and its depth, bounces and medium there.
+    split: vec4<u32>,
+    split_dir: vec4<f32>,
+    split_throughput: vec4<f32>,
+    split_path: vec4<u32>,
 }
 
 // Twin: layout::GpuRayState. One pixel's work between two advance dispatches (pixel.wgsl):
@@ -335,6 +356,9 @@ override HAS_AREA_LIGHTS: bool = false;
 override HAS_TEXTURES: bool = false;
 // A scene with mirrors or glass and --max-depth above 0 (ray_tree.wgsl); off, no secondary ray.
 override HAS_RAY_TREE: bool = false;
+// A scene with glossy materials (the GGX BRDF in shading.wgsl, glossy rays in ray_tree.wgsl
+// with HAS_RAY_TREE); off, none of it is compiled.
+override HAS_GLOSSY: bool = false;
 // The work counters of GpuPixel (rays, cells, tests, ...; GpuOptions::counters): off, they
 // are never stored, so the compiler drops their arithmetic; `truncated` is kept either way.
 override COUNTERS: bool = true;

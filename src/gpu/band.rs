@@ -46,6 +46,7 @@ pub(crate) fn merge_band(out: &mut RenderOutput, band: [u32; 3], pixels: &[GpuPi
         add(&mut out.reflection, [p.reflection_rays, p.reflection_cells, p.reflection_tests, 0, 0]);
         add(&mut out.refraction, [p.refraction_rays, p.refraction_cells, p.refraction_tests, 0, 0]);
         add(&mut out.indirect, [p.indirect_rays, p.indirect_cells, p.indirect_tests, 0, 0]);
+        add(&mut out.glossy, [p.glossy_rays, p.glossy_cells, p.glossy_tests, 0, 0]);
         out.shadow.light_buffer_cache_hits += p.light_buffer_cache_hits as u64;
     }
 }

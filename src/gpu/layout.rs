@@ -11,7 +11,7 @@ use crate::camera::CameraFrame;
 use crate::grid::{HashedCells, Lattice};
 use crate::light_buffer::LightFrame;
 use crate::render::RenderSettings;
-use crate::scene::{Light, LightKind, Material, MaterialTextures, Specular, Texture};
+use crate::scene::{Glossy, Light, LightKind, Material, MaterialTextures, Specular, Texture};
 use crate::two_level::SubGrid;
 
 fn vec4(v: Vec3, w: f32) -> [f32; 4] {
@@ -67,6 +67,12 @@ pub struct GridUniform {
     pub sub_grids_base: u32,
     /// Most diffuse bounces per camera sample (`GpuOptions::bounces`; read with HAS_RAY_TREE).
     pub max_bounces: u32,
+    /// Glossy continuations at a path's first glossy hit (`GpuOptions::glossy_samples`; read
+    /// with HAS_GLOSSY).
+    pub glossy_samples: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
 }
 
 /// Where each scene array starts in the GPU's scene heap, in u32 words.
@@ -145,6 +151,10 @@ impl GridUniform {
             max_depth: 0,
             sub_grids_base: bases.sub_grids,
             max_bounces: 0,
+            glossy_samples: 0,
+            _pad0: 0,
+            _pad1: 0,
+            _pad2: 0,
         }
     }
 }
@@ -336,7 +346,8 @@ pub struct GpuMaterial {
     pub base_color_texture: u32,
     pub emissive_texture: u32,
     pub metallic_roughness_texture: u32,
-    /// `TREE_*` bits: the material is smooth (a [`Specular`]), a thin wall.
+    /// `TREE_*` bits: the material is smooth (a [`Specular`]), a thin wall, glossy (a
+    /// [`Glossy`], whose factors `metallic` and `roughness` then are).
     pub tree_flags: u32,
     pub _pad1: u32,
     pub _pad2: u32,
@@ -350,15 +361,27 @@ pub struct GpuMaterial {
 pub const TREE_SMOOTH: u32 = 1;
 /// [`GpuMaterial::tree_flags`]: a thin wall (WGSL `TREE_THIN`).
 pub const TREE_THIN: u32 = 2;
+/// [`GpuMaterial::tree_flags`]: the material is glossy (WGSL `TREE_GLOSSY`).
+pub const TREE_GLOSSY: u32 = 4;
 
 /// "No texture" in a [`GpuMaterial`] (WGSL `NO_TEXTURE`).
 pub const NO_TEXTURE: u32 = u32::MAX;
 
 impl GpuMaterial {
-    /// A material, its textures (`None` in a scene without textures) and its ray-tree part.
-    pub fn new(m: &Material, textures: Option<&MaterialTextures>, specular: Option<&Specular>) -> GpuMaterial {
-        let t = textures.copied().unwrap_or_default();
-        let tree_flags = specular.map_or(0, |s| TREE_SMOOTH | if s.thin { TREE_THIN } else { 0 });
+    /// A material, its textures (`None` in a scene without textures), its ray-tree part and
+    /// its glossy part.
+    pub fn new(
+        m: &Material,
+        textures: Option<&MaterialTextures>,
+        specular: Option<&Specular>,
+        glossy: Option<&Glossy>,
+    ) -> GpuMaterial {
+        let mut t = textures.copied().unwrap_or_default();
+        let mut tree_flags = specular.map_or(0, |s| TREE_SMOOTH | if s.thin { TREE_THIN } else { 0 });
+        if let Some(g) = glossy {
+            t.metallic_roughness_factor = [g.metallic, g.roughness];
+            tree_flags |= TREE_GLOSSY;
+        }
         let (specular, attenuation) = specular
             .map_or(([0.0; 4], [0.0; 4]), |s| ([s.metallic, s.transmission, s.ior, 0.0], vec4(s.attenuation, 0.0)));
         let index = |i: Option<u32>| i.unwrap_or(NO_TEXTURE);
@@ -543,6 +566,11 @@ pub struct GpuPixel {
     pub indirect_rays: u32,
     pub indirect_cells: u32,
     pub indirect_tests: u32,
+    /// The glossy rays, their cells and tests.
+    pub glossy_rays: u32,
+    pub glossy_cells: u32,
+    pub glossy_tests: u32,
+    pub _pad0: u32,
 }
 
 /// One shared struct as Rust lays it out: (WGSL name, size, [(member, offset)]).
@@ -592,7 +620,11 @@ pub fn reflection() -> Vec<StructLayout> {
             texel_table_base,
             max_depth,
             sub_grids_base,
-            max_bounces
+            max_bounces,
+            glossy_samples,
+            _pad0,
+            _pad1,
+            _pad2
         }),
         describe!(CameraUniform {
             eye,
@@ -671,7 +703,11 @@ pub fn reflection() -> Vec<StructLayout> {
             refraction_tests,
             indirect_rays,
             indirect_cells,
-            indirect_tests
+            indirect_tests,
+            glossy_rays,
+            glossy_cells,
+            glossy_tests,
+            _pad0
         }),
         describe!(GpuRayState {
             origin,

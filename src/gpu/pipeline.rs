@@ -21,6 +21,9 @@ pub(crate) struct Specialisation {
     /// The recursive ray tree (`HAS_RAY_TREE`): a scene with mirrors or glass and a depth
     /// above 0; off, none of ray_tree.wgsl is compiled and the tree state is a dummy binding.
     pub has_ray_tree: bool,
+    /// Glossy materials (`HAS_GLOSSY`): the GGX BRDF at their hits, and with the ray tree
+    /// their glossy rays; off, none of the glossy code is compiled.
+    pub has_glossy: bool,
     pub shift: u32,
     pub chunks: u32,
     pub loop_bounding: bool,
@@ -85,6 +88,7 @@ pub(crate) fn make_pipelines<const N: usize>(
         ("HAS_AREA_LIGHTS", flag(spec.has_area_lights)),
         ("HAS_TEXTURES", flag(spec.has_textures)),
         ("HAS_RAY_TREE", flag(spec.has_ray_tree)),
+        ("HAS_GLOSSY", flag(spec.has_glossy)),
         ("COUNTERS", flag(spec.counters)),
         ("PACKETS", flag(spec.packets)),
         ("HEAP_SHIFT", spec.shift as f64),

@@ -96,6 +96,10 @@ pub struct GpuOptions {
     /// Most diffuse bounces per camera sample (indirect light), as `CpuTracer::with_bounces`;
     /// above 0 the kernel is compiled with the ray tree for every scene.
     pub bounces: u32,
+    /// Glossy continuations at a path's first glossy hit, as
+    /// `CpuTracer::with_glossy_samples` (a scene with glossy materials compiles `HAS_GLOSSY`,
+    /// and with this and `max_depth` above 0 the ray tree too).
+    pub glossy_samples: u32,
     /// Walk camera rays and point-light shadow rays as packets, the rays of one subgroup
     /// together (`shaders/shared/packet.wgsl`, the CPU's `--packets`): the same image and hits;
     /// the counters count per lane, as the CPU's packets do. Only where the device has
@@ -122,6 +126,7 @@ impl Default for GpuOptions {
             counters: true,
             max_depth: crate::render::ray_tree::DEFAULT_MAX_DEPTH,
             bounces: crate::render::ray_tree::DEFAULT_BOUNCES,
+            glossy_samples: crate::render::ray_tree::DEFAULT_GLOSSY_SAMPLES,
             packets: false,
         }
     }
@@ -314,6 +319,7 @@ impl GpuTracer {
         let mut heap = SceneHeap::new(scene, accel, light_buffer, options.indexed_triangles, area)?;
         heap.grid.max_depth = options.max_depth;
         heap.grid.max_bounces = options.bounces;
+        heap.grid.glossy_samples = options.glossy_samples;
         let shift = SceneHeap::chunk_shift(&device.limits(), options.max_chunk_bytes);
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let (buffers, chunks) = heap.upload(device, shift)?;
@@ -387,7 +393,10 @@ impl GpuTracer {
             indexed_triangles: heap.indexed_triangles,
             has_area_lights: heap.has_area_lights,
             has_textures: heap.has_textures,
-            has_ray_tree: (heap.has_ray_tree && options.max_depth > 0) || options.bounces > 0,
+            has_ray_tree: (options.max_depth > 0
+                && (heap.has_ray_tree || (heap.has_glossy && options.glossy_samples > 0)))
+                || options.bounces > 0,
+            has_glossy: heap.has_glossy,
             shift,
             chunks,
             loop_bounding: options.loop_bounding,
@@ -489,9 +498,16 @@ impl GpuTracer {
     }
 
     /// Whether the kernel was compiled with the ray tree (`HAS_RAY_TREE`): a scene with
-    /// mirrors or glass and `GpuOptions::max_depth` above 0, or `GpuOptions::bounces` above 0.
+    /// mirrors or glass (or glossy materials, with glossy samples) and `GpuOptions::max_depth`
+    /// above 0, or `GpuOptions::bounces` above 0.
     pub fn follows_ray_tree(&self) -> bool {
         self.spec.has_ray_tree
+    }
+
+    /// Whether the kernel was compiled with glossy shading (`HAS_GLOSSY`): a scene with glossy
+    /// materials.
+    pub fn glossy(&self) -> bool {
+        self.spec.has_glossy
     }
 
     /// Bytes of scene data uploaded and how many storage bindings they were split over.

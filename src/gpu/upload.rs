@@ -36,6 +36,9 @@ pub(crate) struct SceneHeap {
     pub has_textures: bool,
     /// Some material is a mirror or glass (`HAS_RAY_TREE` where the depth allows it).
     pub has_ray_tree: bool,
+    /// Some material is glossy (`HAS_GLOSSY`; `HAS_RAY_TREE` too where the depth and the
+    /// glossy samples allow glossy rays).
+    pub has_glossy: bool,
     /// Cells of the light buffer, when one was packed (its on-demand cache has one word each).
     pub light_buffer_cells: Option<usize>,
 }
@@ -109,7 +112,9 @@ impl SceneHeap {
         }
         bases.triangle_materials = push(&mut words, &scene.triangle_materials)?;
         let materials: Vec<GpuMaterial> = (scene.materials.iter().enumerate())
-            .map(|(i, m)| GpuMaterial::new(m, scene.material_textures.get(i), scene.specular_of(i as u32)))
+            .map(|(i, m)| {
+                GpuMaterial::new(m, scene.material_textures.get(i), scene.specular_of(i as u32), scene.glossy_of(i as u32))
+            })
             .collect();
         bases.materials = push(&mut words, &materials)?;
         let has_textures = scene.has_textures();
@@ -176,6 +181,7 @@ impl SceneHeap {
             has_area_lights: area_lights.is_some(),
             has_textures,
             has_ray_tree: scene.has_ray_tree(),
+            has_glossy: scene.has_glossy(),
             light_buffer_cells: light_buffer.map(|b| b.cell_count()),
         })
     }

@@ -102,6 +102,9 @@ pub struct JobSettings {
     pub max_depth: u32,
     /// Indirect light: most diffuse bounces per camera sample (path tracing); 0: direct light.
     pub bounces: u32,
+    /// Glossy rays: continuations of a path at its first glossy hit (one at deeper ones); 0:
+    /// glossy materials lit directly only.
+    pub glossy_samples: u32,
     /// The thin lens's diameter in scene units; 0: the pinhole camera.
     pub aperture: f32,
     /// The distance in focus along the view direction; `None`: where the ray through the image
@@ -156,6 +159,7 @@ impl Default for JobSettings {
             adaptive: None,
             light_samples: 0,
             bounces: crate::render::ray_tree::DEFAULT_BOUNCES,
+            glossy_samples: crate::render::ray_tree::DEFAULT_GLOSSY_SAMPLES,
             aperture: 0.0,
             focus_distance: None,
             max_depth: crate::render::ray_tree::DEFAULT_MAX_DEPTH,

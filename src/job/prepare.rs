@@ -90,6 +90,13 @@ pub(super) fn check(job: &JobSettings, outputs: Option<&Outputs>) -> Result<Chec
             render::ray_tree::MAX_BOUNCES
         )));
     }
+    if job.glossy_samples > render::ray_tree::MAX_GLOSSY_SAMPLES {
+        return Err(Error::InvalidSetting(format!(
+            "--glossy-samples {} must be at most {}",
+            job.glossy_samples,
+            render::ray_tree::MAX_GLOSSY_SAMPLES
+        )));
+    }
     ThinLens::new(job.aperture, 1.0)?;
     if let Some(focus) = job.focus_distance {
         ThinLens::check_focus_distance(focus)?;
@@ -202,8 +209,16 @@ impl Prepared {
         let settings = RenderSettings { width, height, region, ..checked.settings };
         settings.validate()?;
         // Per sample: the camera ray, a shadow ray per point light (the default light if none),
-        // and the area-light samples; as many again at each level of a ray tree the scene follows.
-        let levels = if scene.has_ray_tree() { 1 + job.max_depth as u64 } else { 1 } + job.bounces as u64;
+        // and the area-light samples; as many again at each level of a ray tree the scene follows
+        // (of each glossy continuation's).
+        let specular = if scene.has_glossy() {
+            job.max_depth as u64 * job.glossy_samples.max(1) as u64
+        } else if scene.has_ray_tree() {
+            job.max_depth as u64
+        } else {
+            0
+        };
+        let levels = 1 + specular + job.bounces as u64;
         let rays_per_sample = (1 + scene.lights.len().max(1) as u64 + job.light_samples as u64) * levels;
         let area = settings.area();
         render::check_work(area.width, area.height, settings.spp, rays_per_sample)?;

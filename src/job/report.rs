@@ -51,10 +51,11 @@ pub(super) fn stats(p: &Prepared, job: &JobSettings, traced: &Traced, write_ms: 
     stats.light_samples = job.light_samples;
     stats.area_light_triangles = traced.area_light_triangles;
     stats.textures = if traced.textured { TextureStats::new(&p.scene) } else { None };
-    stats.ray_tree = traced.ray_tree.then(|| RayTreeStats::new(image, job.max_depth));
+    stats.ray_tree = traced.ray_tree.then(|| RayTreeStats::new(image, job.max_depth, job.glossy_samples));
     let paid = [
         ("textures", traced.textured),
         ("ray_tree", traced.ray_tree),
+        ("glossy", traced.glossy),
         ("area_lights", traced.area_light_triangles > 0),
         ("light_buffer", p.light_buffer.is_some()),
         ("adaptive", stats.adaptive.is_some()),

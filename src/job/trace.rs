@@ -16,6 +16,8 @@ pub(super) struct Traced {
     pub textured: bool,
     /// Whether the tracer followed the ray tree (the GPU: compiled it into its kernel).
     pub ray_tree: bool,
+    /// Whether the tracer shaded glossy materials (the GPU: compiled them into its kernel).
+    pub glossy: bool,
 }
 
 /// Units of progress one trace of `settings` reports (pixels, twice over when adaptive).
@@ -39,6 +41,7 @@ pub(super) fn trace(
     let mut adaptive_report = None;
     let mut area_light_triangles = 0;
     let mut textured = scene.has_textures();
+    let mut glossy = scene.has_glossy();
     let ray_tree;
     let image = match job.backend {
         Backend::Gpu => {
@@ -50,6 +53,7 @@ pub(super) fn trace(
                 light_samples: job.light_samples,
                 max_depth: job.max_depth,
                 bounces: job.bounces,
+                glossy_samples: job.glossy_samples,
                 // The trace/shade split only where it is reported: two timed kernels cost more.
                 phase_timing: job.stats,
                 // Counters cost a read and write of the pixel's counter words per dispatch.
@@ -79,13 +83,15 @@ pub(super) fn trace(
             area_light_triangles = tracer.area_light_triangles();
             textured = tracer.textured();
             ray_tree = tracer.follows_ray_tree();
+            glossy = tracer.glossy();
             image
         }
         Backend::Reference => {
             let tracer = ReferenceTracer::new(scene, p.structure.uniform_grid("--reference")?)
                 .with_area_lights(job.light_samples)
                 .with_max_depth(job.max_depth)
-                .with_bounces(job.bounces);
+                .with_bounces(job.bounces)
+                .with_glossy_samples(job.glossy_samples);
             ray_tree = tracer.follows_ray_tree();
             tracer.render(frame, settings, &progress)
         }
@@ -96,7 +102,8 @@ pub(super) fn trace(
                 .with_light_buffer(p.light_buffer.as_ref(), job.light_buffer_cache)
                 .with_area_lights(job.light_samples)
                 .with_max_depth(job.max_depth)
-                .with_bounces(job.bounces);
+                .with_bounces(job.bounces)
+                .with_glossy_samples(job.glossy_samples);
             area_light_triangles = tracer.area_light_triangles();
             ray_tree = tracer.follows_ray_tree();
             match job.adaptive {
@@ -110,5 +117,5 @@ pub(super) fn trace(
             }
         }
     };
-    Ok(Traced { image, gpu_report, adaptive: adaptive_report, area_light_triangles, textured, ray_tree })
+    Ok(Traced { image, gpu_report, adaptive: adaptive_report, area_light_triangles, textured, ray_tree, glossy })
 }

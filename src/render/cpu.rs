@@ -10,7 +10,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::area_lights::{stream_key, uniform, AreaLights};
-use super::ray_tree::{self, Branch, RayKind, TreeHit, NO_MEDIUM};
+use super::ray_tree::{self, Branch, GlossyChoice, RayKind, TreeHit, NO_MEDIUM};
 use super::{incident_light, luminance, AovSet, RenderOutput, RenderSettings, SampleStrata, TraceShadeSplit};
 use crate::accel::{Accel, Traversal};
 use crate::camera::CameraFrame;
@@ -21,7 +21,7 @@ use crate::packet::{
     self, frame_of, PacketAccel, PointLight, RayPacket, ShadowBlock, SurfaceInput, SurfaceLanes, SurfacePoint, FRAMES,
     LANES, MAX_RAYS, MIN_PACKET,
 };
-use crate::scene::{LightKind, Scene};
+use crate::scene::{GlossyPoint, LightKind, Scene};
 
 /// Fraction of the distance to a point light a shadow ray covers.
 pub const SHADOW_REACH: f32 = 1.0 - 1.0 / 65536.0;
@@ -54,6 +54,21 @@ pub struct CpuTracer<'a> {
     has_ray_tree: bool,
     /// Most diffuse bounces per camera sample (indirect light; 0: none).
     bounces: u32,
+    /// Whether some material is glossy (asked once, not per hit).
+    has_glossy: bool,
+    /// Glossy continuations at a path's first glossy hit (0: no glossy rays).
+    glossy_samples: u32,
+}
+
+/// One path of the ray tree being followed: its pixel, its random stream, whether it split at
+/// a glossy hit already, where its light goes (`None`: straight to the pixel; else a
+/// continuation's slot, added after the rest in `ray_tree.wgsl`'s order) and its next ray.
+struct PathItem {
+    pixel: usize,
+    key: u32,
+    split: bool,
+    slot: Option<usize>,
+    branch: Branch,
 }
 
 impl<'a> CpuTracer<'a> {
@@ -72,7 +87,17 @@ impl<'a> CpuTracer<'a> {
             max_depth: ray_tree::DEFAULT_MAX_DEPTH,
             has_ray_tree: scene.has_ray_tree(),
             bounces: ray_tree::DEFAULT_BOUNCES,
+            has_glossy: scene.has_glossy(),
+            glossy_samples: ray_tree::DEFAULT_GLOSSY_SAMPLES,
         }
+    }
+
+    /// Glossy rays: `samples` continuations of a path at its first glossy hit, each weighted
+    /// 1 / `samples`, one at its deeper glossy hits ([`ray_tree`]; default
+    /// [`ray_tree::DEFAULT_GLOSSY_SAMPLES`]). 0: none, glossy materials are lit directly only.
+    pub fn with_glossy_samples(mut self, samples: u32) -> Self {
+        self.glossy_samples = samples;
+        self
     }
 
     /// Indirect light: at most `bounces` diffuse bounces per camera sample, path traced with
@@ -92,10 +117,10 @@ impl<'a> CpuTracer<'a> {
         self
     }
 
-    /// Whether renders follow the ray tree: some material is smooth and the depth allows it,
-    /// or diffuse bounces are asked for.
+    /// Whether renders follow the ray tree: some material is smooth (or glossy, with glossy
+    /// samples) and the depth allows it, or diffuse bounces are asked for.
     pub fn follows_ray_tree(&self) -> bool {
-        (self.max_depth > 0 && self.has_ray_tree) || self.bounces > 0
+        (self.max_depth > 0 && (self.has_ray_tree || (self.has_glossy && self.glossy_samples > 0))) || self.bounces > 0
     }
 
     /// Lights every shaded point also by the scene's emissive triangles, with `samples` shadow
@@ -319,6 +344,7 @@ impl<'a> CpuTracer<'a> {
             out.reflection.add(&r.reflection);
             out.refraction.add(&r.refraction);
             out.indirect.add(&r.indirect);
+            out.glossy.add(&r.glossy);
             trace += r.trace;
             shade += r.shade;
             search += r.shadow_search;
@@ -539,25 +565,43 @@ impl<'a> CpuTracer<'a> {
         let material = &self.scene.material_at(hit.prim, 1.0 - hit.u - hit.v, hit.u, hit.v);
         // A smooth material's Lambertian part (the rest goes to the ray tree).
         let albedo = self.albedo(ray, hit, n, material.base_color);
+        // A glossy material's BRDF there, where it is glossy.
+        let glossy = self.glossy_point(hit, material.base_color);
+        let view = -ray.dir;
+        // What a light of irradiance e from unit l brings: e times the BRDF.
+        let reflect = |l: Vec3| match &glossy {
+            Some(g) => ray_tree::glossy_brdf(g, view, n, l),
+            None => albedo * (1.0 / PI),
+        };
         let mut color = if emit { material.emissive } else { Vec3::ZERO };
         let (mut reaching, mut possible) = (0.0, 0.0);
         // Each point light's share, blocked or not, summed in light order either way.
-        let mut add = |e: Vec3, blocked: bool| {
+        let mut add = |e: Vec3, l: Vec3, blocked: bool| {
             let weight = luminance(e);
             possible += weight;
             if !blocked {
-                color += albedo * (1.0 / PI) * e;
+                color += reflect(l) * e;
                 reaching += weight;
             }
         };
         match &answered {
-            Some(a) => a.lights.iter().flatten().for_each(|&(e, blocked)| add(e, blocked)),
+            Some(a) => {
+                for (index, answer) in a.lights.iter().enumerate() {
+                    let Some((e, blocked)) = *answer else { continue };
+                    // The shadow query's direction (a glossy point's BRDF depends on it).
+                    let l = match glossy {
+                        Some(_) => incident_light(&self.scene.lights[index], p).map_or(n, |i| i.to_light),
+                        None => n,
+                    };
+                    add(e, l, blocked);
+                }
+            }
             None => self.for_each_shadow_query(&at, |index, shadow_ray, t_max, e| {
                 let blocked = match self.light_buffer {
                     Some((buffer, cache)) => buffer.occluded(index, &self.triangles, &shadow_ray, t_max, cache, shadow),
                     None => self.any_hit(&shadow_ray, 0.0, t_max, shadow),
                 };
-                add(e, blocked);
+                add(e, shadow_ray.dir, blocked);
             }),
         }
         if let Some((area, samples)) = &self.area_lights {
@@ -585,13 +629,22 @@ impl<'a> CpuTracer<'a> {
                 let shadow_ray = Ray::new(origin, to_light);
                 let t_max = (sample.point - origin).length() * SHADOW_REACH;
                 if !self.any_hit(&shadow_ray, 0.0, t_max, shadow) {
-                    color += albedo * (1.0 / PI) * e;
+                    color += reflect(to_light) * e;
                     reaching += weight;
                 }
             }
         }
         let visibility = if possible > 0.0 { reaching / possible } else { 0.0 };
         Shaded { color, visibility }
+    }
+
+    /// The glossy material at `hit` of base color `base`, where it is glossy there.
+    #[inline]
+    fn glossy_point(&self, hit: &Hit, base: Vec3) -> Option<GlossyPoint> {
+        if !self.has_glossy {
+            return None;
+        }
+        self.scene.glossy_at(hit.prim, 1.0 - hit.u - hit.v, hit.u, hit.v, base)
     }
 
     /// The albedo the lights see at `hit` (shading normal `n`, base color `base`): `base`, or
@@ -618,8 +671,9 @@ impl<'a> CpuTracer<'a> {
     /// The ray tree's next ray from `hit` of `ray`, for a path of `throughput` in `medium`
     /// that has traced `depth` secondary rays (`key`: its camera sample's stream).
     /// `bounces`: the diffuse bounces the path has made; it may make another while fewer than
-    /// `--bounces`, and another specular one while its specular rays (`depth - bounces`) are
-    /// fewer than `--max-depth`.
+    /// `--bounces`, and another specular one (mirror, glass or glossy) while its specular rays
+    /// (`depth - bounces`) are fewer than `--max-depth`. `stratum`: the glossy direction's
+    /// stratum `(j, n)` at a split ([`ray_tree::GlossyChoice`]).
     #[allow(clippy::too_many_arguments)]
     fn branch_at(
         &self,
@@ -630,11 +684,24 @@ impl<'a> CpuTracer<'a> {
         bounces: u32,
         key: u32,
         depth: u32,
+        stratum: (u32, u32),
     ) -> Option<Branch> {
         let material = self.scene.triangle_materials[hit.prim as usize];
         let spec = self.scene.specular_of(material);
         let specular = depth - bounces < self.max_depth;
         let bounce = bounces < self.bounces;
+        if self.has_glossy {
+            let base = self.scene.material_at(hit.prim, 1.0 - hit.u - hit.v, hit.u, hit.v).base_color;
+            if let Some(g) = self.glossy_point(hit, base) {
+                let choice = GlossyChoice { glossy: specular && self.glossy_samples > 0, bounce, stratum };
+                if !choice.glossy && !bounce {
+                    return None;
+                }
+                let SurfacePoint { p, ng, n, .. } = self.surface_point(ray, hit);
+                let at = TreeHit { dir: ray.dir, p, ng, n, entering: self.entering(ray, hit), material };
+                return ray_tree::glossy_branch(&at, &g, choice, throughput, medium, bounces, key, depth);
+            }
+        }
         if (spec.is_none() || !specular) && !bounce {
             return None;
         }
@@ -672,12 +739,16 @@ impl<'a> CpuTracer<'a> {
         if !self.follows_ray_tree() {
             return;
         }
-        let TileResult { shadow, reflection, refraction, indirect, shadow_search, .. } = r;
+        let TileResult { shadow, reflection, refraction, indirect, glossy, shadow_search, .. } = r;
         let mut radiance: Vec<Vec3> = shaded.iter().map(|s| Vec3::ZERO + Vec3::ONE * s.color).collect();
-        let mut paths: Vec<(usize, Branch)> = Vec::new();
+        let mut paths: Vec<PathItem> = Vec::new();
+        // The continuations of paths split at a glossy hit: each one's pixel and light in the
+        // order it was found, added to the pixel after the rest, continuation by continuation.
+        let mut slots: Vec<(usize, Vec<Vec3>)> = Vec::new();
         for (i, (ray, hit)) in hits.iter().enumerate() {
-            if let Some(b) = hit.as_ref().and_then(|h| self.branch_at(ray, h, Vec3::ONE, NO_MEDIUM, 0, keys(i), 0)) {
-                paths.push((i, b));
+            if let Some(h) = hit {
+                let path = (i, keys(i), false, None);
+                self.continue_path(&mut paths, &mut slots, path, ray, h, Vec3::ONE, NO_MEDIUM, 0, 0);
             }
         }
         let mut depth = 1;
@@ -687,10 +758,13 @@ impl<'a> CpuTracer<'a> {
                 (RayKind::Reflection, &mut *reflection),
                 (RayKind::Refraction, &mut *refraction),
                 (RayKind::Indirect, &mut *indirect),
+                (RayKind::Glossy, &mut *glossy),
             ] {
-                let members: Vec<usize> = (0..paths.len()).filter(|&j| paths[j].1.kind == kind).collect();
-                let rays: Vec<Option<(Ray, f32)>> =
-                    members.iter().map(|&j| Some((Ray::new(paths[j].1.origin, paths[j].1.dir), f32::MAX))).collect();
+                let members: Vec<usize> = (0..paths.len()).filter(|&j| paths[j].branch.kind == kind).collect();
+                let rays: Vec<Option<(Ray, f32)>> = members
+                    .iter()
+                    .map(|&j| Some((Ray::new(paths[j].branch.origin, paths[j].branch.dir), f32::MAX)))
+                    .collect();
                 let mut answers = vec![None; rays.len()];
                 self.closest_hits(&rays, &mut answers, counters);
                 for (&j, hit) in members.iter().zip(answers) {
@@ -698,31 +772,83 @@ impl<'a> CpuTracer<'a> {
                 }
             }
             let secondary: Vec<(Ray, Option<Hit>)> =
-                paths.iter().zip(found).map(|((_, b), hit)| (Ray::new(b.origin, b.dir), hit)).collect();
+                paths.iter().zip(found).map(|(p, hit)| (Ray::new(p.branch.origin, p.branch.dir), hit)).collect();
             let order: Vec<usize> = (0..secondary.len()).collect();
-            // A diffuse bounce's hit adds no emission where the area lights' samples counted it.
+            // A diffuse bounce's or glossy ray's hit adds no emission where the area lights'
+            // samples counted it.
             let sampled = self.area_lights.is_some();
-            let emits = |j: usize| !(sampled && paths[j].1.kind == RayKind::Indirect);
-            let colors = self.shade_pass(&secondary, &order, |j| keys(paths[j].0), emits, shadow, shadow_search);
+            let emits = |j: usize| !(sampled && matches!(paths[j].branch.kind, RayKind::Indirect | RayKind::Glossy));
+            let colors = self.shade_pass(&secondary, &order, |j| paths[j].key, emits, shadow, shadow_search);
             let mut next = Vec::new();
-            for (((i, b), (ray, hit)), color) in paths.iter().zip(&secondary).zip(colors) {
+            for ((p, (ray, hit)), color) in paths.iter().zip(&secondary).zip(colors) {
+                let b = &p.branch;
                 let mut throughput = b.throughput;
                 if let (Some(h), Some(spec)) = (hit, self.scene.specular_of(b.medium)) {
                     throughput *= ray_tree::attenuation(spec.attenuation, h.t);
                 }
-                radiance[*i] += throughput * color.color;
-                if let Some(b) =
-                    hit.as_ref().and_then(|h| self.branch_at(ray, h, throughput, b.medium, b.bounces, keys(*i), depth))
-                {
-                    next.push((*i, b));
+                match p.slot {
+                    Some(slot) => slots[slot].1.push(throughput * color.color),
+                    None => radiance[p.pixel] += throughput * color.color,
+                }
+                if let Some(h) = hit {
+                    let path = (p.pixel, p.key, p.split, p.slot);
+                    self.continue_path(&mut next, &mut slots, path, ray, h, throughput, b.medium, b.bounces, depth);
                 }
             }
             paths = next;
             depth += 1;
         }
+        for (pixel, light) in slots {
+            for c in light {
+                radiance[pixel] += c;
+            }
+        }
         for (s, r) in shaded.iter_mut().zip(radiance) {
             s.color = r;
         }
+    }
+
+    /// Pushes onto `out` the next ray of `path` (pixel, stream, split already, slot) at `hit`
+    /// of `ray` ([`CpuTracer::branch_at`]); at the path's first glossy hit with glossy samples
+    /// N above 1, its N continuations instead, each of throughput / N, stream
+    /// [`ray_tree::sub_key`] and stratum j of N, and a slot of its own (in `slots`).
+    #[allow(clippy::too_many_arguments)]
+    fn continue_path(
+        &self,
+        out: &mut Vec<PathItem>,
+        slots: &mut Vec<(usize, Vec<Vec3>)>,
+        path: (usize, u32, bool, Option<usize>),
+        ray: &Ray,
+        hit: &Hit,
+        throughput: Vec3,
+        medium: u32,
+        bounces: u32,
+        depth: u32,
+    ) {
+        let (pixel, key, split, slot) = path;
+        if !split && self.splits_at(hit, bounces, depth) {
+            let n = self.glossy_samples;
+            let through = throughput / n as f32;
+            for j in 0..n {
+                let key = ray_tree::sub_key(key, j);
+                if let Some(branch) = self.branch_at(ray, hit, through, medium, bounces, key, depth, (j, n)) {
+                    slots.push((pixel, Vec::new()));
+                    out.push(PathItem { pixel, key, split: true, slot: Some(slots.len() - 1), branch });
+                }
+            }
+        } else if let Some(branch) = self.branch_at(ray, hit, throughput, medium, bounces, key, depth, (0, 1)) {
+            out.push(PathItem { pixel, key, split, slot, branch });
+        }
+    }
+
+    /// Whether a path not split yet splits at `hit`: more than one glossy sample, a glossy
+    /// point, and a specular ray left (`ray_tree.wgsl` `tree_glossy_at_hit`'s test).
+    fn splits_at(&self, hit: &Hit, bounces: u32, depth: u32) -> bool {
+        if !self.has_glossy || self.glossy_samples <= 1 || depth - bounces >= self.max_depth {
+            return false;
+        }
+        let base = self.scene.material_at(hit.prim, 1.0 - hit.u - hit.v, hit.u, hit.v).base_color;
+        self.glossy_point(hit, base).is_some()
     }
 
     /// The surface at `hit` of `ray` and the origin of its shadow rays.
@@ -942,6 +1068,7 @@ struct TileResult {
     reflection: TraversalCounters,
     refraction: TraversalCounters,
     indirect: TraversalCounters,
+    glossy: TraversalCounters,
     /// Thread time of the tile's trace loops.
     trace: Duration,
     /// Thread time of the tile's shade loops.

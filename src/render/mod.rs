@@ -196,6 +196,8 @@ pub struct RenderOutput {
     pub refraction: TraversalCounters,
     /// Counters of the diffuse bounces' rays (indirect light, `--bounces`).
     pub indirect: TraversalCounters,
+    /// Counters of the glossy rays (`--glossy-samples`; zero without glossy materials).
+    pub glossy: TraversalCounters,
     /// Wall time of the render in milliseconds.
     pub render_ms: f64,
     /// How `render_ms` divides between tracing primary rays and shading their hits; `None`
@@ -286,6 +288,7 @@ impl RenderOutput {
         self.reflection.add(&other.reflection);
         self.refraction.add(&other.refraction);
         self.indirect.add(&other.indirect);
+        self.glossy.add(&other.glossy);
         self.render_ms += other.render_ms;
         self.split = TraceShadeSplit::add(self.split, other.split);
     }
@@ -309,6 +312,7 @@ impl RenderOutput {
             reflection: TraversalCounters::default(),
             refraction: TraversalCounters::default(),
             indirect: TraversalCounters::default(),
+            glossy: TraversalCounters::default(),
             render_ms: 0.0,
             split: None,
         }

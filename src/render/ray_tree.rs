@@ -31,13 +31,29 @@
 //!   survives each further one with probability `min(1, max throughput)` (Russian roulette),
 //!   its throughput divided by it. With N = 0 nothing of this runs: the tree is the Whitted
 //!   tree above, bit for bit.
+//! - **Glossy materials** ([`GlossyPoint`], `0 < roughness < GLOSSY_MAX`): glTF's
+//!   metallic-roughness BRDF, a GGX specular lobe (alpha = roughness^2, height-correlated
+//!   Smith masking-shadowing, Schlick's Fresnel with F0 = mix(0.04, base, metallic)) over the
+//!   dielectric's Lambertian part `(1 - metallic)(1 - F_dielectric(v.h)) base / pi`
+//!   ([`glossy_brdf`], what every light and area-light sample is shaded with). The path may
+//!   continue with a glossy ray sampled from the distribution of visible normals (Heitz 2018,
+//!   [`sample_vndf`]), weight `F G2 / G1`, or (with `--bounces`) a diffuse bounce, chosen by
+//!   luminance of their estimates as above ([`glossy_branch`]). Glossy rays count against
+//!   `--max-depth` like mirror rays, not against `--bounces`; a glossy ray's hit adds no
+//!   emission where the area lights are sampled (next-event estimation only, no MIS).
+//!   `--glossy-samples N` splits a path at its first glossy hit into N continuations, each
+//!   weighted 1/N with its own stream ([`sub_key`]) and its glossy direction stratified in
+//!   the first number; deeper glossy hits continue with one ray (no stack on the GPU: its
+//!   path re-starts from the stored split vertex for each continuation).
+
+use std::f32::consts::PI;
 
 use glam::Vec3;
 
 use super::area_lights::{hash32, uniform};
 use super::luminance;
 use crate::geometry::offset_ray_origin;
-use crate::scene::Specular;
+use crate::scene::{GlossyPoint, Specular};
 
 /// `--max-depth` default: secondary rays per camera sample. Five lets a ray pass through a
 /// glass's two walls and back (four surfaces) and reflect once more.
@@ -59,6 +75,14 @@ pub const ROULETTE_BOUNCES: u32 = 2;
 pub const DEFAULT_BOUNCES: u32 = 0;
 /// Largest `--bounces`.
 pub const MAX_BOUNCES: u32 = 64;
+/// `--glossy-samples` default: one glossy continuation per glossy hit.
+pub const DEFAULT_GLOSSY_SAMPLES: u32 = 1;
+/// Largest `--glossy-samples`.
+pub const MAX_GLOSSY_SAMPLES: u32 = 64;
+/// Salt of a glossy ray's direction stream ("glsy").
+const GLOSSY_SALT: u32 = 0x676c_7379;
+/// Salt of the streams of a path's continuations at its first glossy hit ("splt").
+const SPLIT_SALT: u32 = 0x7370_6c74;
 
 /// The kind of a traced ray, for `--stats`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -69,6 +93,8 @@ pub enum RayKind {
     Refraction,
     /// A diffuse bounce (indirect light, `--bounces`).
     Indirect,
+    /// A glossy ray, sampled from a glossy material's GGX lobe (`--glossy-samples`).
+    Glossy,
 }
 
 /// How one smooth hit splits its light (all RGB weights of the light arriving along each lobe).
@@ -291,6 +317,22 @@ fn bounce_branch(
     if dir.dot(hit.ng) <= 0.0 {
         return None;
     }
+    bounce_onwards(hit, dir, weight, throughput, medium, bounces, stream, depth)
+}
+
+/// A diffuse bounce from `hit` along `dir` (drawn from `stream`) with lobe weight `weight`:
+/// the roulette, then the branch.
+#[allow(clippy::too_many_arguments)]
+fn bounce_onwards(
+    hit: &TreeHit,
+    dir: Vec3,
+    weight: Vec3,
+    throughput: Vec3,
+    medium: u32,
+    bounces: u32,
+    stream: u32,
+    depth: u32,
+) -> Option<Branch> {
     let mut through = throughput * weight;
     let bounces = bounces + 1;
     if bounces > ROULETTE_BOUNCES {
@@ -304,6 +346,183 @@ fn bounce_branch(
     }
     Some(Branch {
         kind: RayKind::Indirect,
+        origin: offset_ray_origin(hit.p, hit.ng),
+        dir,
+        throughput: through,
+        medium,
+        bounces,
+    })
+}
+
+/// The key of continuation `j` of a path (stream `key`) split at its first glossy hit.
+#[inline]
+pub fn sub_key(key: u32, j: u32) -> u32 {
+    hash32(key ^ hash32(SPLIT_SALT ^ j))
+}
+
+/// Schlick's `(1 - cos)^5`, squared twice and multiplied as [`lobes`] does.
+#[inline]
+fn schlick_weight(cos: f32) -> f32 {
+    let x = 1.0 - cos;
+    let x2 = x * x;
+    x2 * x2 * x
+}
+
+/// GGX's normal distribution at a half-vector of cosine `cos_h` with the normal.
+#[inline]
+pub fn ggx_d(alpha: f32, cos_h: f32) -> f32 {
+    let a2 = alpha * alpha;
+    let d = cos_h * cos_h * (a2 - 1.0) + 1.0;
+    a2 / (PI * d * d)
+}
+
+/// `sqrt(alpha^2 + (1 - alpha^2) cos^2)`: Smith's term for a direction of cosine `cos`.
+#[inline]
+fn smith_term(alpha: f32, cos: f32) -> f32 {
+    let a2 = alpha * alpha;
+    (a2 + (1.0 - a2) * cos * cos).sqrt()
+}
+
+/// The height-correlated Smith visibility `G2 / (4 cos_o cos_l)` of GGX (glTF's `V`).
+#[inline]
+pub fn smith_visibility(alpha: f32, cos_o: f32, cos_l: f32) -> f32 {
+    0.5 / (cos_l * smith_term(alpha, cos_o) + cos_o * smith_term(alpha, cos_l))
+}
+
+/// F0 of a glossy point: `mix(0.04, base, metallic)`.
+#[inline]
+fn glossy_f0(g: &GlossyPoint) -> Vec3 {
+    Vec3::splat(0.04 * (1.0 - g.metallic)) + g.base * g.metallic
+}
+
+/// The BRDF of glossy point `g` (shading normal `n`) from unit `l` towards unit `v` (both on
+/// `n`'s side): the GGX specular lobe `F D G2 / (4 cos_o cos_l)` plus the dielectric's
+/// Lambertian part `(1 - metallic)(1 - F_dielectric) base / pi`, Fresnel at `v.h`. A light's
+/// irradiance times it is its reflected radiance. Twin: shading.wgsl `shading_glossy_brdf`.
+pub fn glossy_brdf(g: &GlossyPoint, v: Vec3, n: Vec3, l: Vec3) -> Vec3 {
+    let cos_o = v.dot(n).clamp(0.0, 1.0);
+    let cos_l = l.dot(n).clamp(0.0, 1.0);
+    let h = (v + l).normalize();
+    let cos_h = n.dot(h).clamp(0.0, 1.0);
+    let s = schlick_weight(v.dot(h).clamp(0.0, 1.0));
+    let f0 = glossy_f0(g);
+    let f = f0 + (Vec3::ONE - f0) * s;
+    let specular = ggx_d(g.alpha, cos_h) * smith_visibility(g.alpha, cos_o, cos_l);
+    let diffuse = g.base * ((1.0 - g.metallic) * (1.0 - (0.04 + 0.96 * s)) * (1.0 / PI));
+    diffuse + f * specular
+}
+
+/// The orthonormal basis (t, b) about unit `n` of Duff et al. (2017), as [`cosine_direction`]
+/// builds it.
+#[inline]
+fn basis(n: Vec3) -> (Vec3, Vec3) {
+    let sign = if n.z >= 0.0 { 1.0 } else { -1.0 };
+    let a = -1.0 / (sign + n.z);
+    let b = n.x * n.y * a;
+    (Vec3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x), Vec3::new(b, sign + n.y * n.y * a, -n.y))
+}
+
+/// A GGX microfacet normal, in the frame where the normal is +z, drawn from the distribution
+/// of normals visible from `v` (unit, `v.z >= 0`) with `(u1, u2)` in [0, 1]^2 (Heitz 2018,
+/// "Sampling the GGX Distribution of Visible Normals"). Twin: ray_tree.wgsl
+/// `tree_sample_vndf`.
+pub fn sample_vndf(v: Vec3, alpha: f32, u1: f32, u2: f32) -> Vec3 {
+    let vh = Vec3::new(alpha * v.x, alpha * v.y, v.z).normalize();
+    let lensq = vh.x * vh.x + vh.y * vh.y;
+    let t1 = if lensq > 0.0 { Vec3::new(-vh.y, vh.x, 0.0) / lensq.sqrt() } else { Vec3::X };
+    let t2 = vh.cross(t1);
+    let r = u1.sqrt();
+    let phi = 2.0 * PI * u2;
+    let p1 = r * phi.cos();
+    let s = 0.5 * (1.0 + vh.z);
+    let p2 = (1.0 - s) * (1.0 - p1 * p1).max(0.0).sqrt() + s * (r * phi.sin());
+    let nh = t1 * p1 + t2 * p2 + vh * (1.0 - p1 * p1 - p2 * p2).max(0.0).sqrt();
+    Vec3::new(alpha * nh.x, alpha * nh.y, nh.z.max(0.0)).normalize()
+}
+
+/// Where a glossy hit may continue to: the glossy lobe (within `--max-depth` and with glossy
+/// samples), the diffuse bounce (within `--bounces`), and the stratum `(j, n)` of the glossy
+/// direction's first number (`(0, 1)`: unstratified).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GlossyChoice {
+    /// The glossy lobe may be followed.
+    pub glossy: bool,
+    /// The diffuse part may bounce.
+    pub bounce: bool,
+    /// Stratum `j` of `n` of the glossy direction.
+    pub stratum: (u32, u32),
+}
+
+/// The next ray of a path at glossy `hit` (material `g`), as [`next_branch`] chooses for a
+/// smooth one: the glossy lobe (estimate `F(cos_o)`) and the diffuse part (estimate
+/// `(1 - metallic)(1 - F_dielectric(cos_o)) base`, only with `choice.bounce`) by luminance,
+/// the chosen one's weight divided by its odds. A glossy ray's direction is the mirror of `v`
+/// about a visible GGX normal ([`sample_vndf`]), weight `F(v.h) G2 / G1`; a diffuse bounce's
+/// is cosine-weighted, weight `(1 - metallic)(1 - F_dielectric(v.h)) base`. `None` when the
+/// sampled direction leaves below the surface, nothing carries light or the path is too weak.
+#[allow(clippy::too_many_arguments)]
+pub fn glossy_branch(
+    hit: &TreeHit,
+    g: &GlossyPoint,
+    choice: GlossyChoice,
+    throughput: Vec3,
+    medium: u32,
+    bounces: u32,
+    key: u32,
+    depth: u32,
+) -> Option<Branch> {
+    let v = -hit.dir;
+    let cos_o = v.dot(hit.n).clamp(0.0, 1.0);
+    let s = schlick_weight(cos_o);
+    let f0 = glossy_f0(g);
+    let pg = if choice.glossy { luminance(f0 + (Vec3::ONE - f0) * s) } else { 0.0 };
+    let diffuse = g.base * ((1.0 - g.metallic) * (1.0 - (0.04 + 0.96 * s)));
+    let pd = if choice.bounce { luminance(diffuse) } else { 0.0 };
+    let sum = pg + pd;
+    if sum.is_nan() || sum <= 0.0 {
+        return None;
+    }
+    let glossy = if pd <= 0.0 {
+        true
+    } else if pg <= 0.0 {
+        false
+    } else {
+        uniform(hash32(key ^ CHOICE_SALT), depth, 0) * sum < pg
+    };
+    let (t, b) = basis(hit.n);
+    if !glossy {
+        // A diffuse bounce, its weight from the half-vector of the drawn direction.
+        let stream = hash32(key ^ BOUNCE_SALT);
+        let dir = cosine_direction(hit.n, uniform(stream, depth, 0), uniform(stream, depth, 1));
+        if dir.dot(hit.ng) <= 0.0 {
+            return None;
+        }
+        let h = (v + dir).normalize();
+        let fd = 0.04 + 0.96 * schlick_weight(v.dot(h).clamp(0.0, 1.0));
+        let weight = g.base * ((1.0 - g.metallic) * (1.0 - fd) * (sum / pd));
+        return bounce_onwards(hit, dir, weight, throughput, medium, bounces, stream, depth);
+    }
+    let local = Vec3::new(v.dot(t), v.dot(b), cos_o);
+    if local.z <= 0.0 {
+        return None;
+    }
+    let stream = hash32(key ^ GLOSSY_SALT);
+    let (j, n) = choice.stratum;
+    let u1 = (j as f32 + uniform(stream, depth, 0)) / n as f32;
+    let m = sample_vndf(local, g.alpha, u1, uniform(stream, depth, 1));
+    let vm = local.dot(m);
+    let l = m * (2.0 * vm) - local;
+    let dir = (t * l.x + b * l.y + hit.n * l.z).normalize();
+    if l.z <= 0.0 || dir.dot(hit.ng) <= 0.0 {
+        return None;
+    }
+    let cos_l = l.z;
+    let (term_o, term_l) = (smith_term(g.alpha, cos_o), smith_term(g.alpha, cos_l));
+    let g2_over_g1 = cos_l * (cos_o + term_o) / (cos_l * term_o + cos_o * term_l);
+    let f = f0 + (Vec3::ONE - f0) * schlick_weight(vm.clamp(0.0, 1.0));
+    let through = throughput * (f * (g2_over_g1 * (sum / pg)));
+    (through.max_element() >= MIN_THROUGHPUT).then_some(Branch {
+        kind: RayKind::Glossy,
         origin: offset_ray_origin(hit.p, hit.ng),
         dir,
         throughput: through,
@@ -416,7 +635,7 @@ mod tests {
                     assert_eq!(b.medium, 3);
                     assert!(b.origin.y < 0.0 && b.dir == dir);
                 }
-                RayKind::Indirect => panic!("no diffuse bounce without a diffuse weight"),
+                RayKind::Indirect | RayKind::Glossy => panic!("no diffuse bounce or glossy ray at smooth glass"),
             }
         }
         // F = 0.04 at normal incidence.

@@ -14,12 +14,12 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 use super::area_lights::{hash32, stream_key, uniform, AreaLights};
-use super::ray_tree::{self, NO_MEDIUM};
+use super::ray_tree::{self, sub_key, NO_MEDIUM};
 use super::{RenderOutput, RenderSettings, SampleStrata};
 use crate::camera::CameraFrame;
 use crate::geometry::Ray;
 use crate::grid::{Grid, TraversalCounters};
-use crate::scene::{Light, LightKind, Scene, Specular};
+use crate::scene::{GlossyPoint, Light, LightKind, Scene, Specular};
 
 /// Samples per pixel `--reference` uses unless `--spp` asks for more than one.
 pub const REFERENCE_SPP: u32 = 64;
@@ -41,6 +41,83 @@ pub struct ReferenceTracer<'a> {
     max_depth: u32,
     /// Most diffuse bounces per camera sample (`CpuTracer::with_bounces`).
     bounces: u32,
+    /// Glossy continuations at a path's first glossy hit (`CpuTracer::with_glossy_samples`).
+    glossy_samples: u32,
+}
+
+/// A path of the ray tree as the reference follows it: the current ray and its hit, the
+/// throughput, the medium, diffuse bounces and secondary rays so far, and the stream.
+#[derive(Clone, Copy)]
+struct Path64 {
+    o: DVec3,
+    d: DVec3,
+    hit: Hit64,
+    throughput: DVec3,
+    medium: u32,
+    bounces: u32,
+    depth: u32,
+    key: u32,
+    /// Whether it split at a glossy hit already.
+    split: bool,
+}
+
+/// f64 twin of `ray_tree::schlick_weight`.
+fn schlick64(cos: f64) -> f64 {
+    (1.0 - cos).powi(5)
+}
+
+/// f64 twin of the GGX distribution `ray_tree::ggx_d`.
+fn ggx_d64(alpha: f64, cos_h: f64) -> f64 {
+    let a2 = alpha * alpha;
+    let d = cos_h * cos_h * (a2 - 1.0) + 1.0;
+    a2 / (std::f64::consts::PI * d * d)
+}
+
+/// f64 twin of `ray_tree::smith_term`.
+fn smith_term64(alpha: f64, cos: f64) -> f64 {
+    let a2 = alpha * alpha;
+    (a2 + (1.0 - a2) * cos * cos).sqrt()
+}
+
+/// F0, base and metallic of a glossy point in f64.
+fn glossy64(g: &GlossyPoint) -> (DVec3, DVec3, f64, f64) {
+    let (base, m) = (g.base.as_dvec3(), g.metallic as f64);
+    (DVec3::splat(0.04 * (1.0 - m)) + base * m, base, m, g.alpha as f64)
+}
+
+/// f64 twin of `ray_tree::glossy_brdf`.
+fn glossy_brdf64(g: &GlossyPoint, v: DVec3, n: DVec3, l: DVec3) -> DVec3 {
+    let (f0, base, m, alpha) = glossy64(g);
+    let (cos_o, cos_l) = (v.dot(n).clamp(0.0, 1.0), l.dot(n).clamp(0.0, 1.0));
+    let h = (v + l).normalize();
+    let s = schlick64(v.dot(h).clamp(0.0, 1.0));
+    let f = f0 + (DVec3::ONE - f0) * s;
+    let visibility = 0.5 / (cos_l * smith_term64(alpha, cos_o) + cos_o * smith_term64(alpha, cos_l));
+    let specular = ggx_d64(alpha, n.dot(h).clamp(0.0, 1.0)) * visibility;
+    base * ((1.0 - m) * (1.0 - (0.04 + 0.96 * s)) * std::f64::consts::FRAC_1_PI) + f * specular
+}
+
+/// f64 twin of `ray_tree::sample_vndf` (the random numbers are the CPU's f32 ones).
+fn sample_vndf64(v: DVec3, alpha: f64, u1: f64, u2: f64) -> DVec3 {
+    let vh = DVec3::new(alpha * v.x, alpha * v.y, v.z).normalize();
+    let lensq = vh.x * vh.x + vh.y * vh.y;
+    let t1 = if lensq > 0.0 { DVec3::new(-vh.y, vh.x, 0.0) / lensq.sqrt() } else { DVec3::X };
+    let t2 = vh.cross(t1);
+    let r = u1.sqrt();
+    let phi = 2.0 * std::f64::consts::PI * u2;
+    let p1 = r * phi.cos();
+    let s = 0.5 * (1.0 + vh.z);
+    let p2 = (1.0 - s) * (1.0 - p1 * p1).max(0.0).sqrt() + s * (r * phi.sin());
+    let nh = t1 * p1 + t2 * p2 + vh * (1.0 - p1 * p1 - p2 * p2).max(0.0).sqrt();
+    DVec3::new(alpha * nh.x, alpha * nh.y, nh.z.max(0.0)).normalize()
+}
+
+/// f64 twin of the basis of `ray_tree::cosine_direction`.
+fn basis64(n: DVec3) -> (DVec3, DVec3) {
+    let sign = if n.z >= 0.0 { 1.0 } else { -1.0 };
+    let s = -1.0 / (sign + n.z);
+    let k = n.x * n.y * s;
+    (DVec3::new(1.0 + sign * n.x * n.x * s, sign * k, -sign * n.x), DVec3::new(k, sign + n.y * n.y * s, -n.y))
 }
 
 /// f64 twin of `camera::concentric_disc` (the random numbers are the CPU's f32 ones).
@@ -166,7 +243,15 @@ impl<'a> ReferenceTracer<'a> {
             area_lights: None,
             max_depth: ray_tree::DEFAULT_MAX_DEPTH,
             bounces: ray_tree::DEFAULT_BOUNCES,
+            glossy_samples: ray_tree::DEFAULT_GLOSSY_SAMPLES,
         }
+    }
+
+    /// Glossy rays as the CPU tracer follows them (`CpuTracer::with_glossy_samples`: the same
+    /// choices, splits and random numbers; directions and weights in f64).
+    pub fn with_glossy_samples(mut self, samples: u32) -> Self {
+        self.glossy_samples = samples;
+        self
     }
 
     /// At most `bounces` diffuse bounces per camera sample, as the CPU tracer makes them (the
@@ -184,9 +269,22 @@ impl<'a> ReferenceTracer<'a> {
         self
     }
 
-    /// Whether renders follow the ray tree (some material is smooth, the depth allows it).
+    /// Whether renders follow the ray tree (some material is smooth or glossy, the depth
+    /// allows it), as `CpuTracer::follows_ray_tree`.
     pub fn follows_ray_tree(&self) -> bool {
-        (self.max_depth > 0 && self.scene.has_ray_tree()) || self.bounces > 0
+        let glossy = self.scene.has_glossy() && self.glossy_samples > 0;
+        (self.max_depth > 0 && (self.scene.has_ray_tree() || glossy)) || self.bounces > 0
+    }
+
+    /// The glossy material at `hit`, where it is glossy there.
+    fn glossy_at(&self, hit: &Hit64) -> Option<GlossyPoint> {
+        if !self.scene.has_glossy() {
+            return None;
+        }
+        let w = (1.0 - hit.u - hit.v) as f32;
+        let (u, v) = (hit.u as f32, hit.v as f32);
+        let base = self.scene.material_at(hit.prim, w, u, v).base_color;
+        self.scene.glossy_at(hit.prim, w, u, v, base)
     }
 
     /// The radiance of camera sample `key`'s ray `o + t d`: its first hit's direct light, then
@@ -197,115 +295,231 @@ impl<'a> ReferenceTracer<'a> {
         o: DVec3,
         d: DVec3,
         key: u32,
-        c: &mut [TraversalCounters; 5],
+        c: &mut [TraversalCounters; 6],
     ) -> (Option<Hit64>, DVec3, f64, DVec3) {
-        let [primary, shadow, reflection, refraction, indirect] = c;
-        let Some(hit) = self.closest_hit(o, d, 0.0, f64::MAX, primary) else {
+        let Some(hit) = self.closest_hit(o, d, 0.0, f64::MAX, &mut c[0]) else {
             return (None, DVec3::ZERO, 0.0, DVec3::ZERO);
         };
-        let (color, visibility) = self.shade(d, &hit, o, key, shadow, true);
-        let mut radiance = color;
+        let (color, visibility) = self.shade(d, &hit, o, key, &mut c[1], true);
         if !self.follows_ray_tree() {
-            return (Some(hit), color, visibility, radiance);
+            return (Some(hit), color, visibility, color);
         }
-        let first = hit;
-        let (mut o, mut d, mut hit, mut throughput, mut medium) = (o, d, hit, DVec3::ONE, NO_MEDIUM);
-        let mut bounces = 0;
-        for depth in 0..self.max_depth + self.bounces {
+        let path = Path64 {
+            o,
+            d,
+            hit,
+            throughput: DVec3::ONE,
+            medium: NO_MEDIUM,
+            bounces: 0,
+            depth: 0,
+            key,
+            split: false,
+        };
+        (Some(hit), color, visibility, color + self.follow(path, (0, 1), c))
+    }
+
+    /// The light `path` gathers past its current hit (whose own light is counted already):
+    /// its next rays until it ends. `stratum`: the glossy direction's stratum at this hit, as
+    /// `CpuTracer::continue_path` gives a continuation; at the path's first glossy hit with
+    /// more than one glossy sample, the sum of its continuations.
+    fn follow(&self, mut path: Path64, mut stratum: (u32, u32), c: &mut [TraversalCounters; 6]) -> DVec3 {
+        let mut radiance = DVec3::ZERO;
+        while path.depth < self.max_depth + self.bounces {
+            let Path64 { o, d, hit, depth, bounces, key, .. } = path;
             let material = self.scene.triangle_materials[hit.prim as usize];
             let smooth = self.scene.specular_of(material);
             let specular = depth - bounces < self.max_depth;
             let bounce = bounces < self.bounces;
-            if (smooth.is_none() || !specular) && !bounce {
-                break;
-            }
-            let spec = smooth.copied().unwrap_or(ray_tree::ROUGH);
-            let at = self.surface(d, &hit, o);
-            let w = 1.0 - hit.u - hit.v;
-            let base = self.scene.material_at(hit.prim, w as f32, hit.u as f32, hit.v as f32).base_color.as_dvec3();
-            // A rough material has its Lambertian lobe alone; past the specular depth limit a
-            // smooth one keeps only its Lambertian part (CpuTracer::branch_at).
-            let (albedo, kr, kt, eta, cos_i, cos_t) = match smooth {
-                None => (base, DVec3::ZERO, DVec3::ZERO, 1.0, 0.0, 0.0),
-                Some(_) if !specular => {
-                    (lobes64(&spec, base, d, at.n, at.entering).0, DVec3::ZERO, DVec3::ZERO, 1.0, 0.0, 0.0)
+            let glossy = self.glossy_at(&hit);
+            if glossy.is_some() && !path.split && self.glossy_samples > 1 && specular {
+                // The continuations (CpuTracer::continue_path), each from this hit.
+                let n = self.glossy_samples;
+                for j in 0..n {
+                    let sub = Path64 { throughput: path.throughput / n as f64, key: sub_key(key, j), split: true, ..path };
+                    radiance += self.follow(sub, (j, n), c);
                 }
-                Some(_) => lobes64(&spec, base, d, at.n, at.entering),
-            };
-            let kd = if bounce { albedo } else { DVec3::ZERO };
-            let lum = |c: DVec3| 0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z;
-            let (pr, pt, pd) = (lum(kr), lum(kt), lum(kd));
-            let sum = pr + pt + pd;
-            if sum.is_nan() || sum <= 0.0 {
+                return radiance;
+            }
+            if (smooth.is_none() || !specular) && !bounce && glossy.is_none() {
                 break;
             }
-            let choice = uniform(hash32(key ^ 0x7472_6565), depth, 0) as f64;
+            let at = self.surface(d, &hit, o);
             let off = self.offset + 1e-12 * at.p.abs().max_element();
-            if pd > 0.0 && choice * sum >= pr + pt {
-                // A diffuse bounce (ray_tree::bounce_branch in f64): cosine-weighted about the
-                // shading normal from the CPU's random numbers, the roulette past two bounces.
-                let stream = hash32(key ^ 0x626e_6365);
-                let next_d = cosine_direction64(at.n, uniform(stream, depth, 0), uniform(stream, depth, 1));
-                if next_d.dot(at.ng) <= 0.0 {
+            let lum = |c: DVec3| 0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z;
+            let choice = uniform(hash32(key ^ 0x7472_6565), depth, 0) as f64;
+            let next = if let Some(g) = glossy {
+                match self.glossy_next(&path, &g, &at, specular && self.glossy_samples > 0, bounce, stratum) {
+                    Some(next) => next,
+                    None => break,
+                }
+            } else {
+                let spec = smooth.copied().unwrap_or(ray_tree::ROUGH);
+                let w = 1.0 - hit.u - hit.v;
+                let base = self.scene.material_at(hit.prim, w as f32, hit.u as f32, hit.v as f32).base_color.as_dvec3();
+                // A rough material has its Lambertian lobe alone; past the specular depth limit a
+                // smooth one keeps only its Lambertian part (CpuTracer::branch_at).
+                let (albedo, kr, kt, eta, cos_i, cos_t) = match smooth {
+                    None => (base, DVec3::ZERO, DVec3::ZERO, 1.0, 0.0, 0.0),
+                    Some(_) if !specular => {
+                        (lobes64(&spec, base, d, at.n, at.entering).0, DVec3::ZERO, DVec3::ZERO, 1.0, 0.0, 0.0)
+                    }
+                    Some(_) => lobes64(&spec, base, d, at.n, at.entering),
+                };
+                let kd = if bounce { albedo } else { DVec3::ZERO };
+                let (pr, pt, pd) = (lum(kr), lum(kt), lum(kd));
+                let sum = pr + pt + pd;
+                if sum.is_nan() || sum <= 0.0 {
                     break;
                 }
-                throughput *= kd * (sum / pd);
-                bounces += 1;
-                if bounces > ray_tree::ROULETTE_BOUNCES {
-                    let survive = throughput.max_element().min(1.0);
-                    if uniform(stream, depth, 2) as f64 >= survive {
+                if pd > 0.0 && choice * sum >= pr + pt {
+                    // A diffuse bounce (ray_tree::bounce_branch in f64).
+                    let stream = hash32(key ^ 0x626e_6365);
+                    let next_d = cosine_direction64(at.n, uniform(stream, depth, 0), uniform(stream, depth, 1));
+                    if next_d.dot(at.ng) <= 0.0 {
                         break;
                     }
-                    throughput /= survive;
-                } else if throughput.max_element() < ray_tree::MIN_THROUGHPUT as f64 {
-                    break;
-                }
-                (o, d) = (at.p + at.ng * off, next_d);
-                let Some(next) = self.closest_hit(o, d, 0.0, f64::MAX, indirect) else { break };
-                hit = next;
-                // The area lights' samples counted the emission this bounce would find.
-                radiance += throughput * self.shade(d, &hit, o, key, shadow, self.area_lights.is_none()).0;
-                continue;
-            }
-            let reflect = if pd > 0.0 { choice * sum < pr } else { pt <= 0.0 || (pr > 0.0 && choice * sum < pr) };
-            let (next_o, next_d, weight, counters) = if reflect {
-                let r = (d + at.n * (2.0 * cos_i)).normalize();
-                let r = if r.dot(at.ng) > 0.0 { r } else { (d + at.ng * (2.0 * -d.dot(at.ng))).normalize() };
-                (at.p + at.ng * off, r, if pt <= 0.0 && pd <= 0.0 { kr } else { kr * (sum / pr) }, &mut *reflection)
-            } else {
-                let t = if spec.thin {
-                    d
+                    match self.roulette(path.throughput * (kd * (sum / pd)), bounces, stream, depth) {
+                        Some(t) => (at.p + at.ng * off, next_d, t, bounces + 1, path.medium, 4),
+                        None => break,
+                    }
                 } else {
-                    medium = if at.entering { material } else { NO_MEDIUM };
-                    let t = (d * eta + at.n * (eta * cos_i - cos_t)).normalize();
-                    if t.dot(at.ng) < 0.0 {
-                        t
+                    let reflect =
+                        if pd > 0.0 { choice * sum < pr } else { pt <= 0.0 || (pr > 0.0 && choice * sum < pr) };
+                    if reflect {
+                        let r = (d + at.n * (2.0 * cos_i)).normalize();
+                        let r = if r.dot(at.ng) > 0.0 { r } else { (d + at.ng * (2.0 * -d.dot(at.ng))).normalize() };
+                        let weight = if pt <= 0.0 && pd <= 0.0 { kr } else { kr * (sum / pr) };
+                        (at.p + at.ng * off, r, path.throughput * weight, bounces, path.medium, 2)
                     } else {
-                        let cos_g = (-d.dot(at.ng)).clamp(0.0, 1.0);
-                        let sin2 = eta * eta * (1.0 - cos_g * cos_g);
-                        if sin2 >= 1.0 {
+                        let mut medium = path.medium;
+                        let t = if spec.thin {
                             d
                         } else {
-                            (d * eta + at.ng * (eta * cos_g - (1.0 - sin2).sqrt())).normalize()
-                        }
+                            medium = if at.entering { material } else { NO_MEDIUM };
+                            let t = (d * eta + at.n * (eta * cos_i - cos_t)).normalize();
+                            if t.dot(at.ng) < 0.0 {
+                                t
+                            } else {
+                                let cos_g = (-d.dot(at.ng)).clamp(0.0, 1.0);
+                                let sin2 = eta * eta * (1.0 - cos_g * cos_g);
+                                if sin2 >= 1.0 {
+                                    d
+                                } else {
+                                    (d * eta + at.ng * (eta * cos_g - (1.0 - sin2).sqrt())).normalize()
+                                }
+                            }
+                        };
+                        let weight = if pr <= 0.0 && pd <= 0.0 { kt } else { kt * (sum / pt) };
+                        (at.p - at.ng * off, t, path.throughput * weight, bounces, medium, 3)
                     }
-                };
-                (at.p - at.ng * off, t, if pr <= 0.0 && pd <= 0.0 { kt } else { kt * (sum / pt) }, &mut *refraction)
+                }
             };
-            throughput *= weight;
-            if throughput.max_element() < ray_tree::MIN_THROUGHPUT as f64 {
-                break;
+            let (next_o, next_d, throughput, next_bounces, medium, kind) = next;
+            // Diffuse bounces below the roulette and every other ray stop when too weak.
+            if kind != 4 || next_bounces <= ray_tree::ROULETTE_BOUNCES {
+                if throughput.max_element() < ray_tree::MIN_THROUGHPUT as f64 {
+                    break;
+                }
             }
-            (o, d) = (next_o, next_d);
-            let Some(next) = self.closest_hit(o, d, 0.0, f64::MAX, counters) else { break };
-            hit = next;
+            let Some(next_hit) = self.closest_hit(next_o, next_d, 0.0, f64::MAX, &mut c[kind]) else { break };
+            path = Path64 {
+                o: next_o,
+                d: next_d,
+                hit: next_hit,
+                throughput,
+                medium,
+                bounces: next_bounces,
+                depth: depth + 1,
+                ..path
+            };
+            stratum = (0, 1);
             if let Some(volume) = self.scene.specular_of(medium) {
-                let a = volume.attenuation.as_dvec3() * hit.t;
-                throughput *= DVec3::new((-a.x).exp(), (-a.y).exp(), (-a.z).exp());
+                let a = volume.attenuation.as_dvec3() * next_hit.t;
+                path.throughput *= DVec3::new((-a.x).exp(), (-a.y).exp(), (-a.z).exp());
             }
-            radiance += throughput * self.shade(d, &hit, o, key, shadow, true).0;
+            // A diffuse bounce's or glossy ray's hit: the area lights' samples counted the
+            // emission it would find.
+            let emit = !(matches!(kind, 4 | 5) && self.area_lights.is_some());
+            radiance += path.throughput * self.shade(next_d, &next_hit, next_o, path.key, &mut c[1], emit).0;
         }
-        (Some(first), color, visibility, radiance)
+        radiance
+    }
+
+    /// Russian roulette past two diffuse bounces (ray_tree::bounce_branch): the throughput
+    /// divided by its survival odds, or `None` where the path ends.
+    fn roulette(&self, throughput: DVec3, bounces: u32, stream: u32, depth: u32) -> Option<DVec3> {
+        if bounces + 1 > ray_tree::ROULETTE_BOUNCES {
+            let survive = throughput.max_element().min(1.0);
+            if uniform(stream, depth, 2) as f64 >= survive {
+                return None;
+            }
+            return Some(throughput / survive);
+        }
+        Some(throughput)
+    }
+
+    /// `ray_tree::glossy_branch` in f64: the next ray of `path` at glossy point `g` (surface
+    /// `at`) as (origin, direction, throughput, bounces, medium, counter index 4 or 5).
+    fn glossy_next(
+        &self,
+        path: &Path64,
+        g: &GlossyPoint,
+        at: &Surface64,
+        glossy: bool,
+        bounce: bool,
+        stratum: (u32, u32),
+    ) -> Option<(DVec3, DVec3, DVec3, u32, u32, usize)> {
+        let (f0, base, m, alpha) = glossy64(g);
+        let lum = |c: DVec3| 0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z;
+        let v = -path.d;
+        let cos_o = v.dot(at.n).clamp(0.0, 1.0);
+        let s = schlick64(cos_o);
+        let pg = if glossy { lum(f0 + (DVec3::ONE - f0) * s) } else { 0.0 };
+        let pd = if bounce { lum(base * ((1.0 - m) * (1.0 - (0.04 + 0.96 * s)))) } else { 0.0 };
+        let sum = pg + pd;
+        if sum.is_nan() || sum <= 0.0 {
+            return None;
+        }
+        let (key, depth) = (path.key, path.depth);
+        let choose_glossy = if pd <= 0.0 {
+            true
+        } else if pg <= 0.0 {
+            false
+        } else {
+            (uniform(hash32(key ^ 0x7472_6565), depth, 0) as f64) * sum < pg
+        };
+        let off = self.offset + 1e-12 * at.p.abs().max_element();
+        if !choose_glossy {
+            let stream = hash32(key ^ 0x626e_6365);
+            let d = cosine_direction64(at.n, uniform(stream, depth, 0), uniform(stream, depth, 1));
+            if d.dot(at.ng) <= 0.0 {
+                return None;
+            }
+            let h = (v + d).normalize();
+            let fd = 0.04 + 0.96 * schlick64(v.dot(h).clamp(0.0, 1.0));
+            let weight = base * ((1.0 - m) * (1.0 - fd) * (sum / pd));
+            let throughput = self.roulette(path.throughput * weight, path.bounces, stream, depth)?;
+            return Some((at.p + at.ng * off, d, throughput, path.bounces + 1, path.medium, 4));
+        }
+        let (t, b) = basis64(at.n);
+        let local = DVec3::new(v.dot(t), v.dot(b), cos_o);
+        if local.z <= 0.0 {
+            return None;
+        }
+        let stream = hash32(key ^ 0x676c_7379);
+        let u1 = (stratum.0 as f64 + uniform(stream, depth, 0) as f64) / stratum.1 as f64;
+        let h = sample_vndf64(local, alpha, u1, uniform(stream, depth, 1) as f64);
+        let vh = local.dot(h);
+        let l = h * (2.0 * vh) - local;
+        let d = (t * l.x + b * l.y + at.n * l.z).normalize();
+        if l.z <= 0.0 || d.dot(at.ng) <= 0.0 {
+            return None;
+        }
+        let (term_o, term_l) = (smith_term64(alpha, cos_o), smith_term64(alpha, l.z));
+        let g2_over_g1 = l.z * (cos_o + term_o) / (l.z * term_o + cos_o * term_l);
+        let f = f0 + (DVec3::ONE - f0) * schlick64(vh.clamp(0.0, 1.0));
+        let throughput = path.throughput * (f * (g2_over_g1 * (sum / pg)));
+        Some((at.p + at.ng * off, d, throughput, path.bounces, path.medium, 5))
     }
 
     /// Samples the scene's emissive triangles as an area light, `samples` shadow rays per
@@ -402,6 +616,12 @@ impl<'a> ReferenceTracer<'a> {
         // filter's error (about 1e-7) lies far below a texel step.
         let material = &self.scene.material_at(hit.prim, w as f32, hit.u as f32, hit.v as f32);
         let mut albedo = material.base_color.as_dvec3();
+        let glossy = self.glossy_at(hit);
+        // What a light of irradiance e from unit l brings: e times the BRDF.
+        let reflect = |albedo: DVec3, l: DVec3| match &glossy {
+            Some(g) => glossy_brdf64(g, -d, n, l),
+            None => albedo * std::f64::consts::FRAC_1_PI,
+        };
         if self.follows_ray_tree() {
             if let Some(spec) = self.scene.specular_of(self.scene.triangle_materials[hit.prim as usize]) {
                 albedo = lobes64(spec, albedo, d, n, entering).0;
@@ -428,7 +648,7 @@ impl<'a> ReferenceTracer<'a> {
                 (to.normalize(), to.length() * (1.0 - 1e-9))
             };
             if !self.occluded(origin, shadow_dir, t_max, shadow) {
-                color += albedo * std::f64::consts::FRAC_1_PI * e;
+                color += reflect(albedo, to_light) * e;
                 reaching += weight;
             }
         }
@@ -469,7 +689,7 @@ impl<'a> ReferenceTracer<'a> {
                 possible += weight;
                 let to_q = q - origin;
                 if !self.occluded(origin, to_q.normalize(), to_q.length() * (1.0 - 1e-9), shadow) {
-                    color += albedo * std::f64::consts::FRAC_1_PI * e;
+                    color += reflect(albedo, to_light) * e;
                     reaching += weight;
                 }
             }
@@ -508,7 +728,7 @@ impl<'a> ReferenceTracer<'a> {
         let rows: Vec<_> = (area.y0..area.y0 + area.height)
             .into_par_iter()
             .map(|y| {
-                let mut counters = [TraversalCounters::default(); 5];
+                let mut counters = [TraversalCounters::default(); 6];
                 let mut pixels = Vec::with_capacity(w as usize);
                 for x in area.x0..area.x0 + w {
                     let mut trace = |px: f64, py: f64, s: u32, lens: (f32, f32)| {
@@ -542,12 +762,13 @@ impl<'a> ReferenceTracer<'a> {
             })
             .collect();
         let mut out = RenderOutput::blank(settings);
-        for (y, (pixels, [primary, shadow, reflection, refraction, indirect])) in rows.into_iter().enumerate() {
+        for (y, (pixels, [primary, shadow, reflection, refraction, indirect, glossy])) in rows.into_iter().enumerate() {
             out.primary.add(&primary);
             out.shadow.add(&shadow);
             out.reflection.add(&reflection);
             out.refraction.add(&refraction);
             out.indirect.add(&indirect);
+            out.glossy.add(&glossy);
             for (x, (color, depth, hit, visibility)) in pixels.into_iter().enumerate() {
                 let i = y * w as usize + x;
                 out.color[i] = color;

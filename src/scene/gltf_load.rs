@@ -11,7 +11,7 @@ use gltf::mesh::Mode;
 use super::animation;
 use super::gltf_data::{self, Accessed, Expect};
 use super::gltf_images::TextureLoader;
-use super::{Light, LightKind, Material, MaterialTextures, Scene, Specular, SMOOTH_ROUGHNESS};
+use super::{Glossy, Light, LightKind, Material, MaterialTextures, Scene, Specular, GLOSSY_MAX, SMOOTH_ROUGHNESS};
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 
@@ -134,6 +134,8 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene> {
     let mut material_textures = vec![MaterialTextures::default()];
     let mut textured_emission = 0;
     let mut specular = vec![None];
+    let mut glossy = vec![None];
+    let mut rough_transmission = 0;
     for m in document.materials() {
         specular.push(specular_of(&m).map_err(|message| Error::GltfInvalid {
             path: path.to_path_buf(),
@@ -167,10 +169,25 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene> {
             Vec3::from(m.emissive_factor()) * strength
         };
         loader.scene.materials.push(Material { base_color: Vec3::new(r, g, b), emissive });
+        // Glossy where some point may be: a roughness factor above 0 and below GLOSSY_MAX, or
+        // a metallic-roughness texture that may bring it below (a missing image does not).
+        let roughness = pbr.roughness_factor();
+        let is_glossy = roughness > SMOOTH_ROUGHNESS && (roughness < GLOSSY_MAX || own.metallic_roughness.is_some());
+        glossy.push(is_glossy.then_some(Glossy { metallic: pbr.metallic_factor(), roughness }));
+        rough_transmission += usize::from(is_glossy && m.transmission().is_some_and(|t| t.transmission_factor() > 0.0));
         material_textures.push(own);
     }
     if specular.iter().any(Option::is_some) {
         loader.scene.specular = specular;
+    }
+    if glossy.iter().any(Option::is_some) {
+        loader.scene.glossy = glossy;
+    }
+    if rough_transmission > 0 {
+        loader.scene.warnings.push(format!(
+            "{rough_transmission} material(s) are rough and transmissive: rough transmission is not modelled, they \
+             render as glossy opaque dielectrics"
+        ));
     }
     if textured_emission > 0 {
         let why = if options.textures { "whose image is missing" } else { "and textures are off" };

@@ -34,9 +34,9 @@ impl Default for Material {
 
 /// The ray-tree part of a perfectly smooth material (`roughnessFactor` 0): the glTF
 /// metallic-roughness model's mirror and dielectric layers, and `KHR_materials_transmission`,
-/// `KHR_materials_ior` and `KHR_materials_volume`. Materials with roughness above 0 have none
-/// and stay Lambertian (the glossy factor of issue 14 will take them). See
-/// `render::ray_tree` for how a hit splits its light between the lobes.
+/// `KHR_materials_ior` and `KHR_materials_volume`. Materials with roughness above 0 have none:
+/// below [`GLOSSY_MAX`] they are [`Glossy`], otherwise Lambertian. See `render::ray_tree` for
+/// how a hit splits its light between the lobes.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Specular {
     /// `metallicFactor`: the weight of the metal (mirror tinted by the base color, F0 = base
@@ -57,8 +57,55 @@ pub struct Specular {
 
 /// Roughness at or below which a material is perfectly smooth (mirror and glass rays): only
 /// exactly 0. Any roughness above it blurs a reflection by a visible angle, which perfect
-/// rays cannot show, so such materials keep the Lambertian shading.
+/// rays cannot show: below [`GLOSSY_MAX`] such materials are [`Glossy`], above it Lambertian.
 pub const SMOOTH_ROUGHNESS: f32 = 0.0;
+
+/// Roughness (per hit: `roughnessFactor` times the metallic-roughness texture's G) from which
+/// a material is Lambertian, as before the glossy model: glossy (GGX) only where
+/// `0 < roughness < GLOSSY_MAX`. At 0.75 GGX's lobe (alpha = roughness^2 = 0.56) is already
+/// about 50 degrees wide at half its peak: a sheen that shows no reflected image, which the
+/// Lambertian lobe stands in for without a ray. glTF's default roughness 1, which most models
+/// leave as it is, and the rough materials of the shared benchmark models (Sponza's 0.78 and
+/// 0.9) stay Lambertian, so their images, rays and timings do not change (docs/design.md).
+pub const GLOSSY_MAX: f32 = 0.75;
+
+/// Smallest roughness the GGX model is evaluated at: a texture's G of 0, or a factor below
+/// this, is taken as this (alpha 0.0025), where f32 still resolves the distribution's peak
+/// (`alpha^2` stays 50 times above f32's epsilon).
+pub const MIN_GLOSSY_ROUGHNESS: f32 = 0.05;
+
+/// The glossy part of a rough material (`0 < roughnessFactor`, and below [`GLOSSY_MAX`] or
+/// with a metallic-roughness texture that may bring it below): glTF's metallic-roughness BRDF
+/// with a GGX (Trowbridge-Reitz) specular lobe, evaluated per hit from these factors times the
+/// texture (`Scene::glossy_at`). `render::ray_tree` shades and samples it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Glossy {
+    /// `metallicFactor`.
+    pub metallic: f32,
+    /// `roughnessFactor`.
+    pub roughness: f32,
+}
+
+/// A glossy material at one point: what shading and the glossy rays need.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GlossyPoint {
+    /// Base color (F0 of the metal, albedo of the dielectric's diffuse part).
+    pub base: Vec3,
+    /// Metallic, per hit.
+    pub metallic: f32,
+    /// GGX alpha: the roughness (at least [`MIN_GLOSSY_ROUGHNESS`]) squared.
+    pub alpha: f32,
+}
+
+/// The GGX alpha of per-hit `roughness`, or `None` where it is Lambertian (at or above
+/// [`GLOSSY_MAX`], or not a number). Twin: shading.wgsl `shading_glossy_alpha`.
+#[inline]
+pub fn glossy_alpha(roughness: f32) -> Option<f32> {
+    (roughness < GLOSSY_MAX).then(|| {
+        let r = roughness.max(MIN_GLOSSY_ROUGHNESS);
+        r * r
+    })
+}
 
 /// What kind of punctual light, with the parameters that kind needs.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -134,6 +181,9 @@ pub struct Scene {
     /// Each material's ray-tree part, parallel to `materials` (`None`: Lambertian); empty
     /// when no material is perfectly smooth, and then no secondary ray is ever traced.
     pub specular: Vec<Option<Specular>>,
+    /// Each material's glossy part, parallel to `materials` (`None`: not glossy); empty when no
+    /// material is glossy, and then no glossy code runs (`HAS_GLOSSY` on the GPU).
+    pub glossy: Vec<Option<Glossy>>,
     /// The time (`--time`, seconds) the scene's node animations were evaluated at, where it was
     /// loaded with one and has animations; `None` for the nodes' own transforms.
     pub posed_at: Option<f32>,
@@ -191,6 +241,37 @@ impl Scene {
         self.specular.get(index as usize).and_then(Option::as_ref)
     }
 
+    /// True when some material is glossy ([`Glossy`]): shading then evaluates the GGX BRDF at
+    /// its hits, and glossy rays may follow (`HAS_GLOSSY` on the GPU).
+    pub fn has_glossy(&self) -> bool {
+        self.glossy.iter().any(Option::is_some)
+    }
+
+    /// The glossy part of material `index`, if it has one.
+    #[inline]
+    pub fn glossy_of(&self, index: u32) -> Option<&Glossy> {
+        self.glossy.get(index as usize).and_then(Option::as_ref)
+    }
+
+    /// Triangle `prim`'s glossy material at barycentric weights `w`, `u`, `v` with base color
+    /// `base` (from [`Scene::material_at`]): metallic and roughness are the factors times the
+    /// metallic-roughness texture's B and G there ([`Scene::metallic_roughness_at`]'s
+    /// arithmetic); `None` where the material is not glossy or the roughness there is
+    /// [`GLOSSY_MAX`] or more (Lambertian). Twin: shading.wgsl `shading_glossy_at`.
+    #[inline]
+    pub fn glossy_at(&self, prim: u32, w: f32, u: f32, v: f32, base: Vec3) -> Option<GlossyPoint> {
+        let index = self.triangle_materials[prim as usize];
+        let g = self.glossy_of(index)?;
+        let (mut metallic, mut roughness) = (g.metallic, g.roughness);
+        if let Some(t) = self.material_textures.get(index as usize).and_then(|t| t.metallic_roughness) {
+            let uv = self.texcoord_at(prim, w, u, v);
+            let texel = self.textures[t as usize].sample(&self.images, &self.texel_table, uv, false);
+            metallic *= texel.z;
+            roughness *= texel.y;
+        }
+        glossy_alpha(roughness).map(|alpha| GlossyPoint { base, metallic, alpha })
+    }
+
     /// Triangle `prim`'s texture coordinates at barycentric weights `w`, `u`, `v` of its three
     /// corners (the weights the hit point is interpolated with, in the same order).
     pub fn texcoord_at(&self, prim: u32, w: f32, u: f32, v: f32) -> Vec2 {
@@ -224,9 +305,9 @@ impl Scene {
 
     /// Metallic (x) and roughness (y) of triangle `prim` at barycentric weights `w`, `u`, `v`:
     /// the factors times the texture's B and G channels where the material has one; (1, 1),
-    /// glTF's default factors, in a scene without textures, which keeps no factors (the glossy
-    /// work to come will keep them for every material). Loaded and looked up for that work; no
-    /// shading uses it yet. Twin: texture.wgsl `texture_metallic_roughness`.
+    /// glTF's default factors, in a scene without textures, which keeps no factors here
+    /// ([`Scene::glossy_at`] reads a glossy material's from [`Scene::glossy`]). Twin:
+    /// texture.wgsl `texture_metallic_roughness`.
     pub fn metallic_roughness_at(&self, prim: u32, w: f32, u: f32, v: f32) -> Vec2 {
         let index = self.triangle_materials[prim as usize] as usize;
         let Some(textures) = self.material_textures.get(index) else { return Vec2::new(1.0, 1.0) };

@@ -45,7 +45,7 @@ def render(
     (vertical, degrees) over the scene's first camera. ``aovs`` names the extra images wanted
     (any of ``"depth"``, ``"prim"``, ``"visibility"``); ``progress(done, total)`` hears the
     pixels finish. Other keywords are the CLI's flags in snake case: ``adapter``, ``seed``,
-    ``adaptive``, ``light_samples``, ``max_depth``, ``bounces``, ``aperture``,
+    ``adaptive``, ``light_samples``, ``max_depth``, ``bounces``, ``glossy_samples``, ``aperture``,
     ``focus_distance``, ``time`` (seconds on the scene's animations' timeline), ``shutter``,
     ``shutter_samples``, ``accel`` (``"auto"``, ``"grid"``, ``"two-level"``), ``packets``,
     ``tile`` (``(i, n)``: strip i of n strips of rows, ``--tile i/n``) and ``output`` (a path:

@@ -326,80 +326,80 @@ fn tree_glossy_choose(
     }
 }
 
-// CpuTracer::continue_path at a glossy hit: the path's first one with more than one glossy
-// sample (and a specular ray left) splits, recording the hit, and follows continuation 0
-// (stream tree_sub_key(key, 0), throughput / N); any other continues with one ray.
-fn tree_glossy_at_hit(
-    tree: ptr<function, GpuTreeState>,
-    c: vec3<f32>,
-    metallic: f32,
-    alpha: f32,
-    hit: GridHit,
-    dir: vec3<f32>,
-    ng: vec3<f32>,
-    n: vec3<f32>,
-    throughput: vec3<f32>,
-    medium: u32,
-    bounces: u32,
-    depth: u32,
-    specular: bool,
-    bounce: bool,
-    key: u32,
-) {
-    let glossy = specular && grid.glossy_samples > 0u;
-    if !glossy && !bounce {
-        return;
-    }
+// Where a path goes on from a glossy hit (CpuTracer::continue_path), once the hit's lights are
+// done (its surface and material in `s`): the path's first glossy hit with more than one
+// glossy sample and a specular ray left splits (the hit recorded) into continuation 0 (stream
+// tree_sub_key(key, 0), throughput / N); any other glossy hit continues with one ray. Then,
+// while the path has no next ray and its split has continuations left, the next one starts
+// from the split hit (its surface found again as shading_begin finds it, into `s`, so the ray
+// leaves from it). One call of tree_glossy_choose for all of them (the kernel's size).
+fn tree_glossy_next(s: ptr<function, PixelWork>, tree: ptr<function, GpuTreeState>, key: u32, spent: ptr<function, u32>) {
     let count = grid.glossy_samples;
-    if count > 1u && glossy && ((*tree).split.x & SPLIT_DONE) == 0u {
-        (*tree).split = vec4<u32>(SPLIT_DONE, hit.prim, bitcast<u32>(hit.u), bitcast<u32>(hit.v));
-        (*tree).split_dir = vec4<f32>(dir, hit.t);
-        (*tree).split_throughput = vec4<f32>(throughput, 0.0);
-        (*tree).split_path = vec4<u32>(depth, bounces, medium, 0u);
-        let through = throughput / f32(count);
-        tree_glossy_choose(tree, c, metallic, alpha, dir, ng, n, through, medium, bounces, depth, glossy, bounce, tree_sub_key(key, 0u), 0u, count);
-        return;
-    }
-    tree_glossy_choose(tree, c, metallic, alpha, dir, ng, n, throughput, medium, bounces, depth, glossy, bounce, key, 0u, 1u);
-}
-
-// A path that made no next ray: where it split at a glossy hit and continuations are left,
-// the next one starts there (its surface found again as shading_begin finds it, `key` the
-// camera sample's stream), as many as end at once in one call; the shaded point becomes the
-// split hit, so the ray leaves from it.
-fn tree_next_continuation(s: ptr<function, PixelWork>, tree: ptr<function, GpuTreeState>, key: u32, spent: ptr<function, u32>) {
-    let count = grid.glossy_samples;
+    // This hit's choice is still to make.
+    var pending = (*s).alpha > 0.0 && (*s).search.best.found;
     loop {
-        let split = (*tree).split.x;
-        if (split & SPLIT_DONE) == 0u {
-            return;
+        let info = (*tree).info;
+        var depth = info.x;
+        var bounces = info.y >> 16u;
+        var medium = info.z;
+        var through = (*tree).throughput.xyz;
+        var glossy = true;
+        var bounce = bounces < grid.max_bounces;
+        var sub = tree_key(*tree, key);
+        var j = 0u;
+        var n = 1u;
+        if pending {
+            pending = false;
+            glossy = depth - bounces < grid.max_depth && count > 0u;
+            if !glossy && !bounce {
+                return;
+            }
+            if count > 1u && glossy && ((*tree).split.x & SPLIT_DONE) == 0u {
+                let hit = (*s).search.best;
+                (*tree).split = vec4<u32>(SPLIT_DONE, hit.prim, bitcast<u32>(hit.u), bitcast<u32>(hit.v));
+                (*tree).split_dir = vec4<f32>(-(*s).view, hit.t);
+                (*tree).split_throughput = vec4<f32>(through, 0.0);
+                (*tree).split_path = vec4<u32>(depth, bounces, medium, 0u);
+                through = through / f32(count);
+                sub = tree_sub_key(key, 0u);
+                n = count;
+            }
+        } else {
+            let split = (*tree).split.x;
+            j = (split & 0xffffu) + 1u;
+            if ((info.y >> 8u) & 0xffu) != KIND_PRIMARY || (split & SPLIT_DONE) == 0u || j >= count {
+                return;
+            }
+            *spent += 1u;
+            (*tree).split.x = SPLIT_DONE | j;
+            let hit = GridHit((*tree).split_dir.w, (*tree).split.y, bitcast<f32>((*tree).split.z), bitcast<f32>((*tree).split.w), true);
+            let dir = (*tree).split_dir.xyz;
+            let tri = scene_triangle(hit.prim);
+            let w = 1.0 - hit.u - hit.v;
+            var ng = vec_normalize(vec_cross(tri.v1.xyz - tri.v0.xyz, tri.v2.xyz - tri.v0.xyz));
+            if vec_dot(ng, dir) > 0.0 {
+                ng = -ng;
+            }
+            let material = texture_material_at(hit.prim, w, hit.u, hit.v);
+            let mr = texture_metallic_roughness_of(material, hit.prim, w, hit.u, hit.v);
+            (*s).p = tri.v0.xyz * w + tri.v1.xyz * hit.u + tri.v2.xyz * hit.v;
+            (*s).ng = ng;
+            (*s).n = shading_normal(hit, w, ng);
+            (*s).base_color = material.base_color.xyz;
+            (*s).view = -dir;
+            (*s).alpha = shading_glossy_alpha(mr.y);
+            (*s).metallic = mr.x;
+            let path = (*tree).split_path;
+            depth = path.x;
+            bounces = path.y;
+            medium = path.z;
+            (*tree).info = vec4<u32>(depth, bounces << 16u, medium, medium);
+            bounce = bounces < grid.max_bounces;
+            through = (*tree).split_throughput.xyz / f32(count);
+            sub = tree_sub_key(key, j);
+            n = count;
         }
-        let j = (split & 0xffffu) + 1u;
-        if j >= count {
-            return;
-        }
-        *spent += 1u;
-        (*tree).split.x = SPLIT_DONE | j;
-        let hit = GridHit((*tree).split_dir.w, (*tree).split.y, bitcast<f32>((*tree).split.z), bitcast<f32>((*tree).split.w), true);
-        let dir = (*tree).split_dir.xyz;
-        let tri = scene_triangle(hit.prim);
-        let w = 1.0 - hit.u - hit.v;
-        let p = tri.v0.xyz * w + tri.v1.xyz * hit.u + tri.v2.xyz * hit.v;
-        var ng = vec_normalize(vec_cross(tri.v1.xyz - tri.v0.xyz, tri.v2.xyz - tri.v0.xyz));
-        if vec_dot(ng, dir) > 0.0 {
-            ng = -ng;
-        }
-        let material = texture_material_at(hit.prim, w, hit.u, hit.v);
-        let n = shading_normal(hit, w, ng);
-        let mr = texture_metallic_roughness_of(material, hit.prim, w, hit.u, hit.v);
-        let path = (*tree).split_path;
-        (*tree).info = vec4<u32>(path.x, path.y << 16u, path.z, path.z);
-        (*s).p = p;
-        (*s).ng = ng;
-        let through = (*tree).split_throughput.xyz / f32(count);
-        let bounce = path.y < grid.max_bounces;
-        let alpha = shading_glossy_alpha(mr.y);
-        tree_glossy_choose(tree, material.base_color.xyz, mr.x, alpha, dir, ng, n, through, path.z, path.y, path.x, true, bounce, tree_sub_key(key, j), j, count);
+        tree_glossy_choose(tree, (*s).base_color, (*s).metallic, (*s).alpha, -(*s).view, (*s).ng, (*s).n, through, medium, bounces, depth, glossy, bounce, sub, j, n);
         if (((*tree).info.y >> 8u) & 0xffu) != KIND_PRIMARY {
             return;
         }
@@ -409,8 +409,8 @@ fn tree_next_continuation(s: ptr<function, PixelWork>, tree: ptr<function, GpuTr
 // CpuTracer::branch_at and ray_tree::next_branch at the hit shading_begin sets up (material
 // `m` of index `index`, base color `c`, distance `t` along `dir`): the segment's absorption
 // when the path was inside a volume, then the next ray (info.y's next kind, next_dir,
-// next_throughput, info.w) when the material is smooth (or glossy: `alpha` above 0, with
-// `metallic`, at `hit`) and the depth allows one. Returns the albedo the lights see.
+// next_throughput, info.w) when the material is smooth and the depth allows one (a glossy
+// hit, `alpha` above 0, chooses later: tree_glossy_next). Returns the albedo the lights see.
 fn tree_at_hit(
     tree: ptr<function, GpuTreeState>,
     m: GpuMaterial,
@@ -422,8 +422,6 @@ fn tree_at_hit(
     n: vec3<f32>,
     entering: bool,
     key: u32,
-    hit: GridHit,
-    metallic: f32,
     alpha: f32,
 ) -> vec3<f32> {
     let medium = (*tree).info.z;
@@ -440,7 +438,7 @@ fn tree_at_hit(
     let specular = depth - bounces < grid.max_depth;
     let bounce = bounces < grid.max_bounces;
     if HAS_GLOSSY && alpha > 0.0 {
-        tree_glossy_at_hit(tree, c, metallic, alpha, hit, dir, ng, n, throughput, medium, bounces, depth, specular, bounce, key);
+        // A glossy hit chooses once its lights are done (tree_glossy_next).
         return c;
     }
     if !is_smooth && !bounce {
@@ -570,8 +568,8 @@ fn tree_vertex_done(
         (*px).color.w = shading_result(*s).w;
     }
     var next = ((*tree).info.y >> 8u) & 0xffu;
-    if HAS_GLOSSY && next == KIND_PRIMARY {
-        tree_next_continuation(s, tree, key, spent);
+    if HAS_GLOSSY {
+        tree_glossy_next(s, tree, key, spent);
         next = ((*tree).info.y >> 8u) & 0xffu;
     }
     if next == KIND_PRIMARY {

@@ -132,6 +132,9 @@ fn shading_begin(s: ptr<function, PixelWork>, tree: ptr<function, GpuTreeState>,
     (*s).possible = 0.0;
     (*s).light = 0u;
     (*s).phase = PH_FINISH;
+    if HAS_GLOSSY {
+        (*s).alpha = 0.0;
+    }
     let hit = (*s).search.best;
     if hit.found {
         let tri = scene_triangle(hit.prim);
@@ -155,7 +158,7 @@ fn shading_begin(s: ptr<function, PixelWork>, tree: ptr<function, GpuTreeState>,
         }
         if HAS_RAY_TREE {
             let index = scene_material_index(hit.prim);
-            albedo = tree_at_hit(tree, material, index, albedo, hit.t, (*s).dir, ng, n, entering, key, hit, metallic, alpha);
+            albedo = tree_at_hit(tree, material, index, albedo, hit.t, (*s).dir, ng, n, entering, key, alpha);
         }
         (*s).color = material.emissive.xyz;
         let kind = (*tree).info.y & 0xffu;

@@ -64,10 +64,10 @@ fn shading_schlick(cos: f32) -> f32 {
     return x2 * x2 * x;
 }
 
-// ray_tree::ggx_d.
-fn shading_ggx_d(alpha: f32, cos_h: f32) -> f32 {
+// ray_tree::ggx_d (the squared sine from a cross product).
+fn shading_ggx_d(alpha: f32, cos_h: f32, sin2_h: f32) -> f32 {
     let a2 = alpha * alpha;
-    let d = cos_h * cos_h * (a2 - 1.0) + 1.0;
+    let d = a2 * (cos_h * cos_h) + sin2_h;
     return a2 / (PI * d * d);
 }
 
@@ -89,11 +89,13 @@ fn shading_glossy_brdf(v: vec3<f32>, n: vec3<f32>, l: vec3<f32>, c: vec3<f32>, m
     let cos_l = clamp(vec_dot(l, n), 0.0, 1.0);
     let h = vec_normalize(v + l);
     let cos_h = clamp(vec_dot(n, h), 0.0, 1.0);
+    let x = vec_cross(n, h);
+    let sin2_h = vec_dot(x, x);
     let s = shading_schlick(clamp(vec_dot(v, h), 0.0, 1.0));
     let f0 = shading_glossy_f0(c, metallic);
     let f = f0 + (vec3<f32>(1.0) - f0) * s;
     let visibility = 0.5 / (cos_l * shading_smith_term(alpha, cos_o) + cos_o * shading_smith_term(alpha, cos_l));
-    let specular = shading_ggx_d(alpha, cos_h) * visibility;
+    let specular = shading_ggx_d(alpha, cos_h, sin2_h) * visibility;
     let diffuse = c * ((1.0 - metallic) * (1.0 - (0.04 + 0.96 * s)) * INV_PI);
     return diffuse + f * specular;
 }

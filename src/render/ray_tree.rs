@@ -368,11 +368,13 @@ fn schlick_weight(cos: f32) -> f32 {
     x2 * x2 * x
 }
 
-/// GGX's normal distribution at a half-vector of cosine `cos_h` with the normal.
+/// GGX's normal distribution at a half-vector of cosine `cos_h` and squared sine `sin2_h`
+/// with the normal: `alpha^2 / (pi (alpha^2 cos^2 + sin^2)^2)`. The sine comes from a cross
+/// product, not from `1 - cos^2`, which f32 cannot resolve near the peak of a small alpha.
 #[inline]
-pub fn ggx_d(alpha: f32, cos_h: f32) -> f32 {
+pub fn ggx_d(alpha: f32, cos_h: f32, sin2_h: f32) -> f32 {
     let a2 = alpha * alpha;
-    let d = cos_h * cos_h * (a2 - 1.0) + 1.0;
+    let d = a2 * (cos_h * cos_h) + sin2_h;
     a2 / (PI * d * d)
 }
 
@@ -404,10 +406,11 @@ pub fn glossy_brdf(g: &GlossyPoint, v: Vec3, n: Vec3, l: Vec3) -> Vec3 {
     let cos_l = l.dot(n).clamp(0.0, 1.0);
     let h = (v + l).normalize();
     let cos_h = n.dot(h).clamp(0.0, 1.0);
+    let sin2_h = n.cross(h).length_squared();
     let s = schlick_weight(v.dot(h).clamp(0.0, 1.0));
     let f0 = glossy_f0(g);
     let f = f0 + (Vec3::ONE - f0) * s;
-    let specular = ggx_d(g.alpha, cos_h) * smith_visibility(g.alpha, cos_o, cos_l);
+    let specular = ggx_d(g.alpha, cos_h, sin2_h) * smith_visibility(g.alpha, cos_o, cos_l);
     let diffuse = g.base * ((1.0 - g.metallic) * (1.0 - (0.04 + 0.96 * s)) * (1.0 / PI));
     diffuse + f * specular
 }
@@ -647,6 +650,54 @@ mod tests {
             next_branch(&out, &spec, &l, Vec3::ZERO, Vec3::ONE, 3, 0, k, 1).filter(|b| b.kind == RayKind::Refraction)
         });
         assert_eq!(b.unwrap().medium, NO_MEDIUM);
+    }
+
+    /// GGX's distribution is normalised (the integral of `D cos` over the hemisphere is 1),
+    /// down to the smallest alpha, by the midpoint rule in f64 over `ggx_d`'s f32.
+    #[test]
+    fn ggx_is_normalised_and_the_brdf_reciprocal() {
+        for roughness in [crate::scene::MIN_GLOSSY_ROUGHNESS, 0.2, 0.5, 0.7] {
+            let alpha = roughness * roughness;
+            let n = 200_000;
+            let dt = std::f64::consts::FRAC_PI_2 / n as f64;
+            let integral: f64 = (0..n)
+                .map(|i| {
+                    let (sin, cos) = ((i as f64 + 0.5) * dt).sin_cos();
+                    let d = ggx_d(alpha, cos as f32, (sin * sin) as f32) as f64;
+                    d * cos * sin * dt * 2.0 * std::f64::consts::PI
+                })
+                .sum();
+            assert!((integral - 1.0).abs() < 2e-3, "roughness {roughness}: {integral}");
+        }
+        let g = GlossyPoint { base: Vec3::new(0.8, 0.5, 0.2), metallic: 0.4, alpha: 0.09 };
+        let (v, l) = (Vec3::new(0.3, 0.1, 0.9).normalize(), Vec3::new(-0.5, 0.2, 0.7).normalize());
+        let (a, b) = (glossy_brdf(&g, v, Vec3::Z, l), glossy_brdf(&g, l, Vec3::Z, v));
+        assert!(((a - b) / a).abs().max_element() < 1e-5, "{a} {b}");
+    }
+
+    /// A glossy hit without bounces always continues with a glossy ray (or none, below the
+    /// surface), above the surface, its weight at most F's (G2 <= G1) and positive.
+    #[test]
+    fn glossy_branches_stay_above_the_surface() {
+        let g = GlossyPoint { base: Vec3::new(0.9, 0.6, 0.3), metallic: 1.0, alpha: 0.25 };
+        let dir = Vec3::new(0.5, 0.0, -0.5).normalize();
+        let hit = TreeHit { dir, p: Vec3::ZERO, ng: Vec3::Z, n: Vec3::Z, entering: true, material: 1 };
+        let choice = GlossyChoice { glossy: true, bounce: false, stratum: (0, 1) };
+        let mut made = 0;
+        for key in 0..2000 {
+            let Some(b) = glossy_branch(&hit, &g, choice, Vec3::ONE, NO_MEDIUM, 0, key, 0) else { continue };
+            made += 1;
+            assert_eq!(b.kind, RayKind::Glossy);
+            assert!(b.dir.z > 0.0 && b.origin.z > 0.0 && (b.dir.length() - 1.0).abs() < 1e-5);
+            assert!(b.throughput.min_element() > 0.0 && b.throughput.cmple(Vec3::ONE + 1e-5).all(), "{b:?}");
+        }
+        assert!(made > 1800, "{made}");
+        let none = GlossyChoice { glossy: false, bounce: false, stratum: (0, 1) };
+        assert!(glossy_branch(&hit, &g, none, Vec3::ONE, NO_MEDIUM, 0, 0, 0).is_none());
+        let bounce = GlossyChoice { glossy: false, bounce: true, stratum: (0, 1) };
+        let dielectric = GlossyPoint { metallic: 0.0, ..g };
+        let b = glossy_branch(&hit, &dielectric, bounce, Vec3::ONE, NO_MEDIUM, 0, 3, 0).unwrap();
+        assert_eq!((b.kind, b.bounces), (RayKind::Indirect, 1));
     }
 
     #[test]

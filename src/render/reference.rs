@@ -67,9 +67,9 @@ fn schlick64(cos: f64) -> f64 {
 }
 
 /// f64 twin of the GGX distribution `ray_tree::ggx_d`.
-fn ggx_d64(alpha: f64, cos_h: f64) -> f64 {
+fn ggx_d64(alpha: f64, cos_h: f64, sin2_h: f64) -> f64 {
     let a2 = alpha * alpha;
-    let d = cos_h * cos_h * (a2 - 1.0) + 1.0;
+    let d = a2 * (cos_h * cos_h) + sin2_h;
     a2 / (std::f64::consts::PI * d * d)
 }
 
@@ -93,7 +93,7 @@ fn glossy_brdf64(g: &GlossyPoint, v: DVec3, n: DVec3, l: DVec3) -> DVec3 {
     let s = schlick64(v.dot(h).clamp(0.0, 1.0));
     let f = f0 + (DVec3::ONE - f0) * s;
     let visibility = 0.5 / (cos_l * smith_term64(alpha, cos_o) + cos_o * smith_term64(alpha, cos_l));
-    let specular = ggx_d64(alpha, n.dot(h).clamp(0.0, 1.0)) * visibility;
+    let specular = ggx_d64(alpha, n.dot(h).clamp(0.0, 1.0), n.cross(h).length_squared()) * visibility;
     base * ((1.0 - m) * (1.0 - (0.04 + 0.96 * s)) * std::f64::consts::FRAC_1_PI) + f * specular
 }
 

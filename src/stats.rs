@@ -495,8 +495,11 @@ pub fn text_report(v: &serde_json::Value) -> String {
         "rays", "count", "cells/ray", "top cells", "tests/ray", "mailbox skips"
     );
     let tree = v.get("ray_tree").is_some_and(|t| !t.is_null());
-    let kinds: &[&str] =
-        if tree { &["primary", "shadow", "reflection", "refraction", "indirect", "glossy"] } else { &["primary", "shadow"] };
+    let kinds: &[&str] = if tree {
+        &["primary", "shadow", "reflection", "refraction", "indirect", "glossy"]
+    } else {
+        &["primary", "shadow"]
+    };
     for &kind in kinds {
         let path: &[&str] = if tree && matches!(kind, "reflection" | "refraction" | "indirect" | "glossy") {
             &["ray_tree", kind]

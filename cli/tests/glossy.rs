@@ -162,9 +162,9 @@ fn a_point_lights_highlight_has_the_closed_form_at_the_mirror_point() {
 // ---------------------------------------------------------------------------------------------
 // The directional albedo.
 
-/// A closed box [-1, 1]^3 whose walls glow with radiance 1 (black base), the floor z = -1 a
-/// white metal (F0 = 1) of `roughness`; the camera at the centre looks at the floor at
-/// `theta` from its normal, through a field of view of 0.002 radians.
+/// A closed box [-10, 10] x [-1, 1]^2 whose walls glow with radiance 1 (black base), the floor
+/// z = -1 a white metal (F0 = 1) of `roughness`; the camera, 1.5 above the floor near one end,
+/// looks at it at `theta` from its normal, through a field of view of 0.002 radians.
 fn albedo_box(roughness: f32, theta: f64) -> (Scene, Camera) {
     let mut scene = empty();
     let floor = material(
@@ -174,16 +174,17 @@ fn albedo_box(roughness: f32, theta: f64) -> (Scene, Camera) {
         Some(Glossy { metallic: 1.0, roughness }),
     );
     let wall = material(&mut scene, glow(1.0), None, None);
-    let (x, y, z) = (Vec3::X * 2.0, Vec3::Y * 2.0, Vec3::Z * 2.0);
-    let o = Vec3::splat(-1.0);
+    let (x, y, z) = (Vec3::X * 20.0, Vec3::Y * 2.0, Vec3::Z * 2.0);
+    let o = Vec3::new(-10.0, -1.0, -1.0);
     quad(&mut scene, o, x, y, floor);
     quad(&mut scene, o + z, y, x, wall);
     quad(&mut scene, o, z, x, wall);
     quad(&mut scene, o + y, x, z, wall);
     quad(&mut scene, o, y, z, wall);
     quad(&mut scene, o + x, z, y, wall);
-    let target = Vec3::new(theta.tan() as f32, 0.0, -1.0);
-    let camera = Camera { eye: Vec3::ZERO, target, up: Vec3::Y, yfov: 0.002 };
+    let eye = Vec3::new(-8.0, 0.0, 0.5);
+    let target = eye + Vec3::new(1.5 * theta.tan() as f32, 0.0, -1.5);
+    let camera = Camera { eye, target, up: Vec3::Y, yfov: 0.002 };
     (scene, camera)
 }
 
@@ -217,7 +218,7 @@ fn albedo_quadrature(alpha: f64, theta: f64) -> (f64, f64) {
 #[test]
 fn a_white_metal_in_a_glowing_box_converges_to_the_ggx_directional_albedo() {
     let ctx = context();
-    let (w, h, spp) = (8, 8, 256);
+    let (w, h, spp) = (8, 8, 1024);
     let s = settings(w, h, spp);
     for (roughness, theta_deg) in [(0.5f32, 30.0f64), (0.5, 70.0), (0.7, 60.0)] {
         let theta = theta_deg.to_radians();
@@ -352,7 +353,11 @@ fn glossy_samples_cut_the_variance_about_n_fold() {
         sum / (4 * converged.len()) as f64
     };
     let (one, four, sixteen) = (mse(1), mse(4), mse(16));
-    println!("MSE: 1 glossy sample {one:.3e}, 4: {four:.3e} ({:.2}x less), 16: {sixteen:.3e} ({:.2}x less than 4)", one / four, four / sixteen);
+    println!(
+        "MSE: 1 glossy sample {one:.3e}, 4: {four:.3e} ({:.2}x less), 16: {sixteen:.3e} ({:.2}x less than 4)",
+        one / four,
+        four / sixteen
+    );
     assert!(one / four > 3.0 && one / four < 12.0, "{one} / {four}");
     assert!(four / sixteen > 2.5, "{four} / {sixteen}");
 }
@@ -360,7 +365,13 @@ fn glossy_samples_cut_the_variance_about_n_fold() {
 // ---------------------------------------------------------------------------------------------
 // CPU and GPU.
 
-fn gpu_render(ctx: &GpuContext, scene: &Scene, camera: &Camera, s: &RenderSettings, options: GpuOptions) -> RenderOutput {
+fn gpu_render(
+    ctx: &GpuContext,
+    scene: &Scene,
+    camera: &Camera,
+    s: &RenderSettings,
+    options: GpuOptions,
+) -> RenderOutput {
     gpu_renders(ctx, scene, camera, s, options, 1).remove(0)
 }
 
@@ -380,7 +391,11 @@ fn gpu_renders(
     (0..count).map(|_| tracer.render(&frame, s, &|_| {}).unwrap()).collect()
 }
 
-fn assert_kinds(name: &str, cpu: &RenderOutput, gpu: &RenderOutput) {
+/// The same rays of every kind on both paths: exactly (the glossy directions come from the same
+/// f32 operations, `ray_tree::turn`), or within 1e-3 of each kind where the area lights'
+/// points or the diffuse bounces' directions (whose sines and cosines may differ by an ulp)
+/// may flip a rare test, as `sampling.rs` allows the area lights.
+fn assert_kinds(name: &str, cpu: &RenderOutput, gpu: &RenderOutput, exact: bool) {
     for (kind, c, g) in [
         ("shadow", &cpu.shadow, &gpu.shadow),
         ("reflection", &cpu.reflection, &gpu.reflection),
@@ -388,7 +403,16 @@ fn assert_kinds(name: &str, cpu: &RenderOutput, gpu: &RenderOutput) {
         ("indirect", &cpu.indirect, &gpu.indirect),
         ("glossy", &cpu.glossy, &gpu.glossy),
     ] {
-        assert_eq!(c.rays, g.rays, "{name}: {kind} rays");
+        if exact {
+            assert_eq!(c.rays, g.rays, "{name}: {kind} rays");
+        } else {
+            assert!(
+                c.rays.abs_diff(g.rays) as f64 <= 1e-3 * c.rays as f64,
+                "{name}: {kind} rays {} {}",
+                c.rays,
+                g.rays
+            );
+        }
     }
 }
 
@@ -409,7 +433,8 @@ fn glossy_scenes_match_on_cpu_and_gpu() {
     );
     quad(&mut scene, Vec3::new(0.3, 0.2, 0.3), Vec3::new(0.7, 0.0, 0.1), Vec3::new(0.0, 0.7, 0.1), rough);
     let (w, h) = (64, 64);
-    for (samples, bounces, light_samples, spp) in [(1, 0, 0, 1), (3, 0, 0, 4), (2, 2, 0, 2), (3, 1, 2, 2)] {
+    for (samples, bounces, light_samples, spp) in [(1, 0, 0, 1), (3, 0, 0, 4), (2, 2, 0, 2), (3, 1, 2, 2), (1, 0, 2, 2)]
+    {
         let s = RenderSettings { aovs: AovSet { depth: true, prim: true, visibility: true }, ..settings(w, h, spp) };
         let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
         let frame = camera.frame(w, h).unwrap();
@@ -424,8 +449,11 @@ fn glossy_scenes_match_on_cpu_and_gpu() {
         let (gpu, twice) = (&gpu[0], &gpu[1]);
         let name = format!("glossy samples {samples}, bounces {bounces}, light samples {light_samples}, spp {spp}");
         assert!(cpu.glossy.rays > 0, "{name}");
-        assert_parity(&name, &cpu, gpu);
-        assert_kinds(&name, &cpu, gpu);
+        let p = assert_parity(&name, &cpu, gpu);
+        assert_kinds(&name, &cpu, gpu, bounces == 0 && light_samples == 0);
+        if bounces == 0 && light_samples == 0 {
+            assert_eq!(p.identical, p.pixels, "{name}: not every pixel is bit-identical");
+        }
         // Deterministic, and the CPU's packets shade as its single rays do.
         let again = CpuTracer::new(&scene, &grid)
             .with_glossy_samples(samples)
@@ -465,7 +493,7 @@ fn metal_rough_spheres_are_glossy_on_cpu_and_gpu() {
     if let Some(ctx) = context() {
         let gpu = gpu_render(&ctx, &scene, &camera, &s, GpuOptions { glossy_samples: 2, ..GpuOptions::default() });
         assert_parity("MetalRoughSpheresNoTextures, 2 glossy samples", &two, &gpu);
-        assert_kinds("MetalRoughSpheresNoTextures, 2 glossy samples", &two, &gpu);
+        assert_kinds("MetalRoughSpheresNoTextures, 2 glossy samples", &two, &gpu, false);
     }
 }
 
@@ -478,7 +506,8 @@ fn the_loader_makes_glossy_only_what_lies_below_the_cut_off() {
     let cornell = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("scenes/cornell-box.gltf");
     let gltf: serde_json::Value = serde_json::from_slice(&std::fs::read(&cornell).unwrap()).unwrap();
     // Roughness factor: what the material becomes (glTF's default is 1).
-    for (roughness, glossy) in [(None, false), (Some(1.0), false), (Some(0.75), false), (Some(0.5), true), (Some(0.01), true)]
+    for (roughness, glossy) in
+        [(None, false), (Some(1.0), false), (Some(0.75), false), (Some(0.5), true), (Some(0.01), true)]
     {
         let mut g = gltf.clone();
         let pbr = &mut g["materials"][0]["pbrMetallicRoughness"];

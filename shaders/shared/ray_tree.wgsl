@@ -205,6 +205,25 @@ fn tree_basis(n: vec3<f32>) -> TreeBasis {
     return TreeBasis(vec3<f32>(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x), vec3<f32>(b, sign + n.y * n.y * a, -n.y));
 }
 
+// ray_tree::turn: (cos, sin) of 2 pi u from the same multiplications and additions as the CPU.
+fn tree_turn(u: f32) -> vec2<f32> {
+    let t = 4.0 * u;
+    let q = floor(t + 0.5);
+    let x = (t - q) * (0.5 * PI);
+    let x2 = x * x;
+    let s = x * (1.0 + x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0 + x2 * (1.0 / 362880.0 - x2 * (1.0 / 39916800.0))))));
+    let c = 1.0 + x2 * (-0.5 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40320.0 - x2 * (1.0 / 3628800.0)))));
+    let k = i32(q) & 3;
+    if k == 0 {
+        return vec2<f32>(c, s);
+    } else if k == 1 {
+        return vec2<f32>(-s, c);
+    } else if k == 2 {
+        return vec2<f32>(-c, -s);
+    }
+    return vec2<f32>(s, -c);
+}
+
 // ray_tree::sample_vndf: a GGX normal visible from v (the normal's frame, v.z >= 0).
 fn tree_sample_vndf(v: vec3<f32>, alpha: f32, u1: f32, u2: f32) -> vec3<f32> {
     let vh = vec_normalize(vec3<f32>(alpha * v.x, alpha * v.y, v.z));
@@ -215,10 +234,10 @@ fn tree_sample_vndf(v: vec3<f32>, alpha: f32, u1: f32, u2: f32) -> vec3<f32> {
     }
     let t2 = vec_cross(vh, t1);
     let r = sqrt(u1);
-    let phi = 2.0 * PI * u2;
-    let p1 = r * cos(phi);
+    let turn = tree_turn(u2);
+    let p1 = r * turn.x;
     let s = 0.5 * (1.0 + vh.z);
-    let p2 = (1.0 - s) * sqrt(max(1.0 - p1 * p1, 0.0)) + s * (r * sin(phi));
+    let p2 = (1.0 - s) * sqrt(max(1.0 - p1 * p1, 0.0)) + s * (r * turn.y);
     let nh = t1 * p1 + t2 * p2 + vh * sqrt(max(1.0 - p1 * p1 - p2 * p2, 0.0));
     return vec_normalize(vec3<f32>(alpha * nh.x, alpha * nh.y, max(nh.z, 0.0)));
 }
@@ -352,7 +371,8 @@ fn tree_glossy_next(s: ptr<function, PixelWork>, tree: ptr<function, GpuTreeStat
             pending = false;
             glossy = depth - bounces < grid.max_depth && count > 0u;
             if !glossy && !bounce {
-                return;
+                // No ray from here: the split's next continuation, if any.
+                continue;
             }
             if count > 1u && glossy && ((*tree).split.x & SPLIT_DONE) == 0u {
                 let hit = (*s).search.best;

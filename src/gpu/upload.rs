@@ -113,7 +113,12 @@ impl SceneHeap {
         bases.triangle_materials = push(&mut words, &scene.triangle_materials)?;
         let materials: Vec<GpuMaterial> = (scene.materials.iter().enumerate())
             .map(|(i, m)| {
-                GpuMaterial::new(m, scene.material_textures.get(i), scene.specular_of(i as u32), scene.glossy_of(i as u32))
+                GpuMaterial::new(
+                    m,
+                    scene.material_textures.get(i),
+                    scene.specular_of(i as u32),
+                    scene.glossy_of(i as u32),
+                )
             })
             .collect();
         bases.materials = push(&mut words, &materials)?;

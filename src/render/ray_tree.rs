@@ -425,6 +425,31 @@ fn basis(n: Vec3) -> (Vec3, Vec3) {
     (Vec3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x), Vec3::new(b, sign + n.y * n.y * a, -n.y))
 }
 
+/// `(cos, sin)` of `2 pi u` for `u` in [0, 1], from the same f32 multiplications and additions
+/// on both paths (no `sin`/`cos` intrinsic, whose last bits differ between libm and the GPU
+/// driver): the turn folded to the nearest quarter exactly (`4u` and its rounding are exact
+/// on the uniforms' 2^-24 grid), then Taylor polynomials to the 11th/10th power on
+/// [-pi/4, pi/4] (error below 4e-8). Twin: ray_tree.wgsl `tree_turn`.
+#[inline]
+pub fn turn(u: f32) -> (f32, f32) {
+    let t = 4.0 * u;
+    let q = (t + 0.5).floor();
+    let x = (t - q) * (0.5 * PI);
+    let x2 = x * x;
+    let s = x
+        * (1.0
+            + x2 * (-1.0 / 6.0
+                + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0 + x2 * (1.0 / 362_880.0 - x2 * (1.0 / 39_916_800.0))))));
+    let c =
+        1.0 + x2 * (-0.5 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40_320.0 - x2 * (1.0 / 3_628_800.0)))));
+    match (q as i32) & 3 {
+        0 => (c, s),
+        1 => (-s, c),
+        2 => (-c, -s),
+        _ => (s, -c),
+    }
+}
+
 /// A GGX microfacet normal, in the frame where the normal is +z, drawn from the distribution
 /// of normals visible from `v` (unit, `v.z >= 0`) with `(u1, u2)` in [0, 1]^2 (Heitz 2018,
 /// "Sampling the GGX Distribution of Visible Normals"). Twin: ray_tree.wgsl
@@ -435,10 +460,10 @@ pub fn sample_vndf(v: Vec3, alpha: f32, u1: f32, u2: f32) -> Vec3 {
     let t1 = if lensq > 0.0 { Vec3::new(-vh.y, vh.x, 0.0) / lensq.sqrt() } else { Vec3::X };
     let t2 = vh.cross(t1);
     let r = u1.sqrt();
-    let phi = 2.0 * PI * u2;
-    let p1 = r * phi.cos();
+    let (cos, sin) = turn(u2);
+    let p1 = r * cos;
     let s = 0.5 * (1.0 + vh.z);
-    let p2 = (1.0 - s) * (1.0 - p1 * p1).max(0.0).sqrt() + s * (r * phi.sin());
+    let p2 = (1.0 - s) * (1.0 - p1 * p1).max(0.0).sqrt() + s * (r * sin);
     let nh = t1 * p1 + t2 * p2 + vh * (1.0 - p1 * p1 - p2 * p2).max(0.0).sqrt();
     Vec3::new(alpha * nh.x, alpha * nh.y, nh.z.max(0.0)).normalize()
 }

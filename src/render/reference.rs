@@ -304,17 +304,8 @@ impl<'a> ReferenceTracer<'a> {
         if !self.follows_ray_tree() {
             return (Some(hit), color, visibility, color);
         }
-        let path = Path64 {
-            o,
-            d,
-            hit,
-            throughput: DVec3::ONE,
-            medium: NO_MEDIUM,
-            bounces: 0,
-            depth: 0,
-            key,
-            split: false,
-        };
+        let path =
+            Path64 { o, d, hit, throughput: DVec3::ONE, medium: NO_MEDIUM, bounces: 0, depth: 0, key, split: false };
         (Some(hit), color, visibility, color + self.follow(path, (0, 1), c))
     }
 
@@ -335,7 +326,8 @@ impl<'a> ReferenceTracer<'a> {
                 // The continuations (CpuTracer::continue_path), each from this hit.
                 let n = self.glossy_samples;
                 for j in 0..n {
-                    let sub = Path64 { throughput: path.throughput / n as f64, key: sub_key(key, j), split: true, ..path };
+                    let sub =
+                        Path64 { throughput: path.throughput / n as f64, key: sub_key(key, j), split: true, ..path };
                     radiance += self.follow(sub, (j, n), c);
                 }
                 return radiance;

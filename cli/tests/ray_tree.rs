@@ -241,9 +241,11 @@ fn gpu_render(ctx: &gridtrace::gpu::GpuContext, scene: &Scene, camera: &Camera, 
 
 fn assert_tree_parity(name: &str, cpu: &RenderOutput, gpu: &RenderOutput) {
     assert_parity(name, cpu, gpu);
-    for (kind, c, g) in
-        [("reflection", &cpu.reflection, &gpu.reflection), ("refraction", &cpu.refraction, &gpu.refraction)]
-    {
+    for (kind, c, g) in [
+        ("reflection", &cpu.reflection, &gpu.reflection),
+        ("refraction", &cpu.refraction, &gpu.refraction),
+        ("glossy", &cpu.glossy, &gpu.glossy),
+    ] {
         assert_eq!(c.rays, g.rays, "{name}: {kind} rays");
     }
     assert_eq!(cpu.shadow.rays, gpu.shadow.rays, "{name}: shadow rays");
@@ -355,15 +357,33 @@ fn scenes_without_mirrors_or_glass_and_depth_zero_pay_nothing() {
     let gpu = context().is_some();
     for name in ["cornell-box.gltf", "many-nodes.gltf"] {
         let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("scenes").join(name);
-        assert!(!scene::load(&path, &LoadOptions::default()).unwrap().has_ray_tree(), "{name}");
+        let loaded = scene::load(&path, &LoadOptions::default()).unwrap();
+        assert!(!loaded.has_ray_tree() && !loaded.has_glossy(), "{name}");
         for backend in if gpu { &["--cpu", "--gpu"][..] } else { &["--cpu"][..] } {
             let (a, image) = cli(&path, &dir.path().join("a.pfm"), &[backend]);
             let (b, flat) = cli(&path, &dir.path().join("b.pfm"), &[backend, "--max-depth", "0"]);
             assert!(a["ray_tree"].is_null(), "{name} {backend}");
-            assert!(!a["factors"].as_array().unwrap().iter().any(|f| f == "ray_tree"), "{name} {backend}");
+            let factors = a["factors"].as_array().unwrap();
+            assert!(!factors.iter().any(|f| f == "ray_tree" || f == "glossy"), "{name} {backend}: {factors:?}");
             assert_eq!(image, flat, "{name} {backend}");
             assert_eq!((&a["primary"]["rays"], &a["shadow"]["rays"]), (&b["primary"]["rays"], &b["shadow"]["rays"]));
+            // Glossy samples change nothing where no material is glossy: the same rays and
+            // image, bit for bit, and no glossy code (the GPU kernel has no HAS_GLOSSY).
+            for samples in ["0", "4"] {
+                let (g, glossy) = cli(&path, &dir.path().join("g.pfm"), &[backend, "--glossy-samples", samples]);
+                assert_eq!(image, glossy, "{name} {backend} --glossy-samples {samples}");
+                assert!(g["ray_tree"].is_null() && g["factors"] == a["factors"], "{name} {backend}");
+                assert_eq!((&a["primary"]["rays"], &a["shadow"]["rays"]), (&g["primary"]["rays"], &g["shadow"]["rays"]));
+            }
         }
+    }
+    if let Some(ctx) = context() {
+        let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("scenes/cornell-box.gltf");
+        let (scene, _) = gpu_common::prepare(&path);
+        let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+        let options = GpuOptions { glossy_samples: 4, ..GpuOptions::default() };
+        let tracer = GpuTracer::new(&ctx.device, &ctx.queue, &scene, &grid, options).unwrap();
+        assert!(!tracer.glossy() && !tracer.follows_ray_tree(), "the Cornell box compiled glossy code");
     }
     // A mirror scene pays, and says so; at depth 0 it traces no secondary ray.
     let Some(models) = models() else { return };

@@ -373,7 +373,10 @@ fn scenes_without_mirrors_or_glass_and_depth_zero_pay_nothing() {
                 let (g, glossy) = cli(&path, &dir.path().join("g.pfm"), &[backend, "--glossy-samples", samples]);
                 assert_eq!(image, glossy, "{name} {backend} --glossy-samples {samples}");
                 assert!(g["ray_tree"].is_null() && g["factors"] == a["factors"], "{name} {backend}");
-                assert_eq!((&a["primary"]["rays"], &a["shadow"]["rays"]), (&g["primary"]["rays"], &g["shadow"]["rays"]));
+                assert_eq!(
+                    (&a["primary"]["rays"], &a["shadow"]["rays"]),
+                    (&g["primary"]["rays"], &g["shadow"]["rays"])
+                );
             }
         }
     }

@@ -21,9 +21,11 @@ use serde_json::json;
 
 /// Texels per side of the checker.
 const N: u32 = 8;
-/// The checker's two colors (sRGB bytes): texel (i, j) is `A` when i + j is even.
-const A: [u8; 3] = [255, 128, 0];
-const B: [u8; 3] = [0, 64, 255];
+/// The checker's two colors (sRGB bytes): texel (i, j) is `A` when i + j is even. As the
+/// metallic-roughness texture, their G (roughness, with factor 1) stays above
+/// `scene::GLOSSY_MAX`, so the quad is Lambertian and shows its base color as it is.
+const A: [u8; 3] = [255, 224, 0];
+const B: [u8; 3] = [0, 200, 255];
 /// The quad's UVs: u runs from U0 to U0 + S left to right, v from V0 to V0 + S top to bottom,
 /// so the image is seen four times over and every wrap mode matters.
 const U0: f64 = -0.5;
@@ -117,7 +119,7 @@ fn checker_gltf(dir: &Path, mode: u32, emissive: bool, in_view: bool) -> std::pa
     } else {
         // The checker is the metallic-roughness texture too (linear: B metallic, G roughness).
         json!({"pbrMetallicRoughness": {"baseColorTexture": texture, "metallicRoughnessTexture": texture,
-                                        "metallicFactor": 0.5, "roughnessFactor": 0.25}})
+                                        "metallicFactor": 0.5, "roughnessFactor": 1.0}})
     };
     let mut nodes = vec![json!({"mesh": 0})];
     let mut lights = json!([]);
@@ -209,7 +211,7 @@ fn check_metallic_roughness(scene: &Scene, mode: u32) {
             let uv = scene.texcoord_at(prim, w, u, v).as_dvec2();
             let want = filtered(uv.x, uv.y, mode, |b| b as f64 / 255.0);
             let got = scene.metallic_roughness_at(prim, w, u, v).as_dvec2();
-            let (metallic, roughness) = (0.5 * want.z, 0.25 * want.y);
+            let (metallic, roughness) = (0.5 * want.z, want.y);
             assert!(
                 (got.x - metallic).abs() < 1e-5 && (got.y - roughness).abs() < 1e-5,
                 "{uv}: {got} vs {metallic}, {roughness}"

@@ -408,10 +408,10 @@ impl<'a> ReferenceTracer<'a> {
             };
             let (next_o, next_d, throughput, next_bounces, medium, kind) = next;
             // Diffuse bounces below the roulette and every other ray stop when too weak.
-            if kind != 4 || next_bounces <= ray_tree::ROULETTE_BOUNCES {
-                if throughput.max_element() < ray_tree::MIN_THROUGHPUT as f64 {
-                    break;
-                }
+            if (kind != 4 || next_bounces <= ray_tree::ROULETTE_BOUNCES)
+                && throughput.max_element() < ray_tree::MIN_THROUGHPUT as f64
+            {
+                break;
             }
             let Some(next_hit) = self.closest_hit(next_o, next_d, 0.0, f64::MAX, &mut c[kind]) else { break };
             path = Path64 {

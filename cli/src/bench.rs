@@ -109,6 +109,15 @@ pub struct BenchConfig {
     /// default for the configuration's spp.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shutter_samples: Option<u32>,
+    /// Glossy continuations at a path's first glossy hit (`render --glossy-samples`; 0: glossy
+    /// materials lit directly only). Every reference models glossy rays
+    /// ([`REFERENCE_GLOSSY_SAMPLES`]).
+    #[serde(default = "default_glossy_samples")]
+    pub glossy_samples: u32,
+    /// The scenes this configuration runs on: those whose entry names the same `group`
+    /// (absent: the entries without one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub group: Option<String>,
 }
 
 /// What a configuration's reference image must model besides the scene's point lights: area
@@ -161,6 +170,13 @@ impl BenchConfig {
                 "bounces {} must be at most {}",
                 self.bounces,
                 gridtrace::render::ray_tree::MAX_BOUNCES
+            ));
+        }
+        if self.glossy_samples > gridtrace::render::ray_tree::MAX_GLOSSY_SAMPLES {
+            return Err(format!(
+                "glossy_samples {} must be at most {}",
+                self.glossy_samples,
+                gridtrace::render::ray_tree::MAX_GLOSSY_SAMPLES
             ));
         }
         if self.aperture != 0.0 && self.focus_distance.is_none() {
@@ -229,6 +245,11 @@ impl BenchConfig {
 /// Area-light samples per shaded point of the references of `light_samples` rows.
 pub const REFERENCE_LIGHT_SAMPLES: u32 = 64;
 
+/// Glossy continuations per path of every reference image (a scene without glossy materials
+/// is the same at any count): the glossy rows' error is measured against converged glossy
+/// reflections, whatever their own `glossy_samples` (0 included).
+pub const REFERENCE_GLOSSY_SAMPLES: u32 = 4;
+
 impl BenchConfig {
     /// The default settings on the CPU.
     pub fn baseline() -> BenchConfig {
@@ -251,6 +272,8 @@ impl BenchConfig {
             time: None,
             shutter: 0.0,
             shutter_samples: None,
+            glossy_samples: default_glossy_samples(),
+            group: None,
         }
     }
 
@@ -296,6 +319,9 @@ fn default_storage() -> String {
 }
 fn default_spp() -> u32 {
     1
+}
+fn default_glossy_samples() -> u32 {
+    gridtrace::render::ray_tree::DEFAULT_GLOSSY_SAMPLES
 }
 fn default_reference_spp() -> u32 {
     DEFAULT_REFERENCE_SPP
@@ -518,6 +544,9 @@ pub struct SceneEntry {
     pub reference_spp: Option<u32>,
     /// Configurations with more samples per pixel are skipped on this scene (with a note).
     pub max_spp: Option<u32>,
+    /// Only configurations of this group run on this scene ([`BenchConfig::group`]); absent:
+    /// those without a group.
+    pub group: Option<String>,
     /// The view and light to render, instead of the scene's first camera and default light.
     pub view: ViewOverride,
 }
@@ -549,6 +578,7 @@ struct SceneObject {
     height: Option<u32>,
     reference_spp: Option<u32>,
     max_spp: Option<u32>,
+    group: Option<String>,
     eye: Option<[f32; 3]>,
     target: Option<[f32; 3]>,
     up: Option<[f32; 3]>,
@@ -573,6 +603,7 @@ impl TryFrom<serde_json::Value> for SceneEntry {
                     height: o.height,
                     reference_spp: o.reference_spp,
                     max_spp: o.max_spp,
+                    group: o.group,
                     view: ViewOverride { eye: o.eye, target: o.target, up: o.up, fov: o.fov, light: o.light },
                 })
             }
@@ -590,6 +621,7 @@ impl SceneEntry {
             height: None,
             reference_spp: None,
             max_spp: None,
+            group: None,
             view: ViewOverride::default(),
         }
     }
@@ -615,6 +647,11 @@ impl SceneEntry {
     /// False when `config` asks for more samples than this scene allows.
     pub fn allows(&self, config: &BenchConfig) -> bool {
         self.max_spp.is_none_or(|m| config.spp <= m)
+    }
+
+    /// Whether `config` runs on this scene at all: the same group ([`SceneEntry::group`]).
+    pub fn in_group(&self, config: &BenchConfig) -> bool {
+        self.group == config.group
     }
 }
 
@@ -738,7 +775,7 @@ pub struct BenchResult {
     /// Shadow rays of one render (likewise).
     #[serde(default)]
     pub shadow_rays: u64,
-    /// Rays of every kind (camera, shadow, reflection, refraction, bounces) over the pixels:
+    /// Rays of every kind (camera, shadow, reflection, refraction, bounces, glossy) over the pixels:
     /// the size of a pixel's ray tree, all samples; 0 in older result files.
     #[serde(default)]
     pub rays_per_pixel: f64,
@@ -967,7 +1004,8 @@ pub fn render_reference(prepared: &PreparedScene, spp: u32, model: ReferenceMode
             let tracer = ReferenceTracer::new(scene, &grid)
                 .with_area_lights(model.light_samples)
                 .with_bounces(model.bounces)
-                .with_max_depth(model.max_depth);
+                .with_max_depth(model.max_depth)
+                .with_glossy_samples(REFERENCE_GLOSSY_SAMPLES);
             Ok(tracer.render(&frame.with_lens(lens), settings, &|_| {}))
         };
     let out = match model.motion {
@@ -1078,9 +1116,13 @@ pub fn run_config(
                 .with_light_buffer(light_buffer.as_ref(), false)
                 .with_area_lights(config.light_samples)
                 .with_bounces(config.bounces)
-                .with_max_depth(config.depth());
-            let dark_tracer =
-                CpuTracer::new(&dark, accel).with_mailbox(mailbox).with_packets(packets).with_max_depth(config.depth());
+                .with_max_depth(config.depth())
+                .with_glossy_samples(config.glossy_samples);
+            let dark_tracer = CpuTracer::new(&dark, accel)
+                .with_mailbox(mailbox)
+                .with_packets(packets)
+                .with_max_depth(config.depth())
+                .with_glossy_samples(config.glossy_samples);
             if let Some(samples) = &moving {
                 let options = AccelOptions {
                     kind: config.accel_kind(),
@@ -1098,7 +1140,8 @@ pub fn run_config(
                         let tracer = CpuTracer::new(&s.scene, structure.as_accel())
                             .with_mailbox(mailbox)
                             .with_packets(packets)
-                            .with_max_depth(config.depth());
+                            .with_max_depth(config.depth())
+                            .with_glossy_samples(config.glossy_samples);
                         let tracer = if lit {
                             tracer.with_area_lights(config.light_samples).with_bounces(config.bounces)
                         } else {
@@ -1145,6 +1188,7 @@ pub fn run_config(
                 light_samples: config.light_samples,
                 bounces: config.bounces,
                 max_depth: config.depth(),
+                glossy_samples: config.glossy_samples,
                 phase_timing: true,
                 packets: config.packets.unwrap_or(defaults.packets),
                 ..defaults
@@ -1213,7 +1257,12 @@ pub fn run_config(
         primary_rays: out.primary.rays,
         shadow_rays: out.shadow.rays,
         rays_per_pixel: per(
-            out.primary.rays + out.shadow.rays + out.reflection.rays + out.refraction.rays + out.indirect.rays,
+            out.primary.rays
+                + out.shadow.rays
+                + out.reflection.rays
+                + out.refraction.rays
+                + out.indirect.rays
+                + out.glossy.rays,
             width as u64 * height as u64,
         ),
         primary_mrays_per_s: rate(dark_out.primary.rays, primary_only_ms_median),

@@ -130,6 +130,7 @@ fn highlight(c: Vec3, metallic: f32, roughness: f32) -> DVec3 {
 
 #[test]
 fn a_point_lights_highlight_has_the_closed_form_at_the_mirror_point() {
+    let ctx = context();
     let c = Vec3::new(0.75, 0.5, 0.25);
     let s = settings(33, 33, 1);
     let centre = (16 * 33 + 16) as usize;
@@ -150,6 +151,15 @@ fn a_point_lights_highlight_has_the_closed_form_at_the_mirror_point() {
         );
         assert!(rel(got) < 1e-5, "CPU {got} vs {want}");
         assert!(rel(reference) < 1e-6, "reference {reference} vs {want}");
+        if let Some(ctx) = ctx.as_ref().filter(|_| roughness < 0.2) {
+            // The GPU's BRDF, through its packets' point-light shading (no ray tree) and
+            // through the tree's.
+            for (packets, max_depth) in [(true, 0), (false, 5)] {
+                let options = GpuOptions { packets, max_depth, ..GpuOptions::default() };
+                let gpu = gpu_render(ctx, &scene, &camera, &s, options).color[centre].as_dvec3();
+                assert!(rel(gpu) < 1e-5, "GPU (packets {packets}, max depth {max_depth}) {gpu} vs {want}");
+            }
+        }
     }
     // A rough (Lambertian) plane's point is albedo / pi times the irradiance, as before.
     let (scene, camera) = highlight_scene(c, 0.0, 0.75);

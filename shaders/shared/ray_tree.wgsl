@@ -27,6 +27,19 @@ const MIN_THROUGHPUT: f32 = 0.0009765625;
 const CHOICE_SALT: u32 = 0x74726565u;
 const BOUNCE_SALT: u32 = 0x626e6365u;
 const ROULETTE_BOUNCES: u32 = 2u;
+
+// ray_tree::first_of_two: whether a hit with two lobes of luminance a and b (sum = a + b > 0)
+// follows the first (always where b carries nothing, never where a does not, else with odds
+// a / sum from the sample's stream).
+fn tree_first_of_two(a: f32, b: f32, sum: f32, key: u32, depth: u32) -> bool {
+    if b <= 0.0 {
+        return true;
+    }
+    if a <= 0.0 {
+        return false;
+    }
+    return area_uniform(area_hash32(key ^ CHOICE_SALT), depth, 0u) * sum < a;
+}
 // ray_tree::GLOSSY_SALT and SPLIT_SALT; GpuTreeState.split.x once the path has split.
 const GLOSSY_SALT: u32 = 0x676c7379u;
 const SPLIT_SALT: u32 = 0x73706c74u;
@@ -281,14 +294,7 @@ fn tree_glossy_choose(
     if !(sum > 0.0) {
         return;
     }
-    var choose_glossy = true;
-    if pd <= 0.0 {
-        choose_glossy = true;
-    } else if pg <= 0.0 {
-        choose_glossy = false;
-    } else {
-        choose_glossy = area_uniform(area_hash32(key ^ CHOICE_SALT), depth, 0u) * sum < pg;
-    }
+    let choose_glossy = tree_first_of_two(pg, pd, sum, key, depth);
     let frame = tree_basis(n);
     var next = KIND_GLOSSY;
     var next_dir = dir;
@@ -504,13 +510,7 @@ fn tree_at_hit(
         if !(sum > 0.0) {
             return l.albedo;
         }
-        if pt <= 0.0 {
-            lobe = 0u;
-        } else if pr <= 0.0 {
-            lobe = 1u;
-        } else if !(area_uniform(area_hash32(key ^ CHOICE_SALT), depth, 0u) * sum < pr) {
-            lobe = 1u;
-        }
+        lobe = select(1u, 0u, tree_first_of_two(pr, pt, sum, key, depth));
         if lobe == 0u && pt > 0.0 {
             weight = l.reflect * (sum / pr);
         } else if lobe == 1u {

@@ -243,14 +243,7 @@ pub fn next_branch(
         if sum.is_nan() || sum <= 0.0 {
             return None;
         }
-        let reflect = if pt <= 0.0 {
-            true
-        } else if pr <= 0.0 {
-            false
-        } else {
-            uniform(hash32(key ^ CHOICE_SALT), depth, 0) * sum < pr
-        };
-        if reflect {
+        if first_of_two(pr, pt, sum, key, depth) {
             let weight = if pt <= 0.0 { l.reflect } else { l.reflect * (sum / pr) };
             reflect_branch(hit, l, weight, throughput, medium, bounces)
         } else {
@@ -259,6 +252,19 @@ pub fn next_branch(
         }
     };
     (branch.throughput.max_element() >= MIN_THROUGHPUT).then_some(branch)
+}
+
+/// Whether a hit with two lobes of luminance `a` and `b` (`sum = a + b > 0`) follows the
+/// first: always where the second carries nothing, never where the first does not, else with
+/// odds `a / sum` from the camera sample's stream `key` at `depth`.
+fn first_of_two(a: f32, b: f32, sum: f32, key: u32, depth: u32) -> bool {
+    if b <= 0.0 {
+        true
+    } else if a <= 0.0 {
+        false
+    } else {
+        uniform(hash32(key ^ CHOICE_SALT), depth, 0) * sum < a
+    }
 }
 
 /// The mirror reflection of `hit` with lobe weight `weight`.
@@ -510,13 +516,7 @@ pub fn glossy_branch(
     if sum.is_nan() || sum <= 0.0 {
         return None;
     }
-    let glossy = if pd <= 0.0 {
-        true
-    } else if pg <= 0.0 {
-        false
-    } else {
-        uniform(hash32(key ^ CHOICE_SALT), depth, 0) * sum < pg
-    };
+    let glossy = first_of_two(pg, pd, sum, key, depth);
     let (t, b) = basis(hit.n);
     if !glossy {
         // A diffuse bounce, its weight from the half-vector of the drawn direction.

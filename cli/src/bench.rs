@@ -109,6 +109,11 @@ pub struct BenchConfig {
     /// default for the configuration's spp.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shutter_samples: Option<u32>,
+    /// Read the scene's textures (`render --textures`, default on); off, the scene is read
+    /// again with its materials' factors only, and measured against the reference with
+    /// textures, so its error includes what the textures add.
+    #[serde(default = "default_textures")]
+    pub textures: bool,
     /// Glossy continuations at a path's first glossy hit (`render --glossy-samples`; 0: glossy
     /// materials lit directly only). Every reference models glossy rays
     /// ([`REFERENCE_GLOSSY_SAMPLES`]).
@@ -219,8 +224,11 @@ impl BenchConfig {
             if self.backend != "cpu" {
                 return Err("a configuration with a time or a shutter runs on the cpu backend only".into());
             }
-            if self.adaptive.is_some() || self.light_buffer > 0 {
-                return Err("a configuration with a time or a shutter takes neither adaptive nor light_buffer".into());
+            if self.adaptive.is_some() || self.light_buffer > 0 || !self.textures {
+                return Err(
+                    "a configuration with a time or a shutter takes neither adaptive, light_buffer nor textures off"
+                        .into(),
+                );
             }
         }
         Ok(())
@@ -272,6 +280,7 @@ impl BenchConfig {
             time: None,
             shutter: 0.0,
             shutter_samples: None,
+            textures: true,
             glossy_samples: default_glossy_samples(),
             group: None,
         }
@@ -319,6 +328,9 @@ fn default_storage() -> String {
 }
 fn default_spp() -> u32 {
     1
+}
+fn default_textures() -> bool {
+    true
 }
 fn default_glossy_samples() -> u32 {
     gridtrace::render::ray_tree::DEFAULT_GLOSSY_SAMPLES
@@ -899,6 +911,23 @@ impl PreparedScene {
         Ok(PreparedScene { path: Some(path.to_owned()), ..prepared })
     }
 
+    /// The scene file read again without its textures (`render --textures off`), with the
+    /// prepared scene's lights where the file brings none of its own.
+    pub fn without_textures(&self) -> Result<Scene> {
+        let path = self.path.as_deref().ok_or_else(|| {
+            Error::InvalidSetting(format!("{}: textures off needs a scene file to read again", self.name))
+        })?;
+        let mut scene = scene::load(path, &LoadOptions { textures: false, ..LoadOptions::default() })?;
+        if !self.own_lights {
+            let shift = (self.scene.origin - scene.origin).as_vec3();
+            scene.lights = self.scene.lights.clone();
+            for light in &mut scene.lights {
+                light.position += shift;
+            }
+        }
+        Ok(scene)
+    }
+
     /// The time samples of a shutter opening at `open` for `shutter` seconds (0: the one
     /// instant `open`) in `count` strata, `spp` camera samples in all under `seed`: the
     /// instants, shares and seeds `render --shutter` takes. Each is the scene file posed at
@@ -1054,7 +1083,14 @@ pub fn run_config(
     gpu: Option<&GpuContext>,
     reference: Option<&Reference>,
 ) -> Result<BenchResult> {
-    let scene = &prepared.scene;
+    let untextured;
+    let scene = match config.textures {
+        true => &prepared.scene,
+        false => {
+            untextured = prepared.without_textures()?;
+            &untextured
+        }
+    };
     let (width, height) = (prepared.width, prepared.height);
     let storage = match config.grid_storage.as_str() {
         "dense" => Storage::Dense,
@@ -1437,6 +1473,7 @@ mod tests {
         assert!(
             err(&with_config(r#"{"name": "a", "spp": 4, "shutter": 1, "adaptive": 0.1}"#)).contains("neither adaptive")
         );
+        assert!(err(&with_config(r#"{"name": "a", "time": 1, "textures": false}"#)).contains("nor textures off"));
         // Each factor asks for a reference that models it; the same factors share one.
         let models = |c: &str| sweep(&with_config(c)).unwrap().configs[0].reference_model();
         let plain = models(r#"{"name": "a", "spp": 4}"#);

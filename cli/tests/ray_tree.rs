@@ -1,6 +1,7 @@
 //! The recursive ray tree (Whitted) against known answers: a mirror shows the scene as seen
 //! through it (the mirrored scene, rendered directly); a glass slab shifts a line by Snell's
-//! offset; total internal reflection past the critical angle; CPU/GPU parity on mirror and
+//! offset; total internal reflection past the critical angle; a glass sphere focuses at its
+//! focal length (CPU and f64 reference); CPU/GPU parity on mirror and
 //! glass scenes and on the shared models that have them; `--max-depth 0` and scenes without
 //! mirrors or glass trace exactly the rays of direct light.
 
@@ -449,5 +450,89 @@ fn the_f64_reference_follows_the_same_tree() {
         println!("{name}: reference against the CPU {close:.2e}, the reference at depth 0 {far:.2e}");
         assert!(reference.reflection.rays + reference.refraction.rays > 0, "{name}");
         assert!(close < 1e-3 && far > 0.1, "{name}: {close} {far}");
+    }
+}
+
+/// A glass sphere of radius `r` at the origin (`rings` x `2 rings` facets, smooth normals,
+/// wound outwards) and a small emissive square of half-side `w` facing +z at z = -`behind`.
+fn ball_lens(r: f32, rings: u32, w: f32, behind: f32) -> Scene {
+    let mut scene = empty();
+    let glass = material(&mut scene, Material { base_color: Vec3::ONE, emissive: Vec3::ZERO }, Some(GLASS));
+    let segments = 2 * rings;
+    for i in 0..=rings {
+        let theta = std::f64::consts::PI * i as f64 / rings as f64;
+        for j in 0..=segments {
+            let phi = 2.0 * std::f64::consts::PI * j as f64 / segments as f64;
+            let n = DVec3::new(theta.sin() * phi.cos(), theta.cos(), theta.sin() * phi.sin());
+            scene.positions.push((n * r as f64).as_vec3());
+            scene.normals.push(n.as_vec3());
+        }
+    }
+    let at = |i: u32, j: u32| i * (segments + 1) + j;
+    for i in 0..rings {
+        for j in 0..segments {
+            // Outwards: the phi edge crossed with the theta edge. No facet at the poles' points.
+            if i > 0 {
+                scene.triangles.push([at(i, j), at(i, j + 1), at(i + 1, j + 1)]);
+                scene.triangle_materials.push(glass);
+            }
+            if i + 1 < rings {
+                scene.triangles.push([at(i, j), at(i + 1, j + 1), at(i + 1, j)]);
+                scene.triangle_materials.push(glass);
+            }
+        }
+    }
+    let base = scene.positions.len();
+    let lamp = material(&mut scene, glow(1.0), None);
+    quad(&mut scene, Vec3::new(-w, -w, -behind), Vec3::new(2.0 * w, 0.0, 0.0), Vec3::new(0.0, 2.0 * w, 0.0), lamp);
+    // The square's corners shade flat (a zero normal), like a primitive without normals.
+    scene.normals.resize(base + 4, Vec3::ZERO);
+    scene
+}
+
+#[test]
+fn a_glass_sphere_focuses_at_its_focal_length() {
+    // A ball lens of index n and radius r focuses paraxial light at f = n r / (2 (n - 1)) from
+    // its centre: 1.5 r for n = 1.5. Seen from far along +z through its central part (entrance
+    // heights up to 0.21 r, where spherical aberration moves the focus by about 1%), a square
+    // of side 0.01 r behind it catches nearly every pixel's ray when it sits at f (they meet
+    // within 0.003 r of the axis there), and fewer the further it is moved either way (0.2 r
+    // off, only rays entering within about 0.04 r of the axis reach it).
+    let (r, n) = (1.0f32, GLASS.ior);
+    let f = n * r / (2.0 * (n - 1.0));
+    assert_eq!(f, 1.5);
+    let size = 48;
+    let s = settings(size, size);
+    let distance = 100.0;
+    let camera = Camera {
+        eye: Vec3::new(0.0, 0.0, distance),
+        target: Vec3::ZERO,
+        up: Vec3::Y,
+        yfov: 2.0 * (0.15 * r / (distance - r)).atan(),
+    };
+    let lit_at = |behind: f32| -> (usize, usize) {
+        let scene = ball_lens(r, 128, 0.005, behind);
+        let grid = Grid::build(&scene, &GridOptions::default()).unwrap();
+        let frame = camera.frame(size, size).unwrap();
+        let cpu = CpuTracer::new(&scene, &grid).render(&frame, &s, &|_| {});
+        let reference = gridtrace::render::ReferenceTracer::new(&scene, &grid).render(&frame, &s, &|_| {});
+        let lit = |image: &RenderOutput| image.color.iter().filter(|c| c.x > 0.5).count();
+        (lit(&cpu), lit(&reference))
+    };
+    let pixels = (size * size) as usize;
+    let planes = [1.3, 1.4, f, 1.6, 1.7];
+    let lit: Vec<(usize, usize)> = planes.iter().map(|&z| lit_at(z)).collect();
+    for (k, &(cpu, reference)) in lit.iter().enumerate() {
+        let z = planes[k];
+        // Fresnel sends a few samples back at one of the two faces: they end black.
+        if z == f {
+            assert!(cpu * 10 >= pixels * 8, "at the focal length {cpu} of {pixels} pixels see the square");
+            assert!(reference * 10 >= pixels * 8, "reference at the focal length: {reference} of {pixels}");
+        } else {
+            assert!(cpu < lit[2].0 && reference < lit[2].1, "at {z}: {cpu} / {reference} pixels, at f: {:?}", lit[2]);
+        }
+        if (z - f).abs() > 0.15 {
+            assert!(cpu * 10 < pixels * 3, "{z} lies 0.2 from the focus but {cpu} of {pixels} pixels see the square");
+        }
     }
 }

@@ -2,13 +2,14 @@
 //! triangle, the same `t`, `u` and `v` bits, the same occlusion answers, on the uniform and the
 //! two-level grid, with AVX2 and with the portable build. Rays: camera blocks of every committed
 //! scene and shared model, and the hard sets of `common::test_rays` (axis-parallel, on faces,
-//! inside, outside) grouped by axis frame into packets of random sizes.
+//! inside, outside) grouped by axis frame into packets of random sizes. Guessed occluders
+//! (tried before an any-hit packet's walk) change no answer.
 
 mod common;
 
 use glam::Vec3;
 use gridtrace::accel::{Accel, Traversal};
-use gridtrace::geometry::Ray;
+use gridtrace::geometry::{intersect_triangle, Ray};
 use gridtrace::grid::{Grid, GridOptions, Hit, Mailbox, TraversalCounters};
 use gridtrace::packet::{PacketAccel, RayPacket, SimdLevel, MAX_RAYS};
 use gridtrace::scene::{self, LoadOptions, Scene};
@@ -72,6 +73,23 @@ fn check_packet(
         0,
         "{what}: lanes past the packet are never occluded"
     );
+    // Guessed occluders change nothing but the work: a blocking triangle, one that blocks
+    // nothing, and ids from all over; each blocked lane names a triangle on its ray.
+    let first = packet_accel.occluded_guessing(tris, &packet, &[], &mut TraversalCounters::default());
+    let blocker = (0..rays.len()).find(|&l| first.blocked >> l & 1 == 1).map(|l| first.by[l]);
+    let n = tris.len() as u32;
+    let guesses: Vec<u32> = blocker.into_iter().chain([0, n / 3, n - 1]).collect();
+    for guesses in [&guesses[..], &guesses[1..]] {
+        let guessed = packet_accel.occluded_guessing(tris, &packet, guesses, &mut TraversalCounters::default());
+        assert_eq!(guessed.blocked, occluded, "{what}: guesses {guesses:?} change the answers");
+        for (l, &(ray, t_min, t_max)) in rays.iter().enumerate().filter(|&(l, _)| guessed.blocked >> l & 1 == 1) {
+            let by = guessed.by[l] as usize;
+            assert!(
+                intersect_triangle(&ray, &tris[by], t_min, t_max).is_some(),
+                "{what} lane {l}: triangle {by} does not block it"
+            );
+        }
+    }
     bad
 }
 

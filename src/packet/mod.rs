@@ -34,6 +34,7 @@ pub use rays::{camera_packet, camera_rays};
 pub use shadow::{
     frame_of, surfaces, surfaces_of_lanes, PointLight, ShadowBlock, SurfaceInput, SurfaceLanes, SurfacePoint, FRAMES,
 };
+pub use walk::Occlusion;
 
 /// Rays tested against one triangle at once: one AVX2 register of f32.
 pub const LANES: usize = 8;
@@ -205,6 +206,20 @@ impl PacketAccel<'_> {
     /// For every ray of the packet, whether any triangle lies on it in `(t_min, t_max]` (bit `l`
     /// for ray `l`): the answers of [`Traversal::any_hit`](crate::accel::Traversal::any_hit).
     pub fn occluded(&self, triangles: &[[Vec3; 3]], packet: &RayPacket, counters: &mut TraversalCounters) -> u64 {
-        walk::occluded(simd_level(), self, triangles, packet, counters)
+        walk::occluded(simd_level(), self, triangles, packet, &[], counters).blocked
+    }
+
+    /// [`PacketAccel::occluded`] trying the triangles `guesses` first (shadow rays next to
+    /// each other tend to be blocked by the same triangle: the previous block's occluders
+    /// are good guesses), with the triangle that blocks each blocked ray. The same answers
+    /// whatever the guesses: any triangle on a ray in its range blocks it.
+    pub fn occluded_guessing(
+        &self,
+        triangles: &[[Vec3; 3]],
+        packet: &RayPacket,
+        guesses: &[u32],
+        counters: &mut TraversalCounters,
+    ) -> Occlusion {
+        walk::occluded(simd_level(), self, triangles, packet, guesses, counters)
     }
 }

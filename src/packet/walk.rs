@@ -381,6 +381,10 @@ fn test_ids<S: Simd, const KX: usize, const KY: usize, const KZ: usize, const AN
             }
             if ANY {
                 s.active &= !((hits as u64) << shift);
+                // Which triangle blocked each lane: the next block's first guesses.
+                for i in set_bits(hits) {
+                    s.prim[shift + i] = id;
+                }
                 continue;
             }
             for i in 0..LANES {
@@ -460,8 +464,18 @@ fn search<S: Simd, const KX: usize, const KY: usize, const KZ: usize, const ANY:
     accel: &PacketAccel,
     triangles: &[[Vec3; 3]],
     p: &RayPacket,
+    guesses: &[u32],
 ) -> Search {
     let mut s = Search::new(p);
+    // The any-hit search tries its guessed occluders first (any triangle on the ray answers
+    // it, so the answer is the same); the mailbox keeps the walk from testing them again.
+    if ANY && !guesses.is_empty() {
+        let all = s.active;
+        test_ids::<S, KX, KY, KZ, ANY>(triangles, guesses, p, &mut s, all);
+        if s.active == 0 {
+            return s;
+        }
+    }
     match accel {
         PacketAccel::Grid(grid) => {
             let lattice = grid.lattice();
@@ -520,14 +534,19 @@ fn search<S: Simd, const KX: usize, const KY: usize, const KZ: usize, const ANY:
 
 /// [`search`] for the packet's axis frame.
 #[inline(always)]
-fn search_frame<S: Simd, const ANY: bool>(accel: &PacketAccel, triangles: &[[Vec3; 3]], p: &RayPacket) -> Search {
+fn search_frame<S: Simd, const ANY: bool>(
+    accel: &PacketAccel,
+    triangles: &[[Vec3; 3]],
+    p: &RayPacket,
+    guesses: &[u32],
+) -> Search {
     match p.axes {
-        [1, 2, 0] => search::<S, 1, 2, 0, ANY>(accel, triangles, p),
-        [2, 1, 0] => search::<S, 2, 1, 0, ANY>(accel, triangles, p),
-        [2, 0, 1] => search::<S, 2, 0, 1, ANY>(accel, triangles, p),
-        [0, 2, 1] => search::<S, 0, 2, 1, ANY>(accel, triangles, p),
-        [0, 1, 2] => search::<S, 0, 1, 2, ANY>(accel, triangles, p),
-        _ => search::<S, 1, 0, 2, ANY>(accel, triangles, p),
+        [1, 2, 0] => search::<S, 1, 2, 0, ANY>(accel, triangles, p, guesses),
+        [2, 1, 0] => search::<S, 2, 1, 0, ANY>(accel, triangles, p, guesses),
+        [2, 0, 1] => search::<S, 2, 0, 1, ANY>(accel, triangles, p, guesses),
+        [0, 2, 1] => search::<S, 0, 2, 1, ANY>(accel, triangles, p, guesses),
+        [0, 1, 2] => search::<S, 0, 1, 2, ANY>(accel, triangles, p, guesses),
+        _ => search::<S, 1, 0, 2, ANY>(accel, triangles, p, guesses),
     }
 }
 
@@ -538,19 +557,30 @@ fn search_frame<S: Simd, const ANY: bool>(accel: &PacketAccel, triangles: &[[Vec
 /// The CPU must support AVX2 ([`simd_level`](super::simd_level) says so).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn search_avx2<const ANY: bool>(accel: &PacketAccel, triangles: &[[Vec3; 3]], p: &RayPacket) -> Search {
-    search_frame::<Avx2, ANY>(accel, triangles, p)
+unsafe fn search_avx2<const ANY: bool>(
+    accel: &PacketAccel,
+    triangles: &[[Vec3; 3]],
+    p: &RayPacket,
+    guesses: &[u32],
+) -> Search {
+    search_frame::<Avx2, ANY>(accel, triangles, p, guesses)
 }
 
 /// [`search_frame`] on `level` (AVX2 only where the CPU has it; else the portable build).
-fn run<const ANY: bool>(level: SimdLevel, accel: &PacketAccel, triangles: &[[Vec3; 3]], p: &RayPacket) -> Search {
+fn run<const ANY: bool>(
+    level: SimdLevel,
+    accel: &PacketAccel,
+    triangles: &[[Vec3; 3]],
+    p: &RayPacket,
+    guesses: &[u32],
+) -> Search {
     #[cfg(target_arch = "x86_64")]
     if level == SimdLevel::Avx2 && super::simd_level() == SimdLevel::Avx2 {
         // SAFETY: AVX2 was detected on this CPU just above.
-        return unsafe { search_avx2::<ANY>(accel, triangles, p) };
+        return unsafe { search_avx2::<ANY>(accel, triangles, p, guesses) };
     }
     let _ = level;
-    search_frame::<Portable, ANY>(accel, triangles, p)
+    search_frame::<Portable, ANY>(accel, triangles, p, guesses)
 }
 
 /// Closest hits of a packet (see [`PacketAccel::closest_hits`]).
@@ -561,7 +591,7 @@ pub(super) fn closest_hits(
     p: &RayPacket,
     counters: &mut TraversalCounters,
 ) -> [Option<Hit>; MAX_RAYS] {
-    let s = run::<false>(level, accel, triangles, p).finish(p, counters);
+    let s = run::<false>(level, accel, triangles, p, &[]).finish(p, counters);
     std::array::from_fn(|l| {
         (p.lanes >> l & 1 == 1 && s.prim[l] != NONE).then(|| Hit {
             t: s.best_t[l],
@@ -572,14 +602,27 @@ pub(super) fn closest_hits(
     })
 }
 
-/// Occlusion of a packet's rays (see [`PacketAccel::occluded`]).
+/// Occlusion of a packet's rays, its guessed occluders tried first (see
+/// [`PacketAccel::occluded_guessing`]).
 pub(super) fn occluded(
     level: SimdLevel,
     accel: &PacketAccel,
     triangles: &[[Vec3; 3]],
     p: &RayPacket,
+    guesses: &[u32],
     counters: &mut TraversalCounters,
-) -> u64 {
-    let s = run::<true>(level, accel, triangles, p).finish(p, counters);
-    !s.active & p.all_lanes()
+) -> Occlusion {
+    let s = run::<true>(level, accel, triangles, p, guesses).finish(p, counters);
+    let blocked = !s.active & p.all_lanes();
+    Occlusion { blocked, by: s.prim }
+}
+
+/// Which rays of a packet are blocked, and by what.
+#[derive(Clone, Copy, Debug)]
+pub struct Occlusion {
+    /// Bit `l` set when ray `l` is blocked.
+    pub blocked: u64,
+    /// For each blocked ray, a triangle that blocks it (the first it met); other lanes hold
+    /// `u32::MAX`.
+    pub by: [u32; MAX_RAYS],
 }

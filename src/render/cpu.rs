@@ -338,7 +338,7 @@ impl<'a> CpuTracer<'a> {
 
         let mut out = RenderOutput::blank(settings);
         let (mut trace, mut shade, mut search) = (Duration::ZERO, Duration::ZERO, Duration::ZERO);
-        for r in results {
+        for r in &results {
             out.primary.add(&r.primary);
             out.shadow.add(&r.shadow);
             out.reflection.add(&r.reflection);
@@ -348,20 +348,48 @@ impl<'a> CpuTracer<'a> {
             trace += r.trace;
             shade += r.shade;
             search += r.shadow_search;
-            for (i, &(x, y)) in r.pixels.iter().enumerate() {
-                let p = area.index(x, y);
-                out.color[p] = r.color[i];
-                if let Some(d) = &mut out.depth {
-                    d[p] = r.depth[i];
-                }
-                if let Some(d) = &mut out.prim {
-                    d[p] = r.prim[i];
-                }
-                if let Some(d) = &mut out.visibility {
-                    d[p] = r.visibility[i];
+        }
+        // The pixels, a row of tiles at a time in parallel: each row's tiles write only the
+        // band of image rows they cover.
+        let width = area.width as usize;
+        let rows: Vec<(u32, usize)> = (ty0..ty1)
+            .map(|ty| {
+                let (y0, y1) = ((ty * TILE).max(area.y0), ((ty + 1) * TILE).min(area.y0 + area.height));
+                (y0, (y1 - y0) as usize * width)
+            })
+            .collect();
+        let mut depths = out.depth.as_deref_mut().map(|d| split_rows(d, &rows).into_iter());
+        let mut prims = out.prim.as_deref_mut().map(|d| split_rows(d, &rows).into_iter());
+        let mut visibilities = out.visibility.as_deref_mut().map(|d| split_rows(d, &rows).into_iter());
+        let bands: Vec<Band> = split_rows(&mut out.color, &rows)
+            .into_iter()
+            .zip(&rows)
+            .map(|(color, &(y0, _))| Band {
+                y0,
+                color,
+                depth: depths.as_mut().and_then(Iterator::next),
+                prim: prims.as_mut().and_then(Iterator::next),
+                visibility: visibilities.as_mut().and_then(Iterator::next),
+            })
+            .collect();
+        let tiles_across = (tx1 - tx0) as usize;
+        bands.into_par_iter().zip(results.par_chunks(tiles_across.max(1))).for_each(|(mut band, row)| {
+            for r in row {
+                for (i, &(x, y)) in r.pixels.iter().enumerate() {
+                    let p = (y - band.y0) as usize * width + (x - area.x0) as usize;
+                    band.color[p] = r.color[i];
+                    if let Some(d) = &mut band.depth {
+                        d[p] = r.depth[i];
+                    }
+                    if let Some(d) = &mut band.prim {
+                        d[p] = r.prim[i];
+                    }
+                    if let Some(d) = &mut band.visibility {
+                        d[p] = r.visibility[i];
+                    }
                 }
             }
-        }
+        });
         out.render_ms = start.elapsed().as_secs_f64() * 1e3;
         let ms = |d: Duration| d.as_secs_f64() * 1e3;
         let split = TraceShadeSplit::from_thread_times(out.render_ms, ms(trace), ms(shade));
@@ -411,13 +439,19 @@ impl<'a> CpuTracer<'a> {
             let key = |i: usize| stream_key(pixels[i].0, pixels[i].1, u32::MAX, settings.seed);
             let mut shaded = self.shade_pass(&hits, &order, key, |_| true, &mut r.shadow, &mut r.shadow_search);
             self.follow_tree(&hits, &mut shaded, key, &mut r);
-            for (shaded, (_, hit)) in shaded.into_iter().zip(&hits) {
-                if spp == 1 {
-                    r.color.push(shaded.color);
-                }
-                r.depth.push(hit.map_or(f32::INFINITY, |h| h.t));
-                r.prim.push(hit.map_or(-1.0, |h| h.prim as f32));
-                r.visibility.push(shaded.visibility);
+            // Only the channels the output keeps.
+            let aovs = settings.aovs;
+            if spp == 1 {
+                r.color = shaded.iter().map(|s| s.color).collect();
+            }
+            if aovs.depth {
+                r.depth = hits.iter().map(|(_, hit)| hit.map_or(f32::INFINITY, |h| h.t)).collect();
+            }
+            if aovs.prim {
+                r.prim = hits.iter().map(|(_, hit)| hit.map_or(-1.0, |h| h.prim as f32)).collect();
+            }
+            if aovs.visibility {
+                r.visibility = shaded.iter().map(|s| s.visibility).collect();
             }
             r.shade += started.elapsed();
         }
@@ -632,6 +666,35 @@ impl<'a> CpuTracer<'a> {
                     color += reflect(to_light) * e;
                     reaching += weight;
                 }
+            }
+        }
+        let visibility = if possible > 0.0 { reaching / possible } else { 0.0 };
+        Shaded { color, visibility }
+    }
+
+    /// [`CpuTracer::shade`] of an answered hit where nothing but point lights' answers shade
+    /// it: no glossy materials, no area lights (the caller checks). The same operations in the
+    /// same order, on values kept in registers: `shade`'s general form copies the surface and
+    /// the glossy point through the stack, and stalled on those copies (perf, bunny).
+    #[inline]
+    fn shade_lambert(
+        &self,
+        ray: &Ray,
+        hit: &Hit,
+        at: &SurfacePoint,
+        lights: &[Option<(Vec3, bool)>],
+        emit: bool,
+    ) -> Shaded {
+        let material = self.scene.material_at(hit.prim, 1.0 - hit.u - hit.v, hit.u, hit.v);
+        let brdf = self.albedo(ray, hit, at.n, material.base_color) * (1.0 / PI);
+        let mut color = if emit { material.emissive } else { Vec3::ZERO };
+        let (mut reaching, mut possible) = (0.0, 0.0);
+        for &(e, blocked) in lights.iter().flatten() {
+            let weight = luminance(e);
+            possible += weight;
+            if !blocked {
+                color += brdf * e;
+                reaching += weight;
             }
         }
         let visibility = if possible > 0.0 { reaching / possible } else { 0.0 };
@@ -950,8 +1013,11 @@ impl<'a> CpuTracer<'a> {
     }
 
     /// Which rays of `block` are blocked (bit `l` for lane `l`): in packets of one axis frame
-    /// where at least [`MIN_PACKET`] share it and packets are on, else one at a time.
-    fn occluded_block(&self, block: &mut ShadowBlock, counters: &mut TraversalCounters) -> u64 {
+    /// where at least [`MIN_PACKET`] share it and packets are on, else one at a time. The
+    /// packets try `guesses` first, and leave in it the triangles that blocked their rays
+    /// (at most [`OCCLUDER_GUESSES`]: the next block's guesses); the answers do not depend on
+    /// them.
+    fn occluded_block(&self, block: &mut ShadowBlock, guesses: &mut Vec<u32>, counters: &mut TraversalCounters) -> u64 {
         // One at a time, the rays of the lanes `m`.
         let each = |block: &ShadowBlock, mut m: u64, counters: &mut TraversalCounters| {
             let mut blocked = 0;
@@ -966,13 +1032,26 @@ impl<'a> CpuTracer<'a> {
         let Some(accel) = self.packet_accel() else { return each(block, block.casting, counters) };
         let (frames, other) = block.by_frame();
         let mut blocked = each(block, other, counters);
+        let (mut found, mut count) = ([u32::MAX; OCCLUDER_GUESSES], 0);
         for &lanes in frames.iter().filter(|&&m| m != 0) {
             blocked |= if lanes.count_ones() as usize >= MIN_PACKET {
-                block.with_packet(lanes, |p| accel.occluded(&self.triangles, p, counters)) & lanes
+                let o = block.with_packet(lanes, |p| accel.occluded_guessing(&self.triangles, p, guesses, counters));
+                let mut m = o.blocked & lanes;
+                while m != 0 && count < OCCLUDER_GUESSES {
+                    let l = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    if !found[..count].contains(&o.by[l]) {
+                        found[count] = o.by[l];
+                        count += 1;
+                    }
+                }
+                o.blocked & lanes
             } else {
                 each(block, lanes, counters)
             };
         }
+        guesses.clear();
+        guesses.extend_from_slice(&found[..count]);
         blocked
     }
 
@@ -1000,13 +1079,17 @@ impl<'a> CpuTracer<'a> {
         }
         let lights = self.scene.lights.len();
         let points = self.surfaces_of(hits, order);
+        // Point lights alone on Lambertian (or smooth) surfaces: the lean form of `shade`.
+        let lambert = !self.has_glossy && self.area_lights.is_none();
         // Pixel i's answer for light k at `i * lights + k`: the irradiance the light brings if
         // its shadow ray is clear, and whether it is blocked (`None`: no ray).
         let mut answers: Vec<Option<(Vec3, bool)>> = vec![None; hits.len() * lights];
         let mut block = ShadowBlock::default();
+        let mut guesses = Vec::with_capacity(OCCLUDER_GUESSES);
         // Light by light, each block's rays in its pixels' lanes (none where a pixel casts
         // none), so a packet is one block's rays in their own lanes.
         for light in 0..lights {
+            guesses.clear();
             let point = self.simple_point_light(light);
             for pixels in order.chunks(MAX_RAYS) {
                 block.clear();
@@ -1026,7 +1109,7 @@ impl<'a> CpuTracer<'a> {
                     }
                 }
                 let started = Instant::now();
-                let blocked = self.occluded_block(&mut block, shadow);
+                let blocked = self.occluded_block(&mut block, &mut guesses, shadow);
                 *search += started.elapsed();
                 let mut m = block.casting;
                 while m != 0 {
@@ -1039,6 +1122,9 @@ impl<'a> CpuTracer<'a> {
         hits.iter()
             .enumerate()
             .map(|(i, (ray, hit))| {
+                if let (true, Some(at), Some(hit)) = (lambert, &points[i], hit) {
+                    return self.shade_lambert(ray, hit, at, &answers[i * lights..(i + 1) * lights], emits(i));
+                }
                 let answered =
                     points[i].as_ref().map(|at| Answered { at, lights: &answers[i * lights..(i + 1) * lights] });
                 // The random stream feeds the area-light samples only (three hashes a pixel).
@@ -1048,6 +1134,31 @@ impl<'a> CpuTracer<'a> {
             .collect()
     }
 }
+
+/// The image rows one row of tiles covers, in each of the output's channels.
+struct Band<'a> {
+    /// The band's first image row.
+    y0: u32,
+    color: &'a mut [Vec3],
+    depth: Option<&'a mut [f32]>,
+    prim: Option<&'a mut [f32]>,
+    visibility: Option<&'a mut [f32]>,
+}
+
+/// `data` cut into consecutive pieces of `rows[i].1` elements.
+fn split_rows<'a, T>(mut data: &'a mut [T], rows: &[(u32, usize)]) -> Vec<&'a mut [T]> {
+    rows.iter()
+        .map(|&(_, len)| {
+            let (piece, rest) = std::mem::take(&mut data).split_at_mut(len);
+            data = rest;
+            piece
+        })
+        .collect()
+}
+
+/// Most triangles a shadow packet tries before its walk: the distinct occluders of the block
+/// before it, first met first.
+const OCCLUDER_GUESSES: usize = 4;
 
 /// A hit's shadow queries, answered: its surface, and per light the irradiance the light
 /// brings if its ray is clear and whether the ray was blocked (`None`: no ray).

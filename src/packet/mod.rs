@@ -32,7 +32,8 @@ use crate::two_level::TwoLevelGrid;
 pub use lanes::{simd_level, SimdLevel};
 pub use rays::{camera_packet, camera_rays};
 pub use shadow::{
-    frame_of, surfaces, surfaces_of_lanes, PointLight, ShadowBlock, SurfaceInput, SurfaceLanes, SurfacePoint, FRAMES,
+    frame_of, surface_group, surfaces, surfaces_of_lanes, PointLight, ShadowBlock, SurfaceGroup, SurfaceInput,
+    SurfaceLanes, SurfacePoint, FRAMES,
 };
 pub use walk::Occlusion;
 

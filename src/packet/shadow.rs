@@ -139,6 +139,13 @@ pub fn surfaces(inputs: &[SurfaceInput; LANES]) -> [SurfacePoint; LANES] {
 
 /// [`surfaces`] of inputs given by component; `with_normals`: whether they have vertex normals.
 pub fn surfaces_of_lanes(lanes: &SurfaceLanes, with_normals: bool) -> [SurfacePoint; LANES] {
+    let group = surface_group(lanes, with_normals);
+    std::array::from_fn(|l| group.point(l))
+}
+
+/// The surfaces of eight inputs by component, lane for lane ([`surfaces_of_lanes`] without
+/// the transposing): what [`ShadowBlock::fill_group`] makes shadow rays from.
+pub fn surface_group(lanes: &SurfaceLanes, with_normals: bool) -> SurfaceGroup {
     #[cfg(target_arch = "x86_64")]
     if super::simd_level() == super::SimdLevel::Avx2 {
         // SAFETY: AVX2 was detected on this CPU just above.
@@ -151,8 +158,44 @@ pub fn surfaces_of_lanes(lanes: &SurfaceLanes, with_normals: bool) -> [SurfacePo
 /// The CPU must support AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn surfaces_avx2(lanes: &SurfaceLanes, with_normals: bool) -> [SurfacePoint; LANES] {
+unsafe fn surfaces_avx2(lanes: &SurfaceLanes, with_normals: bool) -> SurfaceGroup {
     surfaces_in::<super::simd::Avx2>(lanes, with_normals)
+}
+
+/// Eight surfaces by component: lane `l` is [`SurfaceGroup::point`]`(l)`.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SurfaceGroup {
+    p: Lanes3,
+    ng: Lanes3,
+    n: Lanes3,
+    origin: Lanes3,
+}
+
+impl SurfaceGroup {
+    /// Lane `l`'s surface.
+    #[inline]
+    pub fn point(&self, l: usize) -> SurfacePoint {
+        SurfacePoint { p: lane(&self.p, l), ng: lane(&self.ng, l), n: lane(&self.n, l), origin: lane(&self.origin, l) }
+    }
+
+    /// Lane `l`'s shading normal.
+    #[inline]
+    pub fn normal(&self, l: usize) -> Vec3 {
+        lane(&self.n, l)
+    }
+
+    /// The surfaces `at` by component (lanes without one repeat the first that has one).
+    fn of_points(at: &[Option<SurfacePoint>; LANES]) -> SurfaceGroup {
+        let mut g = SurfaceGroup::default();
+        let Some(first) = at.iter().flatten().next().copied() else { return g };
+        for (l, a) in at.iter().enumerate() {
+            let s = a.unwrap_or(first);
+            for (c, v) in [(&mut g.p, s.p), (&mut g.ng, s.ng), (&mut g.n, s.n), (&mut g.origin, s.origin)] {
+                (c[0][l], c[1][l], c[2][l]) = (v.x, v.y, v.z);
+            }
+        }
+        g
+    }
 }
 
 /// Three components by lane.
@@ -195,18 +238,6 @@ fn blend<S: Simd>(x: [S::F; 3], y: [S::F; 3], z: [S::F; 3], w: S::F, u: S::F, v:
     [one(0), one(1), one(2)]
 }
 
-/// Eight vectors by component.
-#[inline(always)]
-fn gather3(v: &[Vec3; LANES]) -> Lanes3 {
-    let mut out = [[0.0; LANES]; 3];
-    for (l, v) in v.iter().enumerate() {
-        out[0][l] = v.x;
-        out[1][l] = v.y;
-        out[2][l] = v.z;
-    }
-    out
-}
-
 #[inline(always)]
 fn store3<S: Simd>(v: [S::F; 3]) -> Lanes3 {
     let mut out = [[0.0; LANES]; 3];
@@ -221,8 +252,23 @@ fn lane(c: &Lanes3, l: usize) -> Vec3 {
     Vec3::new(c[0][l], c[1][l], c[2][l])
 }
 
+/// [`offset_ray_origin`] of each lane of `p` along `n`, its operations lane by lane.
 #[inline(always)]
-fn surfaces_in<S: Simd>(lanes: &SurfaceLanes, with_normals: bool) -> [SurfacePoint; LANES] {
+fn offset_origins<S: Simd>(p: [S::F; 3], n: [S::F; 3]) -> [S::F; 3] {
+    const ORIGIN: f32 = 1.0 / 32.0;
+    const FLOAT_SCALE: f32 = 1.0 / 65536.0;
+    const INT_SCALE: f32 = 256.0;
+    // A function, not a closure: a closure's intrinsics were not inlined into the AVX2 caller.
+    #[inline(always)]
+    fn step<S: Simd>(p: S::F, n: S::F) -> S::F {
+        let near_zero = S::lt(S::abs(p), S::splat(ORIGIN));
+        S::select(near_zero, S::add(p, S::mul(S::splat(FLOAT_SCALE), n)), S::ulp_step(p, n, INT_SCALE))
+    }
+    [step::<S>(p[0], n[0]), step::<S>(p[1], n[1]), step::<S>(p[2], n[2])]
+}
+
+#[inline(always)]
+fn surfaces_in<S: Simd>(lanes: &SurfaceLanes, with_normals: bool) -> SurfaceGroup {
     let (a, b, c) = (load3::<S>(&lanes.corners[0]), load3::<S>(&lanes.corners[1]), load3::<S>(&lanes.corners[2]));
     let (u, v) = (S::load(&lanes.u), S::load(&lanes.v));
     let dir = load3::<S>(&lanes.dir);
@@ -251,13 +297,8 @@ fn surfaces_in<S: Simd>(lanes: &SurfaceLanes, with_normals: bool) -> [SurfacePoi
     } else {
         ng
     };
-    let (p, ng, n) = (store3::<S>(p), store3::<S>(ng), store3::<S>(n));
-    let mut out = [SurfacePoint { p: Vec3::ZERO, ng: Vec3::ZERO, n: Vec3::ZERO, origin: Vec3::ZERO }; LANES];
-    for (l, o) in out.iter_mut().enumerate() {
-        let (p, ng) = (lane(&p, l), lane(&ng, l));
-        *o = SurfacePoint { p, ng, n: lane(&n, l), origin: offset_ray_origin(p, ng) };
-    }
-    out
+    let origin = offset_origins::<S>(p, ng);
+    SurfaceGroup { p: store3::<S>(p), ng: store3::<S>(ng), n: store3::<S>(n), origin: store3::<S>(origin) }
 }
 
 /// A point light without a range window or a cone, as its shadow queries see it.
@@ -400,36 +441,36 @@ impl ShadowBlock {
     /// Lanes `base..base + 8` from the surfaces `at` (`None`: no surface, no ray) towards the
     /// point light `light`: [`PointLight::query`] of each, bit for bit.
     pub fn fill(&mut self, base: usize, at: &[Option<SurfacePoint>; LANES], light: &PointLight) {
+        let present = at.iter().enumerate().fold(0u8, |m, (l, a)| m | (u8::from(a.is_some()) << l));
+        self.fill_group(base, &SurfaceGroup::of_points(at), present, light);
+    }
+
+    /// [`ShadowBlock::fill`] from surfaces by component: lanes `base..base + 8` from the
+    /// lanes of `group` set in `present` (the others cast no ray).
+    pub fn fill_group(&mut self, base: usize, group: &SurfaceGroup, present: u8, light: &PointLight) {
+        if present == 0 {
+            return;
+        }
         #[cfg(target_arch = "x86_64")]
         if super::simd_level() == super::SimdLevel::Avx2 {
             // SAFETY: AVX2 was detected on this CPU just above.
-            return unsafe { self.fill_avx2(base, at, light) };
+            return unsafe { self.fill_avx2(base, group, present, light) };
         }
-        self.fill_in::<Portable>(base, at, light)
+        self.fill_in::<Portable>(base, group, present, light)
     }
 
     /// # Safety
     /// The CPU must support AVX2.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn fill_avx2(&mut self, base: usize, at: &[Option<SurfacePoint>; LANES], light: &PointLight) {
-        self.fill_in::<super::simd::Avx2>(base, at, light)
+    unsafe fn fill_avx2(&mut self, base: usize, group: &SurfaceGroup, present: u8, light: &PointLight) {
+        self.fill_in::<super::simd::Avx2>(base, group, present, light)
     }
 
     #[inline(always)]
-    fn fill_in<S: Simd>(&mut self, base: usize, at: &[Option<SurfacePoint>; LANES], light: &PointLight) {
-        let present = at.iter().enumerate().fold(0u8, |m, (l, a)| m | (u8::from(a.is_some()) << l));
-        if present == 0 {
-            return;
-        }
-        let Some(first) = at.iter().flatten().next().copied() else { return };
-        let mut v = [[Vec3::ZERO; LANES]; 4];
-        for (l, a) in at.iter().enumerate() {
-            let s = a.unwrap_or(first);
-            (v[0][l], v[1][l], v[2][l], v[3][l]) = (s.p, s.ng, s.n, s.origin);
-        }
-        let (p, ng) = (load3::<S>(&gather3(&v[0])), load3::<S>(&gather3(&v[1])));
-        let (n, origin) = (load3::<S>(&gather3(&v[2])), load3::<S>(&gather3(&v[3])));
+    fn fill_in<S: Simd>(&mut self, base: usize, group: &SurfaceGroup, present: u8, light: &PointLight) {
+        let (p, ng) = (load3::<S>(&group.p), load3::<S>(&group.ng));
+        let (n, origin) = (load3::<S>(&group.n), load3::<S>(&group.origin));
         let (zero, one) = (S::splat(0.0), S::splat(1.0));
         let position = [S::splat(light.position.x), S::splat(light.position.y), S::splat(light.position.z)];
         let d = sub3::<S>(position, p);
@@ -541,7 +582,8 @@ mod tests {
                     (i.corners, i.normals, i.u, i.v, i.dir)
                 );
             }
-            for made in [surfaces(&inputs), surfaces_in::<Portable>(&lanes, case % 2 == 0)] {
+            let group = surfaces_in::<Portable>(&lanes, case % 2 == 0);
+            for made in [surfaces(&inputs), std::array::from_fn(|l| group.point(l))] {
                 for l in 0..LANES {
                     assert_eq!(surface_bits(&made[l]), surface_bits(&expected[l]), "case {case} lane {l}");
                 }
@@ -569,7 +611,8 @@ mod tests {
             for portable in [false, true] {
                 let mut block = ShadowBlock::default();
                 if portable {
-                    block.fill_in::<Portable>(8, &at, &light);
+                    let present = at.iter().enumerate().fold(0u8, |m, (l, a)| m | (u8::from(a.is_some()) << l));
+                    block.fill_in::<Portable>(8, &SurfaceGroup::of_points(&at), present, &light);
                 } else {
                     block.fill(8, &at, &light);
                 }

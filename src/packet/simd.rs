@@ -47,6 +47,10 @@ pub(super) trait Simd: Copy {
     fn bits(m: Self::M) -> u8;
     /// Bit `i` of `b` as lane `i`'s flag.
     fn from_bits(b: u8) -> Self::M;
+    /// `p` moved by `(scale * n) as i32` units in the last place, away from zero where that
+    /// is positive: the integer step of [`offset_ray_origin`](crate::geometry::offset_ray_origin),
+    /// with Rust's saturating float-to-int cast (NaN to 0) and wrapping integer arithmetic.
+    fn ulp_step(p: Self::F, n: Self::F, scale: f32) -> Self::F;
 }
 
 /// The portable build: arrays the compiler may vectorise as it can.
@@ -144,6 +148,14 @@ impl Simd for Portable {
     #[inline(always)]
     fn from_bits(b: u8) -> Self::M {
         std::array::from_fn(|i| b >> i & 1 == 1)
+    }
+    #[inline(always)]
+    fn ulp_step(p: Self::F, n: Self::F, scale: f32) -> Self::F {
+        std::array::from_fn(|i| {
+            let of = (scale * n[i]) as i32;
+            let bits = p[i].to_bits() as i32;
+            f32::from_bits(if p[i] < 0.0 { bits.wrapping_sub(of) } else { bits.wrapping_add(of) } as u32)
+        })
     }
 }
 
@@ -257,5 +269,82 @@ mod avx2 {
                 _mm256_castsi256_ps(_mm256_cmpeq_epi32(set, lane_bit))
             }
         }
+        #[inline(always)]
+        fn ulp_step(p: __m256, n: __m256, scale: f32) -> __m256 {
+            unsafe {
+                let scaled = _mm256_mul_ps(_mm256_set1_ps(scale), n);
+                // `vcvttps2dq` gives i32::MIN for NaN and out of range; Rust's cast gives 0
+                // for NaN and i32::MAX at or above 2^31.
+                let of = _mm256_cvttps_epi32(scaled);
+                let ordered = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_ORD_Q>(scaled, scaled));
+                let of = _mm256_and_si256(of, ordered);
+                let high = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_GE_OQ>(scaled, _mm256_set1_ps(2147483648.0)));
+                let of = _mm256_blendv_epi8(of, _mm256_set1_epi32(i32::MAX), high);
+                let bits = _mm256_castps_si256(p);
+                let negative = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LT_OQ>(p, _mm256_setzero_ps()));
+                let moved = _mm256_blendv_epi8(_mm256_add_epi32(bits, of), _mm256_sub_epi32(bits, of), negative);
+                _mm256_castsi256_ps(moved)
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The ulp step on hard values (NaN, infinities, zeros of both signs, denormals, huge
+    /// steps), lane for lane the scalar cast-and-add, on both builds.
+    #[test]
+    fn ulp_steps_are_the_scalar_steps() {
+        let values = [
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            0.5,
+            -0.75,
+            1e-40,
+            -1e-40,
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::MAX,
+            -f32::MAX,
+            3e9,
+            -3e9,
+            1e30,
+        ];
+        for &scale in &[256.0f32, 1.0] {
+            for chunk_p in values.chunks(LANES) {
+                for chunk_n in values.chunks(LANES) {
+                    let (p, n): ([f32; LANES], [f32; LANES]) =
+                        (std::array::from_fn(|i| chunk_p[i % chunk_p.len()]), std::array::from_fn(|i| chunk_n[i]));
+                    let expected: [u32; LANES] = std::array::from_fn(|i| {
+                        let of = (scale * n[i]) as i32;
+                        let bits = p[i].to_bits() as i32;
+                        (if p[i] < 0.0 { bits.wrapping_sub(of) } else { bits.wrapping_add(of) }) as u32
+                    });
+                    let portable = Portable::ulp_step(p, n, scale).map(f32::to_bits);
+                    assert_eq!(portable, expected, "portable, p {p:?} n {n:?}");
+                    #[cfg(target_arch = "x86_64")]
+                    if crate::packet::simd_level() == crate::packet::SimdLevel::Avx2 {
+                        // SAFETY: AVX2 was detected just above.
+                        let avx2 = unsafe { avx2_step(&p, &n, scale) };
+                        assert_eq!(avx2, expected, "AVX2, p {p:?} n {n:?}");
+                    }
+                }
+            }
+        }
+    }
+
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn avx2_step(p: &[f32; LANES], n: &[f32; LANES], scale: f32) -> [u32; LANES] {
+        let mut out = [0.0f32; LANES];
+        Avx2::store(Avx2::ulp_step(Avx2::load(p), Avx2::load(n), scale), &mut out);
+        out.map(f32::to_bits)
     }
 }

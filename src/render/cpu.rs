@@ -18,8 +18,8 @@ use crate::geometry::Ray;
 use crate::grid::{Hit, Mailbox, TraversalCounters};
 use crate::light_buffer::LightBuffer;
 use crate::packet::{
-    self, frame_of, PacketAccel, PointLight, RayPacket, ShadowBlock, SurfaceInput, SurfaceLanes, SurfacePoint, FRAMES,
-    LANES, MAX_RAYS, MIN_PACKET,
+    self, frame_of, PacketAccel, PointLight, RayPacket, ShadowBlock, SurfaceGroup, SurfaceInput, SurfaceLanes,
+    SurfacePoint, FRAMES, LANES, MAX_RAYS, MIN_PACKET,
 };
 use crate::scene::{GlossyPoint, LightKind, Scene};
 
@@ -677,16 +677,9 @@ impl<'a> CpuTracer<'a> {
     /// same order, on values kept in registers: `shade`'s general form copies the surface and
     /// the glossy point through the stack, and stalled on those copies (perf, bunny).
     #[inline]
-    fn shade_lambert(
-        &self,
-        ray: &Ray,
-        hit: &Hit,
-        at: &SurfacePoint,
-        lights: &[Option<(Vec3, bool)>],
-        emit: bool,
-    ) -> Shaded {
+    fn shade_lambert(&self, ray: &Ray, hit: &Hit, n: Vec3, lights: &[Option<(Vec3, bool)>], emit: bool) -> Shaded {
         let material = self.scene.material_at(hit.prim, 1.0 - hit.u - hit.v, hit.u, hit.v);
-        let brdf = self.albedo(ray, hit, at.n, material.base_color) * (1.0 / PI);
+        let brdf = self.albedo(ray, hit, n, material.base_color) * (1.0 / PI);
         let mut color = if emit { material.emissive } else { Vec3::ZERO };
         let (mut reaching, mut possible) = (0.0, 0.0);
         for &(e, blocked) in lights.iter().flatten() {
@@ -975,41 +968,33 @@ impl<'a> CpuTracer<'a> {
         })
     }
 
-    /// The surfaces of `hits` (`None` where there is no hit), eight at a time in `order`.
-    fn surfaces_of(&self, hits: &[(Ray, Option<Hit>)], order: &[usize]) -> Vec<Option<SurfacePoint>> {
-        let mut points = vec![None; hits.len()];
+    /// The surfaces of `hits`, eight at a time in `order`: group `g` holds the pixels
+    /// `order[8 g..8 g + 8]` in its lanes, with the lanes that have a hit set in its mask (the
+    /// other lanes hold junk).
+    fn surface_groups(&self, hits: &[(Ray, Option<Hit>)], order: &[usize]) -> Vec<(SurfaceGroup, u8)> {
         let with_normals = !self.scene.normals.is_empty();
         let mut lanes = SurfaceLanes::default();
-        for chunk in order.chunks(LANES) {
-            let mut filled = [usize::MAX; LANES];
-            let mut count = 0;
-            for &i in chunk {
-                let (ray, Some(h)) = &hits[i] else { continue };
-                let normals = if with_normals {
-                    let ns = &self.scene.normals;
-                    self.scene.triangles[h.prim as usize].map(|v| ns[v as usize])
-                } else {
-                    [Vec3::ZERO; 3]
-                };
-                lanes.set(count, &self.triangles[h.prim as usize], normals, h.u, h.v, ray.dir);
-                filled[count] = i;
-                count += 1;
-            }
-            // Lanes past the last hit repeat lane 0's input; their surfaces are dropped.
-            for l in count..LANES {
-                if count > 0 {
-                    let input = lanes.input(0, with_normals);
-                    lanes.set(l, &input.corners, input.normals.unwrap_or([Vec3::ZERO; 3]), input.u, input.v, input.dir);
+        order
+            .chunks(LANES)
+            .map(|chunk| {
+                let mut present = 0u8;
+                for (l, &i) in chunk.iter().enumerate() {
+                    let (ray, Some(h)) = &hits[i] else { continue };
+                    let normals = if with_normals {
+                        let ns = &self.scene.normals;
+                        self.scene.triangles[h.prim as usize].map(|v| ns[v as usize])
+                    } else {
+                        [Vec3::ZERO; 3]
+                    };
+                    lanes.set(l, &self.triangles[h.prim as usize], normals, h.u, h.v, ray.dir);
+                    present |= 1 << l;
                 }
-            }
-            if count == 0 {
-                continue;
-            }
-            for (&i, at) in filled[..count].iter().zip(packet::surfaces_of_lanes(&lanes, with_normals)) {
-                points[i] = Some(at);
-            }
-        }
-        points
+                match present {
+                    0 => (SurfaceGroup::default(), 0),
+                    _ => (packet::surface_group(&lanes, with_normals), present),
+                }
+            })
+            .collect()
     }
 
     /// Which rays of `block` are blocked (bit `l` for lane `l`): in packets of one axis frame
@@ -1078,7 +1063,21 @@ impl<'a> CpuTracer<'a> {
                 .collect();
         }
         let lights = self.scene.lights.len();
-        let points = self.surfaces_of(hits, order);
+        let groups = self.surface_groups(hits, order);
+        // Where pixel i's surface lies: lane `slot[i] % 8` of group `slot[i] / 8` (none
+        // without a hit).
+        let mut slot = vec![usize::MAX; hits.len()];
+        for (k, &i) in order.iter().enumerate() {
+            if groups[k / LANES].1 >> (k % LANES) & 1 == 1 {
+                slot[i] = k;
+            }
+        }
+        let point_of = |i: usize| (slot[i] != usize::MAX).then(|| groups[slot[i] / LANES].0.point(slot[i] % LANES));
+        // Lights other than simple point lights take the surfaces one at a time.
+        let points: Vec<Option<SurfacePoint>> = match (0..lights).all(|k| self.simple_point_light(k).is_some()) {
+            true => Vec::new(),
+            false => (0..hits.len()).map(point_of).collect(),
+        };
         // Point lights alone on Lambertian (or smooth) surfaces: the lean form of `shade`.
         let lambert = !self.has_glossy && self.area_lights.is_none();
         // Pixel i's answer for light k at `i * lights + k`: the irradiance the light brings if
@@ -1091,13 +1090,14 @@ impl<'a> CpuTracer<'a> {
         for light in 0..lights {
             guesses.clear();
             let point = self.simple_point_light(light);
-            for pixels in order.chunks(MAX_RAYS) {
+            for (b, pixels) in order.chunks(MAX_RAYS).enumerate() {
                 block.clear();
-                for (base, group) in pixels.chunks(LANES).enumerate().map(|(g, c)| (g * LANES, c)) {
+                for (g, group) in pixels.chunks(LANES).enumerate() {
+                    let base = g * LANES;
                     match &point {
                         Some(point) => {
-                            let at = std::array::from_fn(|l| group.get(l).and_then(|&i| points[i]));
-                            block.fill(base, &at, point);
+                            let (surfaces, present) = &groups[b * (MAX_RAYS / LANES) + g];
+                            block.fill_group(base, surfaces, *present, point);
                         }
                         None => {
                             for (l, &i) in group.iter().enumerate() {
@@ -1122,11 +1122,13 @@ impl<'a> CpuTracer<'a> {
         hits.iter()
             .enumerate()
             .map(|(i, (ray, hit))| {
-                if let (true, Some(at), Some(hit)) = (lambert, &points[i], hit) {
-                    return self.shade_lambert(ray, hit, at, &answers[i * lights..(i + 1) * lights], emits(i));
+                let answers = &answers[i * lights..(i + 1) * lights];
+                if let (true, Some(hit), true) = (lambert, hit, slot[i] != usize::MAX) {
+                    let n = groups[slot[i] / LANES].0.normal(slot[i] % LANES);
+                    return self.shade_lambert(ray, hit, n, answers, emits(i));
                 }
-                let answered =
-                    points[i].as_ref().map(|at| Answered { at, lights: &answers[i * lights..(i + 1) * lights] });
+                let at = point_of(i);
+                let answered = at.as_ref().map(|at| Answered { at, lights: answers });
                 // The random stream feeds the area-light samples only (three hashes a pixel).
                 let key = if self.area_lights.is_some() { keys(i) } else { 0 };
                 self.shade(ray, hit.as_ref(), key, shadow, answered, emits(i))

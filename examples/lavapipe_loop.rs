@@ -3,7 +3,7 @@
 //! as a loop whose body only reads, and straight-line code.
 //!
 //! `cargo run --release --example lavapipe_loop -- VARIANT` (noread, read1, readvec, reads, mtconst,
-//! loop, coop, straight, unroll4, unroll8, divergent); `SOURCE=uniform|shared` reads the triangles
+//! loop, coop, straight, unroll4, unroll8, divergent, iffalse, ifany, ifuniform); `SOURCE=uniform|shared` reads the triangles
 //! from a uniform buffer or workgroup memory. Needs an adapter with subgroups. Figures: docs/gpu.md.
 use std::time::Instant;
 use wgpu::util::DeviceExt;
@@ -70,6 +70,11 @@ fn body(variant: &str) -> String {
         "readvec" => "for (var k = 0u; k < 64u; k++) { let a = tris[3u*k]; best = min(best, a.x + a.y + a.z + d.x); }".into(),
         "mtconst" => "for (var k = 0u; k < 64u; k++) { best = mtc(o, d, k, best); }".into(),
         "coop" => "for (var k = 0u; k < 64u; k++) { best = mtcoop(o, d, k, lane, best); }".into(),
+        // Branch costs: a divergent condition false in every lane, the same behind a subgroup
+        // vote, and a condition uniform by construction (from the storage buffer's first word).
+        "iffalse" => "for (var k = 0u; k < 64u; k++) { if d.x > 10.0 { best = mt(o, d, k, best); } best = min(best, f32(k) * d.x + d.y); }".into(),
+        "ifany" => "for (var k = 0u; k < 64u; k++) { if subgroupAny(d.x > 10.0) { best = mt(o, d, k, best); } best = min(best, f32(k) * d.x + d.y); }".into(),
+        "ifuniform" => "for (var k = 0u; k < 64u; k++) { if tris[0].w > 10.0 { best = mt(o, d, k, best); } best = min(best, f32(k) * d.x + d.y); }".into(),
         "straight" => (0..TRIS).map(|k| format!("best = mt(o, d, {k}u, best);\n")).collect(),
         other => panic!("unknown variant {other}"),
     }

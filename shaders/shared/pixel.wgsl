@@ -7,9 +7,10 @@
 // 65535 loop iterations (LP_MAX_TGSI_LOOP_ITERATIONS), however much work a pixel needs.
 //
 // The loops nest as the CPU's do (samples, then the walk, then the lights with a walk each)
-// rather than as one flat switch over the phases: llvmpipe runs the body of every `if` whether
-// or not a lane of its SIMD group takes it, but leaves a loop once no lane is left in it, so a
-// triangle test or a cell step runs only the code of the loop it is in.
+// rather than as one flat switch over the phases: llvmpipe runs the body of an `if` (masked)
+// for its whole SIMD group as soon as one lane takes it (Mesa 25 skips it when none does:
+// docs/gpu.md), and leaves a loop once no lane is left in it, so a triangle test or a cell step
+// runs only the code of the loop it is in.
 
 const PH_GEN: u32 = 0u;
 const PH_CLOSEST: u32 = 1u;

@@ -261,16 +261,22 @@ fn pixel_parked(phase: u32) -> bool {
     return phase == PH_DONE || phase == waits;
 }
 
-// The state every pixel of the band starts from, and the pixel it accumulates onto: cleared,
-// or (band.first = 0) the host's, whose SKIP_PIXEL ones are done already.
+// A pixel before its first sample: no color, no hit, no counts.
+fn pixel_fresh() -> GpuPixel {
+    return GpuPixel(vec4<f32>(0.0), NEVER, NO_PRIM, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u);
+}
+
+// The state every pixel of the band starts from. Its pixel starts fresh (pixel_fresh, made in
+// the first advance dispatch, which covers every pixel of the band: not written here and read
+// back there, 32 words each way), or (band.first = 0) is the host's, whose SKIP_PIXEL ones are
+// done already.
 fn pixel_init(index: u32) {
-    var px = GpuPixel(vec4<f32>(0.0), NEVER, NO_PRIM, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u);
+    var skip = false;
     if band.first == 0u {
-        px = pixels[index];
+        skip = (pixels[index].truncated & SKIP_PIXEL) != 0u;
     }
-    pixels[index] = px;
     // PH_GEN sets up everything else (pixel_advance reads nothing more before it).
-    states[index].phase = select(PH_GEN, PH_DONE, (px.truncated & SKIP_PIXEL) != 0u);
+    states[index].phase = select(PH_GEN, PH_DONE, skip);
     states[index].slot = 0u;
 }
 
@@ -463,7 +469,12 @@ fn pixel_advance(index: u32, x: u32, y: u32) -> u32 {
     } else {
         s = pixel_load(index);
     }
-    var px = pixels[index];
+    var px: GpuPixel;
+    if STAGE != 2u && band.first != 0u && phase == PH_GEN && s.slot == 0u {
+        px = pixel_fresh();
+    } else {
+        px = pixels[index];
+    }
     var mailbox = grid_mailbox_new();
     if MAILBOX {
         // PH_GEN starts a fresh mailbox.

@@ -121,15 +121,28 @@ pub fn texture_source(format: wgpu::TextureFormat, subgroups: bool) -> Option<St
     }
 }
 
-/// Concatenates `files`, each preceded by a comment naming it.
+/// Environment variable naming a folder laid out like `shaders/`: where it holds a file, that
+/// file's text replaces the built-in copy when the kernels are joined, so an edited kernel can be
+/// measured without rebuilding the crate (docs/gpu.md). Unset, the built-in text is used.
+/// [`locate`] keeps mapping lines by the built-in files.
+pub const SHADER_DIR_VAR: &str = "GRIDTRACE_SHADER_DIR";
+
+/// Concatenates `files`, each preceded by a comment naming it; see [`SHADER_DIR_VAR`].
 pub fn join(files: &[ShaderFile]) -> String {
+    join_from(files, std::env::var_os(SHADER_DIR_VAR).map(std::path::PathBuf::from).as_deref())
+}
+
+/// [`join`], with the files found under `dir` (if any) in place of the built-in ones.
+pub fn join_from(files: &[ShaderFile], dir: Option<&std::path::Path>) -> String {
     let mut out = String::new();
     for f in files {
+        let replaced = dir.and_then(|d| std::fs::read_to_string(d.join(f.path)).ok());
+        let text = replaced.as_deref().unwrap_or(f.source);
         out.push_str("// ---- ");
         out.push_str(f.path);
         out.push_str(" ----\n");
-        out.push_str(f.source);
-        if !f.source.ends_with('\n') {
+        out.push_str(text);
+        if !text.ends_with('\n') {
             out.push('\n');
         }
     }
@@ -171,6 +184,22 @@ mod tests {
         assert_eq!(wgsl_f32_const(grid, "CONFIRM_REACH"), crate::grid::CONFIRM_REACH);
         let texture = SHARED_FILES.iter().find(|f| f.path == "shared/texture.wgsl").unwrap().source;
         assert_eq!(wgsl_f32_const(texture, "COORD_LIMIT"), crate::scene::texture::COORD_LIMIT);
+    }
+
+    #[test]
+    fn a_shader_folder_replaces_only_the_files_it_holds() {
+        let dir = std::env::temp_dir().join(format!("gridtrace-shader-dir-{}", std::process::id()));
+        std::fs::create_dir_all(dir.join("shared")).unwrap();
+        std::fs::write(dir.join("shared/walk.wgsl"), "// an edited walk\n").unwrap();
+        let files = kernel_files(RENDER_KERNEL);
+        let joined = join_from(&files, Some(&dir));
+        std::fs::remove_dir_all(&dir).unwrap();
+        let walk = SHARED_FILES.iter().find(|f| f.path == "shared/walk.wgsl").unwrap().source;
+        assert!(joined.contains("// ---- shared/walk.wgsl ----\n// an edited walk\n"));
+        assert!(!joined.contains(walk));
+        let unedited: Vec<ShaderFile> = files.iter().copied().filter(|f| f.path != "shared/walk.wgsl").collect();
+        assert!(unedited.iter().all(|f| joined.contains(f.source)));
+        assert_eq!(join_from(&files, None), join_from(&files, Some(std::path::Path::new("/nonexistent"))));
     }
 
     #[test]

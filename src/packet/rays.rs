@@ -96,9 +96,14 @@ fn camera_packet_in<S: Simd>(
             S::store(parts.inv[a], &mut p.inv_dir[a][base..]);
             S::store(parts.shear[a], &mut p.shear[a][base..]);
         }
+        // One comparison per group, on the frame masks: comparing each lane's axes with the
+        // first's stalled on store forwarding (half of this function's time in `perf annotate`).
+        let group_axes = parts.shared_axes(group)?;
+        if *axes.get_or_insert(group_axes) != group_axes {
+            return None;
+        }
         for l in (0..LANES).filter(|l| group >> l & 1 == 1) {
-            let lane_axes = parts.axes(l);
-            if *axes.get_or_insert(lane_axes) != lane_axes || !(0..3).all(|a| p.dir[a][base + l].is_finite()) {
+            if !(0..3).all(|a| p.dir[a][base + l].is_finite()) {
                 return None;
             }
         }
@@ -175,6 +180,20 @@ pub(super) struct FrameParts<S: Simd> {
 }
 
 impl<S: Simd> FrameParts<S> {
+    /// The axes `[kx, ky, kz]` all lanes set in `group` share, or `None` when two of them
+    /// differ (or `group` is 0): the same answer as comparing [`axes`](Self::axes) lane by
+    /// lane, since a lane's axes follow from its dominant axis and whether it is flipped.
+    #[inline(always)]
+    pub(super) fn shared_axes(&self, group: u8) -> Option<[usize; 3]> {
+        let on_x = self.on_x & group;
+        let on_y = self.on_y & !self.on_x & group;
+        let on_z = !(self.on_x | self.on_y) & group;
+        let flipped = self.flipped & group;
+        let one_axis = on_x == group || on_y == group || on_z == group;
+        let one_side = flipped == 0 || flipped == group;
+        (group != 0 && one_axis && one_side).then(|| self.axes(group.trailing_zeros() as usize))
+    }
+
     /// Lane `l`'s axes `[kx, ky, kz]`, as `Ray::new` orders them.
     #[inline(always)]
     pub(super) fn axes(&self, l: usize) -> [usize; 3] {
@@ -253,6 +272,33 @@ mod tests {
     fn bits(r: &Ray) -> ([u32; 12], [usize; 3]) {
         let v = [r.origin, r.dir, r.inv_dir, r.shear];
         (std::array::from_fn(|k| v[k / 3][k % 3].to_bits()), r.axes)
+    }
+
+    #[test]
+    fn a_groups_shared_axes_are_those_every_lane_has() {
+        let mut seed = 0x2545_f491u32;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            (seed >> 8) as u8
+        };
+        for _ in 0..20_000 {
+            let on_x = next();
+            // frame_parts makes on_y exclusive of on_x; shared_axes must not rely on it.
+            let on_y = next() & if next() & 1 == 0 { !on_x } else { 0xff };
+            // Sparse masks too, so that one-class groups come up often.
+            let (flipped, group) = (next() & next(), next() & next() & next());
+            let parts =
+                FrameParts::<Portable> { inv: [[0.0; LANES]; 3], shear: [[0.0; LANES]; 3], on_x, on_y, flipped };
+            let lanes: Vec<[usize; 3]> = (0..LANES).filter(|l| group >> l & 1 == 1).map(|l| parts.axes(l)).collect();
+            let expected = lanes.first().copied().filter(|first| lanes.iter().all(|a| a == first));
+            assert_eq!(
+                parts.shared_axes(group),
+                expected,
+                "on_x {on_x:08b} on_y {on_y:08b} flipped {flipped:08b} group {group:08b}"
+            );
+        }
     }
 
     fn check(made: [Ray; LANES], expected: impl Fn(usize) -> Ray) {

@@ -28,8 +28,32 @@ fn scene_vec4(word: u32) -> vec4<u32> {
     return r;
 }
 
+// One word, read as one: indexing the vec4 through the binding loads that word alone, where
+// indexing a loaded vec4 (scene_vec4(word)[c]) had lavapipe gather all four, lane by lane.
 fn scene_word(word: u32) -> u32 {
-    return scene_vec4(word)[word & 3u];
+    let v = word >> 2u;
+    let c = word & 3u;
+    if HEAP_CHUNKS == 1u {
+        return heap0[v][c];
+    }
+    let local = v & ((1u << (HEAP_SHIFT - 2u)) - 1u);
+    let chunk = v >> (HEAP_SHIFT - 2u);
+    var r: u32;
+    switch chunk {
+        case 0u: {
+            r = heap0[local][c];
+        }
+        case 1u: {
+            r = heap1[local][c];
+        }
+        case 2u: {
+            r = heap2[local][c];
+        }
+        default: {
+            r = heap3[local][c];
+        }
+    }
+    return r;
 }
 
 fn scene_vec4f(word: u32) -> vec4<f32> {

@@ -469,6 +469,9 @@ fn pixel_advance(index: u32, x: u32, y: u32) -> u32 {
     } else {
         s = pixel_load(index);
     }
+    // A fresh pixel (first sample of a band the host did not fill) is made, not read. Never in
+    // the shade kernel, which only resumes pixels: a read under a condition costs lavapipe more
+    // than a plain one (docs/gpu.md).
     var px: GpuPixel;
     if STAGE != 2u && band.first != 0u && phase == PH_GEN && s.slot == 0u {
         px = pixel_fresh();
